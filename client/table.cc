@@ -1,0 +1,114 @@
+#include "client/table.h"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <charconv>
+#include <cstdio>
+#include <ostream>
+#include <stdexcept>
+
+namespace granrheo::client {
+namespace {
+
+bool parse_number(const std::string& text, double* value) {
+  if (text.empty()) return false;
+  const char* end = text.data() + text.size();
+  auto [ptr, ec] = std::from_chars(text.data(), end, *value);
+  return ec == std::errc() && ptr == end;
+}
+
+bool looks_numeric(const std::string& text) {
+  double value;
+  return parse_number(text, &value);
+}
+
+std::string csv_quote(const std::string& cell) {
+  if (cell.find_first_of(",\"\n\r") == std::string::npos) return cell;
+  std::string quoted = "\"";
+  for (char c : cell) {
+    if (c == '"') quoted += '"';
+    quoted += c;
+  }
+  return quoted + "\"";
+}
+
+}  // namespace
+
+void Table::add_row(std::vector<std::string> cells) {
+  if (cells.size() != columns_.size()) {
+    throw std::invalid_argument("table row has " + std::to_string(cells.size()) +
+                                " cells, expected " + std::to_string(columns_.size()));
+  }
+  rows_.push_back(std::move(cells));
+}
+
+void Table::write_text(std::ostream& out) const {
+  std::vector<size_t> width(columns_.size());
+  for (size_t c = 0; c < columns_.size(); ++c) {
+    width[c] = columns_[c].size();
+    for (const auto& row : rows_) width[c] = std::max(width[c], row[c].size());
+  }
+  auto write_cells = [&](const std::vector<std::string>& cells, bool header) {
+    for (size_t c = 0; c < cells.size(); ++c) {
+      const std::string& cell = cells[c].empty() && !header ? std::string("-") : cells[c];
+      const size_t pad = width[c] - std::min(width[c], cell.size());
+      if (c > 0) out << "  ";
+      if (!header && looks_numeric(cell)) {
+        out << std::string(pad, ' ') << cell;
+      } else {
+        out << cell << std::string(c + 1 == cells.size() ? 0 : pad, ' ');
+      }
+    }
+    out << '\n';
+  };
+  write_cells(columns_, true);
+  size_t total = 0;
+  for (size_t c = 0; c < width.size(); ++c) total += width[c] + (c > 0 ? 2 : 0);
+  out << std::string(total, '-') << '\n';
+  for (const auto& row : rows_) write_cells(row, false);
+}
+
+void Table::write_csv(std::ostream& out) const {
+  for (size_t c = 0; c < columns_.size(); ++c) out << (c ? "," : "") << csv_quote(columns_[c]);
+  out << '\n';
+  for (const auto& row : rows_) {
+    for (size_t c = 0; c < row.size(); ++c) out << (c ? "," : "") << csv_quote(row[c]);
+    out << '\n';
+  }
+}
+
+void Table::write_json(std::ostream& out) const {
+  nlohmann::json array = nlohmann::json::array();
+  for (const auto& row : rows_) {
+    nlohmann::json object = nlohmann::json::object();
+    for (size_t c = 0; c < row.size(); ++c) {
+      double number;
+      if (row[c].empty()) {
+        object[columns_[c]] = nullptr;
+      } else if (parse_number(row[c], &number)) {
+        object[columns_[c]] = number;
+      } else if (row[c] == "true" || row[c] == "false") {
+        object[columns_[c]] = row[c] == "true";
+      } else {
+        object[columns_[c]] = row[c];
+      }
+    }
+    array.push_back(std::move(object));
+  }
+  out << array.dump(2) << '\n';
+}
+
+std::string format_exact(double value) {
+  char buffer[32];
+  auto [ptr, ec] = std::to_chars(buffer, buffer + sizeof buffer, value);
+  return ec == std::errc() ? std::string(buffer, ptr) : std::string("nan");
+}
+
+std::string format_readable(double value, int significant) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof buffer, "%.*g", significant, value);
+  return buffer;
+}
+
+}  // namespace granrheo::client

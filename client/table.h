@@ -1,0 +1,36 @@
+// Tables for people and for scripts: one Table, written as aligned text (numbers right
+// aligned, a header rule), as CSV (RFC 4180 quoting), or as a JSON array of objects.
+#pragma once
+
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+namespace granrheo::client {
+
+class Table {
+ public:
+  explicit Table(std::vector<std::string> columns) : columns_(std::move(columns)) {}
+  // REQUIRES: cells.size() == number of columns. Cells are already formatted text; a cell
+  // that is empty means "no value" (null in JSON).
+  void add_row(std::vector<std::string> cells);
+
+  void write_text(std::ostream& out) const;
+  void write_csv(std::ostream& out) const;
+  // Cells that parse fully as numbers are written as JSON numbers, others as strings.
+  void write_json(std::ostream& out) const;
+
+  const std::vector<std::string>& columns() const { return columns_; }
+  const std::vector<std::vector<std::string>>& rows() const { return rows_; }
+
+ private:
+  std::vector<std::string> columns_;
+  std::vector<std::vector<std::string>> rows_;
+};
+
+// Shortest round-trippable text of a double ("%.17g" trimmed), for CSV/JSON.
+std::string format_exact(double value);
+// A readable fixed number of significant digits, for text tables.
+std::string format_readable(double value, int significant = 5);
+
+}  // namespace granrheo::client

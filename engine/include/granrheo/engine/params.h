@@ -1,0 +1,85 @@
+// The parameters that fully determine one job (SPEC.md "System", "Preparation", "Shear
+// protocol"). A job is (Params); two jobs with equal Params give bit-identical results.
+//
+// limits.h holds the allowed ranges as constants so that the server can range-check a sweep
+// without linking the engine.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace granrheo::engine {
+
+// Which tangential contact law to use. kPaper is the paper's rule (SPEC.md "Contact forces"):
+// Coulomb cap mu F_el on the trial force, spring frozen while sliding. kLammps reproduces
+// LAMMPS's `tangential linear_history` (cap on spring+dashpot at mu |F_el + F_damp|, spring
+// reset while sliding, torque arm r_i - delta/2); offered only for cross-checking.
+enum class ContactLaw { kPaper, kLammps };
+
+// SPEC.md "Preparation": random placement at phi_initial, affine compression in steps of
+// phi_step with steps_per_compression MD steps after each, then relaxation at fixed box until
+// T_K < relax_temperature, failing after relax_max_steps.
+struct PreparationParams {
+  double phi_initial = 0.75;
+  double phi_step = 1e-4;
+  int steps_per_compression = 20;
+  int64_t relax_max_steps = 2'000'000;
+  double relax_temperature = 1e-8;
+};
+
+// Optional early stop at a periodic state: after a cycle where dr/gamma0 < dr_tolerance and
+// |G'_n - G'_{n-1}| / |G'_n| and |G''_n - G''_{n-1}| / max(|G'_n|, tiny) are below
+// modulus_tolerance, for `consecutive_cycles` cycles in a row, the job ends early.
+struct EarlyStop {
+  bool enabled = false;
+  double dr_tolerance = 1e-3;
+  double modulus_tolerance = 1e-3;
+  int consecutive_cycles = 3;
+};
+
+struct Params {
+  // System.
+  int n_particles = 1000;
+  double phi = 0.870;
+  uint64_t seed = 1;
+  // Contact law (SPEC.md defaults).
+  double mu = 0.5;
+  double kn = 1.0;
+  double kt = 0.2;
+  double eta_n = 1.0;
+  double eta_t = 1.0;
+  ContactLaw contact_law = ContactLaw::kPaper;
+  // Integration: the requested dt; the engine uses dt_eff = T / ceil(T / dt).
+  double dt = 0.05;
+  // Shear protocol: gamma(t) = gamma0 sin(omega t) for `cycles` cycles.
+  double gamma0 = 0.01;
+  double omega = 1e-4;
+  int cycles = 10;
+  PreparationParams preparation;
+  // Observables. MSD(n) is measured from the reference cycle n0 (paper: 100); cycles before it
+  // report no MSD. D uses n_I = 10 and n_F = 100 cycles after n0 (SPEC.md "Observables").
+  int msd_reference_cycle = 0;
+  // Particles (by id) whose non-affine trajectory x~, y~ is sampled during the last two
+  // cycles, with this many samples per cycle.
+  std::vector<int> trajectory_particles;
+  int trajectory_samples_per_cycle = 200;
+  EarlyStop early_stop;
+};
+
+// One rejected field: `field` is the parameter's name as the CLI and the API spell it
+// (e.g. "gamma0", "preparation.phi_step"); `message` says the allowed range.
+struct FieldError {
+  std::string field;
+  std::string message;
+};
+
+// Range-checks every field against limits.h. Empty when the parameters are acceptable.
+std::vector<FieldError> validate(const Params& params);
+
+// Name of a contact law as the CLI and API spell it: "paper" or "lammps".
+const char* to_string(ContactLaw law);
+// Parses "paper" / "lammps"; returns false on anything else.
+bool parse_contact_law(const std::string& text, ContactLaw* law);
+
+}  // namespace granrheo::engine

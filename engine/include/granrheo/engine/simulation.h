@@ -1,0 +1,123 @@
+// Oscillatory shear of a packing (SPEC.md "Equations of motion", "Shear protocol",
+// "Observables"): the engine's main object. A Simulation owns the complete state of one job;
+// it runs step by step, reports every finished cycle through a callback, can be stopped, and
+// serialises itself to a checkpoint from which a resumed run gives bit-identical results.
+//
+// REQUIRES: validate(params) is empty (the constructor throws kInvalidParams otherwise), and
+// the packing's particle count equals params.n_particles.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "granrheo/engine/packing.h"
+#include "granrheo/engine/params.h"
+
+namespace granrheo::engine {
+
+// Observables of one finished cycle. Cycle n (1-based) runs from t = (n-1)T to nT.
+struct CycleObservables {
+  int cycle = 0;
+  double storage_modulus = 0.0;       // G'_n
+  double loss_modulus = 0.0;          // G''_n
+  double loop_area = 0.0;             // A_n / (gamma0 d0)^2
+  double loop_area_raw = 0.0;         // A_n = sum_i |A_i| / N, in d0^2
+  double dr = 0.0;                    // sum_i |r_i(nT) - r_i((n-1)T)| / N
+  std::optional<double> msd;          // MSD relative to the reference cycle, once past it
+  double work = 0.0;                  // L^2 int sigma dgamma over the cycle
+  double dissipation = 0.0;           // sum of the four channels below
+  double dissipation_normal = 0.0;    // normal dashpot
+  double dissipation_tangential = 0.0;// tangential dashpot (sticking contacts)
+  double dissipation_sliding = 0.0;   // Coulomb sliding
+  double dissipation_frozen = 0.0;    // kt u_t^2 / 2 lost when contacts open
+  double stored_energy_change = 0.0;  // kinetic + spring energies, end minus start
+  double contacts = 0.0;              // mean contact number per particle, cycle average
+  double sliding_fraction = 0.0;      // fraction of contacts sliding, cycle average
+  double pressure = 0.0;              // contact pressure, cycle average
+  double kinetic_temperature = 0.0;   // T_K at the cycle's end
+  int64_t steps = 0;                  // steps in this cycle
+  double wall_seconds = 0.0;          // wall time of this cycle
+};
+
+// One sample of a non-affine trajectory (SPEC.md: x~ = x - gamma y, y~ = y, unwrapped).
+struct TrajectorySample {
+  double t = 0.0;
+  double x = 0.0;
+  double y = 0.0;
+};
+struct Trajectory {
+  int particle = 0;  // particle id (index in the packing)
+  std::vector<TrajectorySample> samples;
+};
+
+// What a job reports at its end (or so far, while running).
+struct JobResult {
+  std::vector<CycleObservables> cycles;
+  double storage_modulus = 0.0;  // G', G'' and A/(gamma0 d0)^2 of the last cycle
+  double loss_modulus = 0.0;
+  double loop_area = 0.0;
+  std::optional<double> diffusion;  // D in d0^2 per cycle, when the run is long enough
+  double dr_over_gamma0 = 0.0;      // last cycle's dr / gamma0
+  bool reversible = false;          // dr/gamma0 < 0.01 and (D < 1e-5 or D unavailable)
+  bool early_stopped = false;
+  int cycles_saved = 0;             // cycles not run thanks to the early stop
+  int64_t steps = 0;
+  double wall_seconds = 0.0;
+  double steps_per_second = 0.0;
+  double dt_effective = 0.0;        // T / ceil(T / dt)
+  std::vector<Trajectory> trajectories;
+};
+
+enum class RunStatus {
+  kFinished,     // all cycles done (or early stop)
+  kStopped,      // request_stop() took effect; the state can be checkpointed and resumed
+};
+
+class Simulation {
+ public:
+  // Starts a job at t = 0 from the given packing. Throws EngineError.
+  Simulation(const Params& params, const Packing& packing);
+  // Resumes from checkpoint(). Throws EngineError(kBadCheckpoint).
+  static std::unique_ptr<Simulation> restore(std::string_view checkpoint);
+  ~Simulation();
+  Simulation(const Simulation&) = delete;
+  Simulation& operator=(const Simulation&) = delete;
+
+  // Runs until all cycles are done, the early stop fires, or request_stop() is seen (checked
+  // every few thousand steps, so a stop can land mid-cycle; the checkpoint keeps the
+  // partial cycle's accumulators). on_cycle is called after every finished cycle, on_progress
+  // now and then with the fraction of the job done. Throws EngineError(kDiverged) on blow-up.
+  RunStatus run(const std::function<void(const CycleObservables&)>& on_cycle = {},
+                const std::function<void(double fraction)>& on_progress = {});
+
+  // Thread-safe; may be called from a signal-watching thread.
+  void request_stop();
+
+  // The complete state (positions, momenta, spins, contact histories, accumulators, cycle
+  // counter) as an opaque, versioned byte string.
+  std::string checkpoint() const;
+
+  const Params& params() const;
+  int cycles_done() const;
+  // The result so far (final once run() returned kFinished).
+  const JobResult& result() const;
+  // The current state as a packing (e.g. to write at the end).
+  Packing packing() const;
+
+ private:
+  Simulation();
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+// Convenience: prepare (or take `packing`) and run a whole job.
+JobResult run_job(const Params& params, const Packing* packing = nullptr,
+                  const std::function<void(const CycleObservables&)>& on_cycle = {});
+
+}  // namespace granrheo::engine

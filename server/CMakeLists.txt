@@ -1,0 +1,1 @@
+# server: its owner fills this in.

@@ -1,0 +1,1 @@
+# worker: its owner fills this in.
