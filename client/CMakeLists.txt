@@ -1,15 +1,14 @@
-# The granrheo CLI. run_command.cc needs only the engine; the service subcommands and the
-# embedded one-machine mode need the proto, server and worker libraries.
+# The granrheo CLI: every client/*.cc but the table library goes into the one binary.
+# run_command*.cc needs only the engine; the service subcommands and the embedded one-machine
+# mode need the proto, server and worker libraries.
 add_library(granrheo_client_table table.cc)
 target_include_directories(granrheo_client_table PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(granrheo_client_table PUBLIC nlohmann_json::nlohmann_json)
 
-set(GRANRHEO_CLI_SOURCES main.cc run_command.cc service_commands.cc)
+file(GLOB GRANRHEO_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
+list(REMOVE_ITEM GRANRHEO_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/table.cc)
 set(GRANRHEO_CLI_LIBS granrheo_client_table granrheo_engine CLI11::CLI11 nlohmann_json::nlohmann_json)
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/embedded.cc)
-  list(APPEND GRANRHEO_CLI_SOURCES embedded.cc)
-endif()
-foreach(lib granrheo_proto granrheo_server_lib granrheo_worker_lib)
+foreach(lib granrheo_worker_lib granrheo_server_lib granrheo_proto)
   if(TARGET ${lib})
     list(APPEND GRANRHEO_CLI_LIBS ${lib})
   endif()
