@@ -1,1 +1,9 @@
-# worker: its owner fills this in.
+# The worker: the lease loop and engine driver as a library (the embedded one-machine mode of
+# the CLI links it too), and the granrheo-worker binary around it.
+add_library(granrheo_worker_lib worker.cc job_params.cc)
+target_include_directories(granrheo_worker_lib PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(granrheo_worker_lib PUBLIC granrheo_engine granrheo_proto gRPC::grpc++
+                      PRIVATE spdlog::spdlog Threads::Threads)
+
+granrheo_add_binary(granrheo-worker SOURCES main.cc
+                    LIBS granrheo_worker_lib CLI11::CLI11 spdlog::spdlog)

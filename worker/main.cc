@@ -1,0 +1,105 @@
+// granrheo-worker: leases jobs from a granrheo-server and runs them (SERVICE.md "Job life").
+// SIGTERM or SIGINT: running jobs checkpoint, hand their leases back, and the worker exits 0.
+#include <signal.h>
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+
+#include "worker/worker.h"
+
+namespace {
+
+std::string trimmed_token(const std::string& text) {
+  const auto first = text.find_first_not_of(" \t\r\n");
+  if (first == std::string::npos) return {};
+  const auto last = text.find_last_not_of(" \t\r\n");
+  return text.substr(first, last - first + 1);
+}
+
+// The token comes from a file or the environment, never from the command line that `ps` shows.
+std::string load_token(const std::string& token_file) {
+  if (!token_file.empty()) {
+    std::ifstream in(token_file);
+    if (!in) throw std::runtime_error("--token-file: cannot read " + token_file);
+    std::ostringstream text;
+    text << in.rdbuf();
+    return trimmed_token(text.str());
+  }
+  for (const char* name : {"GRANRHEO_WORKER_TOKEN", "GRANRHEO_TOKEN"}) {
+    if (const char* value = std::getenv(name)) return trimmed_token(value);
+  }
+  return {};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "granrheo-worker: leases granrheo jobs from a server, runs them and streams every "
+      "finished cycle back"};
+  granrheo::worker::WorkerOptions options;
+  if (const char* server = std::getenv("GRANRHEO_SERVER")) options.server_address = server;
+  std::string token_file;
+  std::string log_level = "info";
+  app.add_option("--server", options.server_address,
+                 "server address host:port (or GRANRHEO_SERVER)")
+      ->capture_default_str();
+  app.add_option("--token-file", token_file,
+                 "file holding the worker token (or GRANRHEO_WORKER_TOKEN / GRANRHEO_TOKEN)");
+  app.add_option("--jobs", options.jobs, "jobs run at once (0: the number of cores)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app.add_option("--tls-ca", options.tls_ca_file, "PEM file of the CA that signed the server");
+  app.add_option("--checkpoint-every", options.checkpoint_every_cycles,
+                 "upload a checkpoint every this many cycles")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--checkpoint-every-seconds", options.checkpoint_every_seconds,
+                 "... and mid-cycle after this much wall time")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--worker-id", options.worker_id, "name in the server's logs (default host-pid)");
+  app.add_flag("--exit-when-idle", options.exit_when_idle, "exit once the queue is empty");
+  app.add_option("--log-level", log_level, "trace, debug, info, warn, error")
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error"}))
+      ->capture_default_str();
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& error) {
+    return app.exit(error) == 0 ? 0 : 2;
+  }
+  spdlog::set_level(spdlog::level::from_str(log_level));
+
+  try {
+    options.token = load_token(token_file);
+    if (options.token.empty()) {
+      throw std::runtime_error(
+          "no worker token: give --token-file or set GRANRHEO_WORKER_TOKEN / GRANRHEO_TOKEN");
+    }
+    // Signals go to one thread that turns them into stop(): the jobs' threads never see them.
+    sigset_t stop_signals;
+    sigemptyset(&stop_signals);
+    sigaddset(&stop_signals, SIGTERM);
+    sigaddset(&stop_signals, SIGINT);
+    pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+    granrheo::worker::Worker worker(options);
+    std::thread([&worker, stop_signals] {
+      int signal_number = 0;
+      sigwait(&stop_signals, &signal_number);
+      spdlog::info("signal {}: checkpointing running jobs and handing them back", signal_number);
+      worker.stop();
+    }).detach();
+    worker.run();
+  } catch (const std::exception& error) {
+    std::fprintf(stderr, "granrheo-worker: %s\n", error.what());
+    return 1;
+  }
+  return 0;
+}
