@@ -25,6 +25,7 @@ namespace granrheo::client {
 class ProgressBar {
  public:
   // `total` is the amount of work in `unit`s (e.g. steps, cycles, jobs); REQUIRES total > 0.
+  // An empty `unit` leaves the rate out (for work measured in fractions, not countable units).
   // `enabled` = false makes every call a no-op (e.g. for --quiet).
   ProgressBar(std::string label, double total, std::string unit, bool enabled = true)
       : label_(std::move(label)),
@@ -38,10 +39,12 @@ class ProgressBar {
   ProgressBar(const ProgressBar&) = delete;
   ProgressBar& operator=(const ProgressBar&) = delete;
 
-  // Records that `done` units (cumulative, not an increment) are finished.
-  void update(double done) {
+  // Records that `done` units (cumulative, not an increment) are finished; `detail` (e.g.
+  // "cycle 2/10") is shown after the time left.
+  void update(double done, const std::string& detail = "") {
     if (!enabled_ || finished_) return;
     done_ = std::clamp(done, 0.0, total_);
+    detail_ = detail;
     const auto now = Clock::now();
     const double since_draw = seconds(last_draw_, now);
     if (since_draw < (terminal_ ? kTerminalInterval : kLogInterval)) return;
@@ -102,8 +105,10 @@ class ProgressBar {
     const std::string timing =
         final_line ? "in " + format_duration(elapsed)
                    : "ETA " + format_duration(rate > 0.0 ? (total_ - done_) / rate : NAN);
-    const std::string line =
-        label_ + " " + percent(fraction) + " " + format_rate(rate) + " " + unit_ + "/s " + timing;
+    std::string line = label_ + " " + percent(fraction);
+    if (!unit_.empty()) line += " " + format_rate(rate) + " " + unit_ + "/s";
+    line += " " + timing;
+    if (!detail_.empty()) line += " (" + detail_ + ")";
     if (terminal_) {
       const int filled = static_cast<int>(fraction * kBarWidth);
       const std::string bar = std::string(filled, '#') + std::string(kBarWidth - filled, '.');
@@ -128,6 +133,7 @@ class ProgressBar {
   bool terminal_;
   bool finished_ = false;
   double done_ = 0.0;
+  std::string detail_;
   Clock::time_point start_;
   Clock::time_point last_draw_;
 };
