@@ -1,8 +1,336 @@
-// Scaffolding: replaced by the real service subcommands (owner: service CLI).
+// granrheo submit | status | watch | results | cycles | cancel: thin wrappers around one call
+// of SweepService each, printing tables for people (text) and for scripts (CSV, JSON).
+#include "client/service_commands.h"
+
 #include <CLI/CLI.hpp>
+#include <cstdio>
+#include <iostream>
+#include <map>
+#include <memory>
 
 #include "client/commands.h"
+#include "client/progress_bar.h"
+#include "client/service_sweep.h"
 
 namespace granrheo::client {
-void add_service_commands(CLI::App&) {}
+namespace {
+
+std::string format_number(double value, bool readable) {
+  return readable ? format_readable(value) : format_exact(value);
+}
+
+void add_estimate(std::vector<std::string>* cells, const v1::Estimate* estimate, bool readable) {
+  cells->push_back(estimate ? format_number(estimate->mean(), readable) : "");
+  cells->push_back(estimate ? format_number(estimate->standard_error(), readable) : "");
+}
+
+const char* state_name(const v1::SweepStatus& sweep) {
+  if (!sweep.finished()) return "running";
+  if (sweep.jobs_failed() > 0) return "failed";
+  if (sweep.jobs_cancelled() > 0) return "cancelled";
+  return "done";
+}
+
+Table status_table(const std::vector<const v1::SweepStatus*>& sweeps, bool readable) {
+  Table table({"sweep_id", "name", "priority", "state", "jobs", "queued", "leased", "done",
+               "failed", "cancelled", "cycles_done", "cycles_total", "eta_seconds"});
+  for (const v1::SweepStatus* sweep : sweeps) {
+    std::string eta;
+    if (sweep->eta_seconds() >= 0 && !sweep->finished()) {
+      eta = readable ? ProgressBar::format_duration(sweep->eta_seconds())
+                     : format_exact(sweep->eta_seconds());
+    }
+    table.add_row({sweep->sweep_id(), sweep->name(), std::to_string(sweep->priority()),
+                   state_name(*sweep), std::to_string(sweep->jobs_total()),
+                   std::to_string(sweep->jobs_queued()), std::to_string(sweep->jobs_leased()),
+                   std::to_string(sweep->jobs_done()), std::to_string(sweep->jobs_failed()),
+                   std::to_string(sweep->jobs_cancelled()), std::to_string(sweep->cycles_done()),
+                   std::to_string(sweep->cycles_total()), eta});
+  }
+  return table;
+}
+
+Table cycles_table(const v1::CyclesResponse& response, bool readable) {
+  Table table({"cycle",
+               "storage_modulus",
+               "loss_modulus",
+               "loop_area",
+               "loop_area_raw",
+               "dr",
+               "msd",
+               "work",
+               "dissipation",
+               "dissipation_normal",
+               "dissipation_tangential",
+               "dissipation_sliding",
+               "dissipation_frozen",
+               "stored_energy_change",
+               "contacts",
+               "sliding_fraction",
+               "pressure",
+               "kinetic_temperature",
+               "steps",
+               "wall_seconds"});
+  for (const v1::CycleRow& row : response.cycles()) {
+    auto number = [&](double value) { return format_number(value, readable); };
+    table.add_row({std::to_string(row.cycle()),
+                   number(row.storage_modulus()),
+                   number(row.loss_modulus()),
+                   number(row.loop_area()),
+                   number(row.loop_area_raw()),
+                   number(row.dr()),
+                   row.has_msd() ? number(row.msd()) : "",
+                   number(row.work()),
+                   number(row.dissipation()),
+                   number(row.dissipation_normal()),
+                   number(row.dissipation_tangential()),
+                   number(row.dissipation_sliding()),
+                   number(row.dissipation_frozen()),
+                   number(row.stored_energy_change()),
+                   number(row.contacts()),
+                   number(row.sliding_fraction()),
+                   number(row.pressure()),
+                   number(row.kinetic_temperature()),
+                   std::to_string(row.steps()),
+                   number(row.wall_seconds())});
+  }
+  return table;
+}
+
+// Flags that every service subcommand shares.
+struct CommonFlags {
+  ConnectionFlags connection;
+  OutputFormat format = OutputFormat::kTable;
+};
+
+void add_submit(CLI::App& app) {
+  auto flags = std::make_shared<CommonFlags>();
+  auto sweep = std::make_shared<SweepFlags>();
+  CLI::App* command =
+      app.add_subcommand("submit", "submit a sweep over mu x gamma0 x samples; prints its id");
+  sweep->add_to(command);
+  flags->connection.add_to(command);
+  command->callback([flags, sweep] {
+    v1::SubmitRequest request;
+    *request.mutable_spec() = sweep->to_spec();
+    ServiceConnection connection(flags->connection);
+    v1::SubmitResponse response;
+    check_rpc(connection.stub().Submit(connection.unary_context().get(), request, &response),
+              "submit");
+    std::cout << response.sweep_id() << std::endl;
+    std::fprintf(stderr, "%d jobs (%d already computed or queued by other sweeps)\n",
+                 response.jobs(), response.jobs_shared());
+  });
+}
+
+void add_status(CLI::App& app) {
+  auto flags = std::make_shared<CommonFlags>();
+  auto sweep_id = std::make_shared<std::string>();
+  CLI::App* command = app.add_subcommand(
+      "status", "list sweeps, or one sweep's jobs by state, cycles done and ETA");
+  command->add_option("sweep", *sweep_id, "sweep id (default: all sweeps)");
+  flags->connection.add_to(command);
+  add_format_option(command, &flags->format);
+  command->callback([flags, sweep_id] {
+    ServiceConnection connection(flags->connection);
+    const bool readable = flags->format == OutputFormat::kTable;
+    if (sweep_id->empty()) {
+      v1::ListSweepsResponse response;
+      check_rpc(connection.stub().ListSweeps(connection.unary_context().get(), {}, &response),
+                "status");
+      std::vector<const v1::SweepStatus*> sweeps;
+      for (const v1::SweepStatus& sweep : response.sweeps()) sweeps.push_back(&sweep);
+      write_table(status_table(sweeps, readable), flags->format);
+      return;
+    }
+    v1::GetSweepRequest request;
+    request.set_sweep_id(*sweep_id);
+    v1::SweepStatus sweep;
+    check_rpc(connection.stub().GetSweep(connection.unary_context().get(), request, &sweep),
+              "status " + *sweep_id);
+    write_table(status_table({&sweep}, readable), flags->format);
+    for (const std::string& error : sweep.errors()) {
+      std::fprintf(stderr, "failed job: %s\n", error.c_str());
+    }
+  });
+}
+
+void add_watch(CLI::App& app) {
+  auto flags = std::make_shared<CommonFlags>();
+  auto sweep_id = std::make_shared<std::string>();
+  CLI::App* command = app.add_subcommand(
+      "watch", "show a sweep's progress until it ends (exit 0: all done, 5: a job failed)");
+  command->add_option("sweep", *sweep_id, "sweep id")->required();
+  flags->connection.add_to(command);
+  command->callback([flags, sweep_id] {
+    ServiceConnection connection(flags->connection);
+    const auto context = connection.stream_context();
+    const int exit_code = watch_sweep(connection, context.get(), *sweep_id);
+    if (exit_code != kExitOk) {
+      throw CommandError(exit_code, "sweep " + *sweep_id + " ended with failed or cancelled jobs");
+    }
+  });
+}
+
+void add_results(CLI::App& app) {
+  auto flags = std::make_shared<CommonFlags>();
+  auto sweep_id = std::make_shared<std::string>();
+  CLI::App* command = app.add_subcommand(
+      "results", "one row per (mu, gamma0): G', G'', A/(gamma0 d0)^2 with standard errors");
+  command->add_option("sweep", *sweep_id, "sweep id")->required();
+  flags->connection.add_to(command);
+  add_format_option(command, &flags->format);
+  command->callback([flags, sweep_id] {
+    ServiceConnection connection(flags->connection);
+    v1::ResultsRequest request;
+    request.set_sweep_id(*sweep_id);
+    v1::ResultsResponse response;
+    check_rpc(connection.stub().Results(connection.unary_context().get(), request, &response),
+              "results " + *sweep_id);
+    write_table(results_table(response, flags->format == OutputFormat::kTable), flags->format);
+    if (!response.complete()) {
+      std::fprintf(stderr, "sweep %s is not finished: rows hold the samples done so far\n",
+                   sweep_id->c_str());
+    }
+  });
+}
+
+void add_cycles(CLI::App& app) {
+  auto flags = std::make_shared<CommonFlags>();
+  auto request = std::make_shared<v1::CyclesRequest>();
+  auto sweep_id = std::make_shared<std::string>();
+  auto mu = std::make_shared<double>(), gamma0 = std::make_shared<double>();
+  auto sample = std::make_shared<int>(0);
+  CLI::App* command = app.add_subcommand("cycles", "per-cycle observables of one job of a sweep");
+  command->add_option("sweep", *sweep_id, "sweep id")->required();
+  command->add_option("--mu", *mu, "the job's mu")->required();
+  command->add_option("--gamma0", *gamma0, "the job's gamma0")->required();
+  command->add_option("--sample", *sample, "0-based sample index")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  flags->connection.add_to(command);
+  add_format_option(command, &flags->format);
+  command->callback([=] {
+    request->set_sweep_id(*sweep_id);
+    request->set_mu(*mu);
+    request->set_gamma0(*gamma0);
+    request->set_sample(*sample);
+    ServiceConnection connection(flags->connection);
+    v1::CyclesResponse response;
+    check_rpc(connection.stub().Cycles(connection.unary_context().get(), *request, &response),
+              "cycles " + *sweep_id);
+    write_table(cycles_table(response, flags->format == OutputFormat::kTable), flags->format);
+  });
+}
+
+void add_cancel(CLI::App& app) {
+  auto flags = std::make_shared<CommonFlags>();
+  auto sweep_id = std::make_shared<std::string>();
+  CLI::App* command = app.add_subcommand("cancel", "cancel a sweep's queued and running jobs");
+  command->add_option("sweep", *sweep_id, "sweep id")->required();
+  flags->connection.add_to(command);
+  command->callback([flags, sweep_id] {
+    ServiceConnection connection(flags->connection);
+    v1::CancelRequest request;
+    request.set_sweep_id(*sweep_id);
+    v1::CancelResponse response;
+    check_rpc(connection.stub().Cancel(connection.unary_context().get(), request, &response),
+              "cancel " + *sweep_id);
+    std::fprintf(stderr, "cancelled %d jobs of sweep %s\n", response.jobs_cancelled(),
+                 sweep_id->c_str());
+  });
+}
+
+}  // namespace
+
+void add_format_option(CLI::App* command, OutputFormat* format) {
+  const std::map<std::string, OutputFormat> names{
+      {"table", OutputFormat::kTable}, {"csv", OutputFormat::kCsv}, {"json", OutputFormat::kJson}};
+  command->add_option("--format", *format, "table, csv or json")
+      ->transform(CLI::CheckedTransformer(names, CLI::ignore_case))
+      ->default_str("table");
+}
+
+void write_table(const Table& table, OutputFormat format) {
+  switch (format) {
+    case OutputFormat::kTable:
+      table.write_text(std::cout);
+      break;
+    case OutputFormat::kCsv:
+      table.write_csv(std::cout);
+      break;
+    case OutputFormat::kJson:
+      table.write_json(std::cout);
+      break;
+  }
+  std::cout.flush();
+}
+
+Table results_table(const v1::ResultsResponse& results, bool readable) {
+  Table table({"mu", "gamma0", "samples", "storage_modulus", "storage_modulus_se", "loss_modulus",
+               "loss_modulus_se", "loop_area", "loop_area_se", "storage_ratio", "storage_ratio_se",
+               "diffusion", "diffusion_se", "reversible", "reversible_samples", "failed_samples"});
+  for (const v1::ResultRow& row : results.rows()) {
+    std::vector<std::string> cells{format_exact(row.mu()), format_exact(row.gamma0()),
+                                   std::to_string(row.samples())};
+    const bool has_samples = row.samples() > 0;
+    add_estimate(&cells, has_samples ? &row.storage_modulus() : nullptr, readable);
+    add_estimate(&cells, has_samples ? &row.loss_modulus() : nullptr, readable);
+    add_estimate(&cells, has_samples ? &row.loop_area() : nullptr, readable);
+    add_estimate(&cells, row.has_storage_ratio() ? &row.storage_ratio() : nullptr, readable);
+    add_estimate(&cells, row.has_diffusion() ? &row.diffusion() : nullptr, readable);
+    cells.push_back(has_samples ? (row.reversible() ? "1" : "0") : "");
+    cells.push_back(std::to_string(row.reversible_samples()));
+    cells.push_back(std::to_string(row.failed_samples()));
+    table.add_row(std::move(cells));
+  }
+  return table;
+}
+
+int watch_sweep(ServiceConnection& connection, grpc::ClientContext* context,
+                const std::string& sweep_id) {
+  v1::WatchRequest request;
+  request.set_sweep_id(sweep_id);
+  auto stream = connection.stub().Watch(context, request);
+  std::unique_ptr<ProgressBar> bar;
+  v1::SweepStatus status;
+  bool finished = false;
+  while (stream->Read(&status)) {
+    if (!bar) bar = std::make_unique<ProgressBar>("sweep", status.cycles_total(), "cycles");
+    bar->update(static_cast<double>(status.cycles_done()));
+    if (status.finished()) {
+      finished = true;
+      break;
+    }
+  }
+  if (finished) {
+    context->TryCancel();
+  }
+  const grpc::Status end = stream->Finish();
+  if (!finished) {
+    if (end.ok()) {
+      throw CommandError(kExitServer, "watch " + sweep_id + ": the stream ended early");
+    }
+    throw_rpc_error(end, "watch " + sweep_id);
+  }
+  if (bar) bar->finish();
+  std::fprintf(stderr, "sweep %s: %d done, %d failed, %d cancelled of %d jobs\n", sweep_id.c_str(),
+               status.jobs_done(), status.jobs_failed(), status.jobs_cancelled(),
+               status.jobs_total());
+  for (const std::string& error : status.errors()) {
+    std::fprintf(stderr, "failed job: %s\n", error.c_str());
+  }
+  return status.jobs_done() == status.jobs_total() ? kExitOk : kExitFailed;
+}
+
+void add_service_commands(CLI::App& app) {
+  add_submit(app);
+  add_status(app);
+  add_watch(app);
+  add_results(app);
+  add_cycles(app);
+  add_cancel(app);
+  add_local_command(app);
+}
+
 }  // namespace granrheo::client

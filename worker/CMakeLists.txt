@@ -2,8 +2,9 @@
 # the CLI links it too), and the granrheo-worker binary around it.
 add_library(granrheo_worker_lib worker.cc job_params.cc)
 target_include_directories(granrheo_worker_lib PUBLIC ${PROJECT_SOURCE_DIR})
+# spdlog is public: the embedded mode sets the log level of the worker it runs.
 target_link_libraries(granrheo_worker_lib PUBLIC granrheo_engine granrheo_proto gRPC::grpc++
-                      PRIVATE spdlog::spdlog Threads::Threads)
+                      spdlog::spdlog PRIVATE Threads::Threads)
 
 granrheo_add_binary(granrheo-worker SOURCES main.cc
                     LIBS granrheo_worker_lib CLI11::CLI11 spdlog::spdlog)

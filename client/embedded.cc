@@ -1,0 +1,160 @@
+// The embedded one-machine mode (SERVICE.md "Running it"): a server, workers for the local cores
+// and a SQLite file in the working folder, all in this process. `granrheo local` wires them
+// together; --db on the other subcommands reuses the in-process server alone. The only place
+// where the CLI, the server and the worker meet (STYLE.md).
+#include <signal.h>
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <random>
+#include <thread>
+
+#include "client/commands.h"
+#include "client/service_client.h"
+#include "client/service_commands.h"
+#include "client/service_sweep.h"
+#include "server/server.h"
+#include "worker/worker.h"
+
+namespace granrheo::client {
+namespace {
+
+// 256 random bits as hex: the in-process server's tokens live only as long as this process.
+std::string random_token() {
+  std::random_device random;
+  std::string token;
+  for (int word = 0; word < 8; ++word) {
+    char hex[9];
+    std::snprintf(hex, sizeof hex, "%08x", static_cast<unsigned>(random()));
+    token += hex;
+  }
+  return token;
+}
+
+// Turns SIGINT / SIGTERM into a clean stop of `granrheo local`: the workers checkpoint and hand
+// their jobs back to the queue in the file, so a later run resumes them.
+class InterruptWatcher {
+ public:
+  InterruptWatcher(worker::Worker* workers, grpc::ClientContext* watch_context) {
+    sigemptyset(&signals_);
+    sigaddset(&signals_, SIGINT);
+    sigaddset(&signals_, SIGTERM);
+    sigaddset(&signals_, SIGUSR1);  // sent by the destructor to end the watcher
+    pthread_sigmask(SIG_BLOCK, &signals_, nullptr);
+    thread_ = std::thread([this, workers, watch_context] {
+      int signal_number = 0;
+      sigwait(&signals_, &signal_number);
+      if (signal_number == SIGUSR1) return;
+      interrupted_ = true;
+      std::fprintf(stderr, "\ninterrupted: checkpointing running jobs into the database\n");
+      workers->stop();
+      watch_context->TryCancel();
+    });
+  }
+  ~InterruptWatcher() {
+    pthread_kill(thread_.native_handle(), SIGUSR1);
+    thread_.join();
+  }
+  bool interrupted() const { return interrupted_; }
+
+ private:
+  sigset_t signals_;
+  std::atomic<bool> interrupted_{false};
+  std::thread thread_;
+};
+
+}  // namespace
+
+EmbeddedServer::EmbeddedServer(const std::string& db_path)
+    : client_token_(random_token()), worker_token_(random_token()) {
+  server::ServerOptions options;
+  options.db_path = db_path;
+  options.listen_address = "127.0.0.1:0";
+  options.client_token = client_token_;
+  options.worker_token = worker_token_;
+  server_ = std::make_unique<server::Server>(options);
+  try {
+    server_->start();
+  } catch (const std::exception& error) {
+    throw CommandError(kExitServer, std::string("cannot serve ") + db_path + ": " + error.what());
+  }
+}
+
+EmbeddedServer::~EmbeddedServer() {
+  server_->shutdown();
+  server_->wait();
+}
+
+std::string EmbeddedServer::address() const {
+  return "127.0.0.1:" + std::to_string(server_->port());
+}
+
+void add_local_command(CLI::App& app) {
+  auto sweep = std::make_shared<SweepFlags>();
+  auto db_path = std::make_shared<std::string>("granrheo.db");
+  auto workers = std::make_shared<int>(0);
+  auto format = std::make_shared<OutputFormat>(OutputFormat::kTable);
+  CLI::App* command = app.add_subcommand(
+      "local",
+      "run a sweep on this machine alone: an in-process server on a SQLite file, workers for "
+      "the local cores, a progress bar, then the G', G'', A table");
+  sweep->add_to(command);
+  command->add_option("--db", *db_path, "SQLite file (kept for status / results --db)")
+      ->capture_default_str();
+  command->add_option("--workers", *workers, "jobs run at once (0: the number of cores)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  add_format_option(command, format.get());
+  command->callback([=] {
+    const v1::SweepSpec spec = sweep->to_spec();
+    // The server's and workers' routine logs would tear the progress bar apart.
+    spdlog::set_level(spdlog::level::warn);
+    EmbeddedServer server(*db_path);
+    worker::WorkerOptions worker_options;
+    worker_options.server_address = server.address();
+    worker_options.token = server.worker_token();
+    worker_options.jobs = *workers;
+    worker::Worker worker_pool(worker_options);
+    ServiceConnection connection(server.address(), server.client_token());
+    const auto watch_context = connection.stream_context();
+    int exit_code = kExitOk;
+    std::string sweep_id;
+    {
+      InterruptWatcher interrupts(&worker_pool, watch_context.get());
+      std::thread workers_thread([&worker_pool] { worker_pool.run(); });
+      try {
+        v1::SubmitRequest request;
+        *request.mutable_spec() = spec;
+        v1::SubmitResponse response;
+        check_rpc(connection.stub().Submit(connection.unary_context().get(), request, &response),
+                  "submit");
+        sweep_id = response.sweep_id();
+        std::fprintf(stderr, "sweep %s: %d jobs on %s\n", sweep_id.c_str(), response.jobs(),
+                     db_path->c_str());
+        exit_code = watch_sweep(connection, watch_context.get(), sweep_id);
+      } catch (const CommandError&) {
+        worker_pool.stop();
+        workers_thread.join();
+        if (!interrupts.interrupted()) throw;
+        throw CommandError(kExitFailed, "interrupted; sweep " + sweep_id + " stays in " + *db_path +
+                                            " and resumes when run again");
+      }
+      worker_pool.stop();
+      workers_thread.join();
+    }
+    v1::ResultsRequest request;
+    request.set_sweep_id(sweep_id);
+    v1::ResultsResponse results;
+    check_rpc(connection.stub().Results(connection.unary_context().get(), request, &results),
+              "results " + sweep_id);
+    write_table(results_table(results, *format == OutputFormat::kTable), *format);
+    if (exit_code != kExitOk) {
+      throw CommandError(exit_code, "sweep " + sweep_id + " ended with failed or cancelled jobs");
+    }
+  });
+}
+
+}  // namespace granrheo::client

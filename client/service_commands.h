@@ -1,0 +1,39 @@
+// Pieces of the service subcommands (service_commands.cc) that `granrheo local`
+// (embedded.cc) shares: the output format flag, the results table and the watch loop.
+#pragma once
+
+#include <string>
+
+#include "client/service_client.h"
+#include "client/table.h"
+#include "granrheo.pb.h"
+
+namespace CLI {
+class App;
+}
+
+namespace granrheo::client {
+
+enum class OutputFormat { kTable, kCsv, kJson };
+
+// Registers --format table|csv|json on `command`, writing into `format`.
+void add_format_option(CLI::App* command, OutputFormat* format);
+// Writes the table to stdout: aligned text, CSV or JSON.
+void write_table(const Table& table, OutputFormat format);
+
+// One row per (mu, gamma0): columns mu, gamma0, samples, storage_modulus(_se),
+// loss_modulus(_se), loop_area(_se), storage_ratio(_se), diffusion(_se), reversible (1 or 0),
+// reversible_samples, failed_samples. Full precision (format_exact) unless `readable`.
+Table results_table(const v1::ResultsResponse& results, bool readable);
+
+// Follows the sweep through the server's Watch stream with a progress bar on stderr until it
+// ends. Returns kExitOk when every job is done, kExitFailed when a job failed or was
+// cancelled; throws CommandError when the stream breaks before the end. `context` comes from
+// connection.stream_context() (cancelling it from another thread ends the wait).
+int watch_sweep(ServiceConnection& connection, grpc::ClientContext* context,
+                const std::string& sweep_id);
+
+// `granrheo local` (embedded.cc).
+void add_local_command(CLI::App& app);
+
+}  // namespace granrheo::client
