@@ -1,8 +1,358 @@
-// Scaffolding: replaced by the real `granrheo run` (owner: engine CLI).
+// `granrheo run`: one job on this machine, no server. Prepares a packing (or reads one), shears
+// it, and prints the per-cycle observables and the job's summary (client/run_report.h), with a
+// progress bar on stderr. Bad input exits 2 naming the flag and its allowed range; a job that
+// fails (blow-up, preparation that does not relax) exits 5 with the engine's named reason.
 #include <CLI/CLI.hpp>
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <numbers>
+#include <string>
+#include <vector>
 
 #include "client/commands.h"
+#include "client/progress_bar.h"
+#include "client/run_report.h"
+#include "client/table.h"
+#include "client/xyz_writer.h"
+#include "granrheo/engine/errors.h"
+#include "granrheo/engine/packing.h"
+#include "granrheo/engine/params.h"
+#include "granrheo/engine/simulation.h"
 
 namespace granrheo::client {
-void add_run_command(CLI::App&) {}
+namespace {
+
+using engine::EngineError;
+using engine::ErrorCode;
+
+struct RunOptions {
+  engine::Params params;
+  std::string contact_law = "paper";
+  std::string packing_path;
+  std::string write_packing_path;
+  std::string trajectory_path;
+  int frames_per_cycle = 0;
+  std::string format = "table";
+  bool quiet = false;
+};
+
+// The flag that sets each field validate() can name, so that an error reads as the user typed
+// it. A field missing here is shown as "--" + its name with '.' and '_' turned into '-'.
+std::string flag_for_field(const std::string& field) {
+  static const std::map<std::string, std::string> flags = {
+      {"n_particles", "--N"},
+      {"contact_law", "--contact"},
+      {"msd_reference_cycle", "--msd-reference"},
+      {"trajectory_samples_per_cycle", "--trajectory-samples"},
+      {"preparation.phi_initial", "--prep-phi-initial"},
+      {"preparation.phi_step", "--prep-phi-step"},
+      {"preparation.steps_per_compression", "--prep-steps"},
+      {"preparation.relax_max_steps", "--prep-relax-max-steps"},
+      {"preparation.relax_temperature", "--prep-relax-temperature"},
+      {"early_stop.dr_tolerance", "--early-stop-dr"},
+      {"early_stop.modulus_tolerance", "--early-stop-modulus"},
+      {"early_stop.consecutive_cycles", "--early-stop-cycles"},
+  };
+  const auto found = flags.find(field);
+  if (found != flags.end()) return found->second;
+  std::string flag = "--" + field;
+  for (char& c : flag) {
+    if (c == '_' || c == '.') c = '-';
+  }
+  return flag;
+}
+
+// The engine's failures as exit codes: input problems are the user's to fix (2), the rest is
+// a failed job (5).
+CommandError command_error(const std::string& context, const EngineError& error) {
+  const bool bad_input =
+      error.code() == ErrorCode::kInvalidParams || error.code() == ErrorCode::kBadPacking;
+  return CommandError(bad_input ? kExitUsage : kExitFailed,
+                      context + " (" + engine::to_string(error.code()) + "): " + error.what());
+}
+
+double packing_fraction(const engine::Packing& packing) {
+  double area = 0.0;
+  for (double d : packing.diameter) area += std::numbers::pi * d * d / 4.0;
+  return area / (packing.box_length * packing.box_length);
+}
+
+engine::Packing read_packing(const RunOptions& options, const CLI::App& command,
+                             engine::Params* params) {
+  std::ifstream in(options.packing_path);
+  if (!in) {
+    throw CommandError(kExitUsage, "--packing: cannot open '" + options.packing_path + "'");
+  }
+  engine::Packing packing;
+  try {
+    packing = engine::read_lammps_data(in);
+  } catch (const EngineError& error) {
+    throw command_error("--packing " + options.packing_path, error);
+  }
+  // The file fixes N and phi; flags that say otherwise are a mistake worth reporting.
+  if (command.count("--N") > 0 && params->n_particles != packing.size()) {
+    throw CommandError(kExitUsage, "--N " + std::to_string(params->n_particles) +
+                                       " does not match the " + std::to_string(packing.size()) +
+                                       " particles in '" + options.packing_path + "'");
+  }
+  const double phi = packing_fraction(packing);
+  if (command.count("--phi") > 0 && std::abs(params->phi - phi) > 1e-6) {
+    throw CommandError(kExitUsage, "--phi " + format_readable(params->phi, 6) +
+                                       " does not match the packing fraction " +
+                                       format_readable(phi, 6) + " of '" + options.packing_path +
+                                       "'");
+  }
+  params->n_particles = packing.size();
+  params->phi = phi;
+  return packing;
+}
+
+void check_params(const engine::Params& params) {
+  const std::vector<engine::FieldError> errors = engine::validate(params);
+  if (errors.empty()) return;
+  // main() prefixes the first line with "granrheo: "; the others get the same prefix here so
+  // that every rejected field is one line of the same shape.
+  std::string message;
+  for (const engine::FieldError& error : errors) {
+    if (!message.empty()) message += "\ngranrheo: ";
+    message += flag_for_field(error.field) + ": " + error.message;
+  }
+  throw CommandError(kExitUsage, message);
+}
+
+engine::Packing prepare(const engine::Params& params, bool show_progress) {
+  const engine::PreparationParams& prep = params.preparation;
+  const double compression_steps =
+      std::ceil((params.phi - prep.phi_initial) / prep.phi_step) * prep.steps_per_compression;
+  ProgressBar compress("compress", std::max(compression_steps, 1.0), "steps", show_progress);
+  // Relaxation has no known length: its bar measures the decades T_K still has to fall to the
+  // target, from the temperature where relaxation started.
+  std::unique_ptr<ProgressBar> relax;
+  double relax_start_temperature = 0.0;
+  int64_t relax_start_step = 0;
+  auto on_progress = [&](const engine::PreparationProgress& progress) {
+    if (!progress.relaxing) {
+      compress.update(static_cast<double>(progress.steps));
+      return;
+    }
+    if (!relax) {
+      compress.finish();
+      relax_start_temperature = std::max(progress.kinetic_temperature, prep.relax_temperature);
+      relax_start_step = progress.steps;
+      relax = std::make_unique<ProgressBar>("relax", 1.0, "", show_progress);
+    }
+    const double decades = std::log10(relax_start_temperature / prep.relax_temperature);
+    const double done =
+        decades > 0.0 && progress.kinetic_temperature > 0.0
+            ? std::log10(relax_start_temperature / progress.kinetic_temperature) / decades
+            : 1.0;
+    relax->update(done, "T_K " + format_readable(progress.kinetic_temperature, 3) + ", " +
+                            std::to_string(progress.steps - relax_start_step) + " steps");
+  };
+  try {
+    engine::Packing packing = engine::prepare_packing(params, on_progress);
+    compress.finish();
+    if (relax) relax->finish();
+    return packing;
+  } catch (const EngineError& error) {
+    throw command_error("preparation failed", error);
+  }
+}
+
+void write_packing(const std::string& path, const engine::Packing& packing) {
+  std::ofstream out(path);
+  if (!out) throw CommandError(kExitUsage, "--write-packing: cannot open '" + path + "'");
+  try {
+    engine::write_lammps_data(out, packing);
+  } catch (const EngineError& error) {
+    throw command_error("--write-packing " + path, error);
+  }
+}
+
+engine::JobResult shear(const RunOptions& options, const engine::Params& params,
+                        const engine::Packing& packing, bool show_progress) {
+  const double period = 2.0 * std::numbers::pi / params.omega;
+  const double steps_per_cycle = std::ceil(period / params.dt);
+  const double total_steps = steps_per_cycle * params.cycles;
+  std::unique_ptr<XyzWriter> frames;
+  if (!options.trajectory_path.empty()) {
+    frames = std::make_unique<XyzWriter>(options.trajectory_path);
+    frames->write_frame(packing, 0.0, 0.0, 0);
+  }
+  engine::Simulation simulation(params, packing);
+  ProgressBar bar("shear", total_steps, "steps", show_progress);
+  // Frame k of the run (k = 1 .. cycles * frames_per_cycle) is due at fraction k / total; it is
+  // written at the first progress report at or after that, with the report's own Time and
+  // Strain, so a frame is never labelled with a phase it was not taken at.
+  const double frames_total = double(options.frames_per_cycle) * params.cycles;
+  double next_frame = 1.0;
+  auto on_cycle = [&](const engine::CycleObservables& cycle) {
+    // Stroboscopic frame: gamma(nT) = 0.
+    if (frames) frames->write_frame(simulation.packing(), cycle.cycle * period, 0.0, cycle.cycle);
+  };
+  auto on_progress = [&](double fraction) {
+    bar.update(fraction * total_steps, "cycle " + std::to_string(simulation.cycles_done() + 1) +
+                                           "/" + std::to_string(params.cycles));
+    if (!frames || frames_total == 0.0) return;
+    const double reached = std::floor(fraction * frames_total);
+    if (reached < next_frame) return;
+    next_frame = reached + 1.0;
+    if (std::fmod(reached, options.frames_per_cycle) == 0.0) return;  // on_cycle writes it
+    const double time = fraction * params.cycles * period;
+    frames->write_frame(simulation.packing(), time, params.gamma0 * std::sin(params.omega * time),
+                        simulation.cycles_done() + 1);
+  };
+  try {
+    simulation.run(on_cycle, on_progress);
+  } catch (const EngineError& error) {
+    throw command_error("job failed", error);
+  }
+  bar.finish();
+  return simulation.result();
+}
+
+void run_command(const RunOptions& options, const CLI::App& command) {
+  engine::Params params = options.params;
+  engine::parse_contact_law(options.contact_law, &params.contact_law);
+  const bool have_packing = !options.packing_path.empty();
+  engine::Packing packing;
+  if (have_packing) packing = read_packing(options, command, &params);
+  check_params(params);
+  const bool show_progress = !options.quiet;
+  if (!have_packing) packing = prepare(params, show_progress);
+  if (!options.write_packing_path.empty()) write_packing(options.write_packing_path, packing);
+
+  const engine::JobResult result = shear(options, params, packing, show_progress);
+  if (options.format == "json") {
+    std::cout << result_to_json(params, result).dump(2) << '\n';
+  } else if (options.format == "csv") {
+    write_result_csv(std::cout, result);
+  } else {
+    write_result_text(std::cout, params, result);
+  }
+  std::cout.flush();
+  if (!std::cout) throw CommandError(kExitFailed, "writing the results to stdout failed");
+}
+
+}  // namespace
+
+void add_run_command(CLI::App& app) {
+  auto options = std::make_shared<RunOptions>();
+  engine::Params& p = options->params;
+  CLI::App* command = app.add_subcommand(
+      "run",
+      "Run one oscillatory-shear job on this machine (no server). Prepares a packing of N "
+      "bidisperse frictional disks (half of diameter d0, half d0/1.4) at packing fraction phi, "
+      "then shears it with gamma(t) = gamma0 sin(omega t) for a number of cycles under "
+      "Lees-Edwards boundaries, and prints per cycle the storage and loss moduli G', G'' "
+      "(units of kn), the loop area A/(gamma0 d0)^2, dr, MSD and the energy balance. Units: "
+      "d0 = m = kn = 1, so time is in t0 = sqrt(m/kn).");
+  command->add_option("--mu", p.mu, "Coulomb friction coefficient mu (>= 0)")
+      ->capture_default_str();
+  command->add_option("--gamma0", p.gamma0, "Strain amplitude gamma0, in (0, 1]")
+      ->capture_default_str();
+  command
+      ->add_option("--omega", p.omega,
+                   "Angular frequency omega in 1/t0, in (0, 1]; the paper's quasi-static "
+                   "value is 1e-4 (one cycle = 2 pi / omega)")
+      ->capture_default_str();
+  command->add_option("--cycles", p.cycles, "Number of shear cycles N_c")->capture_default_str();
+  command
+      ->add_option("--dt", p.dt,
+                   "Time step in t0; the engine uses T / ceil(T / dt) so that a cycle is a "
+                   "whole number of steps. Safe range (0, 0.15]")
+      ->capture_default_str();
+  command->add_option("--N", p.n_particles, "Number of disks")->capture_default_str();
+  command->add_option("--phi", p.phi, "Packing fraction (area of the disks / L^2), in (0, 0.95)")
+      ->capture_default_str();
+  command->add_option("--seed", p.seed, "Random seed of the preparation (the job's sample)")
+      ->capture_default_str();
+  command->add_option("--kn", p.kn, "Normal spring constant (the unit of stress)")
+      ->capture_default_str();
+  command->add_option("--kt", p.kt, "Tangential spring constant")->capture_default_str();
+  command->add_option("--eta-n", p.eta_n, "Normal dashpot coefficient (velocity damping)")
+      ->capture_default_str();
+  command->add_option("--eta-t", p.eta_t, "Tangential dashpot coefficient")->capture_default_str();
+  command
+      ->add_option("--contact", options->contact_law,
+                   "Tangential contact law: 'paper' (Coulomb cap on the trial force, spring "
+                   "frozen while sliding) or 'lammps' (LAMMPS's linear_history, for "
+                   "cross-checking only)")
+      ->check(CLI::IsMember({"paper", "lammps"}))
+      ->capture_default_str();
+  command
+      ->add_option("--msd-reference", p.msd_reference_cycle,
+                   "Reference cycle n0 of the MSD (paper: 100); D needs 100 cycles past it")
+      ->capture_default_str();
+  command
+      ->add_option("--trajectory-particles", p.trajectory_particles,
+                   "Particle ids (0-based, comma separated) whose non-affine trajectory x~, y~ "
+                   "is sampled over the last two cycles (in --format json)")
+      ->delimiter(',');
+  command
+      ->add_option("--trajectory-samples", p.trajectory_samples_per_cycle,
+                   "Samples per cycle of those trajectories")
+      ->capture_default_str();
+  command->add_flag("--early-stop", p.early_stop.enabled,
+                    "End the job early once it is periodic: dr/gamma0 and the cycle-to-cycle "
+                    "change of G', G'' below the tolerances for --early-stop-cycles cycles");
+  command->add_option("--early-stop-dr", p.early_stop.dr_tolerance, "dr/gamma0 tolerance (d0)")
+      ->capture_default_str();
+  command
+      ->add_option("--early-stop-modulus", p.early_stop.modulus_tolerance,
+                   "Relative tolerance on the cycle-to-cycle change of G' and G''")
+      ->capture_default_str();
+  command
+      ->add_option("--early-stop-cycles", p.early_stop.consecutive_cycles,
+                   "Cycles in a row that must meet the tolerances")
+      ->capture_default_str();
+  command
+      ->add_option("--prep-phi-initial", p.preparation.phi_initial,
+                   "Preparation: packing fraction of the random start (overlaps allowed)")
+      ->capture_default_str();
+  command
+      ->add_option("--prep-phi-step", p.preparation.phi_step,
+                   "Preparation: increase of phi per affine compression")
+      ->capture_default_str();
+  command
+      ->add_option("--prep-steps", p.preparation.steps_per_compression,
+                   "Preparation: MD steps after each compression")
+      ->capture_default_str();
+  command
+      ->add_option("--prep-relax-max-steps", p.preparation.relax_max_steps,
+                   "Preparation: step budget of the final relaxation; failing it is an error")
+      ->capture_default_str();
+  command
+      ->add_option("--prep-relax-temperature", p.preparation.relax_temperature,
+                   "Preparation: relax until T_K = sum |p|^2 / (m N) is below this (kn d0^2)")
+      ->capture_default_str();
+  command
+      ->add_option("--packing", options->packing_path,
+                   "Shear this packing instead of preparing one: a LAMMPS data file "
+                   "(atom_style sphere, 2D, square box); it fixes N and phi")
+      ->check(CLI::ExistingFile);
+  command->add_option("--write-packing", options->write_packing_path,
+                      "Write the packing the shear starts from as a LAMMPS data file "
+                      "(LAMMPS read_data reads it)");
+  command->add_option("--trajectory", options->trajectory_path,
+                      "Write extended XYZ frames (OVITO) of the whole packing: at t = 0, at "
+                      "every cycle end, and --frames-per-cycle times per cycle");
+  command
+      ->add_option("--frames-per-cycle", options->frames_per_cycle,
+                   "Frames per cycle in --trajectory (0: cycle ends only)")
+      ->check(CLI::Range(0, 10000))
+      ->capture_default_str();
+  command
+      ->add_option("--format", options->format,
+                   "Output on stdout: 'table' (for people), 'json' (one object, full "
+                   "precision), 'csv' (one row per cycle)")
+      ->check(CLI::IsMember({"table", "json", "csv"}))
+      ->capture_default_str();
+  command->add_flag("--quiet,-q", options->quiet, "No progress bar on stderr");
+  command->callback([options, command] { run_command(*options, *command); });
+}
+
 }  // namespace granrheo::client

@@ -1,0 +1,220 @@
+#include "client/run_report.h"
+
+#include <cmath>
+#include <functional>
+#include <optional>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "client/table.h"
+
+namespace granrheo::client {
+namespace {
+
+using engine::CycleObservables;
+
+// One per-cycle column: its name in JSON and CSV, its short heading in the text table (empty:
+// left out of the text table), and how to read it. Integer columns are written as integers.
+struct CycleColumn {
+  const char* name;
+  const char* heading;
+  bool integer;
+  std::function<std::optional<double>(const CycleObservables&)> value;
+};
+
+const std::vector<CycleColumn>& cycle_columns() {
+  static const std::vector<CycleColumn> columns = {
+      {"cycle", "cycle", true, [](const CycleObservables& c) { return double(c.cycle); }},
+      {"storage_modulus", "G'", false, [](const CycleObservables& c) { return c.storage_modulus; }},
+      {"loss_modulus", "G''", false, [](const CycleObservables& c) { return c.loss_modulus; }},
+      {"loop_area", "A/(g0 d0)^2", false, [](const CycleObservables& c) { return c.loop_area; }},
+      {"loop_area_raw", "", false, [](const CycleObservables& c) { return c.loop_area_raw; }},
+      {"dr", "dr", false, [](const CycleObservables& c) { return c.dr; }},
+      {"msd", "MSD", false, [](const CycleObservables& c) { return c.msd; }},
+      {"work", "work", false, [](const CycleObservables& c) { return c.work; }},
+      {"dissipation", "dissipated", false, [](const CycleObservables& c) { return c.dissipation; }},
+      {"dissipation_normal", "", false,
+       [](const CycleObservables& c) { return c.dissipation_normal; }},
+      {"dissipation_tangential", "", false,
+       [](const CycleObservables& c) { return c.dissipation_tangential; }},
+      {"dissipation_sliding", "", false,
+       [](const CycleObservables& c) { return c.dissipation_sliding; }},
+      {"dissipation_frozen", "", false,
+       [](const CycleObservables& c) { return c.dissipation_frozen; }},
+      {"stored_energy_change", "", false,
+       [](const CycleObservables& c) { return c.stored_energy_change; }},
+      {"contacts", "Z", false, [](const CycleObservables& c) { return c.contacts; }},
+      {"sliding_fraction", "sliding", false,
+       [](const CycleObservables& c) { return c.sliding_fraction; }},
+      {"pressure", "P", false, [](const CycleObservables& c) { return c.pressure; }},
+      {"kinetic_temperature", "T_K", false,
+       [](const CycleObservables& c) { return c.kinetic_temperature; }},
+      {"steps", "steps", true, [](const CycleObservables& c) { return double(c.steps); }},
+      {"wall_seconds", "wall s", false, [](const CycleObservables& c) { return c.wall_seconds; }},
+  };
+  return columns;
+}
+
+// A table cell: empty for no value, integers as integers, reals through `format`.
+std::string cell_text(const CycleColumn& column, const CycleObservables& cycle,
+                      const std::function<std::string(double)>& format) {
+  const std::optional<double> value = column.value(cycle);
+  if (!value) return "";
+  if (column.integer) return std::to_string(static_cast<int64_t>(*value));
+  return format(*value);
+}
+
+nlohmann::json optional_number(const std::optional<double>& value) {
+  return value ? nlohmann::json(*value) : nlohmann::json(nullptr);
+}
+
+double particle_steps_per_second(const engine::Params& params, const engine::JobResult& result) {
+  return result.steps_per_second * params.n_particles;
+}
+
+}  // namespace
+
+nlohmann::json params_to_json(const engine::Params& params) {
+  const engine::PreparationParams& prep = params.preparation;
+  const engine::EarlyStop& early = params.early_stop;
+  return {
+      {"n_particles", params.n_particles},
+      {"phi", params.phi},
+      {"seed", params.seed},
+      {"mu", params.mu},
+      {"kn", params.kn},
+      {"kt", params.kt},
+      {"eta_n", params.eta_n},
+      {"eta_t", params.eta_t},
+      {"contact_law", engine::to_string(params.contact_law)},
+      {"dt", params.dt},
+      {"gamma0", params.gamma0},
+      {"omega", params.omega},
+      {"cycles", params.cycles},
+      {"preparation",
+       {{"phi_initial", prep.phi_initial},
+        {"phi_step", prep.phi_step},
+        {"steps_per_compression", prep.steps_per_compression},
+        {"relax_max_steps", prep.relax_max_steps},
+        {"relax_temperature", prep.relax_temperature}}},
+      {"msd_reference_cycle", params.msd_reference_cycle},
+      {"trajectory_particles", params.trajectory_particles},
+      {"trajectory_samples_per_cycle", params.trajectory_samples_per_cycle},
+      {"early_stop",
+       {{"enabled", early.enabled},
+        {"dr_tolerance", early.dr_tolerance},
+        {"modulus_tolerance", early.modulus_tolerance},
+        {"consecutive_cycles", early.consecutive_cycles}}},
+  };
+}
+
+nlohmann::json cycle_to_json(const CycleObservables& cycle) {
+  nlohmann::json object = nlohmann::json::object();
+  for (const CycleColumn& column : cycle_columns()) {
+    const std::optional<double> value = column.value(cycle);
+    if (value && column.integer) {
+      object[column.name] = static_cast<int64_t>(*value);
+    } else {
+      object[column.name] = optional_number(value);
+    }
+  }
+  return object;
+}
+
+nlohmann::json result_to_json(const engine::Params& params, const engine::JobResult& result) {
+  nlohmann::json cycles = nlohmann::json::array();
+  for (const CycleObservables& cycle : result.cycles) cycles.push_back(cycle_to_json(cycle));
+  nlohmann::json trajectories = nlohmann::json::array();
+  for (const engine::Trajectory& trajectory : result.trajectories) {
+    nlohmann::json t = nlohmann::json::array(), x = nlohmann::json::array(),
+                   y = nlohmann::json::array();
+    for (const engine::TrajectorySample& sample : trajectory.samples) {
+      t.push_back(sample.t);
+      x.push_back(sample.x);
+      y.push_back(sample.y);
+    }
+    trajectories.push_back({{"particle", trajectory.particle}, {"t", t}, {"x", x}, {"y", y}});
+  }
+  return {
+      {"params", params_to_json(params)},
+      {"cycles", cycles},
+      {"storage_modulus", result.storage_modulus},
+      {"loss_modulus", result.loss_modulus},
+      {"loop_area", result.loop_area},
+      {"diffusion", optional_number(result.diffusion)},
+      {"reversible", result.reversible},
+      {"dr_over_gamma0", result.dr_over_gamma0},
+      {"early_stopped", result.early_stopped},
+      {"cycles_saved", result.cycles_saved},
+      {"steps", result.steps},
+      {"wall_seconds", result.wall_seconds},
+      {"steps_per_second", result.steps_per_second},
+      {"particle_steps_per_second", particle_steps_per_second(params, result)},
+      {"dt_effective", result.dt_effective},
+      {"trajectories", trajectories},
+  };
+}
+
+void write_result_text(std::ostream& out, const engine::Params& params,
+                       const engine::JobResult& result) {
+  std::vector<std::string> headings;
+  for (const CycleColumn& column : cycle_columns()) {
+    if (*column.heading) headings.push_back(column.heading);
+  }
+  Table table(headings);
+  for (const CycleObservables& cycle : result.cycles) {
+    std::vector<std::string> cells;
+    for (const CycleColumn& column : cycle_columns()) {
+      if (*column.heading)
+        cells.push_back(
+            cell_text(column, cycle, [](double value) { return format_readable(value); }));
+    }
+    table.add_row(std::move(cells));
+  }
+  table.write_text(out);
+
+  auto line = [&](const std::string& name, const std::string& value) {
+    out << name << std::string(name.size() < 26 ? 26 - name.size() : 1, ' ') << value << '\n';
+  };
+  out << '\n';
+  line("G' (last cycle)", format_readable(result.storage_modulus, 7) + " kn");
+  line("G'' (last cycle)", format_readable(result.loss_modulus, 7) + " kn");
+  line("A/(gamma0 d0)^2", format_readable(result.loop_area, 7));
+  line("dr/gamma0 (last cycle)", format_readable(result.dr_over_gamma0) + " d0");
+  line("D", result.diffusion ? format_readable(*result.diffusion) + " d0^2 per cycle"
+                             : std::string("- (needs MSD up to 100 cycles past --msd-reference)"));
+  line("phase", result.reversible
+                    ? std::string("reversible (dr/gamma0 < 0.01 d0 and D < 1e-5 or unavailable)")
+                    : std::string("irreversible"));
+  if (result.early_stopped) {
+    line("early stop",
+         "periodic state reached; " + std::to_string(result.cycles_saved) + " cycles not run");
+  }
+  line("steps",
+       std::to_string(result.steps) + " (dt_eff " + format_readable(result.dt_effective, 10) + ")");
+  line("wall time", format_readable(result.wall_seconds, 4) + " s");
+  line("speed", format_readable(result.steps_per_second, 4) + " steps/s, " +
+                    format_readable(particle_steps_per_second(params, result), 4) +
+                    " particle-steps/s");
+  for (const engine::Trajectory& trajectory : result.trajectories) {
+    line("trajectory of particle " + std::to_string(trajectory.particle),
+         std::to_string(trajectory.samples.size()) + " samples (x~, y~ in --format json)");
+  }
+}
+
+void write_result_csv(std::ostream& out, const engine::JobResult& result) {
+  std::vector<std::string> names;
+  for (const CycleColumn& column : cycle_columns()) names.push_back(column.name);
+  Table table(names);
+  for (const CycleObservables& cycle : result.cycles) {
+    std::vector<std::string> cells;
+    for (const CycleColumn& column : cycle_columns()) {
+      cells.push_back(cell_text(column, cycle, [](double value) { return format_exact(value); }));
+    }
+    table.add_row(std::move(cells));
+  }
+  table.write_csv(out);
+}
+
+}  // namespace granrheo::client

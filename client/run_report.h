@@ -1,0 +1,36 @@
+// What `granrheo run` prints about a finished job: the parameters, one row per cycle and the
+// job's summary, as an aligned text table for people, CSV rows for spreadsheets, or one JSON
+// document for scripts. JSON and CSV carry full-precision numbers (shortest round-trip text),
+// so two runs can be compared bit for bit; the text table rounds for reading.
+#pragma once
+
+#include <iosfwd>
+#include <nlohmann/json.hpp>
+
+#include "granrheo/engine/params.h"
+#include "granrheo/engine/simulation.h"
+
+namespace granrheo::client {
+
+// Every field of Params, under the names the CLI's flags and the API use.
+nlohmann::json params_to_json(const engine::Params& params);
+
+// One cycle's observables: cycle, storage_modulus, loss_modulus, loop_area (= A/(gamma0 d0)^2),
+// loop_area_raw, dr, msd (null before the reference cycle), work, dissipation and its four
+// channels, stored_energy_change, contacts, sliding_fraction, pressure, kinetic_temperature,
+// steps, wall_seconds.
+nlohmann::json cycle_to_json(const engine::CycleObservables& cycle);
+
+// The whole job: params, cycles[], the top-level storage_modulus, loss_modulus, loop_area,
+// diffusion (null when the run is too short), reversible, dr_over_gamma0, early_stopped,
+// cycles_saved, steps, wall_seconds, steps_per_second, particle_steps_per_second, dt_effective
+// and trajectories[] ({particle, t[], x[], y[]}).
+nlohmann::json result_to_json(const engine::Params& params, const engine::JobResult& result);
+
+// Per-cycle table and summary lines for a terminal.
+void write_result_text(std::ostream& out, const engine::Params& params,
+                       const engine::JobResult& result);
+// One CSV row per cycle, with the same columns as the JSON cycle objects.
+void write_result_csv(std::ostream& out, const engine::JobResult& result);
+
+}  // namespace granrheo::client
