@@ -1,1 +1,21 @@
-# server: its owner fills this in.
+# granrheo-server: everything but main.cc is granrheo_server_lib, which tests, the load
+# benchmark and the embedded one-machine mode link. It never links the engine: it includes
+# only the header-only defaults (params.h) and ranges (limits.h).
+find_package(OpenSSL REQUIRED)
+
+add_library(granrheo_server_lib
+  auth.cc
+  job_queue.cc
+  results.cc
+  server.cc
+  services.cc
+  sqlite.cc
+  store.cc
+  validation.cc)
+target_include_directories(granrheo_server_lib PUBLIC ${PROJECT_SOURCE_DIR}
+                           PRIVATE ${PROJECT_SOURCE_DIR}/engine/include)
+target_link_libraries(granrheo_server_lib
+  PUBLIC granrheo_proto gRPC::grpc++ SQLite::SQLite3
+  PRIVATE gRPC::grpc++_reflection spdlog::spdlog OpenSSL::Crypto)
+
+granrheo_add_binary(granrheo-server SOURCES main.cc LIBS granrheo_server_lib spdlog::spdlog CLI11::CLI11)

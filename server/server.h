@@ -19,9 +19,12 @@ struct ServerOptions {
   // PEM files; both empty means plaintext (loopback only).
   std::string tls_cert_file;
   std::string tls_key_file;
-  int lease_seconds = 60;   // a lease not renewed by a report within this expires
-  int max_attempts = 3;     // expired or failed attempts before a job fails for good
+  int lease_seconds = 60;  // a lease not renewed by a report within this expires
+  int max_attempts = 3;    // expired or failed attempts before a job fails for good
 };
+
+// True for addresses only this machine can reach: 127.x.y.z, ::1, localhost, unix: sockets.
+bool is_loopback_address(const std::string& address);
 
 class Server {
  public:
@@ -33,9 +36,9 @@ class Server {
   // Opens (and migrates) the database and starts serving. Throws std::runtime_error with a
   // one-line reason (bad address, non-loopback without TLS, unreadable certificates, ...).
   void start();
-  int port() const;          // the bound port, valid after start()
-  void shutdown();           // graceful: ends streams, waits for in-flight calls
-  void wait();               // blocks until shutdown() completes
+  int port() const;  // the bound port, valid after start()
+  void shutdown();   // graceful: ends streams, waits for in-flight calls
+  void wait();       // blocks until shutdown() completes
 
  private:
   struct Impl;

@@ -1,0 +1,106 @@
+// The job queue: sweeps expanded into shared jobs, leases with expiry, worker reports,
+// cancellation, progress and results, all over one Store. Plain C++ with an injectable clock,
+// so that every rule of the job life (SERVICE.md "Job life") is unit-tested without a network;
+// the gRPC services only validate, call this, and map QueueError codes to status codes.
+//
+// Thread-safe: one mutex serialises every call (SQLite has one writer anyway); each state
+// change is committed before the call returns, so a caller may acknowledge what it returned.
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <mutex>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "granrheo.pb.h"
+#include "server/store.h"
+
+namespace granrheo::server {
+
+// A refused call, with the kind of refusal the service maps to a status code.
+class QueueError : public std::runtime_error {
+ public:
+  enum class Code { kNotFound, kFailedPrecondition, kInvalidArgument };
+  QueueError(Code code, const std::string& message) : std::runtime_error(message), code_(code) {}
+  Code code() const { return code_; }
+
+ private:
+  Code code_;
+};
+
+struct QueueOptions {
+  int lease_seconds = 60;  // a lease not renewed by a report within this expires
+  int max_attempts = 3;    // leases (first and retries) before an expiring job fails for good
+};
+
+// Milliseconds since the Unix epoch; tests pass a fake.
+using Clock = std::function<int64_t()>;
+int64_t system_clock_ms();
+
+struct SubmitOutcome {
+  std::string sweep_id;
+  int jobs = 0;
+  int jobs_shared = 0;
+};
+
+class JobQueue {
+ public:
+  // Opens (and migrates) the database at `db_path`.
+  JobQueue(const std::string& db_path, QueueOptions options, Clock clock = system_clock_ms);
+  JobQueue(const JobQueue&) = delete;
+  JobQueue& operator=(const JobQueue&) = delete;
+
+  // REQUIRES: spec passed validate_submit(). Jobs identical to existing ones are shared; a
+  // shared job that had failed or been cancelled is queued again.
+  SubmitOutcome submit(const v1::SweepSpec& spec);
+  v1::SweepStatus status(const std::string& sweep_id);  // throws kNotFound
+  std::vector<v1::SweepStatus> list();
+  // Cancels the sweep's unfinished jobs that no other live sweep holds; returns how many.
+  int cancel(const std::string& sweep_id);
+  v1::ResultsResponse results(const std::string& sweep_id);
+  v1::CyclesResponse cycles(const v1::CyclesRequest& request);
+  v1::TrajectoriesResponse trajectories(const v1::TrajectoriesRequest& request);
+
+  // The next queued job (expired leases are requeued first), with its latest checkpoint.
+  v1::LeaseResponse lease(const std::string& worker_id);
+  // Stores one report under its lease and renews the lease. Throws kFailedPrecondition (and
+  // stores nothing) when the lease is not held, kNotFound for an unknown job,
+  // kInvalidArgument for a cycle outside the job.
+  v1::ReportAck report(const v1::JobReport& report);
+  // Requeues (or fails, past max_attempts) every lease expired by now; returns how many.
+  int expire_leases();
+
+  // A counter bumped by every state change, and a wait for it to move (Watch). Returns false
+  // on timeout or once close() was called.
+  uint64_t version() const;
+  bool wait_for_change(uint64_t seen, std::chrono::milliseconds timeout);
+  // Wakes every waiter for good (server shutdown).
+  void close();
+  bool closed() const;
+
+  // Rows in the cycles table (the load benchmark's loss check).
+  int64_t stored_cycle_count();
+
+ private:
+  v1::SweepStatus status_locked(const SweepRow& sweep, int64_t now);
+  // Requeues or fails one expired lease. REQUIRES: inside a transaction.
+  void expire_locked(JobRow& job, int64_t now);
+  SweepJob find_sweep_job_locked(const std::string& sweep_id, double mu, double gamma0, int sample);
+  void changed();
+
+  QueueOptions options_;
+  Clock clock_;
+  mutable std::mutex mutex_;  // guards store_
+  Store store_;
+  mutable std::mutex change_mutex_;
+  std::condition_variable change_;
+  uint64_t version_ = 0;
+  bool closed_ = false;
+};
+
+}  // namespace granrheo::server

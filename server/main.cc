@@ -1,0 +1,70 @@
+// granrheo-server: flags, tokens from files, then one Server until SIGTERM or SIGINT.
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <csignal>
+#include <cstdio>
+#include <exception>
+
+#include "server/auth.h"
+#include "server/server.h"
+
+int main(int argc, char** argv) {
+  granrheo::server::ServerOptions options;
+  options.listen_address = "127.0.0.1:50051";
+  std::string client_token_file, worker_token_file;
+
+  CLI::App app{"granrheo-server: the sweep service's gRPC API, job queue and SQLite store"};
+  app.add_option("--db", options.db_path, "SQLite file (created and migrated if needed)")
+      ->capture_default_str();
+  app.add_option("--listen", options.listen_address,
+                 "host:port to listen on; a non-loopback host needs --tls-cert/--tls-key")
+      ->capture_default_str();
+  app.add_option("--client-token-file", client_token_file,
+                 "file holding the client role's bearer token")
+      ->required()
+      ->check(CLI::ExistingFile);
+  app.add_option("--worker-token-file", worker_token_file,
+                 "file holding the worker role's bearer token")
+      ->required()
+      ->check(CLI::ExistingFile);
+  app.add_option("--tls-cert", options.tls_cert_file, "PEM certificate chain (enables TLS)")
+      ->check(CLI::ExistingFile);
+  app.add_option("--tls-key", options.tls_key_file, "PEM private key of --tls-cert")
+      ->check(CLI::ExistingFile);
+  app.add_option("--lease-seconds", options.lease_seconds,
+                 "a lease not renewed by a report within this expires")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 86400));
+  app.add_option("--max-attempts", options.max_attempts,
+                 "leases of a job before an expiring one fails for good")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100));
+  CLI11_PARSE(app, argc, argv);
+
+  // Signals are taken by sigwait below, not by a handler, so shutdown runs on a normal
+  // thread; every thread the server starts inherits this mask.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  try {
+    options.client_token = granrheo::server::read_token_file(client_token_file);
+    options.worker_token = granrheo::server::read_token_file(worker_token_file);
+    granrheo::server::Server server(options);
+    server.start();
+    // Scripts and tests read the bound port (useful with --listen 127.0.0.1:0) from here.
+    std::printf("listening on port %d\n", server.port());
+    std::fflush(stdout);
+    int signal_number = 0;
+    sigwait(&signals, &signal_number);
+    spdlog::info("received signal {}", signal_number);
+    server.shutdown();
+  } catch (const std::exception& error) {
+    spdlog::error("{}", error.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,92 @@
+#include "server/results.h"
+
+#include <cmath>
+#include <map>
+#include <utility>
+
+namespace granrheo::server {
+
+namespace {
+
+bool same_value(double a, double b) { return std::abs(a - b) <= 1e-9 * std::abs(b); }
+
+// Index of `value` in a grid list, or -1.
+int index_in(const google::protobuf::RepeatedField<double>& list, double value) {
+  for (int i = 0; i < list.size(); ++i) {
+    if (same_value(value, list[i])) return i;
+  }
+  return -1;
+}
+
+}  // namespace
+
+v1::Estimate estimate(const std::vector<double>& values) {
+  v1::Estimate result;
+  const double n = static_cast<double>(values.size());
+  double sum = 0;
+  for (double value : values) sum += value;
+  const double mean = sum / n;
+  result.set_mean(mean);
+  if (values.size() > 1) {
+    double squares = 0;
+    for (double value : values) squares += (value - mean) * (value - mean);
+    result.set_standard_error(std::sqrt(squares / (n - 1) / n));
+  }
+  return result;
+}
+
+std::vector<v1::ResultRow> aggregate_results(const v1::SweepSpec& spec,
+                                             const std::vector<SampleOutcome>& outcomes) {
+  const int reference = index_in(spec.gamma0(), kLinearResponseGamma0);
+  // (mu index, gamma0 index) -> outcomes of that grid point; (mu index, sample) -> G'_0.
+  std::map<std::pair<int, int>, std::vector<const SampleOutcome*>> points;
+  std::map<std::pair<int, int>, double> linear_modulus;
+  for (const SampleOutcome& outcome : outcomes) {
+    const int m = index_in(spec.mu(), outcome.mu);
+    const int g = index_in(spec.gamma0(), outcome.gamma0);
+    if (m < 0 || g < 0) continue;
+    points[{m, g}].push_back(&outcome);
+    if (g == reference && outcome.state == v1::DONE && outcome.summary) {
+      linear_modulus[{m, outcome.sample}] = outcome.summary->storage_modulus();
+    }
+  }
+  std::vector<v1::ResultRow> rows;
+  for (int m = 0; m < spec.mu_size(); ++m) {
+    for (int g = 0; g < spec.gamma0_size(); ++g) {
+      v1::ResultRow row;
+      row.set_mu(spec.mu(m));
+      row.set_gamma0(spec.gamma0(g));
+      std::vector<double> storage, loss, area, ratio, diffusion;
+      int reversible = 0, failed = 0;
+      for (const SampleOutcome* outcome : points[{m, g}]) {
+        if (outcome->state == v1::FAILED) ++failed;
+        if (outcome->state != v1::DONE || !outcome->summary) continue;
+        const v1::JobSummary& summary = *outcome->summary;
+        storage.push_back(summary.storage_modulus());
+        loss.push_back(summary.loss_modulus());
+        area.push_back(summary.loop_area());
+        if (summary.has_diffusion()) diffusion.push_back(summary.diffusion());
+        if (summary.reversible()) ++reversible;
+        const auto linear = linear_modulus.find({m, outcome->sample});
+        if (linear != linear_modulus.end() && linear->second != 0) {
+          ratio.push_back(summary.storage_modulus() / linear->second);
+        }
+      }
+      row.set_samples(static_cast<int>(storage.size()));
+      row.set_failed_samples(failed);
+      row.set_reversible_samples(reversible);
+      row.set_reversible(!storage.empty() && reversible == static_cast<int>(storage.size()));
+      if (!storage.empty()) {
+        *row.mutable_storage_modulus() = estimate(storage);
+        *row.mutable_loss_modulus() = estimate(loss);
+        *row.mutable_loop_area() = estimate(area);
+      }
+      if (reference >= 0 && !ratio.empty()) *row.mutable_storage_ratio() = estimate(ratio);
+      if (!diffusion.empty()) *row.mutable_diffusion() = estimate(diffusion);
+      rows.push_back(std::move(row));
+    }
+  }
+  return rows;
+}
+
+}  // namespace granrheo::server

@@ -1,0 +1,36 @@
+// The results table of a sweep: one row per (mu, gamma0) grid point, aggregating its
+// finished samples (SERVICE.md "What flows"). Plain arithmetic, no storage or network, so it
+// is tested on hand-made inputs.
+#pragma once
+
+#include <optional>
+#include <vector>
+
+#include "granrheo.pb.h"
+
+namespace granrheo::server {
+
+// The amplitude whose G' is the linear-response modulus G'_0 (SPEC.md: the paper takes G'
+// at gamma0 = 1e-4).
+inline constexpr double kLinearResponseGamma0 = 1e-4;
+
+// One job as the sweep sees it: grid point, sample, state, and its summary once done.
+struct SampleOutcome {
+  double mu = 0;
+  double gamma0 = 0;
+  int sample = 0;
+  v1::JobState state = v1::QUEUED;
+  std::optional<v1::JobSummary> summary;  // set when state is DONE
+};
+
+// Mean and standard error of the mean (sample standard deviation / sqrt(n); 0 for n = 1).
+// REQUIRES: values not empty.
+v1::Estimate estimate(const std::vector<double>& values);
+
+// Rows in the order of the spec's mu list, then its gamma0 list. G'/G'_0 is computed per
+// sample against the same sample's gamma0 = 1e-4 job (both done), then averaged; it is set
+// only when the spec has that amplitude. D is averaged over the samples that have one.
+std::vector<v1::ResultRow> aggregate_results(const v1::SweepSpec& spec,
+                                             const std::vector<SampleOutcome>& outcomes);
+
+}  // namespace granrheo::server

@@ -1,0 +1,561 @@
+#include "server/store.h"
+
+#include <google/protobuf/util/json_util.h>
+
+#include <stdexcept>
+
+namespace granrheo::server {
+
+namespace {
+
+// Migration k takes the schema from version k to k + 1; each runs in its own transaction
+// with the new user_version, so a crash mid-migration leaves the previous version intact.
+const char* const kMigrations[] = {
+    R"sql(
+CREATE TABLE sweeps (
+  id              TEXT PRIMARY KEY,
+  name            TEXT NOT NULL,
+  priority        INTEGER NOT NULL,
+  state           TEXT NOT NULL CHECK (state IN ('active', 'cancelled')),
+  created_unix_ms INTEGER NOT NULL,
+  spec_json       TEXT NOT NULL
+);
+CREATE TABLE jobs (
+  id                   INTEGER PRIMARY KEY,
+  params_hash          TEXT NOT NULL UNIQUE,
+  params_json          TEXT NOT NULL,
+  mu                   REAL NOT NULL,
+  gamma0               REAL NOT NULL,
+  seed                 INTEGER NOT NULL,
+  cycles_total         INTEGER NOT NULL,
+  priority             INTEGER NOT NULL,
+  state                TEXT NOT NULL
+                       CHECK (state IN ('queued', 'leased', 'done', 'failed', 'cancelled')),
+  attempts             INTEGER NOT NULL DEFAULT 0,
+  lease_id             TEXT,
+  lease_owner          TEXT,
+  lease_expiry_unix_ms INTEGER,
+  cycles_done          INTEGER NOT NULL DEFAULT 0,
+  last_error           TEXT,
+  created_unix_ms      INTEGER NOT NULL,
+  updated_unix_ms      INTEGER NOT NULL
+);
+CREATE INDEX jobs_by_queue_order ON jobs (state, priority DESC, id);
+CREATE INDEX jobs_by_lease_expiry ON jobs (state, lease_expiry_unix_ms);
+CREATE TABLE sweep_jobs (
+  sweep_id TEXT NOT NULL REFERENCES sweeps (id),
+  job_id   INTEGER NOT NULL REFERENCES jobs (id),
+  mu       REAL NOT NULL,
+  gamma0   REAL NOT NULL,
+  sample   INTEGER NOT NULL,
+  PRIMARY KEY (sweep_id, job_id)
+) WITHOUT ROWID;
+CREATE INDEX sweep_jobs_by_job ON sweep_jobs (job_id);
+CREATE TABLE cycles (
+  job_id                 INTEGER NOT NULL REFERENCES jobs (id),
+  cycle                  INTEGER NOT NULL,
+  storage_modulus        REAL NOT NULL,
+  loss_modulus           REAL NOT NULL,
+  loop_area              REAL NOT NULL,
+  loop_area_raw          REAL NOT NULL,
+  dr                     REAL NOT NULL,
+  msd                    REAL,
+  work                   REAL NOT NULL,
+  dissipation            REAL NOT NULL,
+  dissipation_normal     REAL NOT NULL,
+  dissipation_tangential REAL NOT NULL,
+  dissipation_sliding    REAL NOT NULL,
+  dissipation_frozen     REAL NOT NULL,
+  stored_energy_change   REAL NOT NULL,
+  contacts               REAL NOT NULL,
+  sliding_fraction       REAL NOT NULL,
+  pressure               REAL NOT NULL,
+  kinetic_temperature    REAL NOT NULL,
+  steps                  INTEGER NOT NULL,
+  wall_seconds           REAL NOT NULL,
+  stored_unix_ms         INTEGER NOT NULL,
+  PRIMARY KEY (job_id, cycle)
+) WITHOUT ROWID;
+CREATE TABLE checkpoints (
+  job_id         INTEGER PRIMARY KEY REFERENCES jobs (id),
+  cycles_done    INTEGER NOT NULL,
+  state          BLOB NOT NULL,
+  stored_unix_ms INTEGER NOT NULL
+);
+CREATE TABLE results (
+  job_id            INTEGER PRIMARY KEY REFERENCES jobs (id),
+  storage_modulus   REAL NOT NULL,
+  loss_modulus      REAL NOT NULL,
+  loop_area         REAL NOT NULL,
+  diffusion         REAL,
+  dr_over_gamma0    REAL NOT NULL,
+  reversible        INTEGER NOT NULL,
+  early_stopped     INTEGER NOT NULL,
+  cycles_saved      INTEGER NOT NULL,
+  steps             INTEGER NOT NULL,
+  wall_seconds      REAL NOT NULL,
+  steps_per_second  REAL NOT NULL,
+  dt_effective      REAL NOT NULL,
+  trajectories      BLOB NOT NULL,
+  stored_unix_ms    INTEGER NOT NULL
+);
+)sql",
+};
+
+std::string to_json(const google::protobuf::Message& message) {
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  std::string json;
+  if (!google::protobuf::util::MessageToJsonString(message, &json, options).ok()) {
+    throw std::runtime_error("cannot write " + message.GetTypeName() + " as JSON");
+  }
+  return json;
+}
+
+void from_json(const std::string& json, google::protobuf::Message* message) {
+  if (!google::protobuf::util::JsonStringToMessage(json, message).ok()) {
+    throw std::runtime_error("corrupt " + message->GetTypeName() + " JSON in the database");
+  }
+}
+
+// The CycleRow fields stored as columns of `cycles` (all but `cycle`, the key), in
+// declaration order; the column names are the field names.
+std::vector<const google::protobuf::FieldDescriptor*> cycle_value_fields() {
+  std::vector<const google::protobuf::FieldDescriptor*> fields;
+  const auto* descriptor = v1::CycleRow::descriptor();
+  for (int i = 0; i < descriptor->field_count(); ++i) {
+    if (descriptor->field(i)->name() != "cycle") fields.push_back(descriptor->field(i));
+  }
+  return fields;
+}
+
+const std::string& upsert_cycle_sql() {
+  static const std::string sql = [] {
+    std::string columns, values, updates;
+    for (const auto* field : cycle_value_fields()) {
+      columns += ", " + field->name();
+      values += ", ?";
+      updates += field->name() + " = excluded." + field->name() + ", ";
+    }
+    return "INSERT INTO cycles (job_id, cycle" + columns + ", stored_unix_ms) VALUES (?, ?" +
+           values + ", ?) ON CONFLICT (job_id, cycle) DO UPDATE SET " + updates +
+           "stored_unix_ms = excluded.stored_unix_ms";
+  }();
+  return sql;
+}
+
+const std::string& select_cycles_sql() {
+  static const std::string sql = [] {
+    std::string columns;
+    for (const auto* field : cycle_value_fields()) columns += ", " + field->name();
+    return "SELECT cycle" + columns + " FROM cycles WHERE job_id = ? ORDER BY cycle";
+  }();
+  return sql;
+}
+
+constexpr const char* kJobColumns =
+    "j.id, j.params_hash, j.params_json, j.cycles_total, j.priority, j.state, j.attempts, "
+    "j.lease_id, j.lease_owner, j.lease_expiry_unix_ms, j.cycles_done, j.last_error, "
+    "j.created_unix_ms";
+
+}  // namespace
+
+const char* job_state_name(v1::JobState state) {
+  switch (state) {
+    case v1::QUEUED:
+      return "queued";
+    case v1::LEASED:
+      return "leased";
+    case v1::DONE:
+      return "done";
+    case v1::FAILED:
+      return "failed";
+    case v1::CANCELLED:
+      return "cancelled";
+    default:
+      throw std::invalid_argument("job state " + std::to_string(state) + " has no name");
+  }
+}
+
+v1::JobState parse_job_state(const std::string& text) {
+  for (v1::JobState state : {v1::QUEUED, v1::LEASED, v1::DONE, v1::FAILED, v1::CANCELLED}) {
+    if (text == job_state_name(state)) return state;
+  }
+  throw std::runtime_error("unknown job state '" + text + "' in the database");
+}
+
+Store::Store(const std::string& path) : db_(path) {
+  // WAL: readers never block the writer, and a commit is one append to the log. FULL sync:
+  // a committed (and so acknowledged) row survives a power cut, not just a process kill.
+  db_.execute("PRAGMA journal_mode = WAL");
+  db_.execute("PRAGMA synchronous = FULL");
+  db_.execute("PRAGMA foreign_keys = ON");
+  db_.execute("PRAGMA busy_timeout = 5000");
+  migrate();
+}
+
+Store::~Store() = default;
+
+Store::Query Store::query(const char* sql) {
+  auto& statement = statements_[sql];
+  if (!statement) statement = std::make_unique<sqlite::Statement>(db_, sql);
+  return Query(*statement);
+}
+
+int Store::schema_version() {
+  sqlite::Statement statement(db_, "PRAGMA user_version");
+  statement.step();
+  return statement.column_int(0);
+}
+
+void Store::migrate() {
+  constexpr int kKnown = static_cast<int>(std::size(kMigrations));
+  static_assert(kKnown == kSchemaVersion);
+  int version = schema_version();
+  if (version > kKnown) {
+    throw std::runtime_error("database schema version " + std::to_string(version) +
+                             " is newer than this server's (" + std::to_string(kKnown) +
+                             "): use a newer granrheo-server");
+  }
+  for (; version < kKnown; ++version) {
+    sqlite::Transaction transaction(db_);
+    db_.execute(kMigrations[version]);
+    // PRAGMA takes no bound parameters; the value is this program's own integer.
+    db_.execute("PRAGMA user_version = " + std::to_string(version + 1));
+    transaction.commit();
+  }
+}
+
+void Store::insert_sweep(const SweepRow& sweep) {
+  auto q = query(
+      "INSERT INTO sweeps (id, name, priority, state, created_unix_ms, spec_json) "
+      "VALUES (?, ?, ?, ?, ?, ?)");
+  q->bind(1, sweep.id)
+      .bind(2, sweep.name)
+      .bind(3, sweep.priority)
+      .bind(4, sweep.cancelled ? "cancelled" : "active")
+      .bind(5, sweep.created_unix_ms)
+      .bind(6, to_json(sweep.spec));
+  q->run();
+}
+
+namespace {
+SweepRow read_sweep(sqlite::Statement& row) {
+  SweepRow sweep;
+  sweep.id = row.column_text(0);
+  sweep.name = row.column_text(1);
+  sweep.priority = row.column_int(2);
+  sweep.cancelled = row.column_text(3) == "cancelled";
+  sweep.created_unix_ms = row.column_int64(4);
+  from_json(row.column_text(5), &sweep.spec);
+  return sweep;
+}
+}  // namespace
+
+std::optional<SweepRow> Store::find_sweep(const std::string& id) {
+  auto q = query(
+      "SELECT id, name, priority, state, created_unix_ms, spec_json FROM sweeps WHERE id = ?");
+  q->bind(1, id);
+  if (!q->step()) return std::nullopt;
+  return read_sweep(q.row());
+}
+
+std::vector<SweepRow> Store::list_sweeps() {
+  auto q = query(
+      "SELECT id, name, priority, state, created_unix_ms, spec_json FROM sweeps "
+      "ORDER BY created_unix_ms, id");
+  std::vector<SweepRow> sweeps;
+  while (q->step()) sweeps.push_back(read_sweep(q.row()));
+  return sweeps;
+}
+
+void Store::set_sweep_cancelled(const std::string& id) {
+  auto q = query("UPDATE sweeps SET state = 'cancelled' WHERE id = ?");
+  q->bind(1, id);
+  q->run();
+}
+
+int64_t Store::insert_job(const JobRow& job) {
+  auto q = query(
+      "INSERT INTO jobs (params_hash, params_json, mu, gamma0, seed, cycles_total, priority, "
+      "state, attempts, cycles_done, created_unix_ms, updated_unix_ms) "
+      "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+  q->bind(1, job.params_hash)
+      .bind(2, to_json(job.params))
+      .bind(3, job.params.mu())
+      .bind(4, job.params.gamma0())
+      // SQLite integers are signed 64-bit; a seed above 2^63 is stored as its bit pattern.
+      .bind(5, static_cast<int64_t>(job.params.seed()))
+      .bind(6, job.cycles_total)
+      .bind(7, job.priority)
+      .bind(8, job_state_name(job.state))
+      .bind(9, job.attempts)
+      .bind(10, job.cycles_done)
+      .bind(11, job.created_unix_ms)
+      .bind(12, job.created_unix_ms);
+  q->run();
+  return db_.last_insert_rowid();
+}
+
+JobRow Store::read_job(sqlite::Statement& row, int c) {
+  JobRow job;
+  job.id = row.column_int64(c);
+  job.params_hash = row.column_text(c + 1);
+  from_json(row.column_text(c + 2), &job.params);
+  job.cycles_total = row.column_int(c + 3);
+  job.priority = row.column_int(c + 4);
+  job.state = parse_job_state(row.column_text(c + 5));
+  job.attempts = row.column_int(c + 6);
+  job.lease_id = row.column_text(c + 7);
+  job.lease_owner = row.column_text(c + 8);
+  job.lease_expiry_unix_ms = row.column_int64(c + 9);
+  job.cycles_done = row.column_int(c + 10);
+  job.last_error = row.column_text(c + 11);
+  job.created_unix_ms = row.column_int64(c + 12);
+  return job;
+}
+
+std::optional<JobRow> Store::find_job(int64_t id) {
+  static const std::string sql = std::string("SELECT ") + kJobColumns + " FROM jobs j WHERE id = ?";
+  auto q = query(sql.c_str());
+  q->bind(1, id);
+  if (!q->step()) return std::nullopt;
+  return read_job(q.row(), 0);
+}
+
+std::optional<JobRow> Store::find_job_by_hash(const std::string& params_hash) {
+  static const std::string sql =
+      std::string("SELECT ") + kJobColumns + " FROM jobs j WHERE params_hash = ?";
+  auto q = query(sql.c_str());
+  q->bind(1, params_hash);
+  if (!q->step()) return std::nullopt;
+  return read_job(q.row(), 0);
+}
+
+void Store::update_job(const JobRow& job, int64_t now_unix_ms) {
+  auto q = query(
+      "UPDATE jobs SET priority = ?, state = ?, attempts = ?, lease_id = ?, lease_owner = ?, "
+      "lease_expiry_unix_ms = ?, cycles_done = ?, last_error = ?, updated_unix_ms = ? "
+      "WHERE id = ?");
+  q->bind(1, job.priority).bind(2, job_state_name(job.state)).bind(3, job.attempts);
+  if (job.lease_id.empty()) {
+    q->bind_null(4).bind_null(5).bind_null(6);
+  } else {
+    q->bind(4, job.lease_id).bind(5, job.lease_owner).bind(6, job.lease_expiry_unix_ms);
+  }
+  q->bind(7, job.cycles_done);
+  if (job.last_error.empty()) {
+    q->bind_null(8);
+  } else {
+    q->bind(8, job.last_error);
+  }
+  q->bind(9, now_unix_ms).bind(10, job.id);
+  q->run();
+}
+
+std::optional<int64_t> Store::next_queued_job() {
+  auto q = query("SELECT id FROM jobs WHERE state = 'queued' ORDER BY priority DESC, id LIMIT 1");
+  if (!q->step()) return std::nullopt;
+  return q->column_int64(0);
+}
+
+std::vector<int64_t> Store::expired_leases(int64_t now_unix_ms) {
+  auto q = query("SELECT id FROM jobs WHERE state = 'leased' AND lease_expiry_unix_ms < ?");
+  q->bind(1, now_unix_ms);
+  std::vector<int64_t> ids;
+  while (q->step()) ids.push_back(q->column_int64(0));
+  return ids;
+}
+
+void Store::link_sweep_job(const std::string& sweep_id, int64_t job_id, double mu, double gamma0,
+                           int sample) {
+  auto q =
+      query("INSERT INTO sweep_jobs (sweep_id, job_id, mu, gamma0, sample) VALUES (?, ?, ?, ?, ?)");
+  q->bind(1, sweep_id).bind(2, job_id).bind(3, mu).bind(4, gamma0).bind(5, sample);
+  q->run();
+}
+
+std::vector<SweepJob> Store::sweep_jobs(const std::string& sweep_id) {
+  static const std::string sql = std::string("SELECT ") + kJobColumns +
+                                 ", s.mu, s.gamma0, s.sample FROM sweep_jobs s "
+                                 "JOIN jobs j ON j.id = s.job_id WHERE s.sweep_id = ? "
+                                 "ORDER BY j.id";
+  auto q = query(sql.c_str());
+  q->bind(1, sweep_id);
+  std::vector<SweepJob> jobs;
+  while (q->step()) {
+    SweepJob job;
+    job.job = read_job(q.row(), 0);
+    job.mu = q->column_double(13);
+    job.gamma0 = q->column_double(14);
+    job.sample = q->column_int(15);
+    jobs.push_back(std::move(job));
+  }
+  return jobs;
+}
+
+std::optional<SweepJob> Store::find_sweep_job(const std::string& sweep_id, double mu, double gamma0,
+                                              int sample) {
+  // Grid values are matched to a relative 1e-9 so that "0.1" typed again finds the 0.1
+  // submitted, whatever decimal spelling either side used.
+  static const std::string sql =
+      std::string("SELECT ") + kJobColumns +
+      ", s.mu, s.gamma0, s.sample FROM sweep_jobs s JOIN jobs j ON j.id = s.job_id "
+      "WHERE s.sweep_id = ?1 AND s.sample = ?4 "
+      "AND abs(s.mu - ?2) <= 1e-9 * abs(?2) AND abs(s.gamma0 - ?3) <= 1e-9 * abs(?3)";
+  auto q = query(sql.c_str());
+  q->bind(1, sweep_id).bind(2, mu).bind(3, gamma0).bind(4, sample);
+  if (!q->step()) return std::nullopt;
+  SweepJob job;
+  job.job = read_job(q.row(), 0);
+  job.mu = q->column_double(13);
+  job.gamma0 = q->column_double(14);
+  job.sample = q->column_int(15);
+  return job;
+}
+
+std::optional<int> Store::live_priority(int64_t job_id) {
+  auto q = query(
+      "SELECT max(w.priority) FROM sweep_jobs s JOIN sweeps w ON w.id = s.sweep_id "
+      "WHERE s.job_id = ? AND w.state = 'active'");
+  q->bind(1, job_id);
+  if (!q->step() || q->is_null(0)) return std::nullopt;
+  return q->column_int(0);
+}
+
+void Store::upsert_cycle(int64_t job_id, const v1::CycleRow& row, int64_t now_unix_ms) {
+  auto q = query(upsert_cycle_sql().c_str());
+  q->bind(1, job_id).bind(2, row.cycle());
+  const auto* reflection = row.GetReflection();
+  int index = 3;
+  for (const auto* field : cycle_value_fields()) {
+    if (field->has_presence() && !reflection->HasField(row, field)) {
+      q->bind_null(index);
+    } else if (field->cpp_type() == google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE) {
+      q->bind(index, reflection->GetDouble(row, field));
+    } else {
+      q->bind(index, reflection->GetInt64(row, field));
+    }
+    ++index;
+  }
+  q->bind(index, now_unix_ms);
+  q->run();
+}
+
+std::vector<v1::CycleRow> Store::cycles(int64_t job_id) {
+  auto q = query(select_cycles_sql().c_str());
+  q->bind(1, job_id);
+  const auto fields = cycle_value_fields();
+  std::vector<v1::CycleRow> rows;
+  while (q->step()) {
+    v1::CycleRow row;
+    row.set_cycle(q->column_int(0));
+    const auto* reflection = row.GetReflection();
+    for (size_t i = 0; i < fields.size(); ++i) {
+      const int column = static_cast<int>(i) + 1;
+      if (q->is_null(column)) continue;
+      if (fields[i]->cpp_type() == google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE) {
+        reflection->SetDouble(&row, fields[i], q->column_double(column));
+      } else {
+        reflection->SetInt64(&row, fields[i], q->column_int64(column));
+      }
+    }
+    rows.push_back(std::move(row));
+  }
+  return rows;
+}
+
+int64_t Store::cycle_count() {
+  auto q = query("SELECT count(*) FROM cycles");
+  q->step();
+  return q->column_int64(0);
+}
+
+RecentCycles Store::recent_cycles(const std::string& sweep_id, int64_t since_unix_ms) {
+  auto q = query(
+      "SELECT count(*), min(c.stored_unix_ms) FROM sweep_jobs s "
+      "JOIN cycles c ON c.job_id = s.job_id WHERE s.sweep_id = ? AND c.stored_unix_ms >= ?");
+  q->bind(1, sweep_id).bind(2, since_unix_ms);
+  q->step();
+  return {q->column_int64(0), q->column_int64(1)};
+}
+
+void Store::put_checkpoint(int64_t job_id, int cycles_done, const std::string& state,
+                           int64_t now_unix_ms) {
+  auto q = query(
+      "INSERT INTO checkpoints (job_id, cycles_done, state, stored_unix_ms) VALUES (?, ?, ?, ?) "
+      "ON CONFLICT (job_id) DO UPDATE SET cycles_done = excluded.cycles_done, "
+      "state = excluded.state, stored_unix_ms = excluded.stored_unix_ms");
+  q->bind(1, job_id).bind(2, cycles_done).bind_blob(3, state).bind(4, now_unix_ms);
+  q->run();
+}
+
+std::optional<StoredCheckpoint> Store::checkpoint(int64_t job_id) {
+  auto q = query("SELECT cycles_done, state FROM checkpoints WHERE job_id = ?");
+  q->bind(1, job_id);
+  if (!q->step()) return std::nullopt;
+  return StoredCheckpoint{q->column_int(0), q->column_blob(1)};
+}
+
+void Store::delete_checkpoint(int64_t job_id) {
+  auto q = query("DELETE FROM checkpoints WHERE job_id = ?");
+  q->bind(1, job_id);
+  q->run();
+}
+
+void Store::put_result(int64_t job_id, const v1::JobSummary& summary, int64_t now_unix_ms) {
+  v1::TrajectoriesResponse trajectories;
+  *trajectories.mutable_trajectories() = summary.trajectories();
+  auto q = query(
+      "INSERT INTO results (job_id, storage_modulus, loss_modulus, loop_area, diffusion, "
+      "dr_over_gamma0, reversible, early_stopped, cycles_saved, steps, wall_seconds, "
+      "steps_per_second, dt_effective, trajectories, stored_unix_ms) "
+      "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) "
+      "ON CONFLICT (job_id) DO NOTHING");
+  q->bind(1, job_id)
+      .bind(2, summary.storage_modulus())
+      .bind(3, summary.loss_modulus())
+      .bind(4, summary.loop_area())
+      .bind(5, summary.has_diffusion() ? std::optional<double>(summary.diffusion()) : std::nullopt)
+      .bind(6, summary.dr_over_gamma0())
+      .bind(7, summary.reversible() ? 1 : 0)
+      .bind(8, summary.early_stopped() ? 1 : 0)
+      .bind(9, summary.cycles_saved())
+      .bind(10, summary.steps())
+      .bind(11, summary.wall_seconds())
+      .bind(12, summary.steps_per_second())
+      .bind(13, summary.dt_effective())
+      .bind_blob(14, trajectories.SerializeAsString())
+      .bind(15, now_unix_ms);
+  q->run();
+}
+
+std::optional<v1::JobSummary> Store::result(int64_t job_id) {
+  auto q = query(
+      "SELECT storage_modulus, loss_modulus, loop_area, diffusion, dr_over_gamma0, reversible, "
+      "early_stopped, cycles_saved, steps, wall_seconds, steps_per_second, dt_effective, "
+      "trajectories FROM results WHERE job_id = ?");
+  q->bind(1, job_id);
+  if (!q->step()) return std::nullopt;
+  v1::JobSummary summary;
+  summary.set_storage_modulus(q->column_double(0));
+  summary.set_loss_modulus(q->column_double(1));
+  summary.set_loop_area(q->column_double(2));
+  if (!q->is_null(3)) summary.set_diffusion(q->column_double(3));
+  summary.set_dr_over_gamma0(q->column_double(4));
+  summary.set_reversible(q->column_int(5) != 0);
+  summary.set_early_stopped(q->column_int(6) != 0);
+  summary.set_cycles_saved(q->column_int(7));
+  summary.set_steps(q->column_int64(8));
+  summary.set_wall_seconds(q->column_double(9));
+  summary.set_steps_per_second(q->column_double(10));
+  summary.set_dt_effective(q->column_double(11));
+  v1::TrajectoriesResponse trajectories;
+  if (!trajectories.ParseFromString(q->column_blob(12))) {
+    throw std::runtime_error("corrupt trajectories of job " + std::to_string(job_id));
+  }
+  *summary.mutable_trajectories() = trajectories.trajectories();
+  return summary;
+}
+
+}  // namespace granrheo::server

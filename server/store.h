@@ -1,0 +1,149 @@
+// The server's SQLite file: schema, migrations and typed rows. One Store is one connection in
+// WAL mode with a busy timeout and foreign keys on, opened and migrated at start-up. The
+// tables are meant to be read by people with `sqlite3` too (docs/service.md "Schema").
+//
+// REQUIRES: one thread at a time (JobQueue holds a mutex around every use); multi-row changes
+// are wrapped by the caller in a sqlite::Transaction from transaction().
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "granrheo.pb.h"
+#include "server/sqlite.h"
+
+namespace granrheo::server {
+
+inline constexpr int kSchemaVersion = 1;
+
+// Text of a job state in the jobs table ("queued", "leased", ...) and back.
+const char* job_state_name(v1::JobState state);
+v1::JobState parse_job_state(const std::string& text);
+
+struct SweepRow {
+  std::string id;
+  std::string name;
+  int priority = 0;
+  bool cancelled = false;
+  int64_t created_unix_ms = 0;
+  v1::SweepSpec spec;
+};
+
+struct JobRow {
+  int64_t id = 0;
+  std::string params_hash;
+  v1::JobParams params;
+  int cycles_total = 0;
+  int priority = 0;
+  v1::JobState state = v1::QUEUED;
+  int attempts = 0;
+  std::string lease_id;  // empty: no lease
+  std::string lease_owner;
+  int64_t lease_expiry_unix_ms = 0;
+  int cycles_done = 0;
+  std::string last_error;
+  int64_t created_unix_ms = 0;
+};
+
+// A job as one sweep sees it: its grid point and sample index in that sweep.
+struct SweepJob {
+  JobRow job;
+  double mu = 0;
+  double gamma0 = 0;
+  int sample = 0;
+};
+
+struct StoredCheckpoint {
+  int cycles_done = 0;
+  std::string state;
+};
+
+// Cycle rows of a set of jobs stored recently (for the ETA).
+struct RecentCycles {
+  int64_t count = 0;
+  int64_t earliest_unix_ms = 0;
+};
+
+class Store {
+ public:
+  // Opens or creates the file and migrates its schema to kSchemaVersion. Throws
+  // sqlite::SqliteError, or std::runtime_error when the file's schema is newer than this
+  // server knows.
+  explicit Store(const std::string& path);
+  ~Store();
+  Store(const Store&) = delete;
+  Store& operator=(const Store&) = delete;
+
+  int schema_version();
+  // An IMMEDIATE transaction: every change below is made inside one, committed before the
+  // caller acknowledges anything.
+  sqlite::Transaction transaction() { return sqlite::Transaction(db_); }
+
+  void insert_sweep(const SweepRow& sweep);
+  std::optional<SweepRow> find_sweep(const std::string& id);
+  std::vector<SweepRow> list_sweeps();
+  void set_sweep_cancelled(const std::string& id);
+
+  // Inserts a new job and returns its id.
+  int64_t insert_job(const JobRow& job);
+  std::optional<JobRow> find_job(int64_t id);
+  std::optional<JobRow> find_job_by_hash(const std::string& params_hash);
+  // Writes every mutable column of the job (state, attempts, lease, progress, error, priority).
+  void update_job(const JobRow& job, int64_t now_unix_ms);
+  // The queued job to run next: highest priority, then oldest.
+  std::optional<int64_t> next_queued_job();
+  // Leased jobs whose lease expired before `now`.
+  std::vector<int64_t> expired_leases(int64_t now_unix_ms);
+
+  void link_sweep_job(const std::string& sweep_id, int64_t job_id, double mu, double gamma0,
+                      int sample);
+  std::vector<SweepJob> sweep_jobs(const std::string& sweep_id);
+  // Max priority over the live (not cancelled) sweeps holding the job; nullopt if none.
+  std::optional<int> live_priority(int64_t job_id);
+  std::optional<SweepJob> find_sweep_job(const std::string& sweep_id, double mu, double gamma0,
+                                         int sample);
+
+  // Idempotent by (job, cycle): a repeated report of a cycle overwrites it with its values.
+  void upsert_cycle(int64_t job_id, const v1::CycleRow& row, int64_t now_unix_ms);
+  std::vector<v1::CycleRow> cycles(int64_t job_id);
+  int64_t cycle_count();
+  RecentCycles recent_cycles(const std::string& sweep_id, int64_t since_unix_ms);
+
+  // The latest checkpoint per job (a new one replaces the old).
+  void put_checkpoint(int64_t job_id, int cycles_done, const std::string& state,
+                      int64_t now_unix_ms);
+  std::optional<StoredCheckpoint> checkpoint(int64_t job_id);
+  void delete_checkpoint(int64_t job_id);
+
+  void put_result(int64_t job_id, const v1::JobSummary& summary, int64_t now_unix_ms);
+  // The summary with its trajectories.
+  std::optional<v1::JobSummary> result(int64_t job_id);
+
+ private:
+  // A cached prepared statement, reset when the Query goes out of scope so that no read
+  // statement keeps a transaction open.
+  class Query {
+   public:
+    explicit Query(sqlite::Statement& statement) : statement_(statement) {}
+    ~Query() { statement_.reset(); }
+    Query(const Query&) = delete;
+    Query& operator=(const Query&) = delete;
+    sqlite::Statement* operator->() { return &statement_; }
+    sqlite::Statement& row() { return statement_; }
+
+   private:
+    sqlite::Statement& statement_;
+  };
+  Query query(const char* sql);
+  void migrate();
+  JobRow read_job(sqlite::Statement& row, int first_column);
+
+  sqlite::Database db_;
+  std::map<const char*, std::unique_ptr<sqlite::Statement>> statements_;
+};
+
+}  // namespace granrheo::server

@@ -1,0 +1,382 @@
+#include "server/validation.h"
+
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/io/zero_copy_stream_impl_lite.h>
+#include <google/protobuf/unknown_field_set.h>
+#include <openssl/evp.h>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <set>
+#include <stdexcept>
+
+#include "granrheo/engine/limits.h"
+#include "granrheo/engine/params.h"
+
+namespace granrheo::server {
+
+namespace limits = engine::limits;
+
+namespace {
+
+std::string number(double value) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%g", value);
+  return text;
+}
+
+std::string number(int64_t value) { return std::to_string(value); }
+
+// Collects errors for one message, each field named under `prefix`.
+class Checker {
+ public:
+  Checker(std::vector<FieldError>* errors, std::string prefix)
+      : errors_(errors), prefix_(std::move(prefix)) {}
+
+  void fail(const std::string& field, const std::string& message) {
+    errors_->push_back({prefix_ + field, message});
+  }
+
+  // lo < value <= hi (or lo <= value when lo_inclusive), finite.
+  void real(const std::string& field, double value, double lo, bool lo_inclusive, double hi,
+            bool hi_inclusive) {
+    const bool above_lo = lo_inclusive ? value >= lo : value > lo;
+    const bool below_hi = hi_inclusive ? value <= hi : value < hi;
+    if (std::isfinite(value) && above_lo && below_hi) return;
+    fail(field, "must be in " + std::string(lo_inclusive ? "[" : "(") + number(lo) + ", " +
+                    number(hi) + (hi_inclusive ? "]" : ")") + ", got " + number(value));
+  }
+
+  void integer(const std::string& field, int64_t value, int64_t lo, int64_t hi) {
+    if (value >= lo && value <= hi) return;
+    fail(field, "must be in [" + number(lo) + ", " + number(hi) + "], got " + number(value));
+  }
+
+ private:
+  std::vector<FieldError>* errors_;
+  std::string prefix_;
+};
+
+// The API's spelling of a contact law. engine::to_string says the same, but it is compiled in
+// the engine, which the server does not link.
+const char* contact_law_name(engine::ContactLaw law) {
+  switch (law) {
+    case engine::ContactLaw::kPaper:
+      return "paper";
+    case engine::ContactLaw::kLammps:
+      return "lammps";
+  }
+  return "paper";
+}
+
+void check_preparation(const v1::Preparation& preparation, double phi, Checker& check) {
+  if (preparation.has_phi_initial()) {
+    check.real("preparation.phi_initial", preparation.phi_initial(), 0.0, false, phi, true);
+  }
+  if (preparation.has_phi_step()) {
+    check.real("preparation.phi_step", preparation.phi_step(), 0.0, false, 0.1, true);
+  }
+  if (preparation.has_steps_per_compression()) {
+    check.integer("preparation.steps_per_compression", preparation.steps_per_compression(), 1,
+                  limits::kMaxStepsPerCompression);
+  }
+  if (preparation.has_relax_max_steps()) {
+    check.integer("preparation.relax_max_steps", preparation.relax_max_steps(), 1,
+                  limits::kMaxRelaxSteps);
+  }
+  if (preparation.has_relax_temperature()) {
+    check.real("preparation.relax_temperature", preparation.relax_temperature(), 0.0, false, 1.0,
+               true);
+  }
+}
+
+void check_protocol(const v1::Protocol& given, Checker& check) {
+  const v1::Protocol protocol = canonical_protocol(given);
+  check.integer("protocol.n_particles", protocol.n_particles(), limits::kMinParticles,
+                limits::kMaxParticles);
+  check.real("protocol.phi", protocol.phi(), limits::kMinPhiExclusive, false,
+             limits::kMaxPhiExclusive, false);
+  check.real("protocol.omega", protocol.omega(), 0.0, false, limits::kMaxOmega, true);
+  check.real("protocol.dt", protocol.dt(), limits::kMinDt, true, limits::kMaxDt, true);
+  check.integer("protocol.cycles", protocol.cycles(), 1, limits::kMaxCycles);
+  check.real("protocol.kn", protocol.kn(), 0.0, false, limits::kMaxStiffness, true);
+  check.real("protocol.kt", protocol.kt(), 0.0, true, limits::kMaxStiffness, true);
+  check.real("protocol.eta_n", protocol.eta_n(), 0.0, true, limits::kMaxStiffness, true);
+  check.real("protocol.eta_t", protocol.eta_t(), 0.0, true, limits::kMaxStiffness, true);
+  if (protocol.contact_law() != contact_law_name(engine::ContactLaw::kPaper) &&
+      protocol.contact_law() != contact_law_name(engine::ContactLaw::kLammps)) {
+    check.fail("protocol.contact_law",
+               "must be \"paper\" or \"lammps\", got \"" + protocol.contact_law() + "\"");
+  }
+  check_preparation(given.preparation(), protocol.phi(), check);
+  check.integer("protocol.msd_reference_cycle", protocol.msd_reference_cycle(), 0,
+                protocol.cycles());
+  if (protocol.trajectory_particles_size() > limits::kMaxTrajectoryParticles) {
+    check.fail("protocol.trajectory_particles",
+               "at most " + number(int64_t{limits::kMaxTrajectoryParticles}) + " particles, got " +
+                   number(int64_t{protocol.trajectory_particles_size()}));
+  } else {
+    std::set<int> seen;
+    for (int i = 0; i < protocol.trajectory_particles_size(); ++i) {
+      const int particle = protocol.trajectory_particles(i);
+      const std::string field = "protocol.trajectory_particles[" + std::to_string(i) + "]";
+      check.integer(field, particle, 0, protocol.n_particles() - 1);
+      if (!seen.insert(particle).second)
+        check.fail(field, "duplicate particle " + number(int64_t{particle}));
+    }
+  }
+  check.integer("protocol.trajectory_samples_per_cycle", protocol.trajectory_samples_per_cycle(), 1,
+                limits::kMaxTrajectorySamplesPerCycle);
+  const v1::EarlyStop& early_stop = given.early_stop();
+  if (early_stop.has_dr_tolerance()) {
+    check.real("protocol.early_stop.dr_tolerance", early_stop.dr_tolerance(), 0.0, false, 1.0,
+               true);
+  }
+  if (early_stop.has_modulus_tolerance()) {
+    check.real("protocol.early_stop.modulus_tolerance", early_stop.modulus_tolerance(), 0.0, false,
+               1.0, true);
+  }
+  if (early_stop.has_consecutive_cycles()) {
+    check.integer("protocol.early_stop.consecutive_cycles", early_stop.consecutive_cycles(), 1,
+                  protocol.cycles());
+  }
+}
+
+// A grid list: non-empty, bounded length, every value in range, no value twice (a repeated
+// value would make one grid point two rows of the same job).
+void check_grid(const std::string& field, const google::protobuf::RepeatedField<double>& values,
+                double lo, bool lo_inclusive, double hi, Checker& check) {
+  if (values.empty()) {
+    check.fail(field, "must list at least one value");
+    return;
+  }
+  if (values.size() > kMaxGridValues) {
+    check.fail(field, "at most " + number(int64_t{kMaxGridValues}) + " values, got " +
+                          number(int64_t{values.size()}));
+    return;
+  }
+  std::set<double> seen;
+  for (int i = 0; i < values.size(); ++i) {
+    const std::string item = field + "[" + std::to_string(i) + "]";
+    check.real(item, values[i], lo, lo_inclusive, hi, true);
+    // +0.0 and -0.0 compare equal, so they count as one value.
+    if (std::isfinite(values[i]) && !seen.insert(values[i]).second) {
+      check.fail(item, "duplicate value " + number(values[i]));
+    }
+  }
+}
+
+}  // namespace
+
+void find_unknown_fields(const google::protobuf::Message& message, const std::string& prefix,
+                         std::vector<FieldError>* errors) {
+  const google::protobuf::Reflection* reflection = message.GetReflection();
+  const google::protobuf::UnknownFieldSet& unknown = reflection->GetUnknownFields(message);
+  for (int i = 0; i < unknown.field_count(); ++i) {
+    errors->push_back({prefix, "unknown field number " + std::to_string(unknown.field(i).number()) +
+                                   " (not in this server's granrheo.proto)"});
+  }
+  std::vector<const google::protobuf::FieldDescriptor*> fields;
+  reflection->ListFields(message, &fields);
+  for (const auto* field : fields) {
+    if (field->cpp_type() != google::protobuf::FieldDescriptor::CPPTYPE_MESSAGE) continue;
+    const std::string name = prefix.empty() ? field->name() : prefix + "." + field->name();
+    if (field->is_repeated()) {
+      for (int j = 0; j < reflection->FieldSize(message, field); ++j) {
+        find_unknown_fields(reflection->GetRepeatedMessage(message, field, j),
+                            name + "[" + std::to_string(j) + "]", errors);
+      }
+    } else {
+      find_unknown_fields(reflection->GetMessage(message, field), name, errors);
+    }
+  }
+}
+
+std::vector<FieldError> validate_submit(const v1::SubmitRequest& request) {
+  std::vector<FieldError> errors;
+  find_unknown_fields(request, "", &errors);
+  if (!request.has_spec()) {
+    errors.push_back({"spec", "is required"});
+    return errors;
+  }
+  const v1::SweepSpec& spec = request.spec();
+  Checker check(&errors, "spec.");
+  if (spec.name().size() > kMaxNameLength) {
+    check.fail("name", "at most " + number(int64_t(kMaxNameLength)) + " characters, got " +
+                           number(int64_t(spec.name().size())));
+  }
+  check_protocol(spec.protocol(), check);
+  check_grid("mu", spec.mu(), 0.0, true, limits::kMaxMu, check);
+  check_grid("gamma0", spec.gamma0(), 0.0, false, limits::kMaxGamma0, check);
+  check.integer("samples", spec.samples(), 1, kMaxSamples);
+  const uint64_t base_seed = spec.base_seed() == 0 ? 1 : spec.base_seed();
+  if (spec.samples() > 0 && base_seed > std::numeric_limits<uint64_t>::max() -
+                                            static_cast<uint64_t>(spec.samples() - 1)) {
+    check.fail("base_seed", "base_seed + samples - 1 must fit in 64 bits, got base_seed " +
+                                std::to_string(base_seed));
+  }
+  const int64_t jobs = int64_t{spec.mu_size()} * spec.gamma0_size() * spec.samples();
+  if (jobs > kMaxJobsPerSweep) {
+    check.fail("mu x gamma0 x samples",
+               "at most " + number(kMaxJobsPerSweep) + " jobs, got " + number(jobs));
+  }
+  return errors;
+}
+
+namespace {
+
+// Every double (and float) anywhere in the message must be finite.
+void find_non_finite(const google::protobuf::Message& message, const std::string& prefix,
+                     std::vector<FieldError>* errors) {
+  using google::protobuf::FieldDescriptor;
+  const google::protobuf::Reflection* reflection = message.GetReflection();
+  std::vector<const FieldDescriptor*> fields;
+  reflection->ListFields(message, &fields);
+  for (const FieldDescriptor* field : fields) {
+    const std::string name = prefix + "." + field->name();
+    const int count = field->is_repeated() ? reflection->FieldSize(message, field) : 1;
+    for (int i = 0; i < count; ++i) {
+      const std::string item = field->is_repeated() ? name + "[" + std::to_string(i) + "]" : name;
+      if (field->cpp_type() == FieldDescriptor::CPPTYPE_MESSAGE) {
+        find_non_finite(field->is_repeated() ? reflection->GetRepeatedMessage(message, field, i)
+                                             : reflection->GetMessage(message, field),
+                        item, errors);
+      } else if (field->cpp_type() == FieldDescriptor::CPPTYPE_DOUBLE) {
+        const double value = field->is_repeated() ? reflection->GetRepeatedDouble(message, field, i)
+                                                  : reflection->GetDouble(message, field);
+        if (!std::isfinite(value)) {
+          errors->push_back({item, "must be finite, got " + number(value)});
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+
+void check_id(const std::string& field, const std::string& id, std::vector<FieldError>* errors) {
+  if (id.empty()) {
+    errors->push_back({field, "is required"});
+  } else if (id.size() > kMaxIdLength) {
+    errors->push_back({field, "at most " + std::to_string(kMaxIdLength) + " characters, got " +
+                                  std::to_string(id.size())});
+  }
+}
+
+std::vector<FieldError> validate_report(const v1::JobReport& report) {
+  std::vector<FieldError> errors;
+  find_unknown_fields(report, "report", &errors);
+  check_id("report.job_id", report.job_id(), &errors);
+  check_id("report.lease_id", report.lease_id(), &errors);
+  find_non_finite(report, "report", &errors);
+  switch (report.body_case()) {
+    case v1::JobReport::BODY_NOT_SET:
+      errors.push_back({"report.body",
+                        "one of heartbeat, cycle, checkpoint, finished, failed, "
+                        "release is required"});
+      break;
+    case v1::JobReport::kCheckpoint:
+      if (report.checkpoint().state().empty()) {
+        errors.push_back({"report.checkpoint.state", "is empty"});
+      }
+      break;
+    case v1::JobReport::kFailed:
+      if (report.failed().reason().empty()) {
+        errors.push_back({"report.failed.reason", "is required"});
+      }
+      break;
+    default:
+      break;
+  }
+  return errors;
+}
+
+std::string describe(const std::vector<FieldError>& errors) {
+  constexpr size_t kShown = 5;
+  std::string text;
+  for (size_t i = 0; i < errors.size() && i < kShown; ++i) {
+    if (i) text += "; ";
+    text += errors[i].to_string();
+  }
+  if (errors.size() > kShown) {
+    text += "; and " + std::to_string(errors.size() - kShown) + " more";
+  }
+  return text;
+}
+
+v1::Protocol canonical_protocol(const v1::Protocol& given) {
+  const engine::Params defaults;
+  const engine::PreparationParams& prep = defaults.preparation;
+  // x + 0.0 turns -0.0 into +0.0 and leaves every other value alone.
+  auto normal = [](double value) { return value + 0.0; };
+  v1::Protocol protocol = given;
+  protocol.set_n_particles(given.has_n_particles() ? given.n_particles() : defaults.n_particles);
+  protocol.set_phi(given.has_phi() ? given.phi() : defaults.phi);
+  protocol.set_omega(given.has_omega() ? given.omega() : defaults.omega);
+  protocol.set_dt(given.has_dt() ? given.dt() : defaults.dt);
+  protocol.set_cycles(given.has_cycles() ? given.cycles() : defaults.cycles);
+  protocol.set_kn(given.has_kn() ? given.kn() : defaults.kn);
+  protocol.set_kt(normal(given.has_kt() ? given.kt() : defaults.kt));
+  protocol.set_eta_n(normal(given.has_eta_n() ? given.eta_n() : defaults.eta_n));
+  protocol.set_eta_t(normal(given.has_eta_t() ? given.eta_t() : defaults.eta_t));
+  protocol.set_contact_law(given.has_contact_law() ? given.contact_law()
+                                                   : contact_law_name(defaults.contact_law));
+  v1::Preparation* p = protocol.mutable_preparation();
+  const v1::Preparation& g = given.preparation();
+  p->set_phi_initial(g.has_phi_initial() ? g.phi_initial() : prep.phi_initial);
+  p->set_phi_step(g.has_phi_step() ? g.phi_step() : prep.phi_step);
+  p->set_steps_per_compression(g.has_steps_per_compression() ? g.steps_per_compression()
+                                                             : prep.steps_per_compression);
+  p->set_relax_max_steps(g.has_relax_max_steps() ? g.relax_max_steps() : prep.relax_max_steps);
+  p->set_relax_temperature(g.has_relax_temperature() ? g.relax_temperature()
+                                                     : prep.relax_temperature);
+  protocol.set_msd_reference_cycle(given.has_msd_reference_cycle() ? given.msd_reference_cycle()
+                                                                   : defaults.msd_reference_cycle);
+  protocol.set_trajectory_samples_per_cycle(given.has_trajectory_samples_per_cycle() &&
+                                                    !given.trajectory_particles().empty()
+                                                ? given.trajectory_samples_per_cycle()
+                                                : defaults.trajectory_samples_per_cycle);
+  v1::EarlyStop* stop = protocol.mutable_early_stop();
+  const v1::EarlyStop& s = given.early_stop();
+  const bool stop_given = s.enabled();
+  stop->set_dr_tolerance(stop_given && s.has_dr_tolerance() ? s.dr_tolerance()
+                                                            : defaults.early_stop.dr_tolerance);
+  stop->set_modulus_tolerance(stop_given && s.has_modulus_tolerance()
+                                  ? s.modulus_tolerance()
+                                  : defaults.early_stop.modulus_tolerance);
+  stop->set_consecutive_cycles(stop_given && s.has_consecutive_cycles()
+                                   ? s.consecutive_cycles()
+                                   : defaults.early_stop.consecutive_cycles);
+  return protocol;
+}
+
+uint64_t sample_seed(const v1::SweepSpec& spec, int sample) {
+  return (spec.base_seed() == 0 ? 1 : spec.base_seed()) + static_cast<uint64_t>(sample);
+}
+
+std::string canonical_hash(const v1::JobParams& params) {
+  std::string bytes;
+  {
+    google::protobuf::io::StringOutputStream stream(&bytes);
+    google::protobuf::io::CodedOutputStream coded(&stream);
+    // Deterministic: map and unknown-field order can never change the hash of equal jobs.
+    coded.SetSerializationDeterministic(true);
+    params.SerializeToCodedStream(&coded);
+  }
+  unsigned char digest[EVP_MAX_MD_SIZE];
+  unsigned int length = 0;
+  if (EVP_Digest(bytes.data(), bytes.size(), digest, &length, EVP_sha256(), nullptr) != 1) {
+    throw std::runtime_error("SHA-256 of job parameters failed");
+  }
+  static constexpr char kHex[] = "0123456789abcdef";
+  std::string hex;
+  hex.reserve(2 * length);
+  for (unsigned int i = 0; i < length; ++i) {
+    hex += kHex[digest[i] >> 4];
+    hex += kHex[digest[i] & 15];
+  }
+  return hex;
+}
+
+}  // namespace granrheo::server

@@ -1,0 +1,59 @@
+// Range checks of everything a client submits, against the engine's limits.h (the server
+// never links the engine, so it cannot call engine::validate()), and the canonical form of a
+// job's parameters that identical-job sharing hashes.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "granrheo.pb.h"
+
+namespace granrheo::server {
+
+// Caps of the service itself, beyond the engine's per-job limits.
+inline constexpr int kMaxSamples = 1000;
+inline constexpr int kMaxGridValues = 1000;  // entries of the mu or of the gamma0 list
+inline constexpr int64_t kMaxJobsPerSweep = 10'000;
+inline constexpr size_t kMaxNameLength = 200;
+inline constexpr size_t kMaxIdLength = 128;  // sweep, job, lease and worker ids
+
+// One refused field, spelt as in the API ("spec.gamma0[2]") with the allowed range.
+struct FieldError {
+  std::string field;
+  std::string message;  // "must be in (0, 1], got 0"
+  std::string to_string() const { return field + ": " + message; }
+};
+
+// Every problem of a submission, in field order (empty when acceptable). Unknown fields
+// (a newer or foreign client's) are refused too, so nothing sent is silently ignored.
+std::vector<FieldError> validate_submit(const v1::SubmitRequest& request);
+
+// Problems of a message's unknown fields anywhere inside it, `prefix` naming the message.
+void find_unknown_fields(const google::protobuf::Message& message, const std::string& prefix,
+                         std::vector<FieldError>* errors);
+
+// A worker's report: ids present and bounded, a body set, every number finite (a diverged
+// job must report a JobFailure, never store NaN), no unknown fields.
+std::vector<FieldError> validate_report(const v1::JobReport& report);
+
+// An id of a request (`field` names it): non-empty, at most kMaxIdLength characters.
+void check_id(const std::string& field, const std::string& id, std::vector<FieldError>* errors);
+
+// The message of an INVALID_ARGUMENT status: the first few errors, "; "-joined.
+std::string describe(const std::vector<FieldError>& errors);
+
+// The protocol with every optional field set (defaults from engine/params.h) and fields that
+// cannot change a job's result normalised (early-stop tolerances when it is off, trajectory
+// sampling when no particle is traced, -0.0), so equal jobs serialise equally.
+// REQUIRES: the protocol passed validation.
+v1::Protocol canonical_protocol(const v1::Protocol& protocol);
+
+// The seed of sample `sample` (0-based) of a sweep.
+uint64_t sample_seed(const v1::SweepSpec& spec, int sample);
+
+// SHA-256 (lower-case hex) of the deterministic serialisation of canonical JobParams: equal
+// hashes mean identical jobs, computed once and shared across sweeps.
+std::string canonical_hash(const v1::JobParams& params);
+
+}  // namespace granrheo::server
