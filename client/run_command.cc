@@ -250,85 +250,58 @@ void add_run_command(CLI::App& app) {
       "Lees-Edwards boundaries, and prints per cycle the storage and loss moduli G', G'' "
       "(units of kn), the loop area A/(gamma0 d0)^2, dr, MSD and the energy balance. Units: "
       "d0 = m = kn = 1, so time is in t0 = sqrt(m/kn).");
-  command->add_option("--mu", p.mu, "Coulomb friction coefficient mu (>= 0)")
-      ->capture_default_str();
-  command->add_option("--gamma0", p.gamma0, "Strain amplitude gamma0, in (0, 1]")
-      ->capture_default_str();
-  command
-      ->add_option("--omega", p.omega,
-                   "Angular frequency omega in 1/t0, in (0, 1]; the paper's quasi-static "
-                   "value is 1e-4 (one cycle = 2 pi / omega)")
-      ->capture_default_str();
-  command->add_option("--cycles", p.cycles, "Number of shear cycles N_c")->capture_default_str();
-  command
-      ->add_option("--dt", p.dt,
-                   "Time step in t0; the engine uses T / ceil(T / dt) so that a cycle is a "
-                   "whole number of steps. Safe range (0, 0.15]")
-      ->capture_default_str();
-  command->add_option("--N", p.n_particles, "Number of disks")->capture_default_str();
-  command->add_option("--phi", p.phi, "Packing fraction (area of the disks / L^2), in (0, 0.95)")
-      ->capture_default_str();
-  command->add_option("--seed", p.seed, "Random seed of the preparation (the job's sample)")
-      ->capture_default_str();
-  command->add_option("--kn", p.kn, "Normal spring constant (the unit of stress)")
-      ->capture_default_str();
-  command->add_option("--kt", p.kt, "Tangential spring constant")->capture_default_str();
-  command->add_option("--eta-n", p.eta_n, "Normal dashpot coefficient (velocity damping)")
-      ->capture_default_str();
-  command->add_option("--eta-t", p.eta_t, "Tangential dashpot coefficient")->capture_default_str();
-  command
-      ->add_option("--contact", options->contact_law,
-                   "Tangential contact law: 'paper' (Coulomb cap on the trial force, spring "
-                   "frozen while sliding) or 'lammps' (LAMMPS's linear_history, for "
-                   "cross-checking only)")
-      ->check(CLI::IsMember({"paper", "lammps"}))
-      ->capture_default_str();
-  command
-      ->add_option("--msd-reference", p.msd_reference_cycle,
-                   "Reference cycle n0 of the MSD (paper: 100); D needs 100 cycles past it")
-      ->capture_default_str();
+  // Every option shows its default in --help.
+  auto option = [command](const std::string& name, auto& variable, const std::string& help) {
+    return command->add_option(name, variable, help)->capture_default_str();
+  };
+  option("--mu", p.mu, "Coulomb friction coefficient mu (>= 0)");
+  option("--gamma0", p.gamma0, "Strain amplitude gamma0, in (0, 1]");
+  option("--omega", p.omega,
+         "Angular frequency omega in 1/t0, in (0, 1]; the paper's quasi-static "
+         "value is 1e-4 (one cycle = 2 pi / omega)");
+  option("--cycles", p.cycles, "Number of shear cycles N_c");
+  option("--dt", p.dt,
+         "Time step in t0; the engine uses T / ceil(T / dt) so that a cycle is a "
+         "whole number of steps. Safe range (0, 0.15]");
+  option("--N", p.n_particles, "Number of disks");
+  option("--phi", p.phi, "Packing fraction (area of the disks / L^2), in (0, 0.95)");
+  option("--seed", p.seed, "Random seed of the preparation (the job's sample)");
+  option("--kn", p.kn, "Normal spring constant (the unit of stress)");
+  option("--kt", p.kt, "Tangential spring constant");
+  option("--eta-n", p.eta_n, "Normal dashpot coefficient (velocity damping)");
+  option("--eta-t", p.eta_t, "Tangential dashpot coefficient");
+  option("--contact", options->contact_law,
+         "Tangential contact law: 'paper' (Coulomb cap on the trial force, spring "
+         "frozen while sliding) or 'lammps' (LAMMPS's linear_history, for "
+         "cross-checking only)")
+      ->check(CLI::IsMember({"paper", "lammps"}));
+  option("--msd-reference", p.msd_reference_cycle,
+         "Reference cycle n0 of the MSD (paper: 100); D needs 100 cycles past it");
   command
       ->add_option("--trajectory-particles", p.trajectory_particles,
                    "Particle ids (0-based, comma separated) whose non-affine trajectory x~, y~ "
                    "is sampled over the last two cycles (in --format json)")
       ->delimiter(',');
-  command
-      ->add_option("--trajectory-samples", p.trajectory_samples_per_cycle,
-                   "Samples per cycle of those trajectories")
-      ->capture_default_str();
+  option("--trajectory-samples", p.trajectory_samples_per_cycle,
+         "Samples per cycle of those trajectories");
   command->add_flag("--early-stop", p.early_stop.enabled,
                     "End the job early once it is periodic: dr/gamma0 and the cycle-to-cycle "
                     "change of G', G'' below the tolerances for --early-stop-cycles cycles");
-  command->add_option("--early-stop-dr", p.early_stop.dr_tolerance, "dr/gamma0 tolerance (d0)")
-      ->capture_default_str();
-  command
-      ->add_option("--early-stop-modulus", p.early_stop.modulus_tolerance,
-                   "Relative tolerance on the cycle-to-cycle change of G' and G''")
-      ->capture_default_str();
-  command
-      ->add_option("--early-stop-cycles", p.early_stop.consecutive_cycles,
-                   "Cycles in a row that must meet the tolerances")
-      ->capture_default_str();
-  command
-      ->add_option("--prep-phi-initial", p.preparation.phi_initial,
-                   "Preparation: packing fraction of the random start (overlaps allowed)")
-      ->capture_default_str();
-  command
-      ->add_option("--prep-phi-step", p.preparation.phi_step,
-                   "Preparation: increase of phi per affine compression")
-      ->capture_default_str();
-  command
-      ->add_option("--prep-steps", p.preparation.steps_per_compression,
-                   "Preparation: MD steps after each compression")
-      ->capture_default_str();
-  command
-      ->add_option("--prep-relax-max-steps", p.preparation.relax_max_steps,
-                   "Preparation: step budget of the final relaxation; failing it is an error")
-      ->capture_default_str();
-  command
-      ->add_option("--prep-relax-temperature", p.preparation.relax_temperature,
-                   "Preparation: relax until T_K = sum |p|^2 / (m N) is below this (kn d0^2)")
-      ->capture_default_str();
+  option("--early-stop-dr", p.early_stop.dr_tolerance, "dr/gamma0 tolerance (d0)");
+  option("--early-stop-modulus", p.early_stop.modulus_tolerance,
+         "Relative tolerance on the cycle-to-cycle change of G' and G''");
+  option("--early-stop-cycles", p.early_stop.consecutive_cycles,
+         "Cycles in a row that must meet the tolerances");
+  option("--prep-phi-initial", p.preparation.phi_initial,
+         "Preparation: packing fraction of the random start (overlaps allowed)");
+  option("--prep-phi-step", p.preparation.phi_step,
+         "Preparation: increase of phi per affine compression");
+  option("--prep-steps", p.preparation.steps_per_compression,
+         "Preparation: MD steps after each compression");
+  option("--prep-relax-max-steps", p.preparation.relax_max_steps,
+         "Preparation: step budget of the final relaxation; failing it is an error");
+  option("--prep-relax-temperature", p.preparation.relax_temperature,
+         "Preparation: relax until T_K = sum |p|^2 / (m N) is below this (kn d0^2)");
   command
       ->add_option("--packing", options->packing_path,
                    "Shear this packing instead of preparing one: a LAMMPS data file "
@@ -340,17 +313,13 @@ void add_run_command(CLI::App& app) {
   command->add_option("--trajectory", options->trajectory_path,
                       "Write extended XYZ frames (OVITO) of the whole packing: at t = 0, at "
                       "every cycle end, and --frames-per-cycle times per cycle");
-  command
-      ->add_option("--frames-per-cycle", options->frames_per_cycle,
-                   "Frames per cycle in --trajectory (0: cycle ends only)")
-      ->check(CLI::Range(0, 10000))
-      ->capture_default_str();
-  command
-      ->add_option("--format", options->format,
-                   "Output on stdout: 'table' (for people), 'json' (one object, full "
-                   "precision), 'csv' (one row per cycle)")
-      ->check(CLI::IsMember({"table", "json", "csv"}))
-      ->capture_default_str();
+  option("--frames-per-cycle", options->frames_per_cycle,
+         "Frames per cycle in --trajectory (0: cycle ends only)")
+      ->check(CLI::Range(0, 10000));
+  option("--format", options->format,
+         "Output on stdout: 'table' (for people), 'json' (one object, full "
+         "precision), 'csv' (one row per cycle)")
+      ->check(CLI::IsMember({"table", "json", "csv"}));
   command->add_flag("--quiet,-q", options->quiet, "No progress bar on stderr");
   command->callback([options, command] { run_command(*options, *command); });
 }
