@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # A real single-node Slurm runs deploy/slurm/granrheo-workers.sbatch: this test starts munged,
 # slurmctld and slurmd itself (no systemd), a granrheo-server on loopback, submits a small
-# sweep, runs the worker job array with `sbatch --wait`, and checks that the sweep completed
-# through the array alone (no other worker exists) with a result row per grid point.
+# sweep, submits the worker job array with README.md's own sbatch line (the block marked
+# readme-test: slurm), and checks that the sweep completed through the array alone (no other
+# worker exists) with a result row per grid point.
 #
-# Usage: slurm_test.sh SERVER_BIN WORKER_BIN CLI_BIN SBATCH_SCRIPT
+# Usage: slurm_test.sh SERVER_BIN WORKER_BIN CLI_BIN SOURCE_DIR
 # Requires root (slurmd and munged) and the packages slurmctld slurmd slurm-client munge;
 # without them it exits 77, which ctest reports as SKIPPED with the reason printed. Uses
 # Slurm's default ports 6817/6818, so at most one such test per machine at a time.
@@ -13,7 +14,7 @@ set -euo pipefail
 server_bin=$1
 worker_bin=$2
 cli_bin=$3
-sbatch_script=$4
+source_dir=$4
 
 skip() {
   echo "SKIPPED: $*"
@@ -196,11 +197,22 @@ sweep=$(cli submit --name slurm-test --mu 0.1,1 --gamma0 1e-2 --samples 1 --N 64
 [[ -n "${sweep}" ]] || fail "granrheo submit printed no sweep id"
 echo "granrheo: submitted sweep ${sweep}"
 
-# Two array tasks, one CPU each; they exit once the queue is empty.
-job_id=$(sbatch --parsable --array=0-1 --output="${scratch}/worker-%A_%a.out" \
-  --export="ALL,GRANRHEO_SERVER=${server_address},GRANRHEO_TOKEN_FILE=${scratch}/worker.token,GRANRHEO_WORKER=${worker_bin}" \
-  "${sbatch_script}")
-job_id=${job_id%%;*}
+# README.md's block, run as a user would: from a folder with deploy/ in it, with the
+# environment it names exported and granrheo-worker on PATH. Its tasks write their output
+# files here.
+readme_block=$(awk '/^<!-- readme-test: slurm -->$/ { marked = 1; next }
+  marked && /^```sh$/ { inside = 1; next }
+  inside && /^```$/ { exit }
+  inside { print }' "${source_dir}/README.md")
+[[ -n "${readme_block}" ]] || fail "README.md has no block marked readme-test: slurm"
+echo "README.md's Slurm block: ${readme_block}"
+ln -s "${source_dir}/deploy" "${scratch}/deploy"
+submitted=$(cd "${scratch}" &&
+  env GRANRHEO_SERVER="${server_address}" GRANRHEO_TOKEN_FILE="${scratch}/worker.token" \
+    PATH="$(dirname "${worker_bin}"):${PATH}" bash -euo pipefail -c "${readme_block}")
+echo "${submitted}"
+job_id=$(sed -n 's/^Submitted batch job \([0-9]*\)$/\1/p' <<<"${submitted}")
+[[ -n "${job_id}" ]] || fail "README.md's sbatch line submitted no job"
 echo "slurm: submitted worker array ${job_id}"
 wait_for 300 bash -c "! squeue -h -j ${job_id} | grep -q ." ||
   fail "the worker array ${job_id} did not finish within 300 s"
