@@ -27,5 +27,11 @@ inline constexpr int kMaxStepsPerCompression = 1'000'000;
 inline constexpr int64_t kMaxRelaxSteps = 10'000'000'000LL;
 inline constexpr int kMaxTrajectorySamplesPerCycle = 100'000;
 inline constexpr int kMaxTrajectoryParticles = 1000;
+// Damping coefficients eta_n, eta_t in [0, kMaxDamping].
+inline constexpr double kMaxDamping = 1e6;
+// Preparation: phi grows by phi_step in (0, kMaxPhiStep] per compression, and relaxation
+// ends below relax_temperature in (0, kMaxRelaxTemperature].
+inline constexpr double kMaxPhiStep = 0.1;
+inline constexpr double kMaxRelaxTemperature = 1.0;
 
 }  // namespace granrheo::engine::limits

@@ -24,25 +24,25 @@ namespace granrheo::engine {
 // Observables of one finished cycle. Cycle n (1-based) runs from t = (n-1)T to nT.
 struct CycleObservables {
   int cycle = 0;
-  double storage_modulus = 0.0;       // G'_n
-  double loss_modulus = 0.0;          // G''_n
-  double loop_area = 0.0;             // A_n / (gamma0 d0)^2
-  double loop_area_raw = 0.0;         // A_n = sum_i |A_i| / N, in d0^2
-  double dr = 0.0;                    // sum_i |r_i(nT) - r_i((n-1)T)| / N
-  std::optional<double> msd;          // MSD relative to the reference cycle, once past it
-  double work = 0.0;                  // L^2 int sigma dgamma over the cycle
-  double dissipation = 0.0;           // sum of the four channels below
-  double dissipation_normal = 0.0;    // normal dashpot
-  double dissipation_tangential = 0.0;// tangential dashpot (sticking contacts)
-  double dissipation_sliding = 0.0;   // Coulomb sliding
-  double dissipation_frozen = 0.0;    // kt u_t^2 / 2 lost when contacts open
-  double stored_energy_change = 0.0;  // kinetic + spring energies, end minus start
-  double contacts = 0.0;              // mean contact number per particle, cycle average
-  double sliding_fraction = 0.0;      // fraction of contacts sliding, cycle average
-  double pressure = 0.0;              // contact pressure, cycle average
-  double kinetic_temperature = 0.0;   // T_K at the cycle's end
-  int64_t steps = 0;                  // steps in this cycle
-  double wall_seconds = 0.0;          // wall time of this cycle
+  double storage_modulus = 0.0;         // G'_n
+  double loss_modulus = 0.0;            // G''_n
+  double loop_area = 0.0;               // A_n / (gamma0 d0)^2
+  double loop_area_raw = 0.0;           // A_n = sum_i |A_i| / N, in d0^2
+  double dr = 0.0;                      // sum_i |r_i(nT) - r_i((n-1)T)| / N
+  std::optional<double> msd;            // MSD relative to the reference cycle, once past it
+  double work = 0.0;                    // L^2 int sigma dgamma over the cycle
+  double dissipation = 0.0;             // sum of the four channels below
+  double dissipation_normal = 0.0;      // normal dashpot
+  double dissipation_tangential = 0.0;  // tangential dashpot (sticking contacts)
+  double dissipation_sliding = 0.0;     // Coulomb sliding
+  double dissipation_frozen = 0.0;      // kt u_t^2 / 2 lost when contacts open
+  double stored_energy_change = 0.0;    // kinetic + spring energies, end minus start
+  double contacts = 0.0;                // mean contact number per particle, cycle average
+  double sliding_fraction = 0.0;        // fraction of contacts sliding, cycle average
+  double pressure = 0.0;                // contact pressure, cycle average
+  double kinetic_temperature = 0.0;     // T_K at the cycle's end
+  int64_t steps = 0;                    // steps in this cycle
+  double wall_seconds = 0.0;            // wall time of this cycle
 };
 
 // One sample of a non-affine trajectory (SPEC.md: x~ = x - gamma y, y~ = y, unwrapped).
@@ -66,23 +66,28 @@ struct JobResult {
   double dr_over_gamma0 = 0.0;      // last cycle's dr / gamma0
   bool reversible = false;          // dr/gamma0 < 0.01 and (D < 1e-5 or D unavailable)
   bool early_stopped = false;
-  int cycles_saved = 0;             // cycles not run thanks to the early stop
+  int cycles_saved = 0;  // cycles not run thanks to the early stop
   int64_t steps = 0;
   double wall_seconds = 0.0;
   double steps_per_second = 0.0;
-  double dt_effective = 0.0;        // T / ceil(T / dt)
+  double dt_effective = 0.0;  // T / ceil(T / dt)
   std::vector<Trajectory> trajectories;
 };
 
 enum class RunStatus {
-  kFinished,     // all cycles done (or early stop)
-  kStopped,      // request_stop() took effect; the state can be checkpointed and resumed
+  kFinished,  // all cycles done (or early stop)
+  kStopped,   // request_stop() took effect; the state can be checkpointed and resumed
 };
+
+// Test hook: constructs a Simulation WITHOUT validate(), so tests can drive the engine outside
+// the allowed ranges (e.g. a dt past the stability limit, which must fail with kDiverged).
+struct SkipValidationForTesting {};
 
 class Simulation {
  public:
   // Starts a job at t = 0 from the given packing. Throws EngineError.
   Simulation(const Params& params, const Packing& packing);
+  Simulation(const Params& params, const Packing& packing, SkipValidationForTesting);
   // Resumes from checkpoint(). Throws EngineError(kBadCheckpoint).
   static std::unique_ptr<Simulation> restore(std::string_view checkpoint);
   ~Simulation();

@@ -1,0 +1,234 @@
+// The particle system and its time integration, shared by the preparation and the shear run.
+//
+// State. Positions are kept UNWRAPPED in sheared (Lagrangian) coordinates s = x - gamma y and
+// y, with peculiar velocities. In (s, y) the Lees–Edwards box is an ordinary periodic square:
+// an image of particle j sits at (s_j + a L, y_j + b L), i.e. at lab x_j + a L + b gamma L, which
+// is exactly the Lees–Edwards image of SPEC.md. A particle crossing y therefore keeps its
+// peculiar momentum and its lab x jumps by -/+ gamma L with no code at all, the non-affine
+// coordinate x~ = x - gamma y is s itself, and the unwrapped positions (for dr, MSD, loop
+// areas, trajectories) are the state. SLLOD in these coordinates:
+//   ds/dt = v_x - gamma v_y,  dy/dt = v_y,  dv_x/dt = F_x/m - gdot v_y,  dv_y/dt = F_y/m.
+//
+// Integration (velocity Verlet; the dissipative forces use the half-step velocity):
+//   v(n+1/2) = v(n) + dt/2 a(n)
+//   s += dt (v_x(n+1/2) - gamma(t+dt/2) v_y(n+1/2)),  y += dt v_y(n+1/2)
+//   F(n+1)   = F(r(n+1), v(n+1/2), gamma(n+1), gdot(n+1))   (u_t += v_t dt, paper rule)
+//   v(n+1)   = v(n+1/2) + dt/2 a(n+1),  a = F/m - gdot v_y(n+1) e_x  (v_y first, then v_x)
+// This is LAMMPS's scheme. Using the half-step velocity makes the damped motion first order in
+// dt, but keeps the explicit damping stable up to eta dt / m_t < 2 (m_t the tangential
+// effective mass m/6 of two small disks: dt < 0.17). An Euler-predicted velocity
+// v(n+1/2) + dt/2 a(n) at the force time is second order but halves that limit (the recurrence
+// for v' = -lambda v is stable only for lambda dt < 1), and frictional packings at dt = 0.05
+// then go quietly unstable in the tangential direction (measured: spurious sliding, a shear
+// work 1e2 times smaller than the booked dissipation at N = 64, mu = 0.5). docs/engine.md has
+// the measured orders.
+// Dissipation is booked with the integer-time velocity v(n+1) = (v(n+1/2) + v(n+3/2)) / 2
+// (SPEC.md "Energy balance"): the force loop sums each channel's dissipative forces per
+// particle, and after the final kick the channel's power is
+//   sum_i (D_i . v_i + D^w_i w_i) + gdot sum_pairs D_ij,x y_ij
+// (the last term is the affine part of the relative lab velocity), so no second pass over the
+// contacts is needed.
+//
+// Neighbours. A half Verlet list (each pair once, partner index > own index) with contact
+// histories stored alongside the entries, built from a cell list in (s, y) whose cells are at
+// least (d_max + skin)(1 + |gamma|) wide in s and d_max + skin in y, so the 3 x 3 stencil holds
+// every pair within d_ij + skin in real space. Each entry stores the image shift of the pair,
+// fixed until the next rebuild. Rebuild test: with M the largest real-space displacement
+// A(gamma)(q_i - q_i(build)) of any particle, a pair not on the list can touch only after
+//   2 M + |gamma - gamma_build| (d_max + 2 M) > skin.
+// The second term is the pairs' relative motion from the change of the offset: in lab
+// coordinates a pair seen across the y boundary moves by L |gamma - gamma_build| through the
+// image offset, but the particles' own affine motion (gamma y) cancels all of it except
+// |gamma - gamma_build| |y_ij|, and |y_ij| < d_max + 2 M for any pair that can touch.
+// At every rebuild particles are re-sorted in memory by cell (locality); contact histories
+// are carried across rebuilds keyed by particle ids (i < j), so results depend on memory
+// order only through round-off.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "contact_law.h"
+#include "granrheo/engine/packing.h"
+
+namespace granrheo::engine::detail {
+
+// What one force evaluation adds up (energies per step, i.e. already multiplied by dt).
+struct ForceTotals {
+  double virial_xy = 0.0;     // sum over contacts of x_ij F_y + y_ij F_x
+  double virial_trace = 0.0;  // sum over contacts of x_ij F_x + y_ij F_y
+  // Dissipation in this step (step() only; a bare compute_forces() leaves the first three 0).
+  double normal_dashpot_loss = 0.0;
+  double tangential_dashpot_loss = 0.0;
+  double sliding_loss = 0.0;
+  double frozen_loss = 0.0;  // kt u_t^2 / 2 of contacts that opened
+  // Affine parts sum_pairs D_ij,x y_ij of each channel's power, and the LAMMPS law's spring
+  // resets (see contact_law.h).
+  double normal_affine = 0.0;
+  double tangential_affine = 0.0;
+  double sliding_affine = 0.0;
+  double sliding_spring_change = 0.0;
+  double spring_energy = 0.0;
+  double max_overlap_ratio = 0.0;
+  int64_t contacts = 0;
+  int64_t sliding_contacts = 0;
+};
+
+class Dynamics {
+ public:
+  // Particles in the packing's order get ids 0..N-1; m = d^2, I = m d^2 / 8 (SPEC.md). The
+  // packing's positions are lab positions at gamma = 0. Forces are NOT evaluated here: call
+  // initialize() once the shear state at t = 0 is known.
+  Dynamics(const Packing& packing, const ContactCoefficients& coefficients, double skin);
+  Dynamics() = default;
+
+  // Evaluates forces at the current state with the current velocities (advancing histories by
+  // one evaluation, as every evaluation does) and sets the accelerations.
+  void initialize(double gamma, double gdot, double dt);
+
+  // One step from t to t + dt: gamma_mid = gamma(t + dt/2); gamma_end, gdot_end at t + dt.
+  const ForceTotals& step(double dt, double gamma_mid, double gamma_end, double gdot_end);
+
+  // Scales the box and all positions by `factor` (preparation's affine compression).
+  void rescale(double factor);
+
+  // Evaluates forces with the current velocities (at the force time: the half-step velocities
+  // inside step()), rebuilding the list first when the rebuild test asks for it. Public so the
+  // reference test can drive it.
+  const ForceTotals& compute_forces(double gamma, double gdot, double dt);
+
+  // Sum of m v^2 / 2 + I w^2 / 2 (peculiar) and of m v^2 (for T_K), as of the last step.
+  double kinetic_energy() const { return kinetic_energy_; }
+  double kinetic_temperature() const;  // sum_i m_i |v_i|^2 / N
+  const ForceTotals& totals() const { return totals_; }
+  int64_t neighbour_builds() const { return builds_; }
+
+  // The state as a packing in id order: lab positions wrapped into [0, L) at offset gamma.
+  Packing packing(double gamma) const;
+  // Memory slot of particle `id`.
+  int slot(int id) const { return slot_of_id_[id]; }
+  int size() const { return static_cast<int>(id.size()); }
+  // u_t of the pair (id_a, id_b) if it is on the list, else 0.
+  double tangential_displacement(int id_a, int id_b) const;
+  // Sets u_t of a listed pair; returns false if the pair is not on the list.
+  bool set_tangential_displacement(int id_a, int id_b, double value);
+
+  template <class Archive>
+  void visit(Archive& archive);
+
+  // ---- State (memory order; `id` maps a slot to the particle id). ----
+  ContactCoefficients coefficients;
+  double box_length = 0.0;
+  double skin = 0.2;
+  double max_diameter = 0.0;
+  std::vector<int> id;
+  std::vector<double> s, y;  // unwrapped sheared coordinates
+  std::vector<double> vx, vy, spin;
+  std::vector<double> ax, ay, spin_acceleration;  // at the current time (SLLOD term included)
+  std::vector<double> diameter, inverse_mass, inverse_inertia, mass, inertia;
+  std::vector<double> fx, fy, torque;
+  // Per-particle sums of the dissipative forces of the last evaluation, by channel.
+  std::vector<double> normal_damping_x, normal_damping_y;
+  std::vector<double> tangential_damping_x, tangential_damping_y, tangential_damping_torque;
+  std::vector<double> sliding_x, sliding_y, sliding_torque;
+  // Loop areas (SPEC.md "Observables"), accumulated by step() when track_loop_area is set:
+  // the trapezoid sum of x~ dy~ relative to (loop_s0, loop_y0).
+  bool track_loop_area = false;
+  std::vector<double> loop_s0, loop_y0, loop_area;
+
+ private:
+  template <bool kFrictional, ContactLaw kLaw>
+  void force_loop(double gamma, double gdot, double dt);
+  bool needs_rebuild(double gamma) const;
+  void rebuild(double gamma);
+  void sort_by_cell(double gamma);
+  void apply_permutation(const std::vector<int>& order);
+
+  // Half Verlet list in CSR form.
+  std::vector<int> list_start_;
+  std::vector<int> partner_;
+  std::vector<double> shift_s_, shift_y_;
+  std::vector<double> history_;  // u_t per entry
+  std::vector<double> s_at_build_, y_at_build_;
+  double gamma_at_build_ = 0.0;
+  bool force_rebuild_ = true;
+  int64_t builds_ = 0;
+  std::vector<int> slot_of_id_;
+  double kinetic_energy_ = 0.0;
+  double kinetic_sum_ = 0.0;  // sum m v^2
+  ForceTotals totals_;
+  // Scratch reused by rebuilds (no allocation once warmed up).
+  std::vector<int> cell_of_slot_, cell_start_, order_;
+  std::vector<std::pair<uint64_t, double>> carried_;
+  std::vector<double> scratch_double_;
+  std::vector<int> scratch_int_;
+  std::vector<std::pair<int, std::pair<double, double>>> candidates_;
+};
+
+template <class Archive>
+void Dynamics::visit(Archive& archive) {
+  archive(coefficients.kn);
+  archive(coefficients.kt);
+  archive(coefficients.eta_n);
+  archive(coefficients.eta_t);
+  archive(coefficients.mu);
+  archive(coefficients.law);
+  archive(box_length);
+  archive(skin);
+  archive(max_diameter);
+  archive(id);
+  archive(s);
+  archive(y);
+  archive(vx);
+  archive(vy);
+  archive(spin);
+  archive(ax);
+  archive(ay);
+  archive(spin_acceleration);
+  archive(diameter);
+  archive(inverse_mass);
+  archive(inverse_inertia);
+  archive(mass);
+  archive(inertia);
+  archive(fx);
+  archive(fy);
+  archive(torque);
+  archive(track_loop_area);
+  archive(loop_s0);
+  archive(loop_y0);
+  archive(loop_area);
+  archive(list_start_);
+  archive(partner_);
+  archive(shift_s_);
+  archive(shift_y_);
+  archive(history_);
+  archive(s_at_build_);
+  archive(y_at_build_);
+  archive(gamma_at_build_);
+  archive(force_rebuild_);
+  archive(builds_);
+  archive(slot_of_id_);
+  archive(kinetic_energy_);
+  archive(kinetic_sum_);
+}
+
+}  // namespace granrheo::engine::detail
+
+namespace granrheo::engine::detail {
+
+// Verlet skin in d0. Also sets the smallest box the list supports (minimum_box_length).
+inline constexpr double kNeighbourSkin = 0.3;
+
+// The list finds each pair through one image only, which is right while the box is at least
+// 2 (d_max + skin)(1 + |gamma|max) wide.
+inline double minimum_box_length(double max_diameter, double max_abs_gamma) {
+  return 2.0 * (max_diameter + kNeighbourSkin) * (1.0 + max_abs_gamma);
+}
+
+// Throws EngineError(kDiverged) naming the step and the symptom when the last step produced a
+// non-finite or runaway kinetic energy, or (check_overlap) an overlap deeper than half a
+// contact distance. `context` starts the message, e.g. "dt too large".
+void check_divergence(const Dynamics& dynamics, int64_t step, const char* context,
+                      bool check_overlap);
+
+}  // namespace granrheo::engine::detail

@@ -1,0 +1,124 @@
+// Range checks of every job parameter against limits.h, with messages that name the field and
+// its allowed range in the words the CLI and the API use.
+#include "granrheo/engine/params.h"
+
+#include <cmath>
+#include <cstdio>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "granrheo/engine/limits.h"
+
+namespace granrheo::engine {
+namespace {
+
+std::string format_number(double value) {
+  char buffer[32];
+  std::snprintf(buffer, sizeof buffer, "%g", value);
+  return buffer;
+}
+
+// Collects FieldErrors; each check states the interval it enforces, with '(' / '[' marking
+// open and closed ends, and refuses NaN and infinities.
+class Checker {
+ public:
+  void real(const char* field, double value, double low, bool low_open, double high,
+            bool high_open) {
+    bool ok = std::isfinite(value) && (low_open ? value > low : value >= low) &&
+              (high_open ? value < high : value <= high);
+    if (!ok) {
+      fail(field, std::string(field) + " must be in " + (low_open ? "(" : "[") +
+                      format_number(low) + ", " + format_number(high) + (high_open ? ")" : "]") +
+                      ", got " + format_number(value));
+    }
+  }
+  void positive(const char* field, double value) {
+    if (!(std::isfinite(value) && value > 0)) {
+      fail(field, std::string(field) + " must be a finite number > 0, got " + format_number(value));
+    }
+  }
+  void integer(const char* field, long long value, long long low, long long high) {
+    if (value < low || value > high) {
+      fail(field, std::string(field) + " must be in [" + std::to_string(low) + ", " +
+                      std::to_string(high) + "], got " + std::to_string(value));
+    }
+  }
+  void fail(const std::string& field, const std::string& message) {
+    errors_.push_back({field, message});
+  }
+  std::vector<FieldError> take() { return std::move(errors_); }
+
+ private:
+  std::vector<FieldError> errors_;
+};
+
+}  // namespace
+
+std::vector<FieldError> validate(const Params& params) {
+  Checker check;
+  check.integer("n_particles", params.n_particles, limits::kMinParticles, limits::kMaxParticles);
+  check.real("phi", params.phi, limits::kMinPhiExclusive, true, limits::kMaxPhiExclusive, true);
+  check.real("mu", params.mu, 0.0, false, limits::kMaxMu, false);
+  check.real("kn", params.kn, 0.0, true, limits::kMaxStiffness, false);
+  check.real("kt", params.kt, 0.0, true, limits::kMaxStiffness, false);
+  check.real("eta_n", params.eta_n, 0.0, false, limits::kMaxDamping, false);
+  check.real("eta_t", params.eta_t, 0.0, false, limits::kMaxDamping, false);
+  if (params.contact_law != ContactLaw::kPaper && params.contact_law != ContactLaw::kLammps) {
+    check.fail("contact_law", "contact_law must be \"paper\" or \"lammps\"");
+  }
+  check.real("dt", params.dt, limits::kMinDt, false, limits::kMaxDt, false);
+  check.real("gamma0", params.gamma0, 0.0, true, limits::kMaxGamma0, false);
+  check.real("omega", params.omega, 0.0, true, limits::kMaxOmega, false);
+  check.integer("cycles", params.cycles, 1, limits::kMaxCycles);
+
+  const PreparationParams& prep = params.preparation;
+  check.real("preparation.phi_initial", prep.phi_initial, limits::kMinPhiExclusive, true,
+             limits::kMaxPhiExclusive, true);
+  check.real("preparation.phi_step", prep.phi_step, 0.0, true, limits::kMaxPhiStep, false);
+  check.integer("preparation.steps_per_compression", prep.steps_per_compression, 0,
+                limits::kMaxStepsPerCompression);
+  check.integer("preparation.relax_max_steps", prep.relax_max_steps, 0, limits::kMaxRelaxSteps);
+  check.real("preparation.relax_temperature", prep.relax_temperature, 0.0, true,
+             limits::kMaxRelaxTemperature, false);
+
+  check.integer("msd_reference_cycle", params.msd_reference_cycle, 0, params.cycles);
+  check.integer("trajectory_particles (count)",
+                static_cast<long long>(params.trajectory_particles.size()), 0,
+                limits::kMaxTrajectoryParticles);
+  std::set<int> seen;
+  for (int particle : params.trajectory_particles) {
+    if (particle < 0 || particle >= params.n_particles) {
+      check.fail("trajectory_particles", "trajectory_particles must be particle ids in [0, " +
+                                             std::to_string(params.n_particles - 1) + "], got " +
+                                             std::to_string(particle));
+    } else if (!seen.insert(particle).second) {
+      check.fail("trajectory_particles",
+                 "trajectory_particles lists particle " + std::to_string(particle) + " twice");
+    }
+  }
+  check.integer("trajectory_samples_per_cycle", params.trajectory_samples_per_cycle, 1,
+                limits::kMaxTrajectorySamplesPerCycle);
+
+  const EarlyStop& stop = params.early_stop;
+  check.positive("early_stop.dr_tolerance", stop.dr_tolerance);
+  check.positive("early_stop.modulus_tolerance", stop.modulus_tolerance);
+  check.integer("early_stop.consecutive_cycles", stop.consecutive_cycles, 1, limits::kMaxCycles);
+  return check.take();
+}
+
+const char* to_string(ContactLaw law) { return law == ContactLaw::kLammps ? "lammps" : "paper"; }
+
+bool parse_contact_law(const std::string& text, ContactLaw* law) {
+  if (text == "paper") {
+    *law = ContactLaw::kPaper;
+    return true;
+  }
+  if (text == "lammps") {
+    *law = ContactLaw::kLammps;
+    return true;
+  }
+  return false;
+}
+
+}  // namespace granrheo::engine

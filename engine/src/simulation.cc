@@ -1,0 +1,505 @@
+// The shear run (SPEC.md "Shear protocol", "Observables"): drives Dynamics step by step and
+// turns its per-step totals into per-cycle observables, checkpoints and the job result.
+#include "granrheo/engine/simulation.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <numbers>
+#include <string>
+
+#include "compensated_sum.h"
+#include "dynamics.h"
+#include "granrheo/engine/errors.h"
+#include "preparation.h"
+#include "serialization.h"
+
+namespace granrheo::engine {
+
+// Field lists for checkpoints (serialization.h finds these by argument-dependent lookup).
+template <class Archive>
+void visit_fields(Archive& a, PreparationParams& p) {
+  a(p.phi_initial);
+  a(p.phi_step);
+  a(p.steps_per_compression);
+  a(p.relax_max_steps);
+  a(p.relax_temperature);
+}
+template <class Archive>
+void visit_fields(Archive& a, EarlyStop& e) {
+  a(e.enabled);
+  a(e.dr_tolerance);
+  a(e.modulus_tolerance);
+  a(e.consecutive_cycles);
+}
+template <class Archive>
+void visit_fields(Archive& a, Params& p) {
+  a(p.n_particles);
+  a(p.phi);
+  a(p.seed);
+  a(p.mu);
+  a(p.kn);
+  a(p.kt);
+  a(p.eta_n);
+  a(p.eta_t);
+  a(p.contact_law);
+  a(p.dt);
+  a(p.gamma0);
+  a(p.omega);
+  a(p.cycles);
+  a(p.preparation);
+  a(p.msd_reference_cycle);
+  a(p.trajectory_particles);
+  a(p.trajectory_samples_per_cycle);
+  a(p.early_stop);
+}
+template <class Archive>
+void visit_fields(Archive& a, CycleObservables& c) {
+  a(c.cycle);
+  a(c.storage_modulus);
+  a(c.loss_modulus);
+  a(c.loop_area);
+  a(c.loop_area_raw);
+  a(c.dr);
+  a(c.msd);
+  a(c.work);
+  a(c.dissipation);
+  a(c.dissipation_normal);
+  a(c.dissipation_tangential);
+  a(c.dissipation_sliding);
+  a(c.dissipation_frozen);
+  a(c.stored_energy_change);
+  a(c.contacts);
+  a(c.sliding_fraction);
+  a(c.pressure);
+  a(c.kinetic_temperature);
+  a(c.steps);
+  a(c.wall_seconds);
+}
+template <class Archive>
+void visit_fields(Archive& a, TrajectorySample& t) {
+  a(t.t);
+  a(t.x);
+  a(t.y);
+}
+template <class Archive>
+void visit_fields(Archive& a, Trajectory& t) {
+  a(t.particle);
+  a(t.samples);
+}
+template <class Archive>
+void visit_fields(Archive& a, JobResult& r) {
+  a(r.cycles);
+  a(r.storage_modulus);
+  a(r.loss_modulus);
+  a(r.loop_area);
+  a(r.diffusion);
+  a(r.dr_over_gamma0);
+  a(r.reversible);
+  a(r.early_stopped);
+  a(r.cycles_saved);
+  a(r.steps);
+  a(r.wall_seconds);
+  a(r.steps_per_second);
+  a(r.dt_effective);
+  a(r.trajectories);
+}
+
+namespace {
+
+constexpr char kCheckpointMagic[8] = {'G', 'R', 'R', 'H', 'E', 'O', 'C', 'K'};
+constexpr uint32_t kCheckpointVersion = 1;
+// Steps between looks at request_stop() and calls of on_progress.
+constexpr int64_t kStopCheckInterval = 2048;
+// SPEC.md: D = (MSD(n_F) - MSD(n_I)) / (4 (n_F - n_I)) with n_I = 10, n_F = 100.
+constexpr int kDiffusionFirstCycle = 10;
+constexpr int kDiffusionLastCycle = 100;
+// SPEC.md "Reversible phase".
+constexpr double kReversibleDrOverGamma0 = 0.01;
+constexpr double kReversibleDiffusion = 1e-5;
+
+uint64_t fnv1a(std::string_view bytes) {
+  uint64_t hash = 1469598103934665603ULL;
+  for (unsigned char byte : bytes) {
+    hash ^= byte;
+    hash *= 1099511628211ULL;
+  }
+  return hash;
+}
+
+}  // namespace
+
+struct Simulation::State {
+  Params params;
+  detail::Dynamics dynamics;
+  int64_t steps_per_cycle = 0;
+  double dt = 0.0;
+  int64_t step_in_cycle = 0;  // steps done in the current cycle
+  int cycles_done = 0;
+  bool finished = false;
+  int early_stop_streak = 0;
+  // Accumulators of the cycle in progress.
+  detail::CompensatedSum sigma_sin, sigma_cos, work, loss_normal, loss_tangential, loss_sliding,
+      loss_frozen, pressure;
+  int64_t contact_count = 0;
+  int64_t sliding_count = 0;
+  double stored_energy_at_cycle_start = 0.0;
+  double cycle_wall_seconds = 0.0;  // wall time of the cycle so far (across stops)
+  // Unwrapped positions by particle id at the MSD reference cycle (empty before it).
+  std::vector<double> msd_reference_x, msd_reference_y;
+  // Trajectory samples: the cycle in progress, the last finished cycle, and the one before.
+  std::vector<Trajectory> trajectory_now, trajectory_last, trajectory_before_last;
+  JobResult result;
+  std::atomic<bool> stop_requested{false};
+
+  template <class Archive>
+  void visit(Archive& a) {
+    a(dynamics);
+    a(steps_per_cycle);
+    a(dt);
+    a(step_in_cycle);
+    a(cycles_done);
+    a(finished);
+    a(early_stop_streak);
+    for (detail::CompensatedSum* sum : {&sigma_sin, &sigma_cos, &work, &loss_normal,
+                                        &loss_tangential, &loss_sliding, &loss_frozen, &pressure}) {
+      a(*sum);
+    }
+    a(contact_count);
+    a(sliding_count);
+    a(stored_energy_at_cycle_start);
+    a(cycle_wall_seconds);
+    a(msd_reference_x);
+    a(msd_reference_y);
+    a(trajectory_now);
+    a(trajectory_last);
+    a(trajectory_before_last);
+    a(result);
+  }
+
+  double stored_energy() const {
+    return dynamics.kinetic_energy() + dynamics.totals().spring_energy;
+  }
+  // Phase 2 pi k / M of step k of a cycle: exact zero at the cycle start, so gamma(nT) = 0.
+  double phase(double k) const {
+    return 2.0 * std::numbers::pi * k / static_cast<double>(steps_per_cycle);
+  }
+  double gamma_at(double k) const { return params.gamma0 * std::sin(phase(k)); }
+  double gdot_at(double k) const { return params.gamma0 * params.omega * std::cos(phase(k)); }
+
+  void start(const Packing& packing);
+  void begin_cycle();
+  void finish_cycle(const std::function<void(const CycleObservables&)>& on_cycle);
+  void sample_trajectories(int64_t k);
+  void update_result();
+};
+
+void Simulation::State::start(const Packing& packing) {
+  if (packing.size() != params.n_particles) {
+    throw EngineError(ErrorCode::kBadPacking, "packing has " + std::to_string(packing.size()) +
+                                                  " particles but n_particles is " +
+                                                  std::to_string(params.n_particles));
+  }
+  const double period = 2.0 * std::numbers::pi / params.omega;
+  steps_per_cycle = static_cast<int64_t>(std::ceil(period / params.dt));
+  dt = period / static_cast<double>(steps_per_cycle);
+  dynamics =
+      detail::Dynamics(packing, detail::ContactCoefficients::from(params), detail::kNeighbourSkin);
+  detail::check_box_size(packing.box_length, dynamics.max_diameter, params.gamma0,
+                         params.n_particles);
+  dynamics.track_loop_area = true;
+  dynamics.initialize(0.0, gdot_at(0.0), dt);
+  result.dt_effective = dt;
+  stored_energy_at_cycle_start = stored_energy();
+  if (params.msd_reference_cycle == 0) {
+    msd_reference_x.assign(params.n_particles, 0.0);
+    msd_reference_y.assign(params.n_particles, 0.0);
+    for (int k = 0; k < params.n_particles; ++k) {
+      msd_reference_x[dynamics.id[k]] = dynamics.s[k];
+      msd_reference_y[dynamics.id[k]] = dynamics.y[k];
+    }
+  }
+  begin_cycle();
+}
+
+void Simulation::State::begin_cycle() {
+  dynamics.loop_s0 = dynamics.s;
+  dynamics.loop_y0 = dynamics.y;
+  std::fill(dynamics.loop_area.begin(), dynamics.loop_area.end(), 0.0);
+  for (detail::CompensatedSum* sum : {&sigma_sin, &sigma_cos, &work, &loss_normal, &loss_tangential,
+                                      &loss_sliding, &loss_frozen, &pressure}) {
+    sum->reset();
+  }
+  contact_count = 0;
+  sliding_count = 0;
+  cycle_wall_seconds = 0.0;
+  step_in_cycle = 0;
+  trajectory_now.clear();
+  for (int particle : params.trajectory_particles) trajectory_now.push_back({particle, {}});
+}
+
+void Simulation::State::sample_trajectories(int64_t k) {
+  // Samples at the k (1..M) where floor(k S / M) steps up: exactly S per cycle, the cycle's
+  // end included.
+  const int64_t samples = params.trajectory_samples_per_cycle;
+  if ((k * samples) / steps_per_cycle == ((k - 1) * samples) / steps_per_cycle) return;
+  const double t = (static_cast<double>(cycles_done) * steps_per_cycle + k) * dt;
+  for (Trajectory& trajectory : trajectory_now) {
+    const int slot = dynamics.slot(trajectory.particle);
+    trajectory.samples.push_back({t, dynamics.s[slot], dynamics.y[slot]});
+  }
+}
+
+void Simulation::State::finish_cycle(const std::function<void(const CycleObservables&)>& on_cycle) {
+  const int n = params.n_particles;
+  const double length = dynamics.box_length;
+  const double area = length * length;
+  CycleObservables c;
+  c.cycle = cycles_done + 1;
+  const double scale = params.omega / std::numbers::pi * dt / params.gamma0;
+  c.storage_modulus = sigma_sin.value() * scale;
+  c.loss_modulus = sigma_cos.value() * scale;
+  // Loop areas: close each loop with the straight segment back to its start, then sum |A_i|.
+  // dr: gamma(nT) = 0, so lab and sheared unwrapped coordinates coincide here.
+  double loop_sum = 0.0;
+  double dr_sum = 0.0;
+  for (int k = 0; k < n; ++k) {
+    const double x_end = dynamics.s[k] - dynamics.loop_s0[k];
+    const double y_end = dynamics.y[k] - dynamics.loop_y0[k];
+    loop_sum += std::fabs(dynamics.loop_area[k] - 0.5 * x_end * y_end);
+    dr_sum += std::sqrt(x_end * x_end + y_end * y_end);
+  }
+  c.loop_area_raw = loop_sum / n;
+  c.loop_area = c.loop_area_raw / (params.gamma0 * params.gamma0);
+  c.dr = dr_sum / n;
+  if (c.cycle == params.msd_reference_cycle) {
+    msd_reference_x.assign(n, 0.0);
+    msd_reference_y.assign(n, 0.0);
+    for (int k = 0; k < n; ++k) {
+      msd_reference_x[dynamics.id[k]] = dynamics.s[k];
+      msd_reference_y[dynamics.id[k]] = dynamics.y[k];
+    }
+  }
+  if (!msd_reference_x.empty()) {
+    double msd = 0.0;
+    for (int k = 0; k < n; ++k) {
+      const double dx = dynamics.s[k] - msd_reference_x[dynamics.id[k]];
+      const double dy = dynamics.y[k] - msd_reference_y[dynamics.id[k]];
+      msd += dx * dx + dy * dy;
+    }
+    c.msd = msd / n;
+  }
+  c.work = work.value();
+  c.dissipation_normal = loss_normal.value();
+  c.dissipation_tangential = loss_tangential.value();
+  c.dissipation_sliding = loss_sliding.value();
+  c.dissipation_frozen = loss_frozen.value();
+  c.dissipation = c.dissipation_normal + c.dissipation_tangential + c.dissipation_sliding +
+                  c.dissipation_frozen;
+  const double stored = stored_energy();
+  c.stored_energy_change = stored - stored_energy_at_cycle_start;
+  stored_energy_at_cycle_start = stored;
+  c.contacts =
+      2.0 * static_cast<double>(contact_count) / (static_cast<double>(steps_per_cycle) * n);
+  c.sliding_fraction = contact_count > 0
+                           ? static_cast<double>(sliding_count) / static_cast<double>(contact_count)
+                           : 0.0;
+  c.pressure = pressure.value() / (2.0 * area * static_cast<double>(steps_per_cycle));
+  c.kinetic_temperature = dynamics.kinetic_temperature();
+  c.steps = steps_per_cycle;
+  c.wall_seconds = cycle_wall_seconds;
+  result.cycles.push_back(c);
+  ++cycles_done;
+
+  trajectory_before_last = std::move(trajectory_last);
+  trajectory_last = std::move(trajectory_now);
+
+  // Early stop at a periodic state (params.h EarlyStop).
+  if (params.early_stop.enabled && result.cycles.size() >= 2) {
+    const CycleObservables& previous = result.cycles[result.cycles.size() - 2];
+    const double g1 = std::fabs(c.storage_modulus);
+    const double tolerance = params.early_stop.modulus_tolerance;
+    const bool periodic =
+        c.dr / params.gamma0 < params.early_stop.dr_tolerance &&
+        std::fabs(c.storage_modulus - previous.storage_modulus) < tolerance * g1 &&
+        std::fabs(c.loss_modulus - previous.loss_modulus) < tolerance * std::max(g1, 1e-300);
+    early_stop_streak = periodic ? early_stop_streak + 1 : 0;
+    if (early_stop_streak >= params.early_stop.consecutive_cycles && cycles_done < params.cycles) {
+      result.early_stopped = true;
+      result.cycles_saved = params.cycles - cycles_done;
+      finished = true;
+    }
+  }
+  if (cycles_done >= params.cycles) finished = true;
+  update_result();
+  if (on_cycle) on_cycle(c);
+  if (!finished) begin_cycle();
+}
+
+void Simulation::State::update_result() {
+  const CycleObservables& last = result.cycles.back();
+  result.storage_modulus = last.storage_modulus;
+  result.loss_modulus = last.loss_modulus;
+  result.loop_area = last.loop_area;
+  result.dr_over_gamma0 = last.dr / params.gamma0;
+  // D needs MSD at n0 + 100 cycles; shorter runs report none (docs/engine.md).
+  const int n0 = params.msd_reference_cycle;
+  if (cycles_done >= n0 + kDiffusionLastCycle) {
+    const double msd_first = *result.cycles[n0 + kDiffusionFirstCycle - 1].msd;
+    const double msd_last = *result.cycles[n0 + kDiffusionLastCycle - 1].msd;
+    result.diffusion =
+        (msd_last - msd_first) / (4.0 * (kDiffusionLastCycle - kDiffusionFirstCycle));
+  }
+  result.reversible = result.dr_over_gamma0 < kReversibleDrOverGamma0 &&
+                      (!result.diffusion || *result.diffusion < kReversibleDiffusion);
+  result.steps = static_cast<int64_t>(cycles_done) * steps_per_cycle;
+  result.wall_seconds = 0.0;
+  for (const CycleObservables& cycle : result.cycles) result.wall_seconds += cycle.wall_seconds;
+  result.steps_per_second =
+      result.wall_seconds > 0.0 ? static_cast<double>(result.steps) / result.wall_seconds : 0.0;
+  result.trajectories.clear();
+  for (size_t p = 0; p < trajectory_last.size(); ++p) {
+    Trajectory merged{trajectory_last[p].particle, {}};
+    if (p < trajectory_before_last.size()) merged.samples = trajectory_before_last[p].samples;
+    merged.samples.insert(merged.samples.end(), trajectory_last[p].samples.begin(),
+                          trajectory_last[p].samples.end());
+    result.trajectories.push_back(std::move(merged));
+  }
+}
+
+Simulation::Simulation() : state_(std::make_unique<State>()) {}
+
+Simulation::Simulation(const Params& params, const Packing& packing)
+    : state_(std::make_unique<State>()) {
+  detail::throw_if_invalid(params);
+  state_->params = params;
+  state_->start(packing);
+}
+
+Simulation::Simulation(const Params& params, const Packing& packing, SkipValidationForTesting)
+    : state_(std::make_unique<State>()) {
+  state_->params = params;
+  state_->start(packing);
+}
+
+Simulation::~Simulation() = default;
+
+RunStatus Simulation::run(const std::function<void(const CycleObservables&)>& on_cycle,
+                          const std::function<void(double fraction)>& on_progress) {
+  State& st = *state_;
+  const double area = st.dynamics.box_length * st.dynamics.box_length;
+  const double total_steps = static_cast<double>(st.params.cycles) * st.steps_per_cycle;
+  auto clock_start = std::chrono::steady_clock::now();
+  auto add_wall_time = [&] {
+    const auto now = std::chrono::steady_clock::now();
+    st.cycle_wall_seconds += std::chrono::duration<double>(now - clock_start).count();
+    clock_start = now;
+  };
+  int64_t since_check = 0;
+  while (!st.finished) {
+    if (since_check == 0 && st.stop_requested.load(std::memory_order_relaxed)) {
+      add_wall_time();
+      return RunStatus::kStopped;
+    }
+    const int64_t k = st.step_in_cycle + 1;
+    const double gdot = st.gdot_at(static_cast<double>(k));
+    const detail::ForceTotals& totals =
+        st.dynamics.step(st.dt, st.gamma_at(static_cast<double>(k) - 0.5),
+                         st.gamma_at(static_cast<double>(k)), gdot);
+    st.step_in_cycle = k;
+    const int64_t step_number = static_cast<int64_t>(st.cycles_done) * st.steps_per_cycle + k;
+    detail::check_divergence(st.dynamics, step_number, "dt too large", true);
+    const double sigma = -totals.virial_xy / (2.0 * area);
+    const double phase = st.phase(static_cast<double>(k));
+    st.sigma_sin.add(sigma * std::sin(phase));
+    st.sigma_cos.add(sigma * std::cos(phase));
+    st.work.add(area * sigma * gdot * st.dt);
+    st.loss_normal.add(totals.normal_dashpot_loss);
+    st.loss_tangential.add(totals.tangential_dashpot_loss);
+    st.loss_sliding.add(totals.sliding_loss);
+    st.loss_frozen.add(totals.frozen_loss);
+    st.pressure.add(totals.virial_trace);
+    st.contact_count += totals.contacts;
+    st.sliding_count += totals.sliding_contacts;
+    if (!st.trajectory_now.empty()) st.sample_trajectories(k);
+    if (k == st.steps_per_cycle) {
+      add_wall_time();
+      st.finish_cycle(on_cycle);
+    }
+    if (++since_check == kStopCheckInterval) {
+      since_check = 0;
+      if (on_progress) {
+        on_progress((static_cast<double>(st.cycles_done) * st.steps_per_cycle + st.step_in_cycle) /
+                    total_steps);
+      }
+    }
+  }
+  add_wall_time();
+  return RunStatus::kFinished;
+}
+
+void Simulation::request_stop() { state_->stop_requested.store(true); }
+
+std::string Simulation::checkpoint() const {
+  detail::Writer body;
+  body(state_->params);
+  body(*state_);
+  std::string out(kCheckpointMagic, sizeof kCheckpointMagic);
+  out.append(reinterpret_cast<const char*>(&kCheckpointVersion), sizeof kCheckpointVersion);
+  const uint64_t hash = fnv1a(body.bytes());
+  out.append(reinterpret_cast<const char*>(&hash), sizeof hash);
+  out += body.bytes();
+  return out;
+}
+
+std::unique_ptr<Simulation> Simulation::restore(std::string_view checkpoint) {
+  constexpr size_t kHeader = sizeof kCheckpointMagic + sizeof(uint32_t) + sizeof(uint64_t);
+  if (checkpoint.size() < kHeader ||
+      std::memcmp(checkpoint.data(), kCheckpointMagic, sizeof kCheckpointMagic) != 0) {
+    throw EngineError(ErrorCode::kBadCheckpoint, "not a granrheo checkpoint (bad magic)");
+  }
+  uint32_t version = 0;
+  std::memcpy(&version, checkpoint.data() + sizeof kCheckpointMagic, sizeof version);
+  if (version != kCheckpointVersion) {
+    throw EngineError(ErrorCode::kBadCheckpoint,
+                      "checkpoint format version " + std::to_string(version) +
+                          " is not the supported version " + std::to_string(kCheckpointVersion));
+  }
+  uint64_t hash = 0;
+  std::memcpy(&hash, checkpoint.data() + sizeof kCheckpointMagic + sizeof version, sizeof hash);
+  const std::string_view body = checkpoint.substr(kHeader);
+  if (fnv1a(body) != hash) {
+    throw EngineError(ErrorCode::kBadCheckpoint, "checkpoint is corrupt (checksum mismatch)");
+  }
+  std::unique_ptr<Simulation> simulation(new Simulation());
+  detail::Reader reader(body);
+  reader(simulation->state_->params);
+  reader(*simulation->state_);
+  if (!reader.at_end()) {
+    throw EngineError(ErrorCode::kBadCheckpoint, "checkpoint has trailing bytes");
+  }
+  return simulation;
+}
+
+const Params& Simulation::params() const { return state_->params; }
+int Simulation::cycles_done() const { return state_->cycles_done; }
+const JobResult& Simulation::result() const { return state_->result; }
+Packing Simulation::packing() const {
+  return state_->dynamics.packing(state_->gamma_at(static_cast<double>(state_->step_in_cycle)));
+}
+
+JobResult run_job(const Params& params, const Packing* packing,
+                  const std::function<void(const CycleObservables&)>& on_cycle) {
+  if (packing != nullptr) {
+    Simulation simulation(params, *packing);
+    simulation.run(on_cycle);
+    return simulation.result();
+  }
+  const Packing prepared = prepare_packing(params);
+  Simulation simulation(params, prepared);
+  simulation.run(on_cycle);
+  return simulation.result();
+}
+
+}  // namespace granrheo::engine
