@@ -1,0 +1,205 @@
+// The contact law alone and two-disk dynamics: restitution coefficients and their convergence
+// in dt, stick below and slip above mu F_el, the LAMMPS variant's reset, coincident centres,
+// and Newton's third law for forces and torques.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "engine/src/contact_law.h"
+#include "engine/src/dynamics.h"
+
+namespace granrheo::engine::detail {
+namespace {
+
+// Head-on collision of two disks touching at t = 0 (so every dt sees the contact start on a
+// step), approaching at relative speed 1, no friction. Returns the restitution coefficient.
+double restitution(double d_small, double dt) {
+  Packing packing;
+  packing.box_length = 20.0;
+  const double contact = 0.5 * (1.0 + d_small);
+  packing.x = {5.0, 5.0 + contact};
+  packing.y = {10.0, 10.0};
+  const double m1 = 1.0;
+  const double m2 = d_small * d_small;
+  // Zero total momentum, relative velocity 1.
+  packing.vx = {m2 / (m1 + m2), -m1 / (m1 + m2)};
+  packing.vy = {0.0, 0.0};
+  packing.spin = {0.0, 0.0};
+  packing.diameter = {1.0, d_small};
+  ContactCoefficients coefficients;
+  coefficients.mu = 0.0;
+  Dynamics dynamics(packing, coefficients, kNeighbourSkin);
+  dynamics.initialize(0.0, 0.0, dt);
+  const int steps = static_cast<int>(std::ceil(20.0 / dt));
+  for (int k = 0; k < steps; ++k) dynamics.step(dt, 0.0, 0.0, 0.0);
+  const int a = dynamics.slot(0);
+  const int b = dynamics.slot(1);
+  return -(dynamics.vx[a] - dynamics.vx[b]);
+}
+
+// The scheme is first order for damped motion (the dashpot sees the half-step velocity), so
+// error / dt must stay in a band as dt shrinks 32-fold. The band's width is the noise of where
+// the contact's end falls between two steps. Measured (docs/engine.md): error / dt is
+// 0.064 .. 0.109 for d0-d0 and 0.059 .. 0.073 for d0-d0/1.4 over dt = 0.05 .. 0.0015625.
+void expect_first_order(double d_small, double exact, double low, double high) {
+  double error = 0.0;
+  for (double dt : {0.05, 0.025, 0.0125, 0.00625, 0.003125, 0.0015625}) {
+    error = std::fabs(restitution(d_small, dt) - exact);
+    EXPECT_GT(error / dt, low) << "dt " << dt;
+    EXPECT_LT(error / dt, high) << "dt " << dt;
+  }
+}
+
+TEST(Restitution, LargeLargeConvergesToExpMinusPi) {
+  const double exact = std::exp(-std::numbers::pi);
+  EXPECT_NEAR(restitution(1.0, 0.05), 0.040, 0.0005);  // LAMMPS's value at dt = 0.05 (SPEC.md)
+  expect_first_order(1.0, exact, 0.05, 0.13);
+}
+
+TEST(Restitution, LargeSmallConvergesTo0p00499) {
+  // Analytic: gamma = eta / (2 m_eff), w = sqrt(kn / m_eff - gamma^2), e = exp(-pi gamma / w).
+  const double m_eff = 1.0 * (1.0 / 1.96) / (1.0 + 1.0 / 1.96);
+  const double gamma = 1.0 / (2.0 * m_eff);
+  const double exact = std::exp(-std::numbers::pi * gamma / std::sqrt(1.0 / m_eff - gamma * gamma));
+  EXPECT_NEAR(exact, 0.00499, 5e-6);
+  expect_first_order(1.0 / 1.4, exact, 0.05, 0.085);
+}
+
+// A static pair overlapping by 0.01 along x with a given u_t and tangential velocity.
+ContactResult static_contact(const ContactCoefficients& c, double& ut, double vt) {
+  const double dx = 0.99;
+  // Relative velocity along t = (0, 1) is v_y.
+  return evaluate_contact<true, ContactLaw::kPaper>(c, dx, 0.0, dx * dx, 1.0, 0.0, vt, 1.0, 1.0,
+                                                    0.0, 0.0, 1.0, 0.05, ut);
+}
+
+TEST(StickSlip, SticksBelowCoulombAndSlidesAbove) {
+  ContactCoefficients c;
+  c.mu = 0.5;
+  const double elastic = c.kn * 0.01;
+  // Spring force below mu F_el: sticking, F_t = -kt u_t, u_t advances by v_t dt.
+  double ut = 0.9 * c.mu * elastic / c.kt;
+  const double before = ut;
+  ContactResult stick = static_contact(c, ut, 1e-4);
+  EXPECT_FALSE(stick.sliding);
+  EXPECT_NEAR(stick.fy, -(c.kt * before + c.eta_t * 1e-4), 1e-15);
+  EXPECT_DOUBLE_EQ(ut, before + 1e-4 * 0.05);
+  // Above: sliding, F_t = mu F_el sgn(F~) and u_t frozen.
+  ut = 1.1 * c.mu * elastic / c.kt;
+  const double frozen = ut;
+  ContactResult slide = static_contact(c, ut, 1e-4);
+  EXPECT_TRUE(slide.sliding);
+  EXPECT_NEAR(slide.fy, -c.mu * elastic, 1e-15);
+  EXPECT_EQ(ut, frozen);
+  // The torque on each disk is -(d/2) F_t.
+  EXPECT_NEAR(slide.torque_i, 0.5 * c.mu * elastic, 1e-15);
+  EXPECT_NEAR(slide.torque_j, 0.5 * c.mu * elastic, 1e-15);
+}
+
+TEST(StickSlip, DrivenContactCapsAtCoulomb) {
+  // Two pressed disks, one spun at a constant rate: the tangential force grows with the
+  // spring and stops at mu F_el, where it slides.
+  ContactCoefficients c;
+  c.mu = 0.3;
+  double ut = 0.0;
+  double largest = 0.0;
+  int sliding_steps = 0;
+  for (int k = 0; k < 2000; ++k) {
+    const double dx = 0.99;
+    const ContactResult r = evaluate_contact<true, ContactLaw::kPaper>(
+        c, dx, 0.0, dx * dx, 1.0, 0.0, 0.0, 1.0, 1.0, 0.01, 0.0, 1.0, 0.05, ut);
+    largest = std::max(largest, std::fabs(r.fy));
+    sliding_steps += r.sliding ? 1 : 0;
+  }
+  EXPECT_NEAR(largest, c.mu * c.kn * 0.01, 1e-15);
+  EXPECT_GT(sliding_steps, 1000);
+}
+
+TEST(LammpsLaw, ResetsSpringWhenSlidingAndCapsSpringPlusDashpot) {
+  ContactCoefficients c;
+  c.mu = 0.5;
+  c.law = ContactLaw::kLammps;
+  const double dx = 0.99;
+  const double vn = -0.002;  // approaching: F_damp = +eta vn... adds to the cap
+  const double vt = 0.003;
+  double ut = 0.2;  // far above the cap
+  const ContactResult r = evaluate_contact<true, ContactLaw::kLammps>(
+      c, dx, 0.0, dx * dx, 1.0, vn, vt, 1.0, 1.0, 0.0, 0.0, 1.0, 0.05, ut);
+  const double fn = c.kn * 0.01 - c.eta_n * vn;
+  const double cap = c.mu * std::fabs(fn);
+  EXPECT_TRUE(r.sliding);
+  EXPECT_NEAR(r.fy, -cap, 1e-15);
+  EXPECT_NEAR(ut, (cap - c.eta_t * vt) / c.kt, 1e-14);
+  // Torque arm r_i - delta/2 = 0.5 - 0.005.
+  EXPECT_NEAR(r.torque_i, 0.495 * cap, 1e-15);
+  // A contact with no history yet gets no tangential force when its trial exceeds the cap,
+  // as in LAMMPS, and keeps the advanced history.
+  double fresh = 0.0;
+  const ContactResult first = evaluate_contact<true, ContactLaw::kLammps>(
+      c, dx, 0.0, dx * dx, 1.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.05, fresh);
+  EXPECT_TRUE(first.sliding);
+  EXPECT_EQ(first.fy, 0.0);
+  EXPECT_DOUBLE_EQ(fresh, 0.05);
+}
+
+TEST(Symmetry, TorquesFollowTheLawAndLammpsConservesAngularMomentum) {
+  ContactCoefficients c;
+  c.mu = 0.5;
+  const double dx = 0.7, dy = 0.5;
+  const double r = std::hypot(dx, dy);
+  const double dij = 0.5 * (1.0 + 1.0 / 1.4);
+  for (ContactLaw law : {ContactLaw::kPaper, ContactLaw::kLammps}) {
+    double ut = 0.01;
+    const ContactResult result =
+        law == ContactLaw::kPaper
+            ? evaluate_contact<true, ContactLaw::kPaper>(c, dx, dy, r * r, dij, 0.01, -0.02, 1.0,
+                                                         1.0 / 1.4, 0.03, -0.01, 1.0, 0.05, ut)
+            : evaluate_contact<true, ContactLaw::kLammps>(c, dx, dy, r * r, dij, 0.01, -0.02, 1.0,
+                                                          1.0 / 1.4, 0.03, -0.01, 1.0, 0.05, ut);
+    // Tangential force along t = (-dy, dx)/r.
+    const double ft = (-dy * result.fx + dx * result.fy) / r;
+    ASSERT_NE(ft, 0.0);
+    if (law == ContactLaw::kPaper) {
+      EXPECT_NEAR(result.torque_i, -0.5 * ft, 1e-15);
+      EXPECT_NEAR(result.torque_j, -0.5 / 1.4 * ft, 1e-15);
+    } else {
+      // Arms r_i - delta/2 add up to r: r_ij x F_ij + T_i + T_j = 0.
+      const double orbital = dx * result.fy - dy * result.fx;
+      EXPECT_NEAR(orbital + result.torque_i + result.torque_j, 0.0, 1e-15);
+    }
+  }
+}
+
+TEST(CoincidentCentres, FixedNormalNoNan) {
+  ContactCoefficients c;
+  c.mu = 0.5;
+  double ut = 0.0;
+  const ContactResult r = evaluate_contact<true, ContactLaw::kPaper>(
+      c, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.05, ut);
+  EXPECT_EQ(r.fx, c.kn * 1.0);  // full overlap pushes along the fixed normal (1, 0)
+  EXPECT_EQ(r.fy, 0.0);
+  // Two disks on the same spot in a system: finite, opposite forces along x.
+  Packing packing;
+  packing.box_length = 10.0;
+  packing.x = {3.0, 3.0, 6.0};
+  packing.y = {4.0, 4.0, 6.0};
+  packing.vx = {0.0, 0.0, 0.0};
+  packing.vy = {0.0, 0.0, 0.0};
+  packing.spin = {0.0, 0.0, 0.0};
+  packing.diameter = {1.0, 1.0, 1.0};
+  Dynamics dynamics(packing, c, kNeighbourSkin);
+  dynamics.initialize(0.0, 0.0, 0.05);
+  const int a = dynamics.slot(0);
+  const int b = dynamics.slot(1);
+  EXPECT_TRUE(std::isfinite(dynamics.fx[a]));
+  EXPECT_EQ(std::fabs(dynamics.fx[a]), 1.0);
+  EXPECT_EQ(dynamics.fx[a], -dynamics.fx[b]);
+  EXPECT_EQ(dynamics.fy[a], 0.0);
+  for (int k = 0; k < 200; ++k) dynamics.step(0.05, 0.0, 0.0, 0.0);
+  EXPECT_TRUE(std::isfinite(dynamics.kinetic_energy()));
+  EXPECT_GT(std::fabs(dynamics.s[a] - dynamics.s[b]), 0.9);  // pushed apart
+}
+
+}  // namespace
+}  // namespace granrheo::engine::detail

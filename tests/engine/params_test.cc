@@ -1,0 +1,110 @@
+// validate(): every field refused outside its range with a message naming the field and the
+// range; NaN and infinities refused; contact-law names; error-code names.
+#include "granrheo/engine/params.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "granrheo/engine/errors.h"
+
+namespace granrheo::engine {
+namespace {
+
+// The single error validate() reports for `params`, or a failure.
+FieldError only_error(const Params& params) {
+  const std::vector<FieldError> errors = validate(params);
+  EXPECT_EQ(errors.size(), 1u);
+  return errors.empty() ? FieldError{} : errors.front();
+}
+
+TEST(Validate, DefaultsAreAccepted) { EXPECT_TRUE(validate(Params{}).empty()); }
+
+TEST(Validate, MessageNamesFieldAndRange) {
+  Params params;
+  params.gamma0 = -0.1;
+  const FieldError error = only_error(params);
+  EXPECT_EQ(error.field, "gamma0");
+  EXPECT_EQ(error.message, "gamma0 must be in (0, 1], got -0.1");
+}
+
+TEST(Validate, RefusesNanAndInfinity) {
+  for (double bad : {std::nan(""), std::numeric_limits<double>::infinity()}) {
+    Params params;
+    params.mu = bad;
+    EXPECT_EQ(only_error(params).field, "mu");
+    params = Params{};
+    params.dt = bad;
+    EXPECT_EQ(only_error(params).field, "dt");
+  }
+}
+
+TEST(Validate, EveryFieldHasARange) {
+  struct Case {
+    const char* field;
+    void (*spoil)(Params&);
+  };
+  const Case cases[] = {
+      {"n_particles", [](Params& p) { p.n_particles = 1; }},
+      {"phi", [](Params& p) { p.phi = 0.95; }},
+      {"mu", [](Params& p) { p.mu = -0.5; }},
+      {"kn", [](Params& p) { p.kn = 0.0; }},
+      {"kt", [](Params& p) { p.kt = 2e6; }},
+      {"eta_n", [](Params& p) { p.eta_n = -1.0; }},
+      {"eta_t", [](Params& p) { p.eta_t = -1.0; }},
+      {"contact_law", [](Params& p) { p.contact_law = static_cast<ContactLaw>(7); }},
+      {"dt", [](Params& p) { p.dt = 0.2; }},
+      {"gamma0", [](Params& p) { p.gamma0 = 0.0; }},
+      {"omega", [](Params& p) { p.omega = 2.0; }},
+      {"cycles", [](Params& p) { p.cycles = 0; }},
+      {"preparation.phi_initial", [](Params& p) { p.preparation.phi_initial = 0.0; }},
+      {"preparation.phi_step", [](Params& p) { p.preparation.phi_step = 0.5; }},
+      {"preparation.steps_per_compression",
+       [](Params& p) { p.preparation.steps_per_compression = -1; }},
+      {"preparation.relax_max_steps", [](Params& p) { p.preparation.relax_max_steps = -5; }},
+      {"preparation.relax_temperature", [](Params& p) { p.preparation.relax_temperature = 0; }},
+      {"msd_reference_cycle", [](Params& p) { p.msd_reference_cycle = 11; }},
+      {"trajectory_particles", [](Params& p) { p.trajectory_particles = {1000}; }},
+      {"trajectory_samples_per_cycle", [](Params& p) { p.trajectory_samples_per_cycle = 0; }},
+      {"early_stop.dr_tolerance", [](Params& p) { p.early_stop.dr_tolerance = 0.0; }},
+      {"early_stop.modulus_tolerance", [](Params& p) { p.early_stop.modulus_tolerance = -1; }},
+      {"early_stop.consecutive_cycles", [](Params& p) { p.early_stop.consecutive_cycles = 0; }},
+  };
+  for (const Case& c : cases) {
+    Params params;
+    c.spoil(params);
+    const FieldError error = only_error(params);
+    EXPECT_EQ(error.field, c.field);
+    EXPECT_NE(error.message.find(c.field), std::string::npos) << error.message;
+  }
+}
+
+TEST(Validate, TrajectoryParticlesMustBeDistinct) {
+  Params params;
+  params.trajectory_particles = {3, 3};
+  EXPECT_NE(only_error(params).message.find("twice"), std::string::npos);
+}
+
+TEST(ContactLawNames, RoundTrip) {
+  for (ContactLaw law : {ContactLaw::kPaper, ContactLaw::kLammps}) {
+    ContactLaw parsed = law == ContactLaw::kPaper ? ContactLaw::kLammps : ContactLaw::kPaper;
+    ASSERT_TRUE(parse_contact_law(to_string(law), &parsed));
+    EXPECT_EQ(parsed, law);
+  }
+  ContactLaw unchanged = ContactLaw::kPaper;
+  EXPECT_FALSE(parse_contact_law("hertz", &unchanged));
+  EXPECT_EQ(unchanged, ContactLaw::kPaper);
+}
+
+TEST(ErrorCodes, Names) {
+  EXPECT_STREQ(to_string(ErrorCode::kInvalidParams), "invalid_params");
+  EXPECT_STREQ(to_string(ErrorCode::kDiverged), "diverged");
+  EXPECT_STREQ(to_string(ErrorCode::kPreparationFailed), "preparation_failed");
+  EXPECT_STREQ(to_string(ErrorCode::kBadPacking), "bad_packing");
+  EXPECT_STREQ(to_string(ErrorCode::kBadCheckpoint), "bad_checkpoint");
+}
+
+}  // namespace
+}  // namespace granrheo::engine
