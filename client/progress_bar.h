@@ -9,7 +9,8 @@
 // Usage:
 //   ProgressBar bar("shear", total_steps, "steps");
 //   bar.update(done_steps);   // as often as convenient: drawing is rate-limited
-//   bar.finish();             // final line; also done by the destructor
+//   bar.complete();           // final line at 100%; finish() keeps the last value, and the
+//                             // destructor calls finish()
 #pragma once
 
 #include <unistd.h>
@@ -50,6 +51,12 @@ class ProgressBar {
     if (since_draw < (terminal_ ? kTerminalInterval : kLogInterval)) return;
     last_draw_ = now;
     draw(now, false);
+  }
+
+  // Marks all the work done and draws the final line (for a task that ran to its end).
+  void complete() {
+    done_ = total_;
+    finish();
   }
 
   // Draws the final state once (the bar at its last value and the total time) and ends the

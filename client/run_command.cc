@@ -139,7 +139,7 @@ engine::Packing prepare(const engine::Params& params, bool show_progress) {
       return;
     }
     if (!relax) {
-      compress.finish();
+      compress.complete();
       relax_start_temperature = std::max(progress.kinetic_temperature, prep.relax_temperature);
       relax_start_step = progress.steps;
       relax = std::make_unique<ProgressBar>("relax", 1.0, "", show_progress);
@@ -154,8 +154,8 @@ engine::Packing prepare(const engine::Params& params, bool show_progress) {
   };
   try {
     engine::Packing packing = engine::prepare_packing(params, on_progress);
-    compress.finish();
-    if (relax) relax->finish();
+    compress.complete();
+    if (relax) relax->complete();
     return packing;
   } catch (const EngineError& error) {
     throw command_error("preparation failed", error);
@@ -210,7 +210,7 @@ engine::JobResult shear(const RunOptions& options, const engine::Params& params,
   } catch (const EngineError& error) {
     throw command_error("job failed", error);
   }
-  bar.finish();
+  bar.complete();
   return simulation.result();
 }
 

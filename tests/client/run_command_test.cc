@@ -165,7 +165,7 @@ TEST_F(RunCommand, PackingRoundTripGivesIdenticalResults) {
 
 TEST_F(RunCommand, PackingFixesTheParticleCount) {
   const std::string packing = path("prepared.data").string();
-  ASSERT_EQ(run(small_job({"--cycles", "1", "--write-packing", packing})).exit_code, 0);
+  ASSERT_EQ(run(small_job({"--write-packing", packing})).exit_code, 0);
   const Outcome outcome = run({"--N", "100", "--packing", packing});
   EXPECT_EQ(outcome.exit_code, 2);
   EXPECT_NE(outcome.err.find("--N 100 does not match the 64 particles"), std::string::npos)

@@ -1,0 +1,153 @@
+// bench_engine: the engine's speed under oscillatory shear, in steps/s and particle-steps/s,
+// for the paper's system (phi 0.87, mu 1, gamma0 0.01) at several N, on one thread. Each size
+// is prepared once (or read from the cache folder, where prepared packings are kept as LAMMPS
+// data files), then sheared for one cycle several times from the same packing; the median of
+// the repeats is reported, with the spread, and the cost per particle-step in ns, which must
+// stay flat as N grows.
+//
+//   bench_engine [--sizes 1000,4000,16000] [--omega 1e-2] [--repeats 5] [--cache DIR]
+//
+// Preparing N = 16000 takes minutes; the cache makes later runs start at once. Run it pinned
+// to one core (`taskset -c 0 bench_engine`) on an otherwise idle machine.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "granrheo/engine/errors.h"
+#include "granrheo/engine/packing.h"
+#include "granrheo/engine/params.h"
+#include "granrheo/engine/simulation.h"
+
+namespace {
+
+namespace engine = granrheo::engine;
+namespace fs = std::filesystem;
+
+struct Options {
+  std::vector<int> sizes = {1000, 4000, 16000};
+  double omega = 1e-2;
+  int repeats = 5;
+  fs::path cache = "bench-packings";
+};
+
+[[noreturn]] void usage(const std::string& problem) {
+  std::fprintf(stderr,
+               "bench_engine: %s\nusage: bench_engine [--sizes 1000,4000,16000] [--omega 1e-2] "
+               "[--repeats 5] [--cache DIR]\n",
+               problem.c_str());
+  std::exit(2);
+}
+
+Options parse(int argc, char** argv) {
+  Options options;
+  for (int i = 1; i < argc; ++i) {
+    const std::string flag = argv[i];
+    if (i + 1 >= argc) usage(flag + " needs a value");
+    const std::string value = argv[++i];
+    try {
+      if (flag == "--sizes") {
+        options.sizes.clear();
+        size_t start = 0;
+        while (start <= value.size()) {
+          const size_t comma = std::min(value.find(',', start), value.size());
+          options.sizes.push_back(std::stoi(value.substr(start, comma - start)));
+          start = comma + 1;
+        }
+      } else if (flag == "--omega") {
+        options.omega = std::stod(value);
+      } else if (flag == "--repeats") {
+        options.repeats = std::stoi(value);
+      } else if (flag == "--cache") {
+        options.cache = value;
+      } else {
+        usage("unknown flag " + flag);
+      }
+    } catch (const std::logic_error&) {
+      usage("bad value '" + value + "' for " + flag);
+    }
+  }
+  if (options.repeats < 1) usage("--repeats must be >= 1");
+  return options;
+}
+
+engine::Params paper_system(int n, double omega) {
+  engine::Params params;
+  params.n_particles = n;
+  params.phi = 0.87;
+  params.mu = 1.0;
+  params.gamma0 = 0.01;
+  params.omega = omega;
+  params.cycles = 1;
+  params.seed = 1;
+  return params;
+}
+
+engine::Packing cached_packing(const engine::Params& params, const fs::path& cache) {
+  const fs::path file =
+      cache / ("N" + std::to_string(params.n_particles) + "_phi0.87_mu1_seed1.data");
+  if (fs::exists(file)) {
+    std::ifstream in(file);
+    return engine::read_lammps_data(in);
+  }
+  std::fprintf(stderr, "preparing N = %d (cached in %s) ...\n", params.n_particles, file.c_str());
+  const auto start = std::chrono::steady_clock::now();
+  engine::Packing packing = engine::prepare_packing(params);
+  std::fprintf(stderr, "  prepared in %.1f s\n",
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  fs::create_directories(cache);
+  std::ofstream out(file);
+  engine::write_lammps_data(out, packing);
+  return packing;
+}
+
+double median(std::vector<double> values) {
+  std::sort(values.begin(), values.end());
+  const size_t n = values.size();
+  return n % 2 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Options options = parse(argc, argv);
+  std::printf(
+      "# bench_engine: phi 0.87, mu 1, gamma0 0.01, omega %g, dt 0.05, one cycle per "
+      "repeat, %d repeats, median [min, max]\n",
+      options.omega, options.repeats);
+  std::printf("%8s %10s %12s %26s %14s\n", "N", "steps", "steps/s", "particle-steps/s",
+              "ns/particle-step");
+  try {
+    for (int n : options.sizes) {
+      const engine::Params params = paper_system(n, options.omega);
+      const engine::Packing packing = cached_packing(params, options.cache);
+      std::vector<double> rates;
+      int64_t steps = 0;
+      for (int repeat = 0; repeat < options.repeats; ++repeat) {
+        engine::Simulation simulation(params, packing);
+        const auto start = std::chrono::steady_clock::now();
+        simulation.run();
+        const double seconds =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        steps = simulation.result().steps;
+        rates.push_back(steps / seconds);
+      }
+      const double rate = median(rates);
+      const auto [low, high] = std::minmax_element(rates.begin(), rates.end());
+      char spread[64];
+      std::snprintf(spread, sizeof spread, "%.3e [%.2e, %.2e]", rate * n, *low * n, *high * n);
+      std::printf("%8d %10lld %12.4g %26s %14.2f\n", n, static_cast<long long>(steps), rate, spread,
+                  1e9 / (rate * n));
+      std::fflush(stdout);
+    }
+  } catch (const engine::EngineError& error) {
+    std::fprintf(stderr, "bench_engine: %s: %s\n", engine::to_string(error.code()), error.what());
+    return 1;
+  }
+  return 0;
+}
