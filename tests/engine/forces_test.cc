@@ -1,0 +1,296 @@
+// The fast force path (Verlet list in sheared coordinates, dynamics.cc) against the O(N^2)
+// reference that follows SPEC.md literally (reference_forces.cc), field by field; neighbour
+// lists that stay valid under a changing Lees–Edwards offset; image independence; the
+// affinely sheared crystal's analytic stress; Newton's third law.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <random>
+
+#include "engine/src/dynamics.h"
+#include "engine/src/preparation.h"
+#include "engine/src/random.h"
+#include "engine/src/reference_forces.h"
+#include "granrheo/engine/packing.h"
+
+namespace granrheo::engine::detail {
+namespace {
+
+// Stated tolerance of fast vs reference: both evaluate each contact with the same evaluator,
+// so they differ only by the order of the force sums and by the minimum-image arithmetic
+// (unwrapped sheared coordinates vs wrapped lab ones): round-off on O(1) numbers.
+constexpr double kTolerance = 1e-11;
+
+// The Dynamics state as SPEC.md's lab-frame system, with every listed pair's u_t.
+ReferenceSystem reference_of(const Dynamics& dynamics, double gamma, double gdot, double dt) {
+  ReferenceSystem system;
+  const int n = dynamics.size();
+  system.box_length = dynamics.box_length;
+  system.gamma = gamma;
+  system.gdot = gdot;
+  system.dt = dt;
+  for (std::vector<double>* v :
+       {&system.x, &system.y, &system.vx, &system.vy, &system.spin, &system.diameter}) {
+    v->assign(n, 0.0);
+  }
+  for (int k = 0; k < n; ++k) {
+    const int particle = dynamics.id[k];
+    system.x[particle] = dynamics.s[k] + gamma * dynamics.y[k];
+    system.y[particle] = dynamics.y[k];
+    system.vx[particle] = dynamics.vx[k];
+    system.vy[particle] = dynamics.vy[k];
+    system.spin[particle] = dynamics.spin[k];
+    system.diameter[particle] = dynamics.diameter[k];
+  }
+  for (int a = 0; a < n; ++a) {
+    for (int b = a + 1; b < n; ++b) {
+      const double ut = dynamics.tangential_displacement(a, b);
+      if (ut != 0.0) system.tangential_displacement[{a, b}] = ut;
+    }
+  }
+  return system;
+}
+
+// Compares one force evaluation of both paths; `dynamics` is evaluated in place.
+void expect_same_forces(Dynamics& dynamics, double gamma, double gdot, double dt) {
+  ReferenceSystem system = reference_of(dynamics, gamma, gdot, dt);
+  const ReferenceForces reference = compute_reference_forces(dynamics.coefficients, system);
+  const ForceTotals totals = dynamics.compute_forces(gamma, gdot, dt);
+  const int n = dynamics.size();
+  for (int k = 0; k < n; ++k) {
+    const int particle = dynamics.id[k];
+    EXPECT_NEAR(dynamics.fx[k], reference.fx[particle], kTolerance) << "particle " << particle;
+    EXPECT_NEAR(dynamics.fy[k], reference.fy[particle], kTolerance) << "particle " << particle;
+    if (dynamics.coefficients.frictional()) {
+      EXPECT_NEAR(dynamics.torque[k], reference.torque[particle], kTolerance);
+    }
+  }
+  EXPECT_EQ(totals.contacts, reference.contacts);
+  EXPECT_EQ(totals.sliding_contacts, reference.sliding_contacts);
+  EXPECT_NEAR(totals.virial_xy, reference.virial_xy, kTolerance * n);
+  EXPECT_NEAR(totals.virial_trace, reference.virial_trace, kTolerance * n);
+  EXPECT_NEAR(totals.spring_energy, reference.spring_energy, kTolerance * n);
+  EXPECT_NEAR(totals.frozen_loss, reference.frozen_loss, kTolerance * n);
+  // Histories after the evaluation, pair by pair (ids).
+  for (int a = 0; a < n; ++a) {
+    for (int b = a + 1; b < n; ++b) {
+      auto found = system.tangential_displacement.find({a, b});
+      const double expected = found == system.tangential_displacement.end() ? 0.0 : found->second;
+      EXPECT_NEAR(dynamics.tangential_displacement(a, b), expected, kTolerance)
+          << "pair " << a << " " << b;
+    }
+  }
+}
+
+// N disks at random (deep overlaps included) with random velocities, spins and, for the
+// pairs on the list, random u_t that make some contacts stick, some slide, and some listed
+// but open pairs carry a history that must be forgotten.
+Dynamics random_system(int n, double mu, ContactLaw law, double gamma, uint64_t seed) {
+  std::mt19937_64 generator(seed);
+  auto uniform = [&] { return uniform_unit(generator); };
+  Packing packing;
+  packing.diameter = bidisperse_diameters(n);
+  packing.box_length = box_length_for(packing.diameter, 0.85);
+  for (int i = 0; i < n; ++i) {
+    packing.x.push_back(uniform() * packing.box_length);
+    packing.y.push_back(uniform() * packing.box_length);
+    packing.vx.push_back(0.1 * (uniform() - 0.5));
+    packing.vy.push_back(0.1 * (uniform() - 0.5));
+    packing.spin.push_back(0.1 * (uniform() - 0.5));
+  }
+  ContactCoefficients coefficients;
+  coefficients.mu = mu;
+  coefficients.law = law;
+  Dynamics dynamics(packing, coefficients, kNeighbourSkin);
+  // Lab positions -> sheared coordinates at this offset.
+  for (int k = 0; k < n; ++k) dynamics.s[k] -= gamma * dynamics.y[k];
+  dynamics.compute_forces(gamma, 0.0, 0.0);  // builds the list
+  if (mu > 0.0) {
+    for (int a = 0; a < n; ++a) {
+      for (int b = a + 1; b < n; ++b) {
+        dynamics.set_tangential_displacement(a, b, 0.5 * (uniform() - 0.5));
+      }
+    }
+  }
+  return dynamics;
+}
+
+TEST(FastVsReference, RandomShearedSystemsFieldByField) {
+  for (uint64_t seed : {1u, 2u, 3u}) {
+    for (ContactLaw law : {ContactLaw::kPaper, ContactLaw::kLammps}) {
+      for (double mu : {0.0, 0.3, 10.0}) {
+        const double gamma = 0.37 * (static_cast<double>(seed) - 2.0);
+        Dynamics dynamics = random_system(120, mu, law, gamma, seed);
+        SCOPED_TRACE(testing::Message()
+                     << "seed " << seed << " mu " << mu << " law " << static_cast<int>(law));
+        expect_same_forces(dynamics, gamma, 0.03, 0.05);
+      }
+    }
+  }
+}
+
+TEST(FastVsReference, ListStaysValidThroughAStrongShearCycle) {
+  // gamma0 = 0.4: the offset sweeps 1.6 L per cycle and particles rearrange; every 97 steps
+  // (so the checks fall at all phases) the fast path must still find every contact.
+  Params params;
+  params.n_particles = 64;
+  params.mu = 0.5;
+  params.preparation.relax_max_steps = 200000;
+  const Packing packing = prepare_packing(params);
+  Dynamics dynamics(packing, ContactCoefficients::from(params), kNeighbourSkin);
+  const double dt = 0.05, omega = 0.05, gamma0 = 0.4;
+  auto gamma_at = [&](double t) { return gamma0 * std::sin(omega * t); };
+  auto gdot_at = [&](double t) { return gamma0 * omega * std::cos(omega * t); };
+  dynamics.initialize(0.0, gdot_at(0.0), dt);
+  const int steps = static_cast<int>(2.0 * std::numbers::pi / omega / dt);
+  const int64_t builds_before = dynamics.neighbour_builds();
+  for (int k = 1; k <= steps; ++k) {
+    const double t = k * dt;
+    dynamics.step(dt, gamma_at(t - 0.5 * dt), gamma_at(t), gdot_at(t));
+    if (k % 97 == 0) {
+      SCOPED_TRACE(testing::Message() << "step " << k);
+      expect_same_forces(dynamics, gamma_at(t), gdot_at(t), 0.0);
+    }
+  }
+  EXPECT_GT(dynamics.neighbour_builds() - builds_before, 10);
+}
+
+TEST(LeesEdwards, PairAcrossTheShearedBoundaryFeelsTheSameForce) {
+  const double length = 10.0, gamma = 0.3, gdot = 0.02;
+  const double rx = 0.55, ry = 0.62;  // r_ij = r_i - r_j, touching (|r| < 1)
+  ContactCoefficients coefficients;
+  coefficients.mu = 0.5;
+  auto forces_for = [&](double xi, double yi) {
+    // j sits at r_i - r_ij; put it into the box through the Lees–Edwards image rule.
+    double xj = xi - rx;
+    double yj = yi - ry;
+    if (yj < 0.0) {
+      yj += length;
+      xj += gamma * length;
+    }
+    xj -= length * std::floor(xj / length);
+    Packing packing;
+    packing.box_length = length;
+    packing.x = {xi, xj};
+    packing.y = {yi, yj};
+    packing.vx = {0.01, -0.02};
+    packing.vy = {0.005, 0.01};
+    packing.spin = {0.03, -0.01};
+    packing.diameter = {1.0, 1.0};
+    Dynamics dynamics(packing, coefficients, kNeighbourSkin);
+    for (int k = 0; k < 2; ++k) dynamics.s[k] -= gamma * dynamics.y[k];
+    dynamics.set_tangential_displacement(0, 1, 0.0);
+    dynamics.compute_forces(gamma, gdot, 0.05);
+    const int i = dynamics.slot(0);
+    return std::vector<double>{dynamics.fx[i], dynamics.fy[i], dynamics.torque[i],
+                               dynamics.tangential_displacement(0, 1)};
+  };
+  const std::vector<double> inside = forces_for(5.0, 5.0);
+  const std::vector<double> across = forces_for(5.0, 0.2);
+  ASSERT_NE(inside[0], 0.0);
+  for (int k = 0; k < 4; ++k) EXPECT_NEAR(inside[k], across[k], 1e-14) << k;
+}
+
+TEST(LeesEdwards, ReferenceDoesNotDependOnTheImage) {
+  Dynamics dynamics = random_system(60, 0.5, ContactLaw::kPaper, 0.2, 7);
+  ReferenceSystem base = reference_of(dynamics, 0.2, 0.01, 0.05);
+  ReferenceSystem moved = base;
+  // Move every other particle by (a + b gamma) L in x and b L in y.
+  for (size_t i = 0; i < moved.x.size(); i += 2) {
+    const double a = static_cast<double>(i % 3) - 1.0;
+    const double b = static_cast<double>(i % 5) - 2.0;
+    moved.x[i] += (a + b * moved.gamma) * moved.box_length;
+    moved.y[i] += b * moved.box_length;
+  }
+  const ReferenceForces f1 = compute_reference_forces(dynamics.coefficients, base);
+  const ReferenceForces f2 = compute_reference_forces(dynamics.coefficients, moved);
+  ASSERT_GT(f1.contacts, 0);
+  EXPECT_EQ(f1.contacts, f2.contacts);
+  for (size_t i = 0; i < f1.fx.size(); ++i) {
+    EXPECT_NEAR(f1.fx[i], f2.fx[i], 1e-12);
+    EXPECT_NEAR(f1.fy[i], f2.fy[i], 1e-12);
+    EXPECT_NEAR(f1.torque[i], f2.torque[i], 1e-12);
+  }
+}
+
+TEST(Crystal, AffinelyShearedSquareLatticeGivesTheAnalyticStress) {
+  // n x n disks of diameter 1 at spacing a < 1 (each touches its four neighbours), sheared
+  // affinely by gamma through the Lees–Edwards boundary. Bonds along x keep length a; bonds
+  // along y become (gamma a, a), length a sqrt(1 + gamma^2), force f = kn (1 - that).
+  const int n = 8;
+  const double a = 0.98;
+  for (double gamma : {0.0, 0.02, -0.05}) {
+    Packing packing;
+    packing.box_length = n * a;
+    for (int row = 0; row < n; ++row) {
+      for (int col = 0; col < n; ++col) {
+        packing.x.push_back((col + 0.5) * a);
+        packing.y.push_back((row + 0.5) * a);
+      }
+    }
+    const int count = n * n;
+    packing.vx.assign(count, 0.0);
+    packing.vy.assign(count, 0.0);
+    packing.spin.assign(count, 0.0);
+    packing.diameter.assign(count, 1.0);
+    ContactCoefficients coefficients;
+    coefficients.mu = 0.5;
+    Dynamics dynamics(packing, coefficients, kNeighbourSkin);
+    const ForceTotals totals = dynamics.compute_forces(gamma, 0.0, 0.0);
+    const double length = packing.box_length;
+    const double bond = a * std::sqrt(1.0 + gamma * gamma);
+    const double f_y = coefficients.kn * (1.0 - bond);
+    const double f_x = coefficients.kn * (1.0 - a);
+    // SPEC.md: sigma = -(1/(2 L^2)) sum (x_ij F_y + y_ij F_x); per y bond 2 f gamma a^2 / |r|.
+    const double sigma_expected =
+        -(1.0 / (2.0 * length * length)) * count * 2.0 * f_y * gamma * a * a / bond;
+    const double sigma = -totals.virial_xy / (2.0 * length * length);
+    EXPECT_EQ(totals.contacts, 2 * count);
+    EXPECT_NEAR(sigma, sigma_expected, 1e-15);
+    EXPECT_NEAR(totals.virial_trace, count * (a * f_x + bond * f_y), 1e-12);
+    // Force balance: every disk's neighbours cancel.
+    for (int k = 0; k < count; ++k) {
+      EXPECT_NEAR(dynamics.fx[k], 0.0, 1e-15);
+      EXPECT_NEAR(dynamics.fy[k], 0.0, 1e-15);
+    }
+  }
+}
+
+TEST(Conservation, NewtonsThirdLawAndZeroMomentumUnderShear) {
+  Dynamics dynamics = random_system(100, 0.5, ContactLaw::kPaper, 0.0, 11);
+  // Remove the random system's mean momentum, then shear it for a while.
+  double px = 0.0, py = 0.0, total_mass = 0.0;
+  for (int k = 0; k < dynamics.size(); ++k) {
+    px += dynamics.mass[k] * dynamics.vx[k];
+    py += dynamics.mass[k] * dynamics.vy[k];
+    total_mass += dynamics.mass[k];
+  }
+  for (int k = 0; k < dynamics.size(); ++k) {
+    dynamics.vx[k] -= px / total_mass;
+    dynamics.vy[k] -= py / total_mass;
+  }
+  const double dt = 0.02, omega = 0.1, gamma0 = 0.1;
+  dynamics.initialize(0.0, gamma0 * omega, dt);
+  for (int k = 1; k <= 2000; ++k) {
+    const double t = k * dt;
+    dynamics.step(dt, gamma0 * std::sin(omega * (t - 0.5 * dt)), gamma0 * std::sin(omega * t),
+                  gamma0 * omega * std::cos(omega * t));
+    double fx = 0.0, fy = 0.0;
+    px = py = 0.0;
+    for (int i = 0; i < dynamics.size(); ++i) {
+      fx += dynamics.fx[i];
+      fy += dynamics.fy[i];
+      px += dynamics.mass[i] * dynamics.vx[i];
+      py += dynamics.mass[i] * dynamics.vy[i];
+    }
+    ASSERT_NEAR(fx, 0.0, 1e-12);
+    ASSERT_NEAR(fy, 0.0, 1e-12);
+    ASSERT_NEAR(px, 0.0, 1e-12);
+    ASSERT_NEAR(py, 0.0, 1e-12);
+  }
+}
+
+}  // namespace
+}  // namespace granrheo::engine::detail
