@@ -297,7 +297,12 @@ int watch_sweep(ServiceConnection& connection, grpc::ClientContext* context,
   bool finished = false;
   while (stream->Read(&status)) {
     if (!bar) bar = std::make_unique<ProgressBar>("sweep", status.cycles_total(), "cycles");
-    bar->update(static_cast<double>(status.cycles_done()));
+    bar->update(
+        static_cast<double>(status.cycles_done()),
+        std::to_string(status.jobs_done()) + "/" + std::to_string(status.jobs_total()) +
+            " jobs done" +
+            (status.jobs_failed() > 0 ? ", " + std::to_string(status.jobs_failed()) + " failed"
+                                      : std::string()));
     if (status.finished()) {
       finished = true;
       break;

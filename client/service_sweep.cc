@@ -119,18 +119,19 @@ void SweepFlags::add_to(CLI::App* command) {
   eta_t_option_ = command->add_option("--eta-t", eta_t_, "tangential damping (default 1)");
   contact_option_ =
       command->add_option("--contact", contact_, "tangential law: paper (default) or lammps");
-  phi_initial_option_ =
-      command->add_option("--phi-initial", phi_initial_, "preparation: start phi (default 0.75)");
-  phi_step_option_ =
-      command->add_option("--phi-step", phi_step_, "preparation: compression step (default 1e-4)");
+  phi_initial_option_ = command->add_option("--prep-phi-initial", phi_initial_,
+                                            "preparation: start phi (default 0.75)");
+  phi_step_option_ = command->add_option("--prep-phi-step", phi_step_,
+                                         "preparation: compression step (default 1e-4)");
   steps_per_compression_option_ =
-      command->add_option("--steps-per-compression", steps_per_compression_,
+      command->add_option("--prep-steps", steps_per_compression_,
                           "preparation: MD steps after each compression (default 20)");
-  relax_max_steps_option_ = command->add_option(
-      "--relax-max-steps", relax_max_steps_, "preparation: relaxation step budget (default 2e6)");
-  relax_temperature_option_ = command->add_option("--relax-temperature", relax_temperature_,
+  relax_max_steps_option_ =
+      command->add_option("--prep-relax-max-steps", relax_max_steps_,
+                          "preparation: relaxation step budget (default 2e6)");
+  relax_temperature_option_ = command->add_option("--prep-relax-temperature", relax_temperature_,
                                                   "preparation: target T_K (default 1e-8)");
-  msd_reference_cycle_option_ = command->add_option("--msd-reference-cycle", msd_reference_cycle_,
+  msd_reference_cycle_option_ = command->add_option("--msd-reference", msd_reference_cycle_,
                                                     "MSD reference cycle n0 (default 0)");
   command
       ->add_option("--trajectory-particles", trajectory_particles_,

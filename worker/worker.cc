@@ -452,28 +452,30 @@ struct Worker::Impl {
       abandoned = true;
       sim->request_stop();
     };
+    // Checkpoints are taken from on_progress, never from on_cycle: the engine calls on_cycle
+    // before it sets up the next cycle, so a state saved there does not resume. A checkpoint
+    // due after a cycle therefore goes out at the next progress call, a few thousand steps on.
     Clock::time_point last_checkpoint = Clock::now();
+    bool checkpoint_due = false;
     const int total_cycles = sim->params().cycles;
     const auto on_cycle = [&](const engine::CycleObservables& cycle) {
       if (abandoned) return;
       v1::JobReport report;
       *report.mutable_cycle() = to_cycle_row(cycle);
       abandon_unless_acked(reporter.send(std::move(report)));
-      if (abandoned || cycle.cycle >= total_cycles ||
-          cycle.cycle % options.checkpoint_every_cycles != 0) {
-        return;
+      if (cycle.cycle < total_cycles && cycle.cycle % options.checkpoint_every_cycles == 0) {
+        checkpoint_due = true;
       }
-      abandon_unless_acked(reporter.send(checkpoint_report(cycle.cycle, sim->checkpoint())));
-      last_checkpoint = Clock::now();
     };
+    const auto checkpoint_interval =
+        std::chrono::duration<double>(options.checkpoint_every_seconds);
     const auto on_progress = [&](double fraction) {
       if (abandoned) return;
-      const auto checkpoint_interval =
-          std::chrono::duration<double>(options.checkpoint_every_seconds);
-      if (Clock::now() - last_checkpoint >= checkpoint_interval) {
+      if (checkpoint_due || Clock::now() - last_checkpoint >= checkpoint_interval) {
         abandon_unless_acked(
             reporter.send(checkpoint_report(sim->cycles_done(), sim->checkpoint())));
         last_checkpoint = Clock::now();
+        checkpoint_due = false;
       } else if (reporter.heartbeat_due()) {
         abandon_unless_acked(reporter.send(heartbeat_report(sim->cycles_done(), fraction)));
       }

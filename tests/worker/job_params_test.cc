@@ -1,0 +1,190 @@
+// The API <-> engine translation the worker runs every job through (worker/job_params.h).
+#include "worker/job_params.h"
+
+#include <gtest/gtest.h>
+
+#include <stdexcept>
+
+namespace granrheo::worker {
+namespace {
+
+TEST(JobParams, EveryProtocolFieldReachesTheEngine) {
+  v1::JobParams job;
+  v1::Protocol& protocol = *job.mutable_protocol();
+  protocol.set_n_particles(64);
+  protocol.set_phi(0.85);
+  protocol.set_omega(1e-2);
+  protocol.set_dt(0.025);
+  protocol.set_cycles(4);
+  protocol.set_kn(2.0);
+  protocol.set_kt(0.3);
+  protocol.set_eta_n(0.5);
+  protocol.set_eta_t(0.25);
+  protocol.set_contact_law("lammps");
+  protocol.mutable_preparation()->set_phi_initial(0.7);
+  protocol.mutable_preparation()->set_phi_step(2e-4);
+  protocol.mutable_preparation()->set_steps_per_compression(7);
+  protocol.mutable_preparation()->set_relax_max_steps(12345);
+  protocol.mutable_preparation()->set_relax_temperature(1e-9);
+  protocol.set_msd_reference_cycle(2);
+  protocol.add_trajectory_particles(3);
+  protocol.add_trajectory_particles(5);
+  protocol.set_trajectory_samples_per_cycle(50);
+  protocol.mutable_early_stop()->set_enabled(true);
+  protocol.mutable_early_stop()->set_dr_tolerance(1e-2);
+  protocol.mutable_early_stop()->set_modulus_tolerance(1e-4);
+  protocol.mutable_early_stop()->set_consecutive_cycles(2);
+  job.set_mu(0.3);
+  job.set_gamma0(0.04);
+  job.set_seed(17);
+
+  const engine::Params params = to_engine_params(job);
+  EXPECT_EQ(params.n_particles, 64);
+  EXPECT_EQ(params.phi, 0.85);
+  EXPECT_EQ(params.omega, 1e-2);
+  EXPECT_EQ(params.dt, 0.025);
+  EXPECT_EQ(params.cycles, 4);
+  EXPECT_EQ(params.kn, 2.0);
+  EXPECT_EQ(params.kt, 0.3);
+  EXPECT_EQ(params.eta_n, 0.5);
+  EXPECT_EQ(params.eta_t, 0.25);
+  EXPECT_EQ(params.contact_law, engine::ContactLaw::kLammps);
+  EXPECT_EQ(params.preparation.phi_initial, 0.7);
+  EXPECT_EQ(params.preparation.phi_step, 2e-4);
+  EXPECT_EQ(params.preparation.steps_per_compression, 7);
+  EXPECT_EQ(params.preparation.relax_max_steps, 12345);
+  EXPECT_EQ(params.preparation.relax_temperature, 1e-9);
+  EXPECT_EQ(params.msd_reference_cycle, 2);
+  EXPECT_EQ(params.trajectory_particles, (std::vector<int>{3, 5}));
+  EXPECT_EQ(params.trajectory_samples_per_cycle, 50);
+  EXPECT_TRUE(params.early_stop.enabled);
+  EXPECT_EQ(params.early_stop.dr_tolerance, 1e-2);
+  EXPECT_EQ(params.early_stop.modulus_tolerance, 1e-4);
+  EXPECT_EQ(params.early_stop.consecutive_cycles, 2);
+  EXPECT_EQ(params.mu, 0.3);
+  EXPECT_EQ(params.gamma0, 0.04);
+  EXPECT_EQ(params.seed, 17u);
+}
+
+TEST(JobParams, UnsetFieldsKeepTheEngineDefaults) {
+  v1::JobParams job;
+  job.set_mu(1.0);
+  job.set_gamma0(1e-3);
+  job.set_seed(2);
+  const engine::Params params = to_engine_params(job);
+  const engine::Params defaults;
+  EXPECT_EQ(params.n_particles, defaults.n_particles);
+  EXPECT_EQ(params.phi, defaults.phi);
+  EXPECT_EQ(params.omega, defaults.omega);
+  EXPECT_EQ(params.dt, defaults.dt);
+  EXPECT_EQ(params.cycles, defaults.cycles);
+  EXPECT_EQ(params.contact_law, defaults.contact_law);
+  EXPECT_EQ(params.preparation.steps_per_compression, defaults.preparation.steps_per_compression);
+  EXPECT_FALSE(params.early_stop.enabled);
+}
+
+TEST(JobParams, AnUnknownContactLawIsRefusedByName) {
+  v1::JobParams job;
+  job.mutable_protocol()->set_contact_law("hertz");
+  try {
+    to_engine_params(job);
+    FAIL() << "accepted contact_law \"hertz\"";
+  } catch (const std::invalid_argument& error) {
+    EXPECT_NE(std::string(error.what()).find("contact_law"), std::string::npos) << error.what();
+  }
+}
+
+TEST(JobParams, CycleRowCarriesEveryObservable) {
+  engine::CycleObservables cycle;
+  cycle.cycle = 3;
+  cycle.storage_modulus = 0.1;
+  cycle.loss_modulus = 0.2;
+  cycle.loop_area = 0.3;
+  cycle.loop_area_raw = 0.4;
+  cycle.dr = 0.5;
+  cycle.work = 0.6;
+  cycle.dissipation = 0.7;
+  cycle.dissipation_normal = 0.8;
+  cycle.dissipation_tangential = 0.9;
+  cycle.dissipation_sliding = 1.0;
+  cycle.dissipation_frozen = 1.1;
+  cycle.stored_energy_change = 1.2;
+  cycle.contacts = 1.3;
+  cycle.sliding_fraction = 1.4;
+  cycle.pressure = 1.5;
+  cycle.kinetic_temperature = 1.6;
+  cycle.steps = 1257;
+  cycle.wall_seconds = 1.8;
+  v1::CycleRow row = to_cycle_row(cycle);
+  EXPECT_EQ(row.cycle(), 3);
+  EXPECT_FALSE(row.has_msd()) << "no MSD before the reference cycle must stay absent, not 0";
+  EXPECT_EQ(row.storage_modulus(), 0.1);
+  EXPECT_EQ(row.loss_modulus(), 0.2);
+  EXPECT_EQ(row.loop_area(), 0.3);
+  EXPECT_EQ(row.loop_area_raw(), 0.4);
+  EXPECT_EQ(row.dr(), 0.5);
+  EXPECT_EQ(row.work(), 0.6);
+  EXPECT_EQ(row.dissipation(), 0.7);
+  EXPECT_EQ(row.dissipation_normal(), 0.8);
+  EXPECT_EQ(row.dissipation_tangential(), 0.9);
+  EXPECT_EQ(row.dissipation_sliding(), 1.0);
+  EXPECT_EQ(row.dissipation_frozen(), 1.1);
+  EXPECT_EQ(row.stored_energy_change(), 1.2);
+  EXPECT_EQ(row.contacts(), 1.3);
+  EXPECT_EQ(row.sliding_fraction(), 1.4);
+  EXPECT_EQ(row.pressure(), 1.5);
+  EXPECT_EQ(row.kinetic_temperature(), 1.6);
+  EXPECT_EQ(row.steps(), 1257);
+  EXPECT_EQ(row.wall_seconds(), 1.8);
+  cycle.msd = 0.25;
+  row = to_cycle_row(cycle);
+  ASSERT_TRUE(row.has_msd());
+  EXPECT_EQ(row.msd(), 0.25);
+}
+
+TEST(JobParams, SummaryCarriesTheResultAndTrajectories) {
+  engine::JobResult result;
+  result.storage_modulus = 0.01;
+  result.loss_modulus = 0.002;
+  result.loop_area = 0.5;
+  result.dr_over_gamma0 = 1e-3;
+  result.reversible = true;
+  result.steps = 5000;
+  result.dt_effective = 0.0499;
+  result.trajectories.push_back({7, {{1.0, 2.0, 3.0}, {4.0, 5.0, 6.0}}});
+  const v1::JobSummary summary = to_job_summary(result);
+  EXPECT_EQ(summary.storage_modulus(), 0.01);
+  EXPECT_EQ(summary.loss_modulus(), 0.002);
+  EXPECT_EQ(summary.loop_area(), 0.5);
+  EXPECT_FALSE(summary.has_diffusion());
+  EXPECT_EQ(summary.dr_over_gamma0(), 1e-3);
+  EXPECT_TRUE(summary.reversible());
+  EXPECT_EQ(summary.steps(), 5000);
+  EXPECT_EQ(summary.dt_effective(), 0.0499);
+  ASSERT_EQ(summary.trajectories_size(), 1);
+  EXPECT_EQ(summary.trajectories(0).particle(), 7);
+  ASSERT_EQ(summary.trajectories(0).samples_size(), 2);
+  EXPECT_EQ(summary.trajectories(0).samples(1).y(), 6.0);
+}
+
+TEST(JobParams, PackingKeyIgnoresTheShearButNotThePreparation) {
+  engine::Params base;
+  engine::Params other_shear = base;
+  other_shear.gamma0 = 0.3;
+  other_shear.omega = 1e-2;
+  other_shear.cycles = 99;
+  EXPECT_EQ(packing_key(base), packing_key(other_shear));
+  for (auto change : std::vector<void (*)(engine::Params*)>{
+           [](engine::Params* p) { p->mu = 0.1; }, [](engine::Params* p) { p->seed = 2; },
+           [](engine::Params* p) { p->n_particles = 100; },
+           [](engine::Params* p) { p->phi = 0.86; },
+           [](engine::Params* p) { p->preparation.phi_step = 2e-4; },
+           [](engine::Params* p) { p->contact_law = engine::ContactLaw::kLammps; }}) {
+    engine::Params changed = base;
+    change(&changed);
+    EXPECT_NE(packing_key(base), packing_key(changed));
+  }
+}
+
+}  // namespace
+}  // namespace granrheo::worker
