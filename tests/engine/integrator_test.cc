@@ -1,0 +1,64 @@
+// The integrator on its own: without damping and friction the total energy is conserved with a
+// bounded drift that is second order in dt.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+#include "engine/src/dynamics.h"
+#include "engine/src/random.h"
+#include "granrheo/engine/packing.h"
+
+namespace granrheo::engine::detail {
+namespace {
+
+// Largest |E(t) - E(0)| / E(0) over t in [0, 40] for a prepared 64-disk packing given random
+// velocities, with eta_n = eta_t = 0, mu = 0 and no shear.
+double energy_error(const Packing& packing, double dt) {
+  ContactCoefficients coefficients;
+  coefficients.mu = 0.0;
+  coefficients.eta_n = 0.0;
+  coefficients.eta_t = 0.0;
+  Dynamics dynamics(packing, coefficients, kNeighbourSkin);
+  dynamics.initialize(0.0, 0.0, dt);
+  const double initial = dynamics.kinetic_energy() + dynamics.totals().spring_energy;
+  double worst = 0.0;
+  const int steps = static_cast<int>(std::lround(40.0 / dt));
+  for (int k = 0; k < steps; ++k) {
+    dynamics.step(dt, 0.0, 0.0, 0.0);
+    const double energy = dynamics.kinetic_energy() + dynamics.totals().spring_energy;
+    worst = std::max(worst, std::fabs(energy - initial) / initial);
+  }
+  return worst;
+}
+
+TEST(EnergyConservation, SecondOrderInDtWithoutDampingOrFriction) {
+  // A dense random packing at phi 0.85 (overlaps up to the full diameter) with velocities of
+  // 0.05 d0/t0: many contacts open and close during the run.
+  std::mt19937_64 generator(5);
+  Packing packing;
+  const int n = 64;
+  packing.box_length = 7.0;
+  for (int i = 0; i < n; ++i) {
+    packing.x.push_back(uniform_unit(generator) * packing.box_length);
+    packing.y.push_back(uniform_unit(generator) * packing.box_length);
+    packing.vx.push_back(0.1 * (uniform_unit(generator) - 0.5));
+    packing.vy.push_back(0.1 * (uniform_unit(generator) - 0.5));
+    packing.spin.push_back(0.0);
+    packing.diameter.push_back(i % 2 == 0 ? 1.0 : 1.0 / 1.4);
+  }
+  const double coarse = energy_error(packing, 0.04);
+  const double medium = energy_error(packing, 0.02);
+  const double fine = energy_error(packing, 0.01);
+  std::printf("measured energy drift: dt 0.04 %.3g, dt 0.02 %.3g, dt 0.01 %.3g\n", coarse, medium,
+              fine);
+  // Measured ratios ~4 per halving (docs/engine.md); 3 leaves room for the kinks of the
+  // force at contact onset.
+  EXPECT_GT(coarse / medium, 3.0);
+  EXPECT_GT(medium / fine, 3.0);
+  EXPECT_LT(coarse, 1e-2);
+}
+
+}  // namespace
+}  // namespace granrheo::engine::detail
