@@ -48,7 +48,7 @@ grpc::Status invalid(const std::vector<FieldError>& errors) {
 std::vector<FieldError> check_sweep_request(const google::protobuf::Message& request,
                                             const std::string& sweep_id) {
   std::vector<FieldError> errors;
-  find_unknown_fields(request, "request", &errors);
+  find_unknown_fields(request, "", &errors);
   check_id("sweep_id", sweep_id, &errors);
   return errors;
 }
@@ -95,7 +95,7 @@ grpc::Status SweepServiceImpl::ListSweeps(grpc::ServerContext* context,
                                           v1::ListSweepsResponse* response) {
   if (auto status = auth_.check(*context, Role::kClient); !status.ok()) return status;
   std::vector<FieldError> errors;
-  find_unknown_fields(*request, "request", &errors);
+  find_unknown_fields(*request, "", &errors);
   if (!errors.empty()) return invalid(errors);
   return guarded("ListSweeps", [&] {
     for (v1::SweepStatus& sweep : queue_.list()) *response->add_sweeps() = std::move(sweep);
@@ -178,7 +178,7 @@ grpc::Status WorkerServiceImpl::Lease(grpc::ServerContext* context, const v1::Le
                                       v1::LeaseResponse* response) {
   if (auto status = auth_.check(*context, Role::kWorker); !status.ok()) return status;
   std::vector<FieldError> errors;
-  find_unknown_fields(*request, "request", &errors);
+  find_unknown_fields(*request, "", &errors);
   check_id("worker_id", request->worker_id(), &errors);
   if (!errors.empty()) return invalid(errors);
   return guarded("Lease", [&] {

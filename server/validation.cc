@@ -72,22 +72,23 @@ const char* contact_law_name(engine::ContactLaw law) {
 
 void check_preparation(const v1::Preparation& preparation, double phi, Checker& check) {
   if (preparation.has_phi_initial()) {
-    check.real("preparation.phi_initial", preparation.phi_initial(), 0.0, false, phi, true);
+    check.real("protocol.preparation.phi_initial", preparation.phi_initial(), 0.0, false, phi,
+               true);
   }
   if (preparation.has_phi_step()) {
-    check.real("preparation.phi_step", preparation.phi_step(), 0.0, false, 0.1, true);
+    check.real("protocol.preparation.phi_step", preparation.phi_step(), 0.0, false, 0.1, true);
   }
   if (preparation.has_steps_per_compression()) {
-    check.integer("preparation.steps_per_compression", preparation.steps_per_compression(), 1,
-                  limits::kMaxStepsPerCompression);
+    check.integer("protocol.preparation.steps_per_compression", preparation.steps_per_compression(),
+                  1, limits::kMaxStepsPerCompression);
   }
   if (preparation.has_relax_max_steps()) {
-    check.integer("preparation.relax_max_steps", preparation.relax_max_steps(), 1,
+    check.integer("protocol.preparation.relax_max_steps", preparation.relax_max_steps(), 1,
                   limits::kMaxRelaxSteps);
   }
   if (preparation.has_relax_temperature()) {
-    check.real("preparation.relax_temperature", preparation.relax_temperature(), 0.0, false, 1.0,
-               true);
+    check.real("protocol.preparation.relax_temperature", preparation.relax_temperature(), 0.0,
+               false, 1.0, true);
   }
 }
 
@@ -174,8 +175,9 @@ void find_unknown_fields(const google::protobuf::Message& message, const std::st
   const google::protobuf::Reflection* reflection = message.GetReflection();
   const google::protobuf::UnknownFieldSet& unknown = reflection->GetUnknownFields(message);
   for (int i = 0; i < unknown.field_count(); ++i) {
-    errors->push_back({prefix, "unknown field number " + std::to_string(unknown.field(i).number()) +
-                                   " (not in this server's granrheo.proto)"});
+    errors->push_back({prefix.empty() ? "request" : prefix,
+                       "unknown field number " + std::to_string(unknown.field(i).number()) +
+                           " (not in this server's granrheo.proto)"});
   }
   std::vector<const google::protobuf::FieldDescriptor*> fields;
   reflection->ListFields(message, &fields);

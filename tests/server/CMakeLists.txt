@@ -1,0 +1,6 @@
+granrheo_add_test(server_store_test SOURCES store_test.cc LIBS granrheo_server_lib)
+granrheo_add_test(server_job_queue_test SOURCES job_queue_test.cc LIBS granrheo_server_lib)
+granrheo_add_test(server_validation_test SOURCES validation_test.cc LIBS granrheo_server_lib)
+granrheo_add_test(server_results_test SOURCES results_test.cc LIBS granrheo_server_lib)
+granrheo_add_test(server_auth_test SOURCES auth_test.cc LIBS granrheo_server_lib)
+granrheo_add_test(server_service_test SOURCES service_test.cc LIBS granrheo_server_lib)

@@ -1,0 +1,341 @@
+// The job life without a network: leases and their expiry, attempts, release, late reports,
+// priorities, identical jobs shared across sweeps, cancellation, progress.
+#include "server/job_queue.h"
+
+#include <gtest/gtest.h>
+
+#include <set>
+
+#include "tests/server/test_support.h"
+
+namespace granrheo::server {
+namespace {
+
+using testing::cycle_report;
+using testing::finished_report;
+using testing::small_sweep;
+
+class JobQueueTest : public ::testing::Test {
+ protected:
+  static constexpr int kLeaseSeconds = 10;
+  JobQueueTest()
+      : queue_(dir_.file("g.db"), QueueOptions{kLeaseSeconds, 2}, [this] { return now_ms_; }) {}
+
+  void advance_seconds(double seconds) { now_ms_ += static_cast<int64_t>(seconds * 1000); }
+
+  // Runs a report expecting a refusal of `code`; returns its message.
+  std::string refused(const v1::JobReport& report, QueueError::Code code) {
+    try {
+      queue_.report(report);
+    } catch (const QueueError& error) {
+      EXPECT_EQ(error.code(), code) << error.what();
+      return error.what();
+    }
+    ADD_FAILURE() << "report was accepted";
+    return {};
+  }
+
+  testing::ScratchDir dir_;
+  int64_t now_ms_ = 1'700'000'000'000;
+  JobQueue queue_;
+};
+
+TEST_F(JobQueueTest, SubmitExpandsTheGridIntoQueuedJobs) {
+  const auto outcome = queue_.submit(small_sweep({0.1, 1.0}, {1e-3, 1e-2, 0.04}, 2));
+  EXPECT_EQ(outcome.jobs, 12);
+  EXPECT_EQ(outcome.jobs_shared, 0);
+  const auto status = queue_.status(outcome.sweep_id);
+  EXPECT_EQ(status.jobs_total(), 12);
+  EXPECT_EQ(status.jobs_queued(), 12);
+  EXPECT_EQ(status.cycles_total(), 36);
+  EXPECT_FALSE(status.finished());
+  EXPECT_EQ(status.spec().mu_size(), 2);
+}
+
+TEST_F(JobQueueTest, LeaseCarriesCompleteParametersWithDefaultsFilled) {
+  queue_.submit(small_sweep({0.5}, {0.01}, 1));
+  const auto lease = queue_.lease("w1");
+  ASSERT_TRUE(lease.has_job());
+  EXPECT_EQ(lease.attempt(), 1);
+  EXPECT_EQ(lease.params().mu(), 0.5);
+  EXPECT_EQ(lease.params().seed(), 1u);
+  EXPECT_TRUE(lease.params().protocol().has_phi());
+  EXPECT_EQ(lease.params().protocol().phi(), 0.87);
+  EXPECT_EQ(lease.params().protocol().contact_law(), "paper");
+  EXPECT_TRUE(lease.checkpoint().empty());
+  EXPECT_FALSE(queue_.lease("w2").has_job()) << "one job, already leased";
+}
+
+TEST_F(JobQueueTest, ReportsRenewTheLeaseAndFinishTheJob) {
+  const auto sweep = queue_.submit(small_sweep({0.5}, {0.01}, 1)).sweep_id;
+  const auto lease = queue_.lease("w1");
+  advance_seconds(8);
+  const auto ack = queue_.report(cycle_report(lease, 1));
+  EXPECT_EQ(ack.lease_expiry_unix_ms(), now_ms_ + kLeaseSeconds * 1000);
+  advance_seconds(8);  // 16 s after the lease, but 8 s after the renewal
+  queue_.report(cycle_report(lease, 2));
+  queue_.report(cycle_report(lease, 3));
+  EXPECT_EQ(queue_.status(sweep).cycles_done(), 3);
+  queue_.report(finished_report(lease, 1.0));
+  const auto status = queue_.status(sweep);
+  EXPECT_EQ(status.jobs_done(), 1);
+  EXPECT_TRUE(status.finished());
+}
+
+TEST_F(JobQueueTest, ExpiredLeaseIsRequeuedAndItsLateReportsRefusedAndNotStored) {
+  const auto sweep = queue_.submit(small_sweep({0.5}, {0.01}, 1)).sweep_id;
+  const auto first = queue_.lease("w1");
+  queue_.report(cycle_report(first, 1, 5.0));
+  advance_seconds(kLeaseSeconds + 1);
+  EXPECT_EQ(queue_.expire_leases(), 1);
+  EXPECT_EQ(queue_.status(sweep).jobs_queued(), 1);
+  const auto second = queue_.lease("w2");
+  ASSERT_TRUE(second.has_job());
+  EXPECT_EQ(second.job_id(), first.job_id());
+  EXPECT_EQ(second.attempt(), 2);
+  EXPECT_NE(second.lease_id(), first.lease_id());
+  // The first worker comes back: refused, and its values do not overwrite anything.
+  const std::string message =
+      refused(cycle_report(first, 2, 99.0), QueueError::Code::kFailedPrecondition);
+  EXPECT_NE(message.find("no longer held"), std::string::npos) << message;
+  refused(finished_report(first, 99.0), QueueError::Code::kFailedPrecondition);
+  queue_.report(cycle_report(second, 1, 5.0));
+  queue_.report(cycle_report(second, 2, 6.0));
+  queue_.report(cycle_report(second, 3, 7.0));
+  queue_.report(finished_report(second, 7.0));
+  v1::CyclesRequest request;
+  request.set_sweep_id(sweep);
+  request.set_mu(0.5);
+  request.set_gamma0(0.01);
+  const auto cycles = queue_.cycles(request);
+  ASSERT_EQ(cycles.cycles_size(), 3);
+  EXPECT_EQ(cycles.cycles(1).storage_modulus(), 6.0) << "the late report's 99 was not stored";
+  EXPECT_EQ(queue_.results(sweep).rows(0).storage_modulus().mean(), 7.0);
+}
+
+TEST_F(JobQueueTest, AReportArrivingAfterExpiryBeforeTheSweeperIsRefused) {
+  queue_.submit(small_sweep({0.5}, {0.01}, 1));
+  const auto lease = queue_.lease("w1");
+  advance_seconds(kLeaseSeconds + 1);
+  refused(cycle_report(lease, 1), QueueError::Code::kFailedPrecondition);
+  EXPECT_EQ(queue_.stored_cycle_count(), 0);
+  EXPECT_TRUE(queue_.lease("w2").has_job()) << "the refused lease was requeued at once";
+}
+
+TEST_F(JobQueueTest, JobFailsAfterMaxAttemptsWithTheLastErrorKept) {
+  const auto sweep = queue_.submit(small_sweep({0.5}, {0.01}, 1)).sweep_id;
+  for (int attempt = 1; attempt <= 2; ++attempt) {
+    // (Not "w" + to_string(): GCC 12 warns falsely on that concatenation, -Wrestrict.)
+    const auto lease = queue_.lease(std::string("worker-").append(std::to_string(attempt)));
+    ASSERT_TRUE(lease.has_job()) << attempt;
+    EXPECT_EQ(lease.attempt(), attempt);
+    advance_seconds(kLeaseSeconds + 1);
+    queue_.expire_leases();
+  }
+  EXPECT_FALSE(queue_.lease("w3").has_job());
+  const auto status = queue_.status(sweep);
+  EXPECT_EQ(status.jobs_failed(), 1);
+  EXPECT_TRUE(status.finished());
+  ASSERT_EQ(status.errors_size(), 1);
+  EXPECT_NE(status.errors(0).find("lease expired 2 times"), std::string::npos) << status.errors(0);
+  EXPECT_NE(status.errors(0).find("worker-2"), std::string::npos) << status.errors(0);
+}
+
+TEST_F(JobQueueTest, FailureReportFailsTheJobWithItsReason) {
+  const auto sweep = queue_.submit(small_sweep({0.5}, {0.01}, 1)).sweep_id;
+  const auto lease = queue_.lease("w1");
+  v1::JobReport report;
+  report.set_job_id(lease.job_id());
+  report.set_lease_id(lease.lease_id());
+  report.mutable_failed()->set_reason("diverged");
+  report.mutable_failed()->set_message("blew up at step 41230");
+  queue_.report(report);
+  const auto status = queue_.status(sweep);
+  EXPECT_EQ(status.jobs_failed(), 1);
+  EXPECT_NE(status.errors(0).find("diverged: blew up at step 41230"), std::string::npos);
+  EXPECT_EQ(queue_.results(sweep).rows(0).failed_samples(), 1);
+}
+
+TEST_F(JobQueueTest, ReleaseRequeuesAtOnceWithoutCountingAnAttemptAndKeepsTheCheckpoint) {
+  queue_.submit(small_sweep({0.5}, {0.01}, 1));
+  const auto first = queue_.lease("w1");
+  queue_.report(cycle_report(first, 1));
+  v1::JobReport checkpoint;
+  checkpoint.set_job_id(first.job_id());
+  checkpoint.set_lease_id(first.lease_id());
+  checkpoint.mutable_checkpoint()->set_cycles_done(1);
+  checkpoint.mutable_checkpoint()->set_state("engine state after cycle 1");
+  queue_.report(checkpoint);
+  v1::JobReport release;
+  release.set_job_id(first.job_id());
+  release.set_lease_id(first.lease_id());
+  release.mutable_release()->set_reason("SIGTERM");
+  queue_.report(release);
+  const auto second = queue_.lease("w2");
+  ASSERT_TRUE(second.has_job());
+  EXPECT_EQ(second.attempt(), 1) << "a release is not a failed attempt";
+  EXPECT_EQ(second.checkpoint(), "engine state after cycle 1");
+  EXPECT_EQ(second.checkpoint_cycle(), 1);
+  refused(cycle_report(first, 2), QueueError::Code::kFailedPrecondition);
+}
+
+TEST_F(JobQueueTest, RequeuedJobCarriesTheLatestCheckpoint) {
+  queue_.submit(small_sweep({0.5}, {0.01}, 1));
+  const auto first = queue_.lease("w1");
+  for (int cycle = 1; cycle <= 2; ++cycle) {
+    v1::JobReport checkpoint;
+    checkpoint.set_job_id(first.job_id());
+    checkpoint.set_lease_id(first.lease_id());
+    checkpoint.mutable_checkpoint()->set_cycles_done(cycle);
+    checkpoint.mutable_checkpoint()->set_state("state " + std::to_string(cycle));
+    queue_.report(checkpoint);
+  }
+  advance_seconds(kLeaseSeconds + 1);
+  const auto second = queue_.lease("w2");
+  EXPECT_EQ(second.checkpoint(), "state 2");
+  EXPECT_EQ(second.checkpoint_cycle(), 2);
+}
+
+TEST_F(JobQueueTest, HigherPrioritySweepsRunFirstThenOlderJobs) {
+  auto low = small_sweep({0.1}, {0.01}, 2);
+  low.set_priority(0);
+  auto high = small_sweep({0.2}, {0.01}, 1);
+  high.set_priority(5);
+  queue_.submit(low);
+  advance_seconds(1);
+  queue_.submit(high);
+  EXPECT_EQ(queue_.lease("w").params().mu(), 0.2);
+  const auto second = queue_.lease("w");
+  const auto third = queue_.lease("w");
+  EXPECT_EQ(second.params().mu(), 0.1);
+  EXPECT_EQ(second.params().seed(), 1u) << "older (first-created) job first";
+  EXPECT_EQ(third.params().seed(), 2u);
+}
+
+TEST_F(JobQueueTest, IdenticalJobsAreSharedAcrossSweepsAndComputedOnce) {
+  const auto first = queue_.submit(small_sweep({0.1, 0.5}, {0.01}, 1));
+  // The second sweep spells the defaults out: still the same jobs.
+  auto spec = small_sweep({0.5, 1.0}, {0.01}, 1);
+  spec.mutable_protocol()->set_phi(0.87);
+  spec.mutable_protocol()->set_contact_law("paper");
+  const auto second = queue_.submit(spec);
+  EXPECT_EQ(second.jobs, 2);
+  EXPECT_EQ(second.jobs_shared, 1);
+  std::set<std::string> leased;
+  while (true) {
+    const auto lease = queue_.lease("w");
+    if (!lease.has_job()) break;
+    EXPECT_TRUE(leased.insert(lease.job_id()).second);
+    for (int cycle = 1; cycle <= 3; ++cycle) queue_.report(cycle_report(lease, cycle));
+    queue_.report(finished_report(lease, lease.params().mu()));
+  }
+  EXPECT_EQ(leased.size(), 3u) << "mu = 0.5 is computed once for both sweeps";
+  EXPECT_TRUE(queue_.status(first.sweep_id).finished());
+  const auto results = queue_.results(second.sweep_id);
+  ASSERT_EQ(results.rows_size(), 2);
+  EXPECT_EQ(results.rows(0).storage_modulus().mean(), 0.5);
+  EXPECT_TRUE(results.complete());
+}
+
+TEST_F(JobQueueTest, DifferentSeedsOrProtocolsAreDifferentJobs) {
+  queue_.submit(small_sweep({0.5}, {0.01}, 2));
+  auto spec = small_sweep({0.5}, {0.01}, 2);
+  spec.set_base_seed(2);  // seeds 2, 3: shares seed 2 only
+  EXPECT_EQ(queue_.submit(spec).jobs_shared, 1);
+  spec.mutable_protocol()->set_omega(1e-3);
+  EXPECT_EQ(queue_.submit(spec).jobs_shared, 0);
+}
+
+TEST_F(JobQueueTest, CancelStopsUnsharedJobsAndTellsTheLeaseHolder) {
+  const auto sweep = queue_.submit(small_sweep({0.1, 0.2}, {0.01}, 1)).sweep_id;
+  const auto lease = queue_.lease("w1");
+  EXPECT_EQ(queue_.cancel(sweep), 2);
+  const auto ack = queue_.report(cycle_report(lease, 1));
+  EXPECT_TRUE(ack.cancelled());
+  EXPECT_EQ(queue_.stored_cycle_count(), 0) << "a cancelled job's report is not stored";
+  EXPECT_FALSE(queue_.lease("w2").has_job());
+  const auto status = queue_.status(sweep);
+  EXPECT_EQ(status.jobs_cancelled(), 2);
+  EXPECT_TRUE(status.finished());
+  EXPECT_EQ(queue_.cancel(sweep), 0) << "cancelling twice changes nothing";
+}
+
+TEST_F(JobQueueTest, CancelKeepsJobsAnotherLiveSweepShares) {
+  const auto first = queue_.submit(small_sweep({0.1, 0.2}, {0.01}, 1)).sweep_id;
+  const auto second = queue_.submit(small_sweep({0.2}, {0.01}, 1)).sweep_id;
+  EXPECT_EQ(queue_.cancel(first), 1);
+  const auto lease = queue_.lease("w");
+  ASSERT_TRUE(lease.has_job());
+  EXPECT_EQ(lease.params().mu(), 0.2);
+  EXPECT_FALSE(queue_.lease("w").has_job());
+  EXPECT_TRUE(queue_.status(first).finished()) << "a cancelled sweep waits for nothing";
+  EXPECT_FALSE(queue_.status(second).finished());
+}
+
+TEST_F(JobQueueTest, ResubmittingACancelledJobQueuesItAgain) {
+  const auto first = queue_.submit(small_sweep({0.1}, {0.01}, 1)).sweep_id;
+  queue_.cancel(first);
+  const auto second = queue_.submit(small_sweep({0.1}, {0.01}, 1));
+  EXPECT_EQ(second.jobs_shared, 1);
+  EXPECT_TRUE(queue_.lease("w").has_job());
+}
+
+TEST_F(JobQueueTest, CycleOutsideTheJobIsInvalid) {
+  queue_.submit(small_sweep({0.1}, {0.01}, 1, 3));
+  const auto lease = queue_.lease("w");
+  refused(cycle_report(lease, 4), QueueError::Code::kInvalidArgument);
+  refused(cycle_report(lease, 0), QueueError::Code::kInvalidArgument);
+  EXPECT_EQ(queue_.stored_cycle_count(), 0);
+}
+
+TEST_F(JobQueueTest, UnknownSweepsAndJobsAreNotFound) {
+  EXPECT_THROW(queue_.status("nope"), QueueError);
+  EXPECT_THROW(queue_.cancel("nope"), QueueError);
+  v1::JobReport report;
+  report.set_job_id("12345");
+  report.set_lease_id("x");
+  refused(report, QueueError::Code::kNotFound);
+  report.set_job_id("not-a-number");
+  refused(report, QueueError::Code::kNotFound);
+}
+
+TEST_F(JobQueueTest, EtaComesFromTheObservedCycleRate) {
+  const auto sweep = queue_.submit(small_sweep({0.1}, {0.01}, 1, 10)).sweep_id;
+  EXPECT_LT(queue_.status(sweep).eta_seconds(), 0) << "no rate observed yet";
+  const auto lease = queue_.lease("w");
+  for (int cycle = 1; cycle <= 5; ++cycle) {
+    queue_.report(cycle_report(lease, cycle));
+    advance_seconds(2);
+  }
+  // 5 cycles over the 10 s since the first: 0.5 cycle/s, 5 cycles left -> 10 s.
+  EXPECT_NEAR(queue_.status(sweep).eta_seconds(), 10.0, 1e-9);
+}
+
+TEST_F(JobQueueTest, ChangesWakeWatchers) {
+  const uint64_t before = queue_.version();
+  queue_.submit(small_sweep({0.1}, {0.01}, 1));
+  EXPECT_TRUE(queue_.wait_for_change(before, std::chrono::milliseconds(0)));
+  const uint64_t now = queue_.version();
+  EXPECT_FALSE(queue_.wait_for_change(now, std::chrono::milliseconds(10)));
+  queue_.close();
+  EXPECT_FALSE(queue_.wait_for_change(before, std::chrono::milliseconds(10)));
+}
+
+TEST(JobQueueRestart, QueueStateSurvivesReopeningTheFile) {
+  testing::ScratchDir dir;
+  int64_t now = 1'000'000;
+  std::string sweep;
+  v1::LeaseResponse lease;
+  {
+    JobQueue queue(dir.file("g.db"), {}, [&] { return now; });
+    sweep = queue.submit(small_sweep({0.1}, {0.01}, 1)).sweep_id;
+    lease = queue.lease("w");
+    queue.report(cycle_report(lease, 1));
+  }
+  JobQueue reopened(dir.file("g.db"), {}, [&] { return now; });
+  reopened.report(cycle_report(lease, 2));  // the lease outlives the server process
+  EXPECT_EQ(reopened.status(sweep).cycles_done(), 2);
+}
+
+}  // namespace
+}  // namespace granrheo::server

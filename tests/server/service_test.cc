@@ -1,0 +1,250 @@
+// The services over real loopback gRPC: a sweep from submit to results, refusals with the
+// right codes (bad input, late reports), Watch, and TLS.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <thread>
+
+#include "tests/server/grpc_support.h"
+
+namespace granrheo::server {
+namespace {
+
+using testing::context_with;
+using testing::kClientToken;
+using testing::kWorkerToken;
+
+class ServiceOverLoopback : public ::testing::Test {
+ protected:
+  void SetUp() override { start(testing::loopback_options(dir_)); }
+
+  void start(ServerOptions options) {
+    server_ = std::make_unique<Server>(std::move(options));
+    server_->start();
+    auto channel = testing::loopback_channel(server_->port());
+    sweeps_ = v1::SweepService::NewStub(channel);
+    workers_ = v1::WorkerService::NewStub(channel);
+  }
+
+  std::string submit(const v1::SweepSpec& spec) {
+    v1::SubmitRequest request;
+    *request.mutable_spec() = spec;
+    v1::SubmitResponse response;
+    const auto status = sweeps_->Submit(context_with(kClientToken).get(), request, &response);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return response.sweep_id();
+  }
+
+  v1::LeaseResponse lease(const std::string& worker) {
+    v1::LeaseRequest request;
+    request.set_worker_id(worker);
+    v1::LeaseResponse response;
+    EXPECT_TRUE(workers_->Lease(context_with(kWorkerToken).get(), request, &response).ok());
+    return response;
+  }
+
+  // Streams every cycle and the summary of a leased job; returns the stream's status.
+  grpc::Status run_job(const v1::LeaseResponse& job, int cycles, double storage_modulus) {
+    auto context = context_with(kWorkerToken);
+    auto stream = workers_->Report(context.get());
+    uint64_t sequence = 0;
+    auto send = [&](v1::JobReport report) {
+      report.set_sequence(++sequence);
+      if (!stream->Write(report)) return false;
+      v1::ReportAck ack;
+      if (!stream->Read(&ack)) return false;
+      EXPECT_EQ(ack.sequence(), sequence);
+      return true;
+    };
+    bool open = true;
+    for (int cycle = 1; open && cycle <= cycles; ++cycle) {
+      open = send(testing::cycle_report(job, cycle, storage_modulus));
+    }
+    if (open) send(testing::finished_report(job, storage_modulus));
+    stream->WritesDone();
+    return stream->Finish();
+  }
+
+  v1::SweepStatus status(const std::string& sweep_id) {
+    v1::GetSweepRequest request;
+    request.set_sweep_id(sweep_id);
+    v1::SweepStatus response;
+    EXPECT_TRUE(sweeps_->GetSweep(context_with(kClientToken).get(), request, &response).ok());
+    return response;
+  }
+
+  testing::ScratchDir dir_;
+  std::unique_ptr<Server> server_;
+  std::unique_ptr<v1::SweepService::Stub> sweeps_;
+  std::unique_ptr<v1::WorkerService::Stub> workers_;
+};
+
+TEST_F(ServiceOverLoopback, ASweepFromSubmitToResults) {
+  const std::string sweep = submit(testing::small_sweep({0.1, 1.0}, {1e-4, 1e-2}, 2, 2));
+  int jobs = 0;
+  for (auto job = lease("w1"); job.has_job(); job = lease("w1"), ++jobs) {
+    // G' = 10 mu at the linear amplitude and 5 mu above it, so G'/G'_0 = 0.5.
+    const double g = job.params().gamma0() == 1e-4 ? 10 : 5;
+    ASSERT_TRUE(run_job(job, 2, g * job.params().mu()).ok());
+  }
+  EXPECT_EQ(jobs, 8);
+  EXPECT_TRUE(status(sweep).finished());
+  v1::ResultsRequest request;
+  request.set_sweep_id(sweep);
+  v1::ResultsResponse results;
+  ASSERT_TRUE(sweeps_->Results(context_with(kClientToken).get(), request, &results).ok());
+  EXPECT_TRUE(results.complete());
+  ASSERT_EQ(results.rows_size(), 4);
+  EXPECT_DOUBLE_EQ(results.rows(3).storage_modulus().mean(), 5.0);
+  EXPECT_DOUBLE_EQ(results.rows(3).storage_ratio().mean(), 0.5);
+  v1::CyclesRequest cycles_request;
+  cycles_request.set_sweep_id(sweep);
+  cycles_request.set_mu(1.0);
+  cycles_request.set_gamma0(1e-2);
+  cycles_request.set_sample(1);
+  v1::CyclesResponse cycles;
+  ASSERT_TRUE(sweeps_->Cycles(context_with(kClientToken).get(), cycles_request, &cycles).ok());
+  EXPECT_EQ(cycles.cycles_size(), 2);
+  EXPECT_EQ(cycles.state(), v1::DONE);
+}
+
+TEST_F(ServiceOverLoopback, MalformedSweepIsInvalidArgumentAndTheServerKeepsServing) {
+  v1::SubmitRequest request;
+  *request.mutable_spec() = testing::small_sweep({0.1}, {0.0}, 1);
+  v1::SubmitResponse response;
+  const auto status = sweeps_->Submit(context_with(kClientToken).get(), request, &response);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(status.error_message(), "spec.gamma0[0]: must be in (0, 1], got 0");
+  EXPECT_FALSE(submit(testing::small_sweep({0.1}, {0.01}, 1)).empty());
+}
+
+TEST_F(ServiceOverLoopback, UnknownSweepIsNotFound) {
+  v1::GetSweepRequest request;
+  request.set_sweep_id("0123456789abcdef");
+  v1::SweepStatus response;
+  EXPECT_EQ(sweeps_->GetSweep(context_with(kClientToken).get(), request, &response).error_code(),
+            grpc::StatusCode::NOT_FOUND);
+}
+
+TEST_F(ServiceOverLoopback, LateReportEndsTheStreamWithFailedPrecondition) {
+  testing::ScratchDir dir;
+  ServerOptions options = testing::loopback_options(dir);
+  options.lease_seconds = 1;
+  start(options);
+  const std::string sweep = submit(testing::small_sweep({0.1}, {0.01}, 1, 2));
+  const auto stale = lease("slow-worker");
+  std::this_thread::sleep_for(std::chrono::milliseconds(2500));  // lease expires, sweeper requeues
+  const auto fresh = lease("fast-worker");
+  ASSERT_TRUE(fresh.has_job());
+  EXPECT_EQ(fresh.attempt(), 2);
+  const auto late = run_job(stale, 2, 99.0);
+  EXPECT_EQ(late.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << late.error_message();
+  ASSERT_TRUE(run_job(fresh, 2, 1.0).ok());
+  v1::ResultsRequest request;
+  request.set_sweep_id(sweep);
+  v1::ResultsResponse results;
+  ASSERT_TRUE(sweeps_->Results(context_with(kClientToken).get(), request, &results).ok());
+  EXPECT_EQ(results.rows(0).storage_modulus().mean(), 1.0) << "the late 99 was not stored";
+}
+
+TEST_F(ServiceOverLoopback, NonFiniteReportIsInvalidArgument) {
+  submit(testing::small_sweep({0.1}, {0.01}, 1, 2));
+  const auto job = lease("w");
+  auto context = context_with(kWorkerToken);
+  auto stream = workers_->Report(context.get());
+  auto report = testing::cycle_report(job, 1, std::nan(""));
+  stream->Write(report);
+  stream->WritesDone();
+  v1::ReportAck ack;
+  EXPECT_FALSE(stream->Read(&ack));
+  const auto status = stream->Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(status.error_message().find("report.cycle.storage_modulus"), std::string::npos);
+}
+
+TEST_F(ServiceOverLoopback, WatchStreamsUntilTheSweepIsFinished) {
+  const std::string sweep = submit(testing::small_sweep({0.1}, {0.01}, 1, 3));
+  std::vector<v1::SweepStatus> seen;
+  std::thread watcher([&] {
+    auto context = context_with(kClientToken);
+    v1::WatchRequest request;
+    request.set_sweep_id(sweep);
+    auto reader = sweeps_->Watch(context.get(), request);
+    v1::SweepStatus update;
+    while (reader->Read(&update)) seen.push_back(update);
+    EXPECT_TRUE(reader->Finish().ok());
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  ASSERT_TRUE(run_job(lease("w"), 3, 1.0).ok());
+  watcher.join();
+  ASSERT_GE(seen.size(), 2u);
+  EXPECT_FALSE(seen.front().finished());
+  EXPECT_TRUE(seen.back().finished());
+  EXPECT_EQ(seen.back().jobs_done(), 1);
+  EXPECT_EQ(seen.back().cycles_done(), 3);
+}
+
+TEST_F(ServiceOverLoopback, ShutdownEndsAWatchThatWouldNeverFinish) {
+  const std::string sweep = submit(testing::small_sweep({0.1}, {0.01}, 1));
+  grpc::Status watch_status;
+  std::thread watcher([&] {
+    auto context = context_with(kClientToken);
+    v1::WatchRequest request;
+    request.set_sweep_id(sweep);
+    auto reader = sweeps_->Watch(context.get(), request);
+    v1::SweepStatus update;
+    while (reader->Read(&update)) {
+    }
+    watch_status = reader->Finish();
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const auto begun = std::chrono::steady_clock::now();
+  server_->shutdown();
+  watcher.join();
+  EXPECT_LT(std::chrono::steady_clock::now() - begun, std::chrono::seconds(5));
+  EXPECT_EQ(watch_status.error_code(), grpc::StatusCode::UNAVAILABLE);
+}
+
+// A self-signed certificate for "localhost", made with the openssl command line.
+bool make_certificate(const testing::ScratchDir& dir) {
+  const std::string command =
+      "openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost "
+      "-addext subjectAltName=DNS:localhost -keyout " +
+      dir.file("key.pem") + " -out " + dir.file("cert.pem") + " >/dev/null 2>&1";
+  return std::system(command.c_str()) == 0;
+}
+
+std::string read_all(const std::string& path) {
+  std::ifstream file(path);
+  return std::string(std::istreambuf_iterator<char>(file), {});
+}
+
+TEST(TlsServer, ServesANonLoopbackAddressOverTlsOnly) {
+  testing::ScratchDir dir;
+  if (!make_certificate(dir)) GTEST_SKIP() << "no openssl command to make a certificate";
+  ServerOptions options = testing::loopback_options(dir);
+  options.listen_address = "0.0.0.0:0";
+  options.tls_cert_file = dir.file("cert.pem");
+  options.tls_key_file = dir.file("key.pem");
+  Server server(options);
+  server.start();
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs = read_all(dir.file("cert.pem"));
+  grpc::ChannelArguments arguments;
+  arguments.SetSslTargetNameOverride("localhost");
+  auto channel = grpc::CreateCustomChannel("127.0.0.1:" + std::to_string(server.port()),
+                                           grpc::SslCredentials(ssl), arguments);
+  auto stub = v1::SweepService::NewStub(channel);
+  v1::ListSweepsResponse response;
+  const auto status = stub->ListSweeps(context_with(kClientToken).get(), {}, &response);
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  // A plaintext client cannot talk to it.
+  auto plain = v1::SweepService::NewStub(testing::loopback_channel(server.port()));
+  auto context = context_with(kClientToken);
+  context->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  EXPECT_FALSE(plain->ListSweeps(context.get(), {}, &response).ok());
+}
+
+}  // namespace
+}  // namespace granrheo::server

@@ -1,0 +1,181 @@
+// The SQLite store: schema migration, idempotent cycle rows, WAL, and durability across a
+// reopen of the file.
+#include "server/store.h"
+
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <csignal>
+
+#include "server/sqlite.h"
+#include "tests/server/test_support.h"
+
+namespace granrheo::server {
+namespace {
+
+using testing::ScratchDir;
+
+JobRow sample_job(const std::string& hash) {
+  JobRow job;
+  job.params_hash = hash;
+  job.params.set_mu(0.5);
+  job.params.set_gamma0(0.01);
+  job.params.set_seed(7);
+  job.params.mutable_protocol()->set_cycles(5);
+  job.cycles_total = 5;
+  job.created_unix_ms = 1000;
+  return job;
+}
+
+TEST(Store, CreatesTheSchemaAtTheCurrentVersionInWalMode) {
+  ScratchDir dir;
+  Store store(dir.file("g.db"));
+  EXPECT_EQ(store.schema_version(), kSchemaVersion);
+  sqlite::Database db(dir.file("g.db"));
+  sqlite::Statement mode(db, "PRAGMA journal_mode");
+  ASSERT_TRUE(mode.step());
+  EXPECT_EQ(mode.column_text(0), "wal");
+  for (const char* table : {"sweeps", "jobs", "sweep_jobs", "cycles", "checkpoints", "results"}) {
+    sqlite::Statement exists(db,
+                             "SELECT count(*) FROM sqlite_master WHERE type='table' AND name=?");
+    exists.bind(1, table);
+    ASSERT_TRUE(exists.step());
+    EXPECT_EQ(exists.column_int(0), 1) << table;
+  }
+}
+
+TEST(Store, ReopeningAMigratedFileKeepsItsRows) {
+  ScratchDir dir;
+  {
+    Store store(dir.file("g.db"));
+    store.insert_job(sample_job("h1"));
+  }
+  Store reopened(dir.file("g.db"));
+  EXPECT_EQ(reopened.schema_version(), kSchemaVersion);
+  EXPECT_TRUE(reopened.find_job_by_hash("h1").has_value());
+}
+
+TEST(Store, RefusesAFileFromANewerSchema) {
+  ScratchDir dir;
+  {
+    sqlite::Database db(dir.file("g.db"));
+    db.execute("PRAGMA user_version = " + std::to_string(kSchemaVersion + 1));
+  }
+  try {
+    Store store(dir.file("g.db"));
+    FAIL() << "a newer schema was opened";
+  } catch (const std::runtime_error& error) {
+    EXPECT_NE(std::string(error.what()).find("newer"), std::string::npos) << error.what();
+  }
+}
+
+TEST(Store, CycleUpsertIsIdempotentByJobAndCycle) {
+  ScratchDir dir;
+  Store store(dir.file("g.db"));
+  const int64_t job = store.insert_job(sample_job("h1"));
+  store.upsert_cycle(job, testing::cycle_row(1, 2.0), 10);
+  store.upsert_cycle(job, testing::cycle_row(2, 3.0), 11);
+  store.upsert_cycle(job, testing::cycle_row(1, 2.0), 12);  // a resumed worker repeats cycle 1
+  const auto rows = store.cycles(job);
+  ASSERT_EQ(rows.size(), 2u);
+  EXPECT_EQ(rows[0].cycle(), 1);
+  EXPECT_EQ(rows[0].storage_modulus(), 2.0);
+  EXPECT_EQ(rows[1].storage_modulus(), 3.0);
+  EXPECT_EQ(store.cycle_count(), 2);
+}
+
+TEST(Store, CycleRowRoundTripsEveryFieldAndAnAbsentMsd) {
+  ScratchDir dir;
+  Store store(dir.file("g.db"));
+  const int64_t job = store.insert_job(sample_job("h1"));
+  v1::CycleRow row = testing::cycle_row(1, 1.25);
+  row.set_dissipation_frozen(0.125);
+  row.set_steps(123456789012);
+  store.upsert_cycle(job, row, 10);
+  row.set_cycle(2);
+  row.set_msd(0.5);
+  store.upsert_cycle(job, row, 10);
+  const auto rows = store.cycles(job);
+  ASSERT_EQ(rows.size(), 2u);
+  EXPECT_FALSE(rows[0].has_msd());
+  EXPECT_EQ(rows[1].msd(), 0.5);
+  EXPECT_EQ(rows[1].dissipation_frozen(), 0.125);
+  EXPECT_EQ(rows[1].steps(), 123456789012);
+}
+
+TEST(Store, CommittedRowsSurviveAProcessKilledMidTransaction) {
+  ScratchDir dir;
+  int64_t job = 0;
+  {
+    Store store(dir.file("g.db"));
+    job = store.insert_job(sample_job("h1"));
+  }
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    Store store(dir.file("g.db"));
+    {
+      auto transaction = store.transaction();
+      store.upsert_cycle(job, testing::cycle_row(1), 10);
+      transaction.commit();
+    }
+    auto transaction = store.transaction();
+    store.upsert_cycle(job, testing::cycle_row(2), 11);
+    raise(SIGKILL);  // dies holding the write lock and an uncommitted row
+  }
+  int status = 0;
+  ASSERT_EQ(waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFSIGNALED(status));
+  Store reopened(dir.file("g.db"));
+  const auto rows = reopened.cycles(job);
+  ASSERT_EQ(rows.size(), 1u) << "the committed row is kept, the uncommitted one is not";
+  EXPECT_EQ(rows[0].cycle(), 1);
+  sqlite::Database db(dir.file("g.db"));
+  sqlite::Statement check(db, "PRAGMA integrity_check");
+  ASSERT_TRUE(check.step());
+  EXPECT_EQ(check.column_text(0), "ok");
+}
+
+TEST(Store, CheckpointIsReplacedByTheLatest) {
+  ScratchDir dir;
+  Store store(dir.file("g.db"));
+  const int64_t job = store.insert_job(sample_job("h1"));
+  store.put_checkpoint(job, 1, std::string("one\0bytes", 9), 10);
+  store.put_checkpoint(job, 2, "two", 11);
+  const auto checkpoint = store.checkpoint(job);
+  ASSERT_TRUE(checkpoint);
+  EXPECT_EQ(checkpoint->cycles_done, 2);
+  EXPECT_EQ(checkpoint->state, "two");
+  store.delete_checkpoint(job);
+  EXPECT_FALSE(store.checkpoint(job));
+}
+
+TEST(Store, ResultKeepsItsTrajectories) {
+  ScratchDir dir;
+  Store store(dir.file("g.db"));
+  const int64_t job = store.insert_job(sample_job("h1"));
+  v1::JobSummary summary;
+  summary.set_storage_modulus(0.2);
+  summary.set_diffusion(1e-7);
+  auto* trajectory = summary.add_trajectories();
+  trajectory->set_particle(3);
+  auto* point = trajectory->add_samples();
+  point->set_t(1.5);
+  point->set_x(0.25);
+  store.put_result(job, summary, 10);
+  const auto stored = store.result(job);
+  ASSERT_TRUE(stored);
+  EXPECT_EQ(stored->storage_modulus(), 0.2);
+  EXPECT_EQ(stored->diffusion(), 1e-7);
+  ASSERT_EQ(stored->trajectories_size(), 1);
+  EXPECT_EQ(stored->trajectories(0).samples(0).x(), 0.25);
+}
+
+TEST(Store, ForeignKeysRefuseACycleOfAnUnknownJob) {
+  ScratchDir dir;
+  Store store(dir.file("g.db"));
+  EXPECT_THROW(store.upsert_cycle(42, testing::cycle_row(1), 10), sqlite::SqliteError);
+}
+
+}  // namespace
+}  // namespace granrheo::server
