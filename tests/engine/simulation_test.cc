@@ -1,0 +1,376 @@
+// Simulation end to end on small systems: the per-cycle energy balance and its order in dt,
+// dt convergence of G', G'', A, checkpoint-resume bit identity (also mid-cycle), determinism,
+// re-sorting invariance, the hard cases, blow-up detection, early stop and the observables'
+// bookkeeping (MSD, D, trajectories, reversibility).
+#include "granrheo/engine/simulation.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <map>
+#include <string>
+
+#include "granrheo/engine/errors.h"
+
+namespace granrheo::engine {
+namespace {
+
+Params small_job(double mu, double gamma0) {
+  Params params;
+  params.n_particles = 64;
+  params.mu = mu;
+  params.gamma0 = gamma0;
+  params.omega = 0.05;
+  params.cycles = 3;
+  return params;
+}
+
+// Preparations are the slow part: one per (mu, phi) for the whole binary.
+const Packing& packing_for(double mu, double phi = 0.87) {
+  static std::map<std::pair<double, double>, Packing> cache;
+  auto found = cache.find({mu, phi});
+  if (found == cache.end()) {
+    Params params = small_job(mu, 0.01);
+    params.phi = phi;
+    found = cache.emplace(std::make_pair(mu, phi), prepare_packing(params)).first;
+  }
+  return found->second;
+}
+
+JobResult run(const Params& params, const Packing& packing) {
+  Simulation simulation(params, packing);
+  EXPECT_EQ(simulation.run(), RunStatus::kFinished);
+  return simulation.result();
+}
+
+double balance_residual(const CycleObservables& c) {
+  return (c.work - c.dissipation - c.stored_energy_change) / c.work;
+}
+
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+// Every deterministic field of two results, bit for bit (wall times excluded).
+void expect_identical(const JobResult& a, const JobResult& b) {
+  ASSERT_EQ(a.cycles.size(), b.cycles.size());
+  for (size_t k = 0; k < a.cycles.size(); ++k) {
+    const CycleObservables& x = a.cycles[k];
+    const CycleObservables& y = b.cycles[k];
+    SCOPED_TRACE(testing::Message() << "cycle " << x.cycle);
+    for (auto field :
+         {&CycleObservables::storage_modulus, &CycleObservables::loss_modulus,
+          &CycleObservables::loop_area, &CycleObservables::loop_area_raw, &CycleObservables::dr,
+          &CycleObservables::work, &CycleObservables::dissipation,
+          &CycleObservables::dissipation_normal, &CycleObservables::dissipation_tangential,
+          &CycleObservables::dissipation_sliding, &CycleObservables::dissipation_frozen,
+          &CycleObservables::stored_energy_change, &CycleObservables::contacts,
+          &CycleObservables::sliding_fraction, &CycleObservables::pressure,
+          &CycleObservables::kinetic_temperature}) {
+      EXPECT_TRUE(same_bits(x.*field, y.*field)) << x.*field << " vs " << y.*field;
+    }
+    EXPECT_EQ(x.msd.has_value(), y.msd.has_value());
+    if (x.msd && y.msd) {
+      EXPECT_TRUE(same_bits(*x.msd, *y.msd));
+    }
+    EXPECT_EQ(x.steps, y.steps);
+  }
+  ASSERT_EQ(a.trajectories.size(), b.trajectories.size());
+  for (size_t p = 0; p < a.trajectories.size(); ++p) {
+    ASSERT_EQ(a.trajectories[p].samples.size(), b.trajectories[p].samples.size());
+    for (size_t s = 0; s < a.trajectories[p].samples.size(); ++s) {
+      EXPECT_TRUE(same_bits(a.trajectories[p].samples[s].x, b.trajectories[p].samples[s].x));
+      EXPECT_TRUE(same_bits(a.trajectories[p].samples[s].y, b.trajectories[p].samples[s].y));
+      EXPECT_TRUE(same_bits(a.trajectories[p].samples[s].t, b.trajectories[p].samples[s].t));
+    }
+  }
+  EXPECT_EQ(a.steps, b.steps);
+  EXPECT_EQ(a.reversible, b.reversible);
+}
+
+TEST(EnergyBalance, ClosesAtFirstOrderInDt) {
+  // A sticking-dominated state (mu = 1, gamma0 = 0.01) and a sliding one (mu = 0.1,
+  // gamma0 = 0.1); the last of three cycles, on one packing per mu.
+  for (auto [mu, gamma0] : {std::pair{1.0, 0.01}, std::pair{0.1, 0.1}}) {
+    double residual[2];
+    for (int k = 0; k < 2; ++k) {
+      Params params = small_job(mu, gamma0);
+      params.dt = k == 0 ? 0.05 : 0.025;
+      const JobResult result = run(params, packing_for(mu));
+      const CycleObservables& last = result.cycles.back();
+      residual[k] = balance_residual(last);
+      EXPECT_GT(last.work, 0.0);
+      EXPECT_GT(last.dissipation_normal, 0.0);
+      EXPECT_GT(last.dissipation_tangential, 0.0);
+      EXPECT_GE(last.dissipation_frozen, 0.0);
+    }
+    std::printf("measured energy-balance residual mu %g gamma0 %g: dt 0.05 %.3g, dt 0.025 %.3g\n",
+                mu, gamma0, residual[0], residual[1]);
+    if (mu == 1.0) {
+      // Sticking: a few 1e-3 at dt = 0.05 (SPEC.md), halving with dt (measured 6.9e-3, 3.8e-3).
+      EXPECT_LT(std::fabs(residual[0]), 1e-2);
+      EXPECT_GT(std::fabs(residual[0]) / std::fabs(residual[1]), 1.5);
+    } else {
+      // Coulomb sliding dominates: the residual is tiny at any dt (measured 2e-4 .. 4e-4) and
+      // has no clean order; it must stay small.
+      EXPECT_LT(std::fabs(residual[0]), 1e-3);
+      EXPECT_LT(std::fabs(residual[1]), 1e-3);
+    }
+  }
+}
+
+TEST(Convergence, ModuliAndLoopAreaConvergeInDt) {
+  // mu = 0.1, gamma0 = 0.04: loops are open (figure 3), so A is well defined.
+  const Packing& packing = packing_for(0.1);
+  double g1[3], g2[3], area[3];
+  const double steps[3] = {0.05, 0.025, 0.0125};
+  for (int k = 0; k < 3; ++k) {
+    Params params = small_job(0.1, 0.04);
+    params.dt = steps[k];
+    const JobResult result = run(params, packing);
+    g1[k] = result.storage_modulus;
+    g2[k] = result.loss_modulus;
+    area[k] = result.loop_area;
+  }
+  for (auto [name, x] : {std::pair{"G'", g1}, std::pair{"G''", g2}, std::pair{"A", area}}) {
+    const double coarse = std::fabs(x[0] - x[1]);
+    const double fine = std::fabs(x[1] - x[2]);
+    std::printf("measured %s: dt 0.05 %.6g, 0.025 %.6g, 0.0125 %.6g (differences %.3g, %.3g)\n",
+                name, x[0], x[1], x[2], coarse, fine);
+    EXPECT_LT(fine, 0.75 * coarse) << name;
+    EXPECT_LT(std::fabs(x[0] - x[2]), 1e-3 * std::fabs(x[2])) << name;
+  }
+  EXPECT_GT(g1[2], 0.0);
+}
+
+TEST(Checkpoint, ResumeMidCycleIsBitIdentical) {
+  // omega = 0.05: 2513 steps per cycle, so the stop checks (every 2048 steps) land in cycle 2
+  // and, after the resume, in cycle 3.
+  Params params = small_job(0.5, 0.04);
+  params.msd_reference_cycle = 1;
+  params.trajectory_particles = {0, 17};
+  params.trajectory_samples_per_cycle = 50;
+  const Packing& packing = packing_for(0.5);
+  const JobResult uninterrupted = run(params, packing);
+
+  Simulation first(params, packing);
+  double stop_at = 0.45;  // in cycle 2 of 3
+  auto stopper = [&](double fraction) {
+    if (fraction > stop_at) first.request_stop();
+  };
+  ASSERT_EQ(first.run({}, stopper), RunStatus::kStopped);
+  EXPECT_EQ(first.cycles_done(), 1);
+  const std::string blob = first.checkpoint();
+  std::unique_ptr<Simulation> resumed = Simulation::restore(blob);
+  // Stop again late in the last cycle, checkpoint that one too.
+  auto stopper_again = [&](double fraction) {
+    if (fraction > 0.8) resumed->request_stop();
+  };
+  ASSERT_EQ(resumed->run({}, stopper_again), RunStatus::kStopped);
+  std::unique_ptr<Simulation> final_run = Simulation::restore(resumed->checkpoint());
+  ASSERT_EQ(final_run->run(), RunStatus::kFinished);
+  expect_identical(uninterrupted, final_run->result());
+}
+
+TEST(Checkpoint, CorruptBlobsAreRefused) {
+  Params params = small_job(0.5, 0.01);
+  Simulation simulation(params, packing_for(0.5));
+  const std::string blob = simulation.checkpoint();
+  auto expect_refused = [](const std::string& bytes) {
+    try {
+      Simulation::restore(bytes);
+      ADD_FAILURE() << "accepted a bad checkpoint";
+    } catch (const EngineError& error) {
+      EXPECT_EQ(error.code(), ErrorCode::kBadCheckpoint);
+    }
+  };
+  std::string flipped = blob;
+  flipped[blob.size() / 2] ^= 0x20;
+  expect_refused(flipped);
+  expect_refused(blob.substr(0, blob.size() - 8));
+  expect_refused("not a checkpoint");
+  std::string other_version = blob;
+  other_version[8] = 99;
+  expect_refused(other_version);
+  EXPECT_NO_THROW(Simulation::restore(blob));
+}
+
+TEST(Determinism, SameJobSameBits) {
+  Params params = small_job(0.5, 0.02);
+  params.omega = 0.1;
+  params.cycles = 2;
+  params.trajectory_particles = {3};
+  const JobResult a = run_job(params);
+  const JobResult b = run_job(params);
+  expect_identical(a, b);
+}
+
+TEST(Resorting, ParticleOrderInMemoryChangesOnlyRoundOff) {
+  Params params = small_job(0.5, 0.02);
+  params.omega = 0.1;
+  params.cycles = 2;
+  const Packing& packing = packing_for(0.5);
+  Packing reversed = packing;
+  for (auto* v :
+       {&reversed.x, &reversed.y, &reversed.vx, &reversed.vy, &reversed.spin, &reversed.diameter}) {
+    std::reverse(v->begin(), v->end());
+  }
+  const JobResult a = run(params, packing);
+  const JobResult b = run(params, reversed);
+  for (size_t k = 0; k < a.cycles.size(); ++k) {
+    // Round-off (1e-16 relative per operation) grows through a dissipative, nearly
+    // quasi-static run to well below 1e-8 relative.
+    EXPECT_NEAR(a.cycles[k].storage_modulus, b.cycles[k].storage_modulus,
+                1e-8 * std::fabs(a.cycles[k].storage_modulus));
+    EXPECT_NEAR(a.cycles[k].loss_modulus, b.cycles[k].loss_modulus,
+                1e-8 * std::fabs(a.cycles[k].storage_modulus));
+    EXPECT_NEAR(a.cycles[k].loop_area, b.cycles[k].loop_area, 1e-6 * a.cycles[k].loop_area);
+    EXPECT_NEAR(a.cycles[k].dissipation, b.cycles[k].dissipation, 1e-8 * a.cycles[k].work);
+  }
+}
+
+TEST(HardCases, FrictionlessAndVeryFrictional) {
+  for (double mu : {0.0, 10.0}) {
+    Params params = small_job(mu, 0.01);
+    params.omega = 0.1;
+    params.cycles = 2;
+    const JobResult result = run(params, packing_for(mu));
+    const CycleObservables& last = result.cycles.back();
+    EXPECT_GT(result.storage_modulus, 0.0) << mu;
+    EXPECT_TRUE(std::isfinite(result.loss_modulus));
+    if (mu == 0.0) {
+      EXPECT_EQ(last.sliding_fraction, 0.0);
+      EXPECT_EQ(last.dissipation_tangential, 0.0);
+      EXPECT_EQ(last.dissipation_sliding, 0.0);
+    } else {
+      EXPECT_LT(last.sliding_fraction, 1e-3);
+    }
+    EXPECT_LT(std::fabs(balance_residual(last)), 1e-2) << mu;
+  }
+}
+
+TEST(HardCases, LargeAmplitudeYields) {
+  Params small = small_job(0.5, 0.01);
+  Params large = small_job(0.5, 0.4);
+  small.omega = large.omega = 0.1;
+  small.cycles = large.cycles = 2;
+  const JobResult gentle = run(small, packing_for(0.5));
+  const JobResult yielding = run(large, packing_for(0.5));
+  // Softening and irreversibility at gamma0 = 0.4 (SPEC.md figures 1, 7).
+  EXPECT_LT(yielding.storage_modulus, gentle.storage_modulus);
+  EXPECT_GT(yielding.dr_over_gamma0, 0.01);
+  EXPECT_FALSE(yielding.reversible);
+  EXPECT_GT(yielding.cycles.back().sliding_fraction, gentle.cycles.back().sliding_fraction);
+  EXPECT_LT(std::fabs(balance_residual(yielding.cycles.back())), 1e-2);
+}
+
+TEST(HardCases, NearJamming) {
+  Params params = small_job(0.5, 0.01);
+  params.phi = 0.845;
+  params.omega = 0.1;
+  params.cycles = 2;
+  const JobResult result = run(params, packing_for(0.5, 0.845));
+  EXPECT_TRUE(std::isfinite(result.storage_modulus));
+  EXPECT_TRUE(std::isfinite(result.loss_modulus));
+  EXPECT_GE(result.storage_modulus, 0.0);
+}
+
+TEST(HardCases, DtPastTheStabilityLimitFailsWithANamedReason) {
+  Params params = small_job(0.5, 0.01);
+  params.dt = 0.5;  // over limits::kMaxDt, through the test hook
+  Simulation simulation(params, packing_for(0.5), SkipValidationForTesting{});
+  try {
+    simulation.run();
+    FAIL() << "a run at dt = 0.5 returned numbers";
+  } catch (const EngineError& error) {
+    EXPECT_EQ(error.code(), ErrorCode::kDiverged);
+    EXPECT_NE(std::string(error.what()).find("dt too large: blew up at step"), std::string::npos)
+        << error.what();
+  }
+}
+
+TEST(Validation, BadParamsAndPackingsAreRefused) {
+  Params params = small_job(0.5, 0.01);
+  params.dt = 0.5;
+  try {
+    Simulation simulation(params, packing_for(0.5));
+    FAIL();
+  } catch (const EngineError& error) {
+    EXPECT_EQ(error.code(), ErrorCode::kInvalidParams);
+    EXPECT_NE(std::string(error.what()).find("dt must be in"), std::string::npos);
+  }
+  params = small_job(0.5, 0.01);
+  params.n_particles = 65;
+  try {
+    Simulation simulation(params, packing_for(0.5));
+    FAIL();
+  } catch (const EngineError& error) {
+    EXPECT_EQ(error.code(), ErrorCode::kBadPacking);
+  }
+}
+
+TEST(Observables, MsdTrajectoriesAndVerdict) {
+  Params params = small_job(1.0, 0.01);
+  params.omega = 0.1;
+  params.cycles = 3;
+  params.msd_reference_cycle = 1;
+  params.trajectory_particles = {5, 2};
+  params.trajectory_samples_per_cycle = 40;
+  std::vector<int> reported;
+  Simulation simulation(params, packing_for(1.0));
+  simulation.run([&](const CycleObservables& c) { reported.push_back(c.cycle); });
+  const JobResult& result = simulation.result();
+  EXPECT_EQ(reported, (std::vector<int>{1, 2, 3}));
+  EXPECT_EQ(*result.cycles[0].msd, 0.0);  // the reference cycle itself
+  EXPECT_GT(*result.cycles[2].msd, 0.0);
+  EXPECT_FALSE(result.diffusion.has_value());  // needs n0 + 100 cycles
+  // SPEC.md's verdict; with no D, dr / gamma0 decides.
+  EXPECT_EQ(result.reversible, result.dr_over_gamma0 < 0.01);
+  EXPECT_DOUBLE_EQ(result.dr_over_gamma0, result.cycles.back().dr / params.gamma0);
+  ASSERT_EQ(result.trajectories.size(), 2u);
+  EXPECT_EQ(result.trajectories[0].particle, 5);
+  const auto& samples = result.trajectories[0].samples;
+  ASSERT_EQ(samples.size(), 80u);  // the last two cycles
+  const double period = 2.0 * 3.141592653589793 / params.omega;
+  EXPECT_NEAR(samples.front().t, period + period / 40.0, 0.06);
+  EXPECT_NEAR(samples.back().t, 3.0 * period, 1e-9);
+  EXPECT_EQ(result.steps, 3 * result.cycles[0].steps);
+  EXPECT_NEAR(result.dt_effective * result.cycles[0].steps, period, 1e-9);
+  // Nothing asked, nothing measured: no MSD before its reference cycle in another run.
+  params.msd_reference_cycle = 2;
+  params.trajectory_particles.clear();
+  const JobResult later = run(params, packing_for(1.0));
+  EXPECT_FALSE(later.cycles[0].msd.has_value());
+  EXPECT_TRUE(later.trajectories.empty());
+}
+
+TEST(EarlyStop, EndsAPeriodicRunAndCountsTheSavedCycles) {
+  Params params = small_job(1.0, 0.01);
+  params.omega = 0.1;
+  params.cycles = 30;
+  params.early_stop.enabled = true;
+  params.early_stop.dr_tolerance = 0.5;
+  params.early_stop.modulus_tolerance = 0.05;
+  params.early_stop.consecutive_cycles = 2;
+  const JobResult result = run(params, packing_for(1.0));
+  EXPECT_TRUE(result.early_stopped);
+  EXPECT_LT(static_cast<int>(result.cycles.size()), 30);
+  EXPECT_EQ(result.cycles_saved, 30 - static_cast<int>(result.cycles.size()));
+}
+
+TEST(Stop, RequestBeforeRunStopsAtOnceAndResumes) {
+  Params params = small_job(0.5, 0.01);
+  params.omega = 0.2;
+  params.cycles = 1;
+  Simulation simulation(params, packing_for(0.5));
+  simulation.request_stop();
+  EXPECT_EQ(simulation.run(), RunStatus::kStopped);
+  EXPECT_EQ(simulation.cycles_done(), 0);
+  std::unique_ptr<Simulation> resumed = Simulation::restore(simulation.checkpoint());
+  EXPECT_EQ(resumed->run(), RunStatus::kFinished);
+  EXPECT_EQ(resumed->cycles_done(), 1);
+}
+
+}  // namespace
+}  // namespace granrheo::engine
