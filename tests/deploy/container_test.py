@@ -15,23 +15,16 @@ import re
 import subprocess
 import sys
 
-SKIP = 77
+from script_test import Checks, require_built
+
 IN_EVERY_DEBIAN_IMAGE = {"libc6"}
 # Listed for what the binaries do at run time, not for what they link: TLS roots.
 RUNTIME_EXTRAS = {"ca-certificates"}
 
 containerfile, packages_txt, *binaries = sys.argv[1:]
-for binary in binaries:
-    if not os.access(binary, os.X_OK):
-        print(f"SKIPPED: {binary} is not built")
-        sys.exit(SKIP)
-
-failures = []
-
-
-def check(condition, message):
-    if not condition:
-        failures.append(message)
+require_built(*binaries)
+checks = Checks()
+check = checks.check
 
 
 text = open(containerfile).read()
@@ -80,13 +73,21 @@ for package in installed_by(build_stage):
     check(package in listed, f"build stage installs {package}, which scripts/packages.txt lacks")
 
 
-def dpkg_field(package, field):
-    result = subprocess.run(["dpkg-query", "-W", "-f=${" + field + "}", package],
-                            capture_output=True, text=True)
-    return result.stdout if result.returncode == 0 else None
+def installed_packages():
+    """{package: its Depends and Pre-Depends clauses} for every package installed here, from
+    one dpkg-query call."""
+    listing = subprocess.run(
+        ["dpkg-query", "-W", "-f=${Package}\t${db:Status-Status}\t${Depends}, ${Pre-Depends}\n"],
+        capture_output=True, text=True, check=True).stdout
+    packages = {}
+    for line in listing.splitlines():
+        name, status, depends = line.split("\t")
+        if status == "installed":
+            packages[name] = [c.strip() for c in depends.split(",") if c.strip()]
+    return packages
 
 
-def closure(roots):
+def closure(roots, installed):
     """Packages that installing `roots` brings in, following Depends and Pre-Depends of the
     versions installed here (an alternative counts when it is installed)."""
     seen, todo = set(), list(roots)
@@ -95,45 +96,52 @@ def closure(roots):
         if package in seen:
             continue
         seen.add(package)
-        depends = ", ".join(filter(None, (dpkg_field(package, "Depends"),
-                                          dpkg_field(package, "Pre-Depends"))))
-        for clause in filter(None, (c.strip() for c in depends.split(","))):
+        for clause in installed.get(package, []):
             for alternative in clause.split("|"):
                 name = alternative.split()[0].split(":")[0]
-                if dpkg_field(name, "Status") == "install ok installed":
+                if name in installed:
                     todo.append(name)
                     break
     return seen
 
 
-def library_packages(binary):
-    packages = {}
-    ldd = subprocess.run(["ldd", binary], capture_output=True, text=True, check=True).stdout
-    for path in re.findall(r"=> (/\S+)", ldd):
-        owner = subprocess.run(["dpkg", "-S", os.path.realpath(path)], capture_output=True, text=True)
-        if owner.returncode != 0:
-            owner = subprocess.run(["dpkg", "-S", path], capture_output=True, text=True)
-        check(owner.returncode == 0, f"{binary}: {path} belongs to no Debian package")
-        if owner.returncode == 0:
-            packages[owner.stdout.split(":")[0]] = path
+def library_packages(binaries):
+    """{package: a library path} for every shared library that `ldd` finds in `binaries`."""
+    libraries = set()
+    for binary in binaries:
+        ldd = subprocess.run(["ldd", binary], capture_output=True, text=True, check=True).stdout
+        libraries.update(re.findall(r"=> (/\S+)", ldd))
+    # dpkg records a file under one of its names: with /usr merged, /lib/x.so may be known as
+    # /lib/x.so or /usr/lib/x.so, and a symlink under its own name or its target's.
+    names_of = {}
+    for library in libraries:
+        for path in (library, os.path.realpath(library)):
+            for name in (path, re.sub(r"^/usr/", "/", path), "/usr" + path):
+                names_of.setdefault(name, set()).add(library)
+    owners = subprocess.run(["dpkg", "-S", *sorted(names_of)], capture_output=True, text=True)
+    packages, owned = {}, set()
+    for line in owners.stdout.splitlines():
+        names, _, path = line.partition(": ")
+        for library in names_of.get(path, ()):
+            owned.add(library)
+            for name in names.split(", "):
+                packages[name.split(":")[0]] = library
+    for library in sorted(libraries - owned):
+        check(False, f"{library} belongs to no Debian package")
     return packages
 
 
+installed = installed_packages()
 runtime = set(installed_by(runtime_stage))
 for package in runtime - RUNTIME_EXTRAS:
-    check(dpkg_field(package, "Status") == "install ok installed",
+    check(package in installed,
           f"runtime stage installs {package}, which is not what the binaries here were linked with")
-provided = closure(runtime - RUNTIME_EXTRAS) | IN_EVERY_DEBIAN_IMAGE
-needed = {}
-for binary in binaries:
-    needed.update(library_packages(binary))
+provided = closure(runtime - RUNTIME_EXTRAS, installed) | IN_EVERY_DEBIAN_IMAGE
+needed = library_packages(binaries)
 for package, path in sorted(needed.items()):
     check(package in provided, f"the runtime stage lacks {package} (for {path})")
 for package in sorted(runtime - RUNTIME_EXTRAS):
     check(package in needed, f"the runtime stage installs {package}, which no binary loads")
 
-if failures:
-    print("FAILED:\n" + "\n".join(failures))
-    sys.exit(1)
-print(f"Containerfile: {len(stages)} stages; the runtime list covers the {len(needed)} packages "
-      f"whose libraries {len(binaries)} binaries load")
+checks.finish(f"Containerfile: {len(stages)} stages; the runtime list covers the {len(needed)} "
+              f"packages whose libraries {len(binaries)} binaries load")

@@ -8,34 +8,23 @@ values), non-root pods, and every granrheo flag they use accepted by the binarie
 Usage: k8s_manifests_test.py K8S_DIR SERVER_BIN WORKER_BIN
 Exits 77 (SKIPPED) without python3-yaml or the built binaries.
 """
-import os
 import pathlib
 import re
 import subprocess
 import sys
 
-SKIP = 77
+from script_test import Checks, require_built, skip
 
 try:
     import yaml
 except ImportError:
-    print("SKIPPED: python3-yaml is not installed (Debian package python3-yaml)")
-    sys.exit(SKIP)
+    skip("python3-yaml is not installed (Debian package python3-yaml)")
 
 k8s_dir = pathlib.Path(sys.argv[1])
 binaries = {"granrheo-server": sys.argv[2], "granrheo-worker": sys.argv[3]}
-for path in binaries.values():
-    if not os.access(path, os.X_OK):
-        print(f"SKIPPED: {path} is not built")
-        sys.exit(SKIP)
-
-failures = []
-
-
-def check(condition, message):
-    if not condition:
-        failures.append(message)
-    return condition
+require_built(*binaries.values())
+checks = Checks()
+check = checks.check
 
 
 documents = {}
@@ -59,9 +48,8 @@ workers = objects.get(("Deployment", "granrheo-worker"))
 service = objects.get(("Service", "granrheo-server"))
 check(server and workers and service,
       "expected StatefulSet/granrheo-server, Service/granrheo-server, Deployment/granrheo-worker")
-if failures:
-    print("\n".join(failures))
-    sys.exit(1)
+if checks.failures:
+    checks.finish("")
 
 
 def flag_values(command):
@@ -132,7 +120,4 @@ check(workers["spec"]["replicas"] >= 1, "the worker Deployment needs replicas >=
 check(workers["spec"]["template"]["spec"].get("terminationGracePeriodSeconds", 30) >= 60,
       "workers need time on SIGTERM to checkpoint and hand back their jobs")
 
-if failures:
-    print("FAILED:\n" + "\n".join(failures))
-    sys.exit(1)
-print(f"k8s: {sum(len(d) for d in documents.values())} objects in {len(documents)} files check out")
+checks.finish(f"k8s: {sum(len(d) for d in documents.values())} objects in {len(documents)} files check out")

@@ -25,14 +25,14 @@ import subprocess
 import sys
 import tempfile
 
+from script_test import require_built
+
 source_dir = pathlib.Path(sys.argv[1]).resolve()
 build_dir = pathlib.Path(sys.argv[2]).resolve()
 readme = (source_dir / "README.md").read_text()
 
-for binary in ("client/granrheo", "server/granrheo-server", "worker/granrheo-worker"):
-    if not os.access(build_dir / binary, os.X_OK):
-        print(f"SKIPPED: {build_dir / binary} is not built")
-        sys.exit(77)
+require_built(*(build_dir / binary for binary in
+                 ("client/granrheo", "server/granrheo-server", "worker/granrheo-worker")))
 
 FENCE = re.compile(r"^```(\S*)\s*$")
 MARK = re.compile(r"^<!-- readme-test: (\w+) -->$")
