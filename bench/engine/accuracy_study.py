@@ -1,0 +1,221 @@
+#!/usr/bin/env python3
+"""Speed against error: G', G'' and A/(gamma0 d0)^2 over dt and omega on one packing, and
+LAMMPS on the same packing as an external cross-check (docs/accuracy.md).
+
+    bench/engine/accuracy_study.py run    --granrheo BIN [--N 256] [--cycles 10] [--workdir D]
+    bench/engine/accuracy_study.py report [--workdir D] > tables.md
+
+`run` prepares one packing (mu 0.5, phi 0.87, seed 1) with `granrheo run --write-packing`, then
+shears it with `granrheo run --packing` for every (dt, omega) of the grid, cheapest first, and
+runs LAMMPS (bench/engine/shear.lmp) on it at omega = 1e-3 next to granrheo's `--contact paper`
+and `--contact lammps`. Every run's JSON is kept in WORKDIR/runs, and runs already there are
+skipped, so `run` resumes after an interruption and `report` can print a partial table while
+the slow runs go on. Everything is single-threaded; start it in the background (nohup).
+"""
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+SHEAR_INPUT = os.path.join(HERE, "shear.lmp")
+MU = 0.5
+GAMMA0 = 0.01
+DTS = [0.1, 0.05, 0.025]
+OMEGAS = [1e-2, 3e-3, 1e-3, 3e-4, 1e-4]
+LAMMPS_OMEGA = 1e-3
+LAMMPS_DT = 0.05
+# Target errors: the accuracy a sweep of the paper's figures needs (G'/G'_0 and the loop
+# areas are read to a few per cent, G'_0 to one per cent).
+TARGET = {"storage_modulus": 0.01, "loss_modulus": 0.05, "loop_area": 0.05}
+QUANTITIES = [("storage_modulus", "G'"), ("loss_modulus", "G''"), ("loop_area", "A/(g0 d0)^2")]
+
+
+def steps_per_cycle(omega, dt):
+    return math.ceil(2 * math.pi / omega / dt)
+
+
+def run_name(dt, omega, contact="paper"):
+    return f"dt{dt:g}_omega{omega:g}_{contact}.json"
+
+
+def granrheo(args, packing, dt, omega, cycles, contact="paper"):
+    path = os.path.join(args.workdir, "runs", run_name(dt, omega, contact))
+    if os.path.exists(path):
+        return
+    print(f"granrheo dt {dt:g} omega {omega:g} contact {contact} ...", flush=True)
+    out = subprocess.run(
+        [args.granrheo, "run", "--packing", packing, "--mu", str(MU), "--gamma0", str(GAMMA0),
+         "--dt", repr(dt), "--omega", repr(omega), "--cycles", str(cycles), "--contact", contact,
+         "--format", "json", "--quiet"], check=True, capture_output=True, text=True).stdout
+    with open(path + ".tmp", "w") as f:
+        f.write(out)
+    os.replace(path + ".tmp", path)
+
+
+def lammps(args, packing, cycles):
+    """LAMMPS's per-cycle G'_n = 2 <sigma sin> / gamma0, G''_n = 2 <sigma cos> / gamma0."""
+    path = os.path.join(args.workdir, "runs", f"lammps_omega{LAMMPS_OMEGA:g}.json")
+    if os.path.exists(path):
+        return
+    print("LAMMPS ...", flush=True)
+    table = os.path.join(args.workdir, "lammps_cycles.txt")
+    subprocess.run(
+        [args.lmp, "-in", SHEAR_INPUT, "-log", os.path.join(args.workdir, "lammps.log"),
+         "-var", "data", packing, "-var", "mu", str(MU), "-var", "gamma0", str(GAMMA0),
+         "-var", "omega", repr(LAMMPS_OMEGA),
+         "-var", "steps_per_cycle", str(steps_per_cycle(LAMMPS_OMEGA, LAMMPS_DT)),
+         "-var", "cycles", str(cycles), "-var", "stress", "1", "-var", "out", table],
+        check=True, capture_output=True, text=True, cwd=args.workdir)
+    cycles_out = []
+    with open(table) as f:
+        for line in f:
+            if line.startswith("#"):
+                continue
+            step, sigma_sin, sigma_cos, _ = line.split()
+            cycles_out.append({"cycle": len(cycles_out) + 1,
+                               "storage_modulus": 2 * float(sigma_sin) / GAMMA0,
+                               "loss_modulus": 2 * float(sigma_cos) / GAMMA0})
+    with open(path, "w") as f:
+        json.dump({"cycles": cycles_out}, f)
+
+
+def command_run(args):
+    os.makedirs(os.path.join(args.workdir, "runs"), exist_ok=True)
+    os.environ["OMP_NUM_THREADS"] = "1"
+    packing = os.path.join(args.workdir, f"packing_N{args.N}_mu{MU:g}.data")
+    if not os.path.exists(packing):
+        print(f"preparing N = {args.N} ...", flush=True)
+        subprocess.run(
+            [args.granrheo, "run", "--N", str(args.N), "--mu", str(MU), "--gamma0",
+             str(GAMMA0), "--omega", "0.1", "--cycles", "1", "--seed", "1",
+             "--write-packing", packing, "--quiet", "--format", "json"],
+            check=True, capture_output=True)
+    # Cheapest first, so that a partial table exists early; the LAMMPS cross-check right
+    # after the omega = 1e-3 runs at its dt.
+    for omega in OMEGAS:
+        for dt in DTS:
+            granrheo(args, packing, dt, omega, args.cycles)
+        if omega == LAMMPS_OMEGA:
+            granrheo(args, packing, LAMMPS_DT, omega, args.cycles, "lammps")
+            lammps(args, packing, args.cycles)
+
+
+def load(args, name):
+    path = os.path.join(args.workdir, "runs", name)
+    if not os.path.exists(path):
+        return None
+    with open(path) as f:
+        return json.load(f)
+
+
+def relative(value, reference):
+    return (value - reference) / abs(reference) if reference else float("nan")
+
+
+def pct(x):
+    return "-" if x is None or math.isnan(x) else f"{100 * x:+.2f}%"
+
+
+def command_report(args):
+    runs = {(dt, omega): load(args, run_name(dt, omega)) for dt in DTS for omega in OMEGAS}
+    reference = runs[(min(DTS), min(OMEGAS))]
+    n = next((r["params"]["n_particles"] for r in runs.values() if r), None)
+    if n is None:
+        sys.exit("accuracy_study: no runs in " + args.workdir)
+    cycles = next(r["params"]["cycles"] for r in runs.values() if r)
+    print(f"N = {n}, mu = {MU}, gamma0 = {GAMMA0}, phi = 0.87, seed 1, {cycles} cycles per run;"
+          f" values of the last cycle; drift = change over the last cycle; errors relative to"
+          f" dt = {min(DTS)}, omega = {min(OMEGAS):g}"
+          + ("" if reference else " (reference run not finished: errors left out)") + ".\n")
+    print("| dt | omega | particle-steps | wall s | G' | drift | err | G'' | drift | err "
+          "| A/(g0 d0)^2 | drift | err |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for omega in OMEGAS:
+        for dt in DTS:
+            r = runs[(dt, omega)]
+            if not r:
+                print(f"| {dt} | {omega:g} | (not run yet) |||||||||||")
+                continue
+            cells = [f"{dt}", f"{omega:g}", f"{r['steps'] * n:.3g}", f"{r['wall_seconds']:.0f}"]
+            last, previous = r["cycles"][-1], r["cycles"][-2] if len(r["cycles"]) > 1 else None
+            for key, _ in QUANTITIES:
+                cells.append(f"{last[key]:.5g}")
+                cells.append(pct(relative(last[key], previous[key])) if previous else "-")
+                cells.append(pct(relative(last[key], reference[key])) if reference else "-")
+            print("| " + " | ".join(cells) + " |")
+
+    # Does a number still move between the two smallest omegas by more than its target?
+    print("\nChange between omega = 3e-4 and 1e-4 (dt = 0.025) against the target error:\n")
+    slow, slower = runs[(min(DTS), OMEGAS[-2])], runs[(min(DTS), OMEGAS[-1])]
+    for key, label in QUANTITIES:
+        if slow and slower:
+            change = relative(slow[key], slower[key])
+            verdict = ("still moves by more than its target: not converged in omega"
+                       if abs(change) > TARGET[key] else "within its target")
+            print(f"- {label}: {pct(change)} (target {100 * TARGET[key]:.0f}%): {verdict}")
+        else:
+            print(f"- {label}: runs not finished")
+
+    # Linear extrapolation to omega -> 0 from two fast runs against one slow run of similar
+    # or larger cost, at dt = 0.05.
+    print("\nExtrapolation to omega -> 0 (linear in omega, dt = 0.05) against single runs:\n")
+    print("| runs | cost (particle-steps) | " + " | ".join(f"err {l}" for _, l in QUANTITIES)
+          + " |")
+    print("|---|---|" + "---|" * len(QUANTITIES))
+    for fast, slower_omega in zip(OMEGAS, OMEGAS[1:]):
+        a, b = runs[(0.05, fast)], runs[(0.05, slower_omega)]
+        single = runs[(0.05, slower_omega)]
+        if not (a and b and reference):
+            continue
+        extrapolated = {key: (fast * b[key] - slower_omega * a[key]) / (fast - slower_omega)
+                        for key, _ in QUANTITIES}
+        cost = (a["steps"] + b["steps"]) * n
+        print(f"| extrapolated from {fast:g} and {slower_omega:g} | {cost:.3g} | "
+              + " | ".join(pct(relative(extrapolated[k], reference[k])) for k, _ in QUANTITIES)
+              + " |")
+        print(f"| single run at {slower_omega:g} | {single['steps'] * n:.3g} | "
+              + " | ".join(pct(relative(single[k], reference[k])) for k, _ in QUANTITIES) + " |")
+
+    # LAMMPS at omega = 1e-3 against granrheo's two contact laws, cycle by cycle.
+    ours = {law: load(args, run_name(LAMMPS_DT, LAMMPS_OMEGA, law)) for law in ("paper", "lammps")}
+    theirs = load(args, f"lammps_omega{LAMMPS_OMEGA:g}.json")
+    print(f"\nLAMMPS against granrheo at omega = {LAMMPS_OMEGA:g}, dt = {LAMMPS_DT}, per cycle "
+          "(difference = granrheo / LAMMPS - 1):\n")
+    if not (theirs and ours["paper"] and ours["lammps"]):
+        print("(runs not finished)")
+        return
+    print("| cycle | LAMMPS G' | --contact lammps G' | diff | --contact paper G' | diff "
+          "| LAMMPS G'' | --contact lammps G'' | diff | --contact paper G'' | diff |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for index, theirs_cycle in enumerate(theirs["cycles"]):
+        cells = [str(theirs_cycle["cycle"])]
+        for key in ("storage_modulus", "loss_modulus"):
+            cells.append(f"{theirs_cycle[key]:.6g}")
+            for law in ("lammps", "paper"):
+                value = ours[law]["cycles"][index][key]
+                cells += [f"{value:.6g}", pct(relative(value, theirs_cycle[key]))]
+        print("| " + " | ".join(cells) + " |")
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("command", choices=["run", "report"])
+    parser.add_argument("--granrheo", help="the granrheo binary (for run)")
+    parser.add_argument("--lmp", default="lmp", help="the LAMMPS binary")
+    parser.add_argument("--N", type=int, default=256)
+    parser.add_argument("--cycles", type=int, default=10)
+    parser.add_argument("--workdir", default="/tmp/granrheo-accuracy")
+    args = parser.parse_args()
+    if args.command == "run":
+        if not args.granrheo:
+            parser.error("run needs --granrheo")
+        command_run(args)
+    else:
+        command_report(args)
+
+
+if __name__ == "__main__":
+    main()
