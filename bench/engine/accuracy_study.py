@@ -55,19 +55,25 @@ def granrheo(args, packing, dt, omega, cycles, contact="paper"):
     os.replace(path + ".tmp", path)
 
 
-def lammps(args, packing, cycles):
+def lammps_name(sllod_start):
+    start = "_sllod_start" if sllod_start else ""
+    return f"lammps_omega{LAMMPS_OMEGA:g}{start}.json"
+
+
+def lammps(args, packing, cycles, sllod_start):
     """LAMMPS's per-cycle G'_n = 2 <sigma sin> / gamma0, G''_n = 2 <sigma cos> / gamma0."""
-    path = os.path.join(args.workdir, "runs", f"lammps_omega{LAMMPS_OMEGA:g}.json")
+    path = os.path.join(args.workdir, "runs", lammps_name(sllod_start))
     if os.path.exists(path):
         return
-    print("LAMMPS ...", flush=True)
-    table = os.path.join(args.workdir, "lammps_cycles.txt")
+    print(f"LAMMPS (sllod_start {sllod_start}) ...", flush=True)
+    table = os.path.join(args.workdir, f"lammps_cycles_{sllod_start}.txt")
     subprocess.run(
         [args.lmp, "-in", SHEAR_INPUT, "-log", os.path.join(args.workdir, "lammps.log"),
          "-var", "data", packing, "-var", "mu", str(MU), "-var", "gamma0", str(GAMMA0),
          "-var", "omega", repr(LAMMPS_OMEGA),
          "-var", "steps_per_cycle", str(steps_per_cycle(LAMMPS_OMEGA, LAMMPS_DT)),
-         "-var", "cycles", str(cycles), "-var", "stress", "1", "-var", "out", table],
+         "-var", "cycles", str(cycles), "-var", "stress", "1", "-var", "out", table,
+         "-var", "sllod_start", str(sllod_start)],
         check=True, capture_output=True, text=True, cwd=args.workdir)
     cycles_out = []
     with open(table) as f:
@@ -100,7 +106,8 @@ def command_run(args):
             granrheo(args, packing, dt, omega, args.cycles)
         if omega == LAMMPS_OMEGA:
             granrheo(args, packing, LAMMPS_DT, omega, args.cycles, "lammps")
-            lammps(args, packing, args.cycles)
+            lammps(args, packing, args.cycles, 0)
+            lammps(args, packing, args.cycles, 1)
 
 
 def load(args, name):
@@ -160,44 +167,55 @@ def command_report(args):
             print(f"- {label}: runs not finished")
 
     # Linear extrapolation to omega -> 0 from two fast runs against one slow run of similar
-    # or larger cost, at dt = 0.05.
-    print("\nExtrapolation to omega -> 0 (linear in omega, dt = 0.05) against single runs:\n")
+    # or larger cost, at dt = 0.05. Both estimate the quasi-static limit, so both are measured
+    # against its best estimate: the extrapolation of the two slowest runs at the smallest dt.
+    def extrapolate(fast_run, fast, slow_run, slow):
+        return {key: (fast * slow_run[key] - slow * fast_run[key]) / (fast - slow)
+                for key, _ in QUANTITIES}
+
+    limit = (extrapolate(slow, OMEGAS[-2], slower, OMEGAS[-1]) if slow and slower else None)
+    print("\nExtrapolation to omega -> 0 (linear in omega, dt = 0.05) against single runs, errors "
+          f"relative to the omega -> 0 limit from omega = {OMEGAS[-2]:g}, {OMEGAS[-1]:g} at dt = "
+          f"{min(DTS)}" + (": " + ", ".join(f"{l} = {limit[k]:.5g}" for k, l in QUANTITIES)
+                           if limit else " (not finished)") + ":\n")
     print("| runs | cost (particle-steps) | " + " | ".join(f"err {l}" for _, l in QUANTITIES)
           + " |")
     print("|---|---|" + "---|" * len(QUANTITIES))
     for fast, slower_omega in zip(OMEGAS, OMEGAS[1:]):
         a, b = runs[(0.05, fast)], runs[(0.05, slower_omega)]
-        single = runs[(0.05, slower_omega)]
-        if not (a and b and reference):
+        if not (a and b and limit):
             continue
-        extrapolated = {key: (fast * b[key] - slower_omega * a[key]) / (fast - slower_omega)
-                        for key, _ in QUANTITIES}
+        extrapolated = extrapolate(a, fast, b, slower_omega)
         cost = (a["steps"] + b["steps"]) * n
         print(f"| extrapolated from {fast:g} and {slower_omega:g} | {cost:.3g} | "
-              + " | ".join(pct(relative(extrapolated[k], reference[k])) for k, _ in QUANTITIES)
+              + " | ".join(pct(relative(extrapolated[k], limit[k])) for k, _ in QUANTITIES)
               + " |")
-        print(f"| single run at {slower_omega:g} | {single['steps'] * n:.3g} | "
-              + " | ".join(pct(relative(single[k], reference[k])) for k, _ in QUANTITIES) + " |")
+        print(f"| single run at {slower_omega:g} | {b['steps'] * n:.3g} | "
+              + " | ".join(pct(relative(b[k], limit[k])) for k, _ in QUANTITIES) + " |")
 
-    # LAMMPS at omega = 1e-3 against granrheo's two contact laws, cycle by cycle.
+    # LAMMPS at omega = 1e-3 against granrheo's two contact laws, cycle by cycle, for both
+    # LAMMPS starts (from rest, as fix deform drives it, and with the SLLOD velocity profile).
     ours = {law: load(args, run_name(LAMMPS_DT, LAMMPS_OMEGA, law)) for law in ("paper", "lammps")}
-    theirs = load(args, f"lammps_omega{LAMMPS_OMEGA:g}.json")
-    print(f"\nLAMMPS against granrheo at omega = {LAMMPS_OMEGA:g}, dt = {LAMMPS_DT}, per cycle "
-          "(difference = granrheo / LAMMPS - 1):\n")
-    if not (theirs and ours["paper"] and ours["lammps"]):
-        print("(runs not finished)")
-        return
-    print("| cycle | LAMMPS G' | --contact lammps G' | diff | --contact paper G' | diff "
-          "| LAMMPS G'' | --contact lammps G'' | diff | --contact paper G'' | diff |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for index, theirs_cycle in enumerate(theirs["cycles"]):
-        cells = [str(theirs_cycle["cycle"])]
-        for key in ("storage_modulus", "loss_modulus"):
-            cells.append(f"{theirs_cycle[key]:.6g}")
-            for law in ("lammps", "paper"):
-                value = ours[law]["cycles"][index][key]
-                cells += [f"{value:.6g}", pct(relative(value, theirs_cycle[key]))]
-        print("| " + " | ".join(cells) + " |")
+    for sllod_start in (0, 1):
+        theirs = load(args, lammps_name(sllod_start))
+        start = ("with the SLLOD profile gamma0 omega y added to the start velocities"
+                 if sllod_start else "started from rest (fix deform's box-driven start)")
+        print(f"\nLAMMPS {start}, against granrheo at omega = {LAMMPS_OMEGA:g}, dt = "
+              f"{LAMMPS_DT}, per cycle (diff = granrheo / LAMMPS - 1):\n")
+        if not (theirs and ours["paper"] and ours["lammps"]):
+            print("(runs not finished)")
+            continue
+        print("| cycle | LAMMPS G' | --contact lammps | diff | --contact paper | diff "
+              "| LAMMPS G'' | --contact lammps | diff | --contact paper | diff |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
+        for index, theirs_cycle in enumerate(theirs["cycles"]):
+            cells = [str(theirs_cycle["cycle"])]
+            for key in ("storage_modulus", "loss_modulus"):
+                cells.append(f"{theirs_cycle[key]:.6g}")
+                for law in ("lammps", "paper"):
+                    value = ours[law]["cycles"][index][key]
+                    cells += [f"{value:.6g}", pct(relative(value, theirs_cycle[key]))]
+            print("| " + " | ".join(cells) + " |")
 
 
 def main():
