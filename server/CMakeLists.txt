@@ -5,6 +5,7 @@ find_package(OpenSSL REQUIRED)
 
 add_library(granrheo_server_lib
   auth.cc
+  log.cc
   job_queue.cc
   results.cc
   server.cc

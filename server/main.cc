@@ -1,12 +1,11 @@
 // granrheo-server: flags, tokens from files, then one Server until SIGTERM or SIGINT.
-#include <spdlog/spdlog.h>
-
 #include <CLI/CLI.hpp>
 #include <csignal>
 #include <cstdio>
 #include <exception>
 
 #include "server/auth.h"
+#include "server/log.h"
 #include "server/server.h"
 
 int main(int argc, char** argv) {
@@ -60,10 +59,10 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
     int signal_number = 0;
     sigwait(&signals, &signal_number);
-    spdlog::info("received signal {}", signal_number);
+    granrheo::server::server_log().info("received signal {}", signal_number);
     server.shutdown();
   } catch (const std::exception& error) {
-    spdlog::error("{}", error.what());
+    granrheo::server::server_log().error("{}", error.what());
     return 1;
   }
   return 0;

@@ -4,7 +4,6 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
-#include <spdlog/spdlog.h>
 
 #include <condition_variable>
 #include <fstream>
@@ -15,6 +14,7 @@
 
 #include "server/auth.h"
 #include "server/job_queue.h"
+#include "server/log.h"
 #include "server/services.h"
 
 namespace granrheo::server {
@@ -83,10 +83,10 @@ struct Server::Impl {
       lock.unlock();
       try {
         if (const int expired = queue->expire_leases()) {
-          spdlog::warn("{} expired lease(s) requeued or failed", expired);
+          server_log().warn("{} expired lease(s) requeued or failed", expired);
         }
       } catch (const std::exception& error) {
-        spdlog::error("lease sweeper: {}", error.what());
+        server_log().error("lease sweeper: {}", error.what());
       }
       lock.lock();
     }
@@ -149,8 +149,9 @@ void Server::start() {
     throw std::runtime_error("cannot listen on " + options.listen_address);
   }
   impl_->sweeper = std::thread([impl = impl_.get()] { impl->sweep_leases(); });
-  spdlog::info("granrheo-server listening on {} (port {}, {}), database {}", options.listen_address,
-               impl_->port, tls ? "TLS" : "plaintext loopback", options.db_path);
+  server_log().info("granrheo-server listening on {} (port {}, {}), database {}",
+                    options.listen_address, impl_->port, tls ? "TLS" : "plaintext loopback",
+                    options.db_path);
 }
 
 int Server::port() const { return impl_->port; }
@@ -161,7 +162,7 @@ void Server::shutdown() {
     if (impl_->stopping || !impl_->server) return;
     impl_->stopping = true;
   }
-  spdlog::info("granrheo-server shutting down");
+  server_log().info("granrheo-server shutting down");
   impl_->queue->close();
   impl_->stop_sweeper.notify_all();
   impl_->server->Shutdown(std::chrono::system_clock::now() + kShutdownGrace);

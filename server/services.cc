@@ -1,10 +1,9 @@
 #include "server/services.h"
 
-#include <spdlog/spdlog.h>
-
 #include <cmath>
 #include <thread>
 
+#include "server/log.h"
 #include "server/validation.h"
 
 namespace granrheo::server {
@@ -29,13 +28,13 @@ grpc::Status guarded(const char* method, Call&& call) {
     }
     return {grpc::StatusCode::INTERNAL, error.what()};
   } catch (const sqlite::SqliteError& error) {
-    spdlog::error("{}: storage error: {}", method, error.what());
+    server_log().error("{}: storage error: {}", method, error.what());
     const bool busy =
         (error.code() & 0xff) == SQLITE_BUSY || (error.code() & 0xff) == SQLITE_LOCKED;
     return {busy ? grpc::StatusCode::UNAVAILABLE : grpc::StatusCode::INTERNAL,
             std::string("storage error: ") + error.what()};
   } catch (const std::exception& error) {
-    spdlog::error("{}: {}", method, error.what());
+    server_log().error("{}: {}", method, error.what());
     return {grpc::StatusCode::INTERNAL, error.what()};
   }
 }
@@ -75,8 +74,8 @@ grpc::Status SweepServiceImpl::Submit(grpc::ServerContext* context,
     response->set_sweep_id(outcome.sweep_id);
     response->set_jobs(outcome.jobs);
     response->set_jobs_shared(outcome.jobs_shared);
-    spdlog::info("sweep {} '{}' submitted: {} jobs, {} shared", outcome.sweep_id,
-                 request->spec().name(), outcome.jobs, outcome.jobs_shared);
+    server_log().info("sweep {} '{}' submitted: {} jobs, {} shared", outcome.sweep_id,
+                      request->spec().name(), outcome.jobs, outcome.jobs_shared);
   });
 }
 
@@ -136,7 +135,8 @@ grpc::Status SweepServiceImpl::Cancel(grpc::ServerContext* context,
   }
   return guarded("Cancel", [&] {
     response->set_jobs_cancelled(queue_.cancel(request->sweep_id()));
-    spdlog::info("sweep {} cancelled: {} jobs", request->sweep_id(), response->jobs_cancelled());
+    server_log().info("sweep {} cancelled: {} jobs", request->sweep_id(),
+                      response->jobs_cancelled());
   });
 }
 
@@ -184,8 +184,8 @@ grpc::Status WorkerServiceImpl::Lease(grpc::ServerContext* context, const v1::Le
   return guarded("Lease", [&] {
     *response = queue_.lease(request->worker_id());
     if (response->has_job()) {
-      spdlog::info("job {} leased to {} (attempt {}, from cycle {})", response->job_id(),
-                   request->worker_id(), response->attempt(), response->checkpoint_cycle());
+      server_log().info("job {} leased to {} (attempt {}, from cycle {})", response->job_id(),
+                        request->worker_id(), response->attempt(), response->checkpoint_cycle());
     }
   });
 }
@@ -199,14 +199,14 @@ grpc::Status WorkerServiceImpl::Report(
     v1::ReportAck ack;
     const grpc::Status status = guarded("Report", [&] { ack = queue_.report(report); });
     if (!status.ok()) {
-      spdlog::warn("report for job {} refused: {}", report.job_id(), status.error_message());
+      server_log().warn("report for job {} refused: {}", report.job_id(), status.error_message());
       return status;
     }
     if (report.has_finished() || report.has_failed() || report.has_release()) {
-      spdlog::info("job {} {}", report.job_id(),
-                   report.has_finished() ? "done"
-                   : report.has_failed() ? "failed"
-                                         : "released");
+      server_log().info("job {} {}", report.job_id(),
+                        report.has_finished() ? "done"
+                        : report.has_failed() ? "failed"
+                                              : "released");
     }
     if (!stream->Write(ack)) break;
   }

@@ -4,3 +4,7 @@ granrheo_add_test(server_validation_test SOURCES validation_test.cc LIBS granrhe
 granrheo_add_test(server_results_test SOURCES results_test.cc LIBS granrheo_server_lib)
 granrheo_add_test(server_auth_test SOURCES auth_test.cc LIBS granrheo_server_lib)
 granrheo_add_test(server_service_test SOURCES service_test.cc LIBS granrheo_server_lib)
+granrheo_add_test(server_restart_test SOURCES restart_test.cc LIBS granrheo_server_lib)
+target_compile_definitions(server_restart_test PRIVATE
+                           GRANRHEO_SERVER_BINARY="$<TARGET_FILE:granrheo-server>")
+add_dependencies(server_restart_test granrheo-server)

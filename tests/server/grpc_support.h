@@ -38,4 +38,89 @@ inline std::unique_ptr<grpc::ClientContext> context_with(const std::string& toke
   return context;
 }
 
+// Both roles' stubs on one channel, with the calls the tests repeat.
+class TestClient {
+ public:
+  explicit TestClient(std::shared_ptr<grpc::Channel> channel)
+      : sweeps(v1::SweepService::NewStub(channel)), workers(v1::WorkerService::NewStub(channel)) {}
+  explicit TestClient(int port) : TestClient(loopback_channel(port)) {}
+
+  // The new sweep's id ("" and a test failure when refused).
+  std::string submit(const v1::SweepSpec& spec) {
+    v1::SubmitRequest request;
+    *request.mutable_spec() = spec;
+    v1::SubmitResponse response;
+    const auto status = sweeps->Submit(context_with(kClientToken).get(), request, &response);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return response.sweep_id();
+  }
+
+  v1::LeaseResponse lease(const std::string& worker) {
+    v1::LeaseRequest request;
+    request.set_worker_id(worker);
+    v1::LeaseResponse response;
+    const auto status = workers->Lease(context_with(kWorkerToken).get(), request, &response);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return response;
+  }
+
+  v1::SweepStatus status(const std::string& sweep_id) {
+    v1::GetSweepRequest request;
+    request.set_sweep_id(sweep_id);
+    v1::SweepStatus response;
+    const auto status = sweeps->GetSweep(context_with(kClientToken).get(), request, &response);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return response;
+  }
+
+  v1::ResultsResponse results(const std::string& sweep_id) {
+    v1::ResultsRequest request;
+    request.set_sweep_id(sweep_id);
+    v1::ResultsResponse response;
+    const auto status = sweeps->Results(context_with(kClientToken).get(), request, &response);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return response;
+  }
+
+  v1::CyclesResponse cycles(const std::string& sweep_id, double mu, double gamma0, int sample) {
+    v1::CyclesRequest request;
+    request.set_sweep_id(sweep_id);
+    request.set_mu(mu);
+    request.set_gamma0(gamma0);
+    request.set_sample(sample);
+    v1::CyclesResponse response;
+    const auto status = sweeps->Cycles(context_with(kClientToken).get(), request, &response);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return response;
+  }
+
+  // Streams cycles first..last and then (when `finish`) the summary of a leased job, each
+  // report waiting for its ack; `acked` (if given) counts the cycles acknowledged. Returns
+  // the stream's status.
+  grpc::Status report_cycles(const v1::LeaseResponse& job, int first, int last,
+                             double storage_modulus, bool finish, int* acked = nullptr) {
+    auto context = context_with(kWorkerToken);
+    auto stream = workers->Report(context.get());
+    uint64_t sequence = 0;
+    auto send = [&](v1::JobReport report) {
+      report.set_sequence(++sequence);
+      v1::ReportAck ack;
+      if (!stream->Write(report) || !stream->Read(&ack)) return false;
+      EXPECT_EQ(ack.sequence(), sequence);
+      return true;
+    };
+    bool open = true;
+    for (int cycle = first; open && cycle <= last; ++cycle) {
+      open = send(cycle_report(job, cycle, storage_modulus));
+      if (open && acked) *acked = cycle;
+    }
+    if (open && finish) send(finished_report(job, storage_modulus));
+    stream->WritesDone();
+    return stream->Finish();
+  }
+
+  std::unique_ptr<v1::SweepService::Stub> sweeps;
+  std::unique_ptr<v1::WorkerService::Stub> workers;
+};
+
 }  // namespace granrheo::server::testing

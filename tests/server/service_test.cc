@@ -22,62 +22,23 @@ class ServiceOverLoopback : public ::testing::Test {
   void start(ServerOptions options) {
     server_ = std::make_unique<Server>(std::move(options));
     server_->start();
-    auto channel = testing::loopback_channel(server_->port());
-    sweeps_ = v1::SweepService::NewStub(channel);
-    workers_ = v1::WorkerService::NewStub(channel);
+    client_ = std::make_unique<testing::TestClient>(server_->port());
+    sweeps_ = client_->sweeps.get();
+    workers_ = client_->workers.get();
   }
 
-  std::string submit(const v1::SweepSpec& spec) {
-    v1::SubmitRequest request;
-    *request.mutable_spec() = spec;
-    v1::SubmitResponse response;
-    const auto status = sweeps_->Submit(context_with(kClientToken).get(), request, &response);
-    EXPECT_TRUE(status.ok()) << status.error_message();
-    return response.sweep_id();
-  }
-
-  v1::LeaseResponse lease(const std::string& worker) {
-    v1::LeaseRequest request;
-    request.set_worker_id(worker);
-    v1::LeaseResponse response;
-    EXPECT_TRUE(workers_->Lease(context_with(kWorkerToken).get(), request, &response).ok());
-    return response;
-  }
-
-  // Streams every cycle and the summary of a leased job; returns the stream's status.
+  std::string submit(const v1::SweepSpec& spec) { return client_->submit(spec); }
+  v1::LeaseResponse lease(const std::string& worker) { return client_->lease(worker); }
+  v1::SweepStatus status(const std::string& sweep_id) { return client_->status(sweep_id); }
   grpc::Status run_job(const v1::LeaseResponse& job, int cycles, double storage_modulus) {
-    auto context = context_with(kWorkerToken);
-    auto stream = workers_->Report(context.get());
-    uint64_t sequence = 0;
-    auto send = [&](v1::JobReport report) {
-      report.set_sequence(++sequence);
-      if (!stream->Write(report)) return false;
-      v1::ReportAck ack;
-      if (!stream->Read(&ack)) return false;
-      EXPECT_EQ(ack.sequence(), sequence);
-      return true;
-    };
-    bool open = true;
-    for (int cycle = 1; open && cycle <= cycles; ++cycle) {
-      open = send(testing::cycle_report(job, cycle, storage_modulus));
-    }
-    if (open) send(testing::finished_report(job, storage_modulus));
-    stream->WritesDone();
-    return stream->Finish();
-  }
-
-  v1::SweepStatus status(const std::string& sweep_id) {
-    v1::GetSweepRequest request;
-    request.set_sweep_id(sweep_id);
-    v1::SweepStatus response;
-    EXPECT_TRUE(sweeps_->GetSweep(context_with(kClientToken).get(), request, &response).ok());
-    return response;
+    return client_->report_cycles(job, 1, cycles, storage_modulus, true);
   }
 
   testing::ScratchDir dir_;
   std::unique_ptr<Server> server_;
-  std::unique_ptr<v1::SweepService::Stub> sweeps_;
-  std::unique_ptr<v1::WorkerService::Stub> workers_;
+  std::unique_ptr<testing::TestClient> client_;
+  v1::SweepService::Stub* sweeps_ = nullptr;
+  v1::WorkerService::Stub* workers_ = nullptr;
 };
 
 TEST_F(ServiceOverLoopback, ASweepFromSubmitToResults) {
@@ -90,21 +51,12 @@ TEST_F(ServiceOverLoopback, ASweepFromSubmitToResults) {
   }
   EXPECT_EQ(jobs, 8);
   EXPECT_TRUE(status(sweep).finished());
-  v1::ResultsRequest request;
-  request.set_sweep_id(sweep);
-  v1::ResultsResponse results;
-  ASSERT_TRUE(sweeps_->Results(context_with(kClientToken).get(), request, &results).ok());
+  const auto results = client_->results(sweep);
   EXPECT_TRUE(results.complete());
   ASSERT_EQ(results.rows_size(), 4);
   EXPECT_DOUBLE_EQ(results.rows(3).storage_modulus().mean(), 5.0);
   EXPECT_DOUBLE_EQ(results.rows(3).storage_ratio().mean(), 0.5);
-  v1::CyclesRequest cycles_request;
-  cycles_request.set_sweep_id(sweep);
-  cycles_request.set_mu(1.0);
-  cycles_request.set_gamma0(1e-2);
-  cycles_request.set_sample(1);
-  v1::CyclesResponse cycles;
-  ASSERT_TRUE(sweeps_->Cycles(context_with(kClientToken).get(), cycles_request, &cycles).ok());
+  const auto cycles = client_->cycles(sweep, 1.0, 1e-2, 1);
   EXPECT_EQ(cycles.cycles_size(), 2);
   EXPECT_EQ(cycles.state(), v1::DONE);
 }
@@ -141,10 +93,7 @@ TEST_F(ServiceOverLoopback, LateReportEndsTheStreamWithFailedPrecondition) {
   const auto late = run_job(stale, 2, 99.0);
   EXPECT_EQ(late.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << late.error_message();
   ASSERT_TRUE(run_job(fresh, 2, 1.0).ok());
-  v1::ResultsRequest request;
-  request.set_sweep_id(sweep);
-  v1::ResultsResponse results;
-  ASSERT_TRUE(sweeps_->Results(context_with(kClientToken).get(), request, &results).ok());
+  const auto results = client_->results(sweep);
   EXPECT_EQ(results.rows(0).storage_modulus().mean(), 1.0) << "the late 99 was not stored";
 }
 
