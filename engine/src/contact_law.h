@@ -40,9 +40,12 @@ struct ContactResult {
   double torque_j = 0.0;
   double arm_i = 0.0;  // torque arms: torque = -arm * (tangential force)
   double arm_j = 0.0;
-  double normal_damping = 0.0;      // -eta_n v_n, along n
-  double tangential_damping = 0.0;  // -eta_t v_t along t on sticking contacts, else 0
-  double sliding_force = 0.0;       // F_t along t on sliding contacts, else 0
+  double normal_damping = 0.0;  // -eta_n v_n, along n
+  // The dissipative tangential force along t: the dashpot -eta_t v_t on a sticking contact,
+  // the whole F_t on a sliding one.
+  double tangential_dissipative = 0.0;
+  // Sliding contacts: -F_t v_t with the velocities given (per unit time).
+  double sliding_loss_rate = 0.0;
   // LAMMPS law only: change of kt u_t^2/2 by the spring reset of a sliding contact, which the
   // sliding channel subtracts from the contact's work.
   double sliding_spring_change = 0.0;
@@ -93,12 +96,13 @@ inline ContactResult evaluate_contact(const ContactCoefficients& c, double dx, d
       const double critical = c.mu * elastic;
       if (std::fabs(trial) < critical) {
         ft = trial;
-        out.tangential_damping = -c.eta_t * vt;
+        out.tangential_dissipative = -c.eta_t * vt;
         ut += vt * dt;
       } else {
         ft = trial >= 0.0 ? critical : -critical;
         out.sliding = true;
-        out.sliding_force = ft;
+        out.tangential_dissipative = ft;
+        out.sliding_loss_rate = -ft * vt;
       }
     } else {
       // LAMMPS `tangential linear_history` (pair_granular.cpp, 29 Sep 2021): the history
@@ -117,11 +121,12 @@ inline ContactResult evaluate_contact(const ContactCoefficients& c, double dx, d
           ft = trial >= 0.0 ? critical : -critical;
           ut = -(ft + c.eta_t * vt) / c.kt;
         }
-        out.sliding_force = ft;
+        out.tangential_dissipative = ft;
+        out.sliding_loss_rate = -ft * vt;
         out.sliding_spring_change = 0.5 * c.kt * (ut * ut - previous * previous);
       } else {
         ft = trial;
-        out.tangential_damping = -c.eta_t * vt;
+        out.tangential_dissipative = -c.eta_t * vt;
       }
       const double half_overlap = -0.5 * un;
       out.arm_i -= half_overlap;

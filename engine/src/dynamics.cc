@@ -106,7 +106,8 @@ void Dynamics::initialize(double gamma, double gdot, double dt) {
   kinetic_sum_ = translational;
 }
 
-const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end, double gdot_end) {
+const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end, double gdot_end,
+                                  bool diagnostics) {
   const int n = size();
   const double half = 0.5 * dt;
   for (int i = 0; i < n; ++i) {
@@ -128,7 +129,7 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
   if (frictional) {
     for (int i = 0; i < n; ++i) spin[i] += half * spin_acceleration[i];
   }
-  compute_forces(gamma_end, gdot_end, dt);
+  compute_forces(gamma_end, gdot_end, dt, diagnostics);
   double translational = 0.0;
   double normal_power = 0.0;
   for (int i = 0; i < n; ++i) {
@@ -144,20 +145,17 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
   if (frictional) {
     double rotational = 0.0;
     double tangential_power = 0.0;
-    double sliding_power = 0.0;
     for (int i = 0; i < n; ++i) {
       spin_acceleration[i] = torque[i] * inverse_inertia[i];
       spin[i] += half * spin_acceleration[i];
       rotational += inertia[i] * spin[i] * spin[i];
       tangential_power += tangential_damping_x[i] * vx[i] + tangential_damping_y[i] * vy[i] +
                           tangential_damping_torque[i] * spin[i];
-      sliding_power += sliding_x[i] * vx[i] + sliding_y[i] * vy[i] + sliding_torque[i] * spin[i];
     }
     kinetic += 0.5 * rotational;
-    totals_.tangential_dashpot_loss =
-        -dt * (tangential_power + gdot_end * totals_.tangential_affine);
-    totals_.sliding_loss =
-        -dt * (sliding_power + gdot_end * totals_.sliding_affine) - totals_.sliding_spring_change;
+    const double tangential_total = -dt * (tangential_power + gdot_end * totals_.tangential_affine);
+    totals_.sliding_loss = totals_.sliding_half_step_loss - totals_.sliding_spring_change;
+    totals_.tangential_dashpot_loss = tangential_total - totals_.sliding_half_step_loss;
   }
   kinetic_energy_ = kinetic;
   kinetic_sum_ = translational;
@@ -173,20 +171,32 @@ void Dynamics::rescale(double factor) {
   force_rebuild_ = true;
 }
 
-const ForceTotals& Dynamics::compute_forces(double gamma, double gdot, double dt) {
+const ForceTotals& Dynamics::compute_forces(double gamma, double gdot, double dt,
+                                            bool diagnostics) {
   if (needs_rebuild(gamma)) rebuild(gamma);
   const bool frictional = coefficients.frictional();
-  if (!frictional) {
-    force_loop<false, ContactLaw::kPaper>(gamma, gdot, dt);
-  } else if (coefficients.law == ContactLaw::kPaper) {
-    force_loop<true, ContactLaw::kPaper>(gamma, gdot, dt);
+  const bool paper = coefficients.law == ContactLaw::kPaper;
+  if (diagnostics) {
+    if (!frictional) {
+      force_loop<false, ContactLaw::kPaper, true>(gamma, gdot, dt);
+    } else if (paper) {
+      force_loop<true, ContactLaw::kPaper, true>(gamma, gdot, dt);
+    } else {
+      force_loop<true, ContactLaw::kLammps, true>(gamma, gdot, dt);
+    }
   } else {
-    force_loop<true, ContactLaw::kLammps>(gamma, gdot, dt);
+    if (!frictional) {
+      force_loop<false, ContactLaw::kPaper, false>(gamma, gdot, dt);
+    } else if (paper) {
+      force_loop<true, ContactLaw::kPaper, false>(gamma, gdot, dt);
+    } else {
+      force_loop<true, ContactLaw::kLammps, false>(gamma, gdot, dt);
+    }
   }
   return totals_;
 }
 
-template <bool kFrictional, ContactLaw kLaw>
+template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
 void Dynamics::force_loop(double gamma, double gdot, double dt) {
   const int n = size();
   for (std::vector<double>* values : {&fx, &fy, &normal_damping_x, &normal_damping_y}) {
@@ -194,8 +204,7 @@ void Dynamics::force_loop(double gamma, double gdot, double dt) {
   }
   if constexpr (kFrictional) {
     for (std::vector<double>* values :
-         {&torque, &tangential_damping_x, &tangential_damping_y, &tangential_damping_torque,
-          &sliding_x, &sliding_y, &sliding_torque}) {
+         {&torque, &tangential_damping_x, &tangential_damping_y, &tangential_damping_torque}) {
       values->assign(n, 0.0);
     }
   }
@@ -215,9 +224,6 @@ void Dynamics::force_loop(double gamma, double gdot, double dt) {
   double* __restrict damp_tx = tangential_damping_x.data();
   double* __restrict damp_ty = tangential_damping_y.data();
   double* __restrict damp_tw = tangential_damping_torque.data();
-  double* __restrict slide_x = sliding_x.data();
-  double* __restrict slide_y = sliding_y.data();
-  double* __restrict slide_w = sliding_torque.data();
   const int* __restrict partners = partner_.data();
   const double* __restrict shifts_s = shift_s_.data();
   const double* __restrict shifts_y = shift_y_.data();
@@ -232,7 +238,6 @@ void Dynamics::force_loop(double gamma, double gdot, double dt) {
     double fxi = 0.0, fyi = 0.0, ti = 0.0;
     double dnxi = 0.0, dnyi = 0.0;
     double dtxi = 0.0, dtyi = 0.0, dtwi = 0.0;
-    double slxi = 0.0, slyi = 0.0, slwi = 0.0;
     const int end = list_start_[i + 1];
     for (int e = list_start_[i]; e < end; ++e) {
       const int j = partners[e];
@@ -253,7 +258,8 @@ void Dynamics::force_loop(double gamma, double gdot, double dt) {
       }
       const double dvx = vxi - vel_x[j] + gdot * dy;
       const double dvy = vyi - vel_y[j];
-      const double orientation = id[i] < id[j] ? 1.0 : -1.0;
+      // The fixed normal for coincident centres, antisymmetric in the pair's ids.
+      const double orientation = r2 > 0.0 || id[i] < id[j] ? 1.0 : -1.0;
       double unused_history = 0.0;
       double& ut = kFrictional ? histories[e] : unused_history;
       const ContactResult contact =
@@ -274,33 +280,27 @@ void Dynamics::force_loop(double gamma, double gdot, double dt) {
         ti += contact.torque_i;
         torques[j] += contact.torque_j;
         // t_ij = (-n_y, n_x).
+        const double f = contact.tangential_dissipative;
+        dtxi -= f * contact.ny;
+        dtyi += f * contact.nx;
+        dtwi -= contact.arm_i * f;
+        damp_tx[j] += f * contact.ny;
+        damp_ty[j] -= f * contact.nx;
+        damp_tw[j] -= contact.arm_j * f;
+        totals.tangential_affine -= f * contact.ny * dy;
         if (contact.sliding) {
-          const double f = contact.sliding_force;
-          slxi -= f * contact.ny;
-          slyi += f * contact.nx;
-          slwi -= contact.arm_i * f;
-          slide_x[j] += f * contact.ny;
-          slide_y[j] -= f * contact.nx;
-          slide_w[j] -= contact.arm_j * f;
-          totals.sliding_affine -= f * contact.ny * dy;
+          totals.sliding_half_step_loss += contact.sliding_loss_rate * dt;
           totals.sliding_spring_change += contact.sliding_spring_change;
-          totals.sliding_contacts += 1;
-        } else {
-          const double f = contact.tangential_damping;
-          dtxi -= f * contact.ny;
-          dtyi += f * contact.nx;
-          dtwi -= contact.arm_i * f;
-          damp_tx[j] += f * contact.ny;
-          damp_ty[j] -= f * contact.nx;
-          damp_tw[j] -= contact.arm_j * f;
-          totals.tangential_affine -= f * contact.ny * dy;
+          if constexpr (kDiagnostics) totals.sliding_contacts += 1;
         }
       }
       totals.virial_xy += dx * contact.fy + dy * contact.fx;
-      totals.virial_trace += dx * contact.fx + dy * contact.fy;
-      totals.spring_energy += contact.spring_energy;
-      totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, contact.overlap_ratio);
-      totals.contacts += 1;
+      if constexpr (kDiagnostics) {
+        totals.virial_trace += dx * contact.fx + dy * contact.fy;
+        totals.spring_energy += contact.spring_energy;
+        totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, contact.overlap_ratio);
+        totals.contacts += 1;
+      }
     }
     force_x[i] += fxi;
     force_y[i] += fyi;
@@ -311,11 +311,9 @@ void Dynamics::force_loop(double gamma, double gdot, double dt) {
       damp_tx[i] += dtxi;
       damp_ty[i] += dtyi;
       damp_tw[i] += dtwi;
-      slide_x[i] += slxi;
-      slide_y[i] += slyi;
-      slide_w[i] += slwi;
     }
   }
+  totals.has_diagnostics = kDiagnostics;
   totals_ = totals;
 }
 
@@ -528,7 +526,7 @@ void check_divergence(const Dynamics& dynamics, int64_t step, const char* contex
     throw EngineError(ErrorCode::kDiverged, buffer);
   }
   const double overlap = dynamics.totals().max_overlap_ratio;
-  if (check_overlap && !(overlap <= kMaxOverlapRatio)) {
+  if (check_overlap && dynamics.totals().has_diagnostics && !(overlap <= kMaxOverlapRatio)) {
     std::snprintf(buffer, sizeof buffer,
                   "%s: blew up at step %lld (overlap %.3g of a contact distance)", context,
                   static_cast<long long>(step), overlap);

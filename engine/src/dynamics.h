@@ -23,11 +23,14 @@
 // work 1e2 times smaller than the booked dissipation at N = 64, mu = 0.5). docs/engine.md has
 // the measured orders.
 // Dissipation is booked with the integer-time velocity v(n+1) = (v(n+1/2) + v(n+3/2)) / 2
-// (SPEC.md "Energy balance"): the force loop sums each channel's dissipative forces per
-// particle, and after the final kick the channel's power is
+// (SPEC.md "Energy balance"): the force loop sums the dissipative forces per particle (normal
+// dashpots; tangential dashpots of sticking contacts together with the Coulomb force of sliding
+// ones), and after the final kick a channel's power is
 //   sum_i (D_i . v_i + D^w_i w_i) + gdot sum_pairs D_ij,x y_ij
 // (the last term is the affine part of the relative lab velocity), so no second pass over the
-// contacts is needed.
+// contacts is needed. The tangential total is then split: Coulomb sliding is booked per contact
+// with the half-step velocity, and the tangential-dashpot channel is the rest, so the channels
+// add up to the integer-time total whatever the split's O(dt) error.
 //
 // Neighbours. A half Verlet list (each pair once, partner index > own index) with contact
 // histories stored alongside the entries, built from a cell list in (s, y) whose cells are at
@@ -55,23 +58,26 @@ namespace granrheo::engine::detail {
 
 // What one force evaluation adds up (energies per step, i.e. already multiplied by dt).
 struct ForceTotals {
-  double virial_xy = 0.0;     // sum over contacts of x_ij F_y + y_ij F_x
-  double virial_trace = 0.0;  // sum over contacts of x_ij F_x + y_ij F_y
+  double virial_xy = 0.0;  // sum over contacts of x_ij F_y + y_ij F_x
   // Dissipation in this step (step() only; a bare compute_forces() leaves the first three 0).
   double normal_dashpot_loss = 0.0;
   double tangential_dashpot_loss = 0.0;
   double sliding_loss = 0.0;
   double frozen_loss = 0.0;  // kt u_t^2 / 2 of contacts that opened
-  // Affine parts sum_pairs D_ij,x y_ij of each channel's power, and the LAMMPS law's spring
-  // resets (see contact_law.h).
+  // Affine parts sum_pairs D_ij,x y_ij of the channels' power, Coulomb sliding with the
+  // half-step velocity, and the LAMMPS law's spring resets (see contact_law.h).
   double normal_affine = 0.0;
   double tangential_affine = 0.0;
-  double sliding_affine = 0.0;
+  double sliding_half_step_loss = 0.0;
   double sliding_spring_change = 0.0;
-  double spring_energy = 0.0;
-  double max_overlap_ratio = 0.0;
+  // Diagnostics, only when the evaluation was asked for them (they cost registers in the
+  // inner loop): pressure virial, counts, elastic energy, deepest overlap.
+  bool has_diagnostics = false;
+  double virial_trace = 0.0;  // sum over contacts of x_ij F_x + y_ij F_y
   int64_t contacts = 0;
   int64_t sliding_contacts = 0;
+  double spring_energy = 0.0;
+  double max_overlap_ratio = 0.0;
 };
 
 class Dynamics {
@@ -87,7 +93,9 @@ class Dynamics {
   void initialize(double gamma, double gdot, double dt);
 
   // One step from t to t + dt: gamma_mid = gamma(t + dt/2); gamma_end, gdot_end at t + dt.
-  const ForceTotals& step(double dt, double gamma_mid, double gamma_end, double gdot_end);
+  // `diagnostics` asks the force evaluation for ForceTotals' diagnostics.
+  const ForceTotals& step(double dt, double gamma_mid, double gamma_end, double gdot_end,
+                          bool diagnostics = true);
 
   // Scales the box and all positions by `factor` (preparation's affine compression).
   void rescale(double factor);
@@ -95,7 +103,7 @@ class Dynamics {
   // Evaluates forces with the current velocities (at the force time: the half-step velocities
   // inside step()), rebuilding the list first when the rebuild test asks for it. Public so the
   // reference test can drive it.
-  const ForceTotals& compute_forces(double gamma, double gdot, double dt);
+  const ForceTotals& compute_forces(double gamma, double gdot, double dt, bool diagnostics = true);
 
   // Sum of m v^2 / 2 + I w^2 / 2 (peculiar) and of m v^2 (for T_K), as of the last step.
   double kinetic_energy() const { return kinetic_energy_; }
@@ -130,14 +138,13 @@ class Dynamics {
   // Per-particle sums of the dissipative forces of the last evaluation, by channel.
   std::vector<double> normal_damping_x, normal_damping_y;
   std::vector<double> tangential_damping_x, tangential_damping_y, tangential_damping_torque;
-  std::vector<double> sliding_x, sliding_y, sliding_torque;
   // Loop areas (SPEC.md "Observables"), accumulated by step() when track_loop_area is set:
   // the trapezoid sum of x~ dy~ relative to (loop_s0, loop_y0).
   bool track_loop_area = false;
   std::vector<double> loop_s0, loop_y0, loop_area;
 
  private:
-  template <bool kFrictional, ContactLaw kLaw>
+  template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
   void force_loop(double gamma, double gdot, double dt);
   bool needs_rebuild(double gamma) const;
   void rebuild(double gamma);
@@ -226,8 +233,8 @@ inline double minimum_box_length(double max_diameter, double max_abs_gamma) {
 }
 
 // Throws EngineError(kDiverged) naming the step and the symptom when the last step produced a
-// non-finite or runaway kinetic energy, or (check_overlap) an overlap deeper than half a
-// contact distance. `context` starts the message, e.g. "dt too large".
+// non-finite or runaway kinetic energy, or (check_overlap, on steps with diagnostics) an
+// overlap deeper than half a contact distance. `context` starts the message, e.g. "dt too large".
 void check_divergence(const Dynamics& dynamics, int64_t step, const char* context,
                       bool check_overlap);
 

@@ -112,6 +112,9 @@ constexpr char kCheckpointMagic[8] = {'G', 'R', 'R', 'H', 'E', 'O', 'C', 'K'};
 constexpr uint32_t kCheckpointVersion = 1;
 // Steps between looks at request_stop() and calls of on_progress.
 constexpr int64_t kStopCheckInterval = 2048;
+// Steps between force evaluations with diagnostics (overlap check); cycle ends always have them
+// (the stored energy needs the spring energy).
+constexpr int64_t kDiagnosticsInterval = 16;
 // SPEC.md: D = (MSD(n_F) - MSD(n_I)) / (4 (n_F - n_I)) with n_I = 10, n_F = 100.
 constexpr int kDiffusionFirstCycle = 10;
 constexpr int kDiffusionLastCycle = 100;
@@ -142,8 +145,10 @@ struct Simulation::State {
   // Accumulators of the cycle in progress.
   detail::CompensatedSum sigma_sin, sigma_cos, work, loss_normal, loss_tangential, loss_sliding,
       loss_frozen, pressure;
+  // Contact number, sliding fraction and pressure are averaged over the diagnostic steps.
   int64_t contact_count = 0;
   int64_t sliding_count = 0;
+  int64_t diagnostic_steps = 0;
   double stored_energy_at_cycle_start = 0.0;
   double cycle_wall_seconds = 0.0;  // wall time of the cycle so far (across stops)
   // Unwrapped positions by particle id at the MSD reference cycle (empty before it).
@@ -168,6 +173,7 @@ struct Simulation::State {
     }
     a(contact_count);
     a(sliding_count);
+    a(diagnostic_steps);
     a(stored_energy_at_cycle_start);
     a(cycle_wall_seconds);
     a(msd_reference_x);
@@ -233,6 +239,7 @@ void Simulation::State::begin_cycle() {
   }
   contact_count = 0;
   sliding_count = 0;
+  diagnostic_steps = 0;
   cycle_wall_seconds = 0.0;
   step_in_cycle = 0;
   trajectory_now.clear();
@@ -300,12 +307,13 @@ void Simulation::State::finish_cycle(const std::function<void(const CycleObserva
   const double stored = stored_energy();
   c.stored_energy_change = stored - stored_energy_at_cycle_start;
   stored_energy_at_cycle_start = stored;
-  c.contacts =
-      2.0 * static_cast<double>(contact_count) / (static_cast<double>(steps_per_cycle) * n);
+  // Sampled every kDiagnosticsInterval steps (and at the cycle's end).
+  const double samples = static_cast<double>(diagnostic_steps);
+  c.contacts = 2.0 * static_cast<double>(contact_count) / (samples * n);
   c.sliding_fraction = contact_count > 0
                            ? static_cast<double>(sliding_count) / static_cast<double>(contact_count)
                            : 0.0;
-  c.pressure = pressure.value() / (2.0 * area * static_cast<double>(steps_per_cycle));
+  c.pressure = pressure.value() / (2.0 * area * samples);
   c.kinetic_temperature = dynamics.kinetic_temperature();
   c.steps = steps_per_cycle;
   c.wall_seconds = cycle_wall_seconds;
@@ -404,9 +412,10 @@ RunStatus Simulation::run(const std::function<void(const CycleObservables&)>& on
     }
     const int64_t k = st.step_in_cycle + 1;
     const double gdot = st.gdot_at(static_cast<double>(k));
+    const bool diagnostics = k % kDiagnosticsInterval == 0 || k == st.steps_per_cycle;
     const detail::ForceTotals& totals =
         st.dynamics.step(st.dt, st.gamma_at(static_cast<double>(k) - 0.5),
-                         st.gamma_at(static_cast<double>(k)), gdot);
+                         st.gamma_at(static_cast<double>(k)), gdot, diagnostics);
     st.step_in_cycle = k;
     const int64_t step_number = static_cast<int64_t>(st.cycles_done) * st.steps_per_cycle + k;
     detail::check_divergence(st.dynamics, step_number, "dt too large", true);
@@ -419,9 +428,12 @@ RunStatus Simulation::run(const std::function<void(const CycleObservables&)>& on
     st.loss_tangential.add(totals.tangential_dashpot_loss);
     st.loss_sliding.add(totals.sliding_loss);
     st.loss_frozen.add(totals.frozen_loss);
-    st.pressure.add(totals.virial_trace);
-    st.contact_count += totals.contacts;
-    st.sliding_count += totals.sliding_contacts;
+    if (totals.has_diagnostics) {
+      st.pressure.add(totals.virial_trace);
+      st.contact_count += totals.contacts;
+      st.sliding_count += totals.sliding_contacts;
+      st.diagnostic_steps += 1;
+    }
     if (!st.trajectory_now.empty()) st.sample_trajectories(k);
     if (k == st.steps_per_cycle) {
       add_wall_time();
