@@ -32,7 +32,7 @@ ninja -C "${build_dir}" -j "${build_jobs}" granrheo granrheo-server granrheo-wor
 
 # The default sweep: 2 friction coefficients x 2 strain amplitudes, one sample each, sized to
 # finish in a few minutes on 2 cores (docs/deploy.md has the measured time).
-read -r -a protocol_flags <<<"${GRANRHEO_LOCAL_FLAGS:---N 256 --omega 1e-2 --cycles 3}"
+read -r -a protocol_flags <<<"${GRANRHEO_LOCAL_FLAGS:---N 1000 --omega 1e-3 --cycles 3}"
 "${build_dir}/client/granrheo" local --db granrheo.db --mu 0.1,1 --gamma0 1e-3,1e-2 \
   "${protocol_flags[@]}"
 
