@@ -98,12 +98,11 @@ SubmitOutcome JobQueue::submit(const v1::SweepSpec& spec) {
         } else {
           JobRow job;
           job.params_hash = hash;
-          job.params = params;
           job.cycles_total = params.protocol().cycles();
           job.priority = spec.priority();
           job.state = v1::QUEUED;
           job.created_unix_ms = now;
-          store_.link_sweep_job(sweep.id, store_.insert_job(job), mu, gamma0, sample);
+          store_.link_sweep_job(sweep.id, store_.insert_job(job, params), mu, gamma0, sample);
         }
         ++outcome.jobs;
       }
@@ -122,40 +121,32 @@ v1::SweepStatus JobQueue::status_locked(const SweepRow& sweep, int64_t now) {
   status.set_priority(sweep.priority);
   *status.mutable_spec() = sweep.spec;
   int64_t remaining = 0;
-  for (const SweepJob& entry : store_.sweep_jobs(sweep.id)) {
-    const JobRow& job = entry.job;
-    // A cancelled sweep no longer waits for jobs another sweep still runs.
-    const v1::JobState state = sweep.cancelled && !terminal(job.state) ? v1::CANCELLED : job.state;
-    status.set_jobs_total(status.jobs_total() + 1);
-    status.set_cycles_total(status.cycles_total() + job.cycles_total);
-    const int done =
-        state == v1::DONE ? job.cycles_total : std::min(job.cycles_done, job.cycles_total);
-    status.set_cycles_done(status.cycles_done() + done);
-    switch (state) {
+  for (const StateCount& count : store_.sweep_counts(sweep.id)) {
+    status.set_jobs_total(status.jobs_total() + count.jobs);
+    status.set_cycles_total(status.cycles_total() + count.cycles_total);
+    status.set_cycles_done(status.cycles_done() + count.cycles_done);
+    switch (count.state) {
       case v1::QUEUED:
-        status.set_jobs_queued(status.jobs_queued() + 1);
-        remaining += job.cycles_total - done;
+        status.set_jobs_queued(count.jobs);
+        remaining += count.cycles_total - count.cycles_done;
         break;
       case v1::LEASED:
-        status.set_jobs_leased(status.jobs_leased() + 1);
-        remaining += job.cycles_total - done;
+        status.set_jobs_leased(count.jobs);
+        remaining += count.cycles_total - count.cycles_done;
         break;
       case v1::DONE:
-        status.set_jobs_done(status.jobs_done() + 1);
+        status.set_jobs_done(count.jobs);
         break;
       case v1::FAILED:
-        status.set_jobs_failed(status.jobs_failed() + 1);
-        if (status.errors_size() < kErrorsShown) {
-          char where[96];
-          std::snprintf(where, sizeof where, "mu=%g gamma0=%g sample=%d: ", entry.mu, entry.gamma0,
-                        entry.sample);
-          status.add_errors(where + job.last_error);
-        }
+        status.set_jobs_failed(count.jobs);
         break;
       default:
-        status.set_jobs_cancelled(status.jobs_cancelled() + 1);
+        status.set_jobs_cancelled(count.jobs);
         break;
     }
+  }
+  for (std::string& error : store_.sweep_errors(sweep.id, kErrorsShown)) {
+    status.add_errors(std::move(error));
   }
   status.set_finished(status.jobs_queued() == 0 && status.jobs_leased() == 0);
   if (remaining == 0) {
@@ -327,7 +318,7 @@ v1::LeaseResponse JobQueue::lease(const std::string& worker_id) {
     response.set_has_job(true);
     response.set_job_id(std::to_string(job.id));
     response.set_lease_id(job.lease_id);
-    *response.mutable_params() = job.params;
+    *response.mutable_params() = store_.job_params(job.id);
     response.set_lease_expiry_unix_ms(job.lease_expiry_unix_ms);
     response.set_attempt(job.attempts);
     if (auto checkpoint = store_.checkpoint(job.id)) {

@@ -2,6 +2,7 @@
 
 #include <google/protobuf/util/json_util.h>
 
+#include <cstdio>
 #include <stdexcept>
 
 namespace granrheo::server {
@@ -154,7 +155,7 @@ const std::string& select_cycles_sql() {
 }
 
 constexpr const char* kJobColumns =
-    "j.id, j.params_hash, j.params_json, j.cycles_total, j.priority, j.state, j.attempts, "
+    "j.id, j.params_hash, j.cycles_total, j.priority, j.state, j.attempts, "
     "j.lease_id, j.lease_owner, j.lease_expiry_unix_ms, j.cycles_done, j.last_error, "
     "j.created_unix_ms";
 
@@ -275,17 +276,17 @@ void Store::set_sweep_cancelled(const std::string& id) {
   q->run();
 }
 
-int64_t Store::insert_job(const JobRow& job) {
+int64_t Store::insert_job(const JobRow& job, const v1::JobParams& params) {
   auto q = query(
       "INSERT INTO jobs (params_hash, params_json, mu, gamma0, seed, cycles_total, priority, "
       "state, attempts, cycles_done, created_unix_ms, updated_unix_ms) "
       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
   q->bind(1, job.params_hash)
-      .bind(2, to_json(job.params))
-      .bind(3, job.params.mu())
-      .bind(4, job.params.gamma0())
+      .bind(2, to_json(params))
+      .bind(3, params.mu())
+      .bind(4, params.gamma0())
       // SQLite integers are signed 64-bit; a seed above 2^63 is stored as its bit pattern.
-      .bind(5, static_cast<int64_t>(job.params.seed()))
+      .bind(5, static_cast<int64_t>(params.seed()))
       .bind(6, job.cycles_total)
       .bind(7, job.priority)
       .bind(8, job_state_name(job.state))
@@ -301,17 +302,16 @@ JobRow Store::read_job(sqlite::Statement& row, int c) {
   JobRow job;
   job.id = row.column_int64(c);
   job.params_hash = row.column_text(c + 1);
-  from_json(row.column_text(c + 2), &job.params);
-  job.cycles_total = row.column_int(c + 3);
-  job.priority = row.column_int(c + 4);
-  job.state = parse_job_state(row.column_text(c + 5));
-  job.attempts = row.column_int(c + 6);
-  job.lease_id = row.column_text(c + 7);
-  job.lease_owner = row.column_text(c + 8);
-  job.lease_expiry_unix_ms = row.column_int64(c + 9);
-  job.cycles_done = row.column_int(c + 10);
-  job.last_error = row.column_text(c + 11);
-  job.created_unix_ms = row.column_int64(c + 12);
+  job.cycles_total = row.column_int(c + 2);
+  job.priority = row.column_int(c + 3);
+  job.state = parse_job_state(row.column_text(c + 4));
+  job.attempts = row.column_int(c + 5);
+  job.lease_id = row.column_text(c + 6);
+  job.lease_owner = row.column_text(c + 7);
+  job.lease_expiry_unix_ms = row.column_int64(c + 8);
+  job.cycles_done = row.column_int(c + 9);
+  job.last_error = row.column_text(c + 10);
+  job.created_unix_ms = row.column_int64(c + 11);
   return job;
 }
 
@@ -321,6 +321,15 @@ std::optional<JobRow> Store::find_job(int64_t id) {
   q->bind(1, id);
   if (!q->step()) return std::nullopt;
   return read_job(q.row(), 0);
+}
+
+v1::JobParams Store::job_params(int64_t id) {
+  auto q = query("SELECT params_json FROM jobs WHERE id = ?");
+  q->bind(1, id);
+  if (!q->step()) throw std::runtime_error("no job " + std::to_string(id));
+  v1::JobParams params;
+  from_json(q->column_text(0), &params);
+  return params;
 }
 
 std::optional<JobRow> Store::find_job_by_hash(const std::string& params_hash) {
@@ -386,12 +395,47 @@ std::vector<SweepJob> Store::sweep_jobs(const std::string& sweep_id) {
   while (q->step()) {
     SweepJob job;
     job.job = read_job(q.row(), 0);
-    job.mu = q->column_double(13);
-    job.gamma0 = q->column_double(14);
-    job.sample = q->column_int(15);
+    job.mu = q->column_double(12);
+    job.gamma0 = q->column_double(13);
+    job.sample = q->column_int(14);
     jobs.push_back(std::move(job));
   }
   return jobs;
+}
+
+std::vector<StateCount> Store::sweep_counts(const std::string& sweep_id) {
+  // A cancelled sweep counts its unfinished jobs as cancelled: it waits for nothing, even
+  // when another sweep still runs a job they share.
+  auto q = query(
+      "SELECT CASE WHEN w.state = 'cancelled' AND j.state IN ('queued', 'leased') "
+      "THEN 'cancelled' ELSE j.state END AS seen, count(*), sum(j.cycles_total), "
+      "sum(CASE WHEN j.state = 'done' THEN j.cycles_total "
+      "ELSE min(j.cycles_done, j.cycles_total) END) "
+      "FROM sweep_jobs s JOIN jobs j ON j.id = s.job_id JOIN sweeps w ON w.id = s.sweep_id "
+      "WHERE s.sweep_id = ? GROUP BY seen");
+  q->bind(1, sweep_id);
+  std::vector<StateCount> counts;
+  while (q->step()) {
+    counts.push_back({parse_job_state(q->column_text(0)), q->column_int(1), q->column_int64(2),
+                      q->column_int64(3)});
+  }
+  return counts;
+}
+
+std::vector<std::string> Store::sweep_errors(const std::string& sweep_id, int limit) {
+  auto q = query(
+      "SELECT s.mu, s.gamma0, s.sample, j.last_error FROM sweep_jobs s "
+      "JOIN jobs j ON j.id = s.job_id WHERE s.sweep_id = ? AND j.state = 'failed' "
+      "ORDER BY j.id LIMIT ?");
+  q->bind(1, sweep_id).bind(2, limit);
+  std::vector<std::string> errors;
+  while (q->step()) {
+    char where[96];
+    std::snprintf(where, sizeof where, "mu=%g gamma0=%g sample=%d: ", q->column_double(0),
+                  q->column_double(1), q->column_int(2));
+    errors.push_back(where + q->column_text(3));
+  }
+  return errors;
 }
 
 std::optional<SweepJob> Store::find_sweep_job(const std::string& sweep_id, double mu, double gamma0,
@@ -408,9 +452,9 @@ std::optional<SweepJob> Store::find_sweep_job(const std::string& sweep_id, doubl
   if (!q->step()) return std::nullopt;
   SweepJob job;
   job.job = read_job(q.row(), 0);
-  job.mu = q->column_double(13);
-  job.gamma0 = q->column_double(14);
-  job.sample = q->column_int(15);
+  job.mu = q->column_double(12);
+  job.gamma0 = q->column_double(13);
+  job.sample = q->column_int(14);
   return job;
 }
 

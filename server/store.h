@@ -33,10 +33,11 @@ struct SweepRow {
   v1::SweepSpec spec;
 };
 
+// A job's queue state. Its parameters are read separately (job_params()): parsing them is
+// the costly part of a read, and only a lease needs them.
 struct JobRow {
   int64_t id = 0;
   std::string params_hash;
-  v1::JobParams params;
   int cycles_total = 0;
   int priority = 0;
   v1::JobState state = v1::QUEUED;
@@ -55,6 +56,14 @@ struct SweepJob {
   double mu = 0;
   double gamma0 = 0;
   int sample = 0;
+};
+
+// A sweep's jobs in one state, as the sweep sees them.
+struct StateCount {
+  v1::JobState state = v1::QUEUED;
+  int jobs = 0;
+  int64_t cycles_total = 0;
+  int64_t cycles_done = 0;  // min(cycles_done, cycles_total) summed
 };
 
 struct StoredCheckpoint {
@@ -88,8 +97,9 @@ class Store {
   std::vector<SweepRow> list_sweeps();
   void set_sweep_cancelled(const std::string& id);
 
-  // Inserts a new job and returns its id.
-  int64_t insert_job(const JobRow& job);
+  // Inserts a new job with its canonical parameters and returns its id.
+  int64_t insert_job(const JobRow& job, const v1::JobParams& params);
+  v1::JobParams job_params(int64_t id);
   std::optional<JobRow> find_job(int64_t id);
   std::optional<JobRow> find_job_by_hash(const std::string& params_hash);
   // Writes every mutable column of the job (state, attempts, lease, progress, error, priority).
@@ -102,6 +112,11 @@ class Store {
   void link_sweep_job(const std::string& sweep_id, int64_t job_id, double mu, double gamma0,
                       int sample);
   std::vector<SweepJob> sweep_jobs(const std::string& sweep_id);
+  // Jobs of the sweep counted by state, in one aggregate query.
+  std::vector<StateCount> sweep_counts(const std::string& sweep_id);
+  // The last errors of up to `limit` failed jobs of the sweep, each prefixed with its grid
+  // point ("mu=0.1 gamma0=0.01 sample=0: ...").
+  std::vector<std::string> sweep_errors(const std::string& sweep_id, int limit);
   // Max priority over the live (not cancelled) sweeps holding the job; nullopt if none.
   std::optional<int> live_priority(int64_t job_id);
   std::optional<SweepJob> find_sweep_job(const std::string& sweep_id, double mu, double gamma0,

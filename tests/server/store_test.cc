@@ -15,13 +15,19 @@ namespace {
 
 using testing::ScratchDir;
 
+v1::JobParams sample_params() {
+  v1::JobParams params;
+  params.set_mu(0.5);
+  params.set_gamma0(0.01);
+  params.set_seed(7);
+  params.mutable_protocol()->set_cycles(5);
+  params.mutable_protocol()->set_omega(1.0 / 3.0);  // needs all 17 digits to round-trip
+  return params;
+}
+
 JobRow sample_job(const std::string& hash) {
   JobRow job;
   job.params_hash = hash;
-  job.params.set_mu(0.5);
-  job.params.set_gamma0(0.01);
-  job.params.set_seed(7);
-  job.params.mutable_protocol()->set_cycles(5);
   job.cycles_total = 5;
   job.created_unix_ms = 1000;
   return job;
@@ -48,11 +54,14 @@ TEST(Store, ReopeningAMigratedFileKeepsItsRows) {
   ScratchDir dir;
   {
     Store store(dir.file("g.db"));
-    store.insert_job(sample_job("h1"));
+    store.insert_job(sample_job("h1"), sample_params());
   }
   Store reopened(dir.file("g.db"));
   EXPECT_EQ(reopened.schema_version(), kSchemaVersion);
-  EXPECT_TRUE(reopened.find_job_by_hash("h1").has_value());
+  const auto job = reopened.find_job_by_hash("h1");
+  ASSERT_TRUE(job.has_value());
+  EXPECT_EQ(reopened.job_params(job->id).SerializeAsString(), sample_params().SerializeAsString())
+      << "parameters round-trip through their JSON column bit for bit";
 }
 
 TEST(Store, RefusesAFileFromANewerSchema) {
@@ -72,7 +81,7 @@ TEST(Store, RefusesAFileFromANewerSchema) {
 TEST(Store, CycleUpsertIsIdempotentByJobAndCycle) {
   ScratchDir dir;
   Store store(dir.file("g.db"));
-  const int64_t job = store.insert_job(sample_job("h1"));
+  const int64_t job = store.insert_job(sample_job("h1"), sample_params());
   store.upsert_cycle(job, testing::cycle_row(1, 2.0), 10);
   store.upsert_cycle(job, testing::cycle_row(2, 3.0), 11);
   store.upsert_cycle(job, testing::cycle_row(1, 2.0), 12);  // a resumed worker repeats cycle 1
@@ -87,7 +96,7 @@ TEST(Store, CycleUpsertIsIdempotentByJobAndCycle) {
 TEST(Store, CycleRowRoundTripsEveryFieldAndAnAbsentMsd) {
   ScratchDir dir;
   Store store(dir.file("g.db"));
-  const int64_t job = store.insert_job(sample_job("h1"));
+  const int64_t job = store.insert_job(sample_job("h1"), sample_params());
   v1::CycleRow row = testing::cycle_row(1, 1.25);
   row.set_dissipation_frozen(0.125);
   row.set_steps(123456789012);
@@ -108,7 +117,7 @@ TEST(Store, CommittedRowsSurviveAProcessKilledMidTransaction) {
   int64_t job = 0;
   {
     Store store(dir.file("g.db"));
-    job = store.insert_job(sample_job("h1"));
+    job = store.insert_job(sample_job("h1"), sample_params());
   }
   const pid_t child = fork();
   ASSERT_GE(child, 0);
@@ -139,7 +148,7 @@ TEST(Store, CommittedRowsSurviveAProcessKilledMidTransaction) {
 TEST(Store, CheckpointIsReplacedByTheLatest) {
   ScratchDir dir;
   Store store(dir.file("g.db"));
-  const int64_t job = store.insert_job(sample_job("h1"));
+  const int64_t job = store.insert_job(sample_job("h1"), sample_params());
   store.put_checkpoint(job, 1, std::string("one\0bytes", 9), 10);
   store.put_checkpoint(job, 2, "two", 11);
   const auto checkpoint = store.checkpoint(job);
@@ -153,7 +162,7 @@ TEST(Store, CheckpointIsReplacedByTheLatest) {
 TEST(Store, ResultKeepsItsTrajectories) {
   ScratchDir dir;
   Store store(dir.file("g.db"));
-  const int64_t job = store.insert_job(sample_job("h1"));
+  const int64_t job = store.insert_job(sample_job("h1"), sample_params());
   v1::JobSummary summary;
   summary.set_storage_modulus(0.2);
   summary.set_diffusion(1e-7);

@@ -1,0 +1,312 @@
+// bench_service_load: one in-process granrheo-server on loopback, dozens of simulated workers
+// (threads, each with its own channel) streaming cycle reports for hundreds of jobs at once,
+// and clients calling Submit and GetSweep meanwhile. Prints throughput and p50/p99 latency
+// of submit, status, lease and report calls, then counts the rows in the SQLite file to check
+// that no acknowledged row was lost. Bounded in jobs and in time.
+#include <grpcpp/grpcpp.h>
+#include <sqlite3.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+#include "granrheo.grpc.pb.h"
+#include "server/server.h"
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr const char* kClientToken = "bench-client-token";
+constexpr const char* kWorkerToken = "bench-worker-token";
+
+struct Settings {
+  int workers = 48;
+  int mu_values = 12;
+  int gamma0_values = 4;
+  int samples = 10;
+  int cycles = 20;
+  int checkpoint_every = 5;
+  int checkpoint_bytes = 4096;
+  int clients = 4;
+  int submits_per_client = 25;
+  double max_seconds = 300;
+  std::string db_path;
+};
+
+// Latencies of one kind of call, in microseconds, merged from every thread.
+class Latencies {
+ public:
+  void add(Clock::duration elapsed) {
+    std::lock_guard lock(mutex_);
+    micros_.push_back(std::chrono::duration<double, std::micro>(elapsed).count());
+  }
+  void print(const char* name, double wall_seconds) {
+    std::lock_guard lock(mutex_);
+    if (micros_.empty()) {
+      std::printf("%-8s %8s\n", name, "none");
+      return;
+    }
+    std::sort(micros_.begin(), micros_.end());
+    auto at = [&](double q) { return micros_[static_cast<size_t>(q * (micros_.size() - 1))]; };
+    std::printf("%-8s %8zu calls %9.0f /s   p50 %8.2f ms   p99 %8.2f ms   max %8.2f ms\n", name,
+                micros_.size(), micros_.size() / wall_seconds, at(0.5) / 1e3, at(0.99) / 1e3,
+                micros_.back() / 1e3);
+  }
+
+ private:
+  std::mutex mutex_;
+  std::vector<double> micros_;
+};
+
+std::unique_ptr<grpc::ClientContext> context_with(const char* token) {
+  auto context = std::make_unique<grpc::ClientContext>();
+  context->AddMetadata("authorization", std::string("Bearer ") + token);
+  context->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  return context;
+}
+
+// A channel of its own (a distinct channel argument stops gRPC sharing one connection), as
+// separate worker processes would have.
+std::shared_ptr<grpc::Channel> own_channel(int port, int index) {
+  grpc::ChannelArguments arguments;
+  arguments.SetInt("granrheo.bench.channel", index);
+  return grpc::CreateCustomChannel("127.0.0.1:" + std::to_string(port),
+                                   grpc::InsecureChannelCredentials(), arguments);
+}
+
+struct Totals {
+  std::atomic<int64_t> cycles_acked{0};
+  std::atomic<int64_t> jobs_done{0};
+  std::atomic<int64_t> jobs_submitted{0};
+  std::atomic<int64_t> refused{0};
+  std::atomic<bool> clients_done{false};
+  std::atomic<bool> give_up{false};
+};
+
+bool all_done(const Totals& totals) {
+  return totals.clients_done && totals.jobs_done >= totals.jobs_submitted;
+}
+
+void run_worker(int port, int index, const Settings& settings, Totals& totals,
+                Latencies& lease_latency, Latencies& report_latency) {
+  auto stub = granrheo::v1::WorkerService::NewStub(own_channel(port, index));
+  const std::string checkpoint_state(static_cast<size_t>(settings.checkpoint_bytes), 'c');
+  const std::string worker_id = "bench-worker-" + std::to_string(index);
+  while (!totals.give_up && !all_done(totals)) {
+    granrheo::v1::LeaseRequest request;
+    request.set_worker_id(worker_id);
+    granrheo::v1::LeaseResponse lease;
+    const auto begun = Clock::now();
+    const grpc::Status leased = stub->Lease(context_with(kWorkerToken).get(), request, &lease);
+    lease_latency.add(Clock::now() - begun);
+    if (!leased.ok()) {
+      ++totals.refused;
+      continue;
+    }
+    if (!lease.has_job()) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      continue;
+    }
+    auto context = context_with(kWorkerToken);
+    auto stream = stub->Report(context.get());
+    uint64_t sequence = 0;
+    auto send = [&](granrheo::v1::JobReport& report) {
+      report.set_job_id(lease.job_id());
+      report.set_lease_id(lease.lease_id());
+      report.set_sequence(++sequence);
+      granrheo::v1::ReportAck ack;
+      const auto sent = Clock::now();
+      const bool ok = stream->Write(report) && stream->Read(&ack);
+      report_latency.add(Clock::now() - sent);
+      return ok && ack.sequence() == sequence;
+    };
+    bool open = true;
+    for (int cycle = 1; open && cycle <= settings.cycles; ++cycle) {
+      granrheo::v1::JobReport report;
+      auto* row = report.mutable_cycle();
+      row->set_cycle(cycle);
+      row->set_storage_modulus(0.1 * cycle);
+      row->set_loss_modulus(0.01 * cycle);
+      row->set_steps(125'664);
+      open = send(report);
+      if (open) ++totals.cycles_acked;
+      if (open && cycle % settings.checkpoint_every == 0) {
+        granrheo::v1::JobReport checkpoint;
+        checkpoint.mutable_checkpoint()->set_cycles_done(cycle);
+        checkpoint.mutable_checkpoint()->set_state(checkpoint_state);
+        open = send(checkpoint);
+      }
+    }
+    if (open) {
+      granrheo::v1::JobReport finished;
+      finished.mutable_finished()->set_storage_modulus(0.1 * settings.cycles);
+      open = send(finished);
+    }
+    stream->WritesDone();
+    if (open && stream->Finish().ok()) {
+      ++totals.jobs_done;
+    } else {
+      ++totals.refused;
+    }
+  }
+}
+
+granrheo::v1::SweepSpec sweep_spec(int mu_values, int gamma0_values, int samples, int cycles,
+                                   uint64_t base_seed) {
+  granrheo::v1::SweepSpec spec;
+  spec.set_name("load");
+  for (int i = 0; i < mu_values; ++i) spec.add_mu(0.01 * (i + 1));
+  for (int i = 0; i < gamma0_values; ++i) spec.add_gamma0(1e-4 * (i + 1));
+  spec.set_samples(samples);
+  spec.set_base_seed(base_seed);
+  spec.mutable_protocol()->set_cycles(cycles);
+  return spec;
+}
+
+int64_t count_rows(const std::string& db_path, const char* table) {
+  sqlite3* db = nullptr;
+  sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr);
+  sqlite3_stmt* statement = nullptr;
+  const std::string sql = std::string("SELECT count(*) FROM ") + table;
+  sqlite3_prepare_v2(db, sql.c_str(), -1, &statement, nullptr);
+  const int64_t rows =
+      sqlite3_step(statement) == SQLITE_ROW ? sqlite3_column_int64(statement, 0) : -1;
+  sqlite3_finalize(statement);
+  sqlite3_close(db);
+  return rows;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Settings settings;
+  CLI::App app{"bench_service_load: simulated workers and clients against one server"};
+  app.add_option("--workers", settings.workers, "simulated worker threads")->capture_default_str();
+  app.add_option("--mu", settings.mu_values, "mu values of the main sweep")->capture_default_str();
+  app.add_option("--gamma0", settings.gamma0_values, "gamma0 values of the main sweep")
+      ->capture_default_str();
+  app.add_option("--samples", settings.samples, "samples of the main sweep")->capture_default_str();
+  app.add_option("--cycles", settings.cycles, "cycles reported per job")->capture_default_str();
+  app.add_option("--clients", settings.clients, "client threads (Submit + GetSweep)")
+      ->capture_default_str();
+  app.add_option("--submits", settings.submits_per_client, "2-job sweeps each client submits")
+      ->capture_default_str();
+  app.add_option("--max-seconds", settings.max_seconds, "give up after this long")
+      ->capture_default_str();
+  app.add_option("--db", settings.db_path, "SQLite file (default: a fresh one under /tmp)");
+  CLI11_PARSE(app, argc, argv);
+  if (settings.db_path.empty()) {
+    settings.db_path = (std::filesystem::temp_directory_path() /
+                        ("granrheo-bench-" + std::to_string(getpid()) + ".db"))
+                           .string();
+  }
+  std::filesystem::remove(settings.db_path);
+
+  granrheo::server::ServerOptions options;
+  options.db_path = settings.db_path;
+  options.client_token = kClientToken;
+  options.worker_token = kWorkerToken;
+  options.lease_seconds = 120;
+  granrheo::server::Server server(options);
+  server.start();
+  const int port = server.port();
+
+  Totals totals;
+  Latencies submit_latency, status_latency, lease_latency, report_latency;
+  auto clients_stub = granrheo::v1::SweepService::NewStub(own_channel(port, -1));
+  granrheo::v1::SubmitRequest main_request;
+  *main_request.mutable_spec() =
+      sweep_spec(settings.mu_values, settings.gamma0_values, settings.samples, settings.cycles, 1);
+  granrheo::v1::SubmitResponse main_sweep;
+  const auto started = Clock::now();
+  if (!clients_stub->Submit(context_with(kClientToken).get(), main_request, &main_sweep).ok()) {
+    std::fprintf(stderr, "the main sweep was refused\n");
+    return 1;
+  }
+  submit_latency.add(Clock::now() - started);
+  totals.jobs_submitted = main_sweep.jobs();
+
+  std::vector<std::thread> threads;
+  for (int i = 0; i < settings.workers; ++i) {
+    threads.emplace_back(run_worker, port, i, std::cref(settings), std::ref(totals),
+                         std::ref(lease_latency), std::ref(report_latency));
+  }
+  std::atomic<int> clients_running{settings.clients};
+  for (int c = 0; c < settings.clients; ++c) {
+    threads.emplace_back([&, c] {
+      auto stub = granrheo::v1::SweepService::NewStub(own_channel(port, 100'000 + c));
+      int submitted = 0;
+      while (!totals.give_up && !(all_done(totals))) {
+        if (submitted < settings.submits_per_client) {
+          granrheo::v1::SubmitRequest request;
+          // Seeds of their own, so these are new jobs, not shared ones.
+          *request.mutable_spec() =
+              sweep_spec(1, 2, 1, settings.cycles, 1'000'000 + 1000 * c + submitted);
+          granrheo::v1::SubmitResponse response;
+          const auto begun = Clock::now();
+          // Counted before the call returns, so workers never see "all done" too early.
+          totals.jobs_submitted += 2;
+          if (stub->Submit(context_with(kClientToken).get(), request, &response).ok()) {
+            submit_latency.add(Clock::now() - begun);
+          } else {
+            totals.jobs_submitted -= 2;
+            ++totals.refused;
+          }
+          if (++submitted == settings.submits_per_client && --clients_running == 0) {
+            totals.clients_done = true;
+          }
+        }
+        granrheo::v1::GetSweepRequest request;
+        request.set_sweep_id(main_sweep.sweep_id());
+        granrheo::v1::SweepStatus status;
+        const auto begun = Clock::now();
+        if (stub->GetSweep(context_with(kClientToken).get(), request, &status).ok()) {
+          status_latency.add(Clock::now() - begun);
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+    });
+  }
+  if (settings.clients == 0) totals.clients_done = true;
+  while (!all_done(totals)) {
+    if (Clock::now() - started > std::chrono::duration<double>(settings.max_seconds)) {
+      totals.give_up = true;
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  for (auto& thread : threads) thread.join();
+  const double wall = std::chrono::duration<double>(Clock::now() - started).count();
+  server.shutdown();
+
+  const int64_t cycle_rows = count_rows(settings.db_path, "cycles");
+  const int64_t result_rows = count_rows(settings.db_path, "results");
+  std::printf(
+      "bench_service_load: %d workers, %d clients, %lld jobs x %d cycles, %.2f s on %u cores\n",
+      settings.workers, settings.clients, static_cast<long long>(totals.jobs_submitted.load()),
+      settings.cycles, wall, std::thread::hardware_concurrency());
+  submit_latency.print("submit", wall);
+  status_latency.print("status", wall);
+  lease_latency.print("lease", wall);
+  report_latency.print("report", wall);
+  std::printf(
+      "cycle rows acknowledged %lld, in SQLite %lld; jobs done %lld, result rows %lld; "
+      "refused calls %lld\n",
+      static_cast<long long>(totals.cycles_acked.load()), static_cast<long long>(cycle_rows),
+      static_cast<long long>(totals.jobs_done.load()), static_cast<long long>(result_rows),
+      static_cast<long long>(totals.refused.load()));
+  const bool lossless = !totals.give_up && cycle_rows == totals.cycles_acked &&
+                        result_rows == totals.jobs_done && totals.refused == 0;
+  std::printf("%s\n", lossless ? "no row lost" : "FAILED: rows lost, calls refused or time out");
+  std::filesystem::remove(settings.db_path);
+  std::filesystem::remove(settings.db_path + "-wal");
+  std::filesystem::remove(settings.db_path + "-shm");
+  return lossless ? 0 : 1;
+}
