@@ -2,7 +2,8 @@
 # `systemd-analyze verify` on deploy/systemd's units, with the installed binary paths
 # (/usr/local/bin/...) pointed at this build's binaries, since verify checks that every
 # ExecStart= program exists. Any warning fails the test, and so does a verify that cannot tell
-# a broken unit from a good one (checked first, on a copy with its ExecStart= removed).
+# a broken unit from a good one (checked first, on a copy with its ExecStart= removed). Every
+# flag an ExecStart= passes must also be in that binary's --help, which verify cannot know.
 #
 # Usage: systemd_units_test.sh UNIT_DIR SERVER_BIN WORKER_BIN
 # Exits 77 (SKIPPED) when systemd-analyze is not installed.
@@ -46,4 +47,16 @@ if ((status != 0)) || [[ -n "${output}" ]]; then
   echo "${output}"
   exit 1
 fi
+for unit in "${units[@]}"; do
+  # The ExecStart= command with its continuation lines joined.
+  command_line=$(sed -n '/^ExecStart=/,/[^\\]$/p' "${unit}" | tr -d '\\\n')
+  read -r -a words <<<"${command_line#ExecStart=}"
+  binary=${words[0]}
+  help_text=$("${binary}" --help)
+  for word in "${words[@]:1}"; do
+    [[ "${word}" == --* ]] || continue
+    grep -q -- "${word}\b" <<<"${help_text}" ||
+      { echo "FAILED: $(basename "${unit}") passes ${word}, which $(basename "${binary}") --help lacks"; exit 1; }
+  done
+done
 echo "systemd-analyze verify: ${#units[@]} units clean: $(basename -a "${units[@]}" | tr '\n' ' ')"
