@@ -70,6 +70,9 @@ class InterruptWatcher {
 
 EmbeddedServer::EmbeddedServer(const std::string& db_path)
     : client_token_(random_token()), worker_token_(random_token()) {
+  // The in-process server's (and workers') routine logs would tear the progress bar and the
+  // table apart; warnings and errors still show.
+  spdlog::set_level(spdlog::level::warn);
   server::ServerOptions options;
   options.db_path = db_path;
   options.listen_address = "127.0.0.1:0";
@@ -110,8 +113,6 @@ void add_local_command(CLI::App& app) {
   add_format_option(command, format.get());
   command->callback([=] {
     const v1::SweepSpec spec = sweep->to_spec();
-    // The server's and workers' routine logs would tear the progress bar apart.
-    spdlog::set_level(spdlog::level::warn);
     EmbeddedServer server(*db_path);
     worker::WorkerOptions worker_options;
     worker_options.server_address = server.address();

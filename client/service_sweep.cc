@@ -214,7 +214,11 @@ v1::SweepSpec SweepFlags::to_spec() const {
       params.gamma0 = gamma0;
       const std::vector<engine::FieldError> errors = engine::validate(params);
       if (!errors.empty()) {
-        throw CommandError(kExitUsage, errors.front().field + ": " + errors.front().message);
+        const engine::FieldError& error = errors.front();
+        // The engine's messages usually start with the field's name already.
+        throw CommandError(kExitUsage, error.message.rfind(error.field, 0) == 0
+                                           ? error.message
+                                           : error.field + ": " + error.message);
       }
     }
   }

@@ -1,0 +1,17 @@
+# End-to-end tests: real granrheo-server, granrheo-worker and granrheo processes on loopback.
+if(TARGET granrheo-server AND TARGET granrheo-worker AND TARGET granrheo)
+  add_library(granrheo_e2e_harness STATIC harness.cc)
+  target_include_directories(granrheo_e2e_harness PUBLIC ${PROJECT_SOURCE_DIR})
+  target_link_libraries(granrheo_e2e_harness PUBLIC GTest::gtest SQLite::SQLite3)
+  target_compile_definitions(granrheo_e2e_harness PUBLIC
+    GRANRHEO_SERVER_BINARY="$<TARGET_FILE:granrheo-server>"
+    GRANRHEO_WORKER_BINARY="$<TARGET_FILE:granrheo-worker>"
+    GRANRHEO_CLI_BINARY="$<TARGET_FILE:granrheo>")
+  foreach(test service_e2e cli_e2e)
+    granrheo_add_test(${test}_test SOURCES ${test}_test.cc
+                      LIBS granrheo_e2e_harness nlohmann_json::nlohmann_json
+                      LABELS e2e TIMEOUT 300)
+    # The tests run the binaries: build them first.
+    add_dependencies(${test}_test granrheo-server granrheo-worker granrheo)
+  endforeach()
+endif()

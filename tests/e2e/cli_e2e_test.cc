@@ -1,0 +1,111 @@
+// The granrheo CLI as scripts meet it: exit codes, one-line reasons naming the field, the
+// embedded one-machine mode, and --db reads of its file with no server running.
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "tests/e2e/harness.h"
+
+namespace granrheo::e2e {
+namespace {
+
+using nlohmann::json;
+
+CommandResult granrheo(std::vector<std::string> arguments,
+                       const std::map<std::string, std::string>& environment = {},
+                       const std::string& folder = "") {
+  arguments.insert(arguments.begin(), GRANRHEO_CLI_BINARY);
+  return run_command(arguments, environment, folder);
+}
+
+struct BadSubmit {
+  std::vector<std::string> arguments;
+  std::string field;
+};
+
+TEST(Cli, BadSweepInputExits2NamingTheField) {
+  const std::vector<BadSubmit> cases{
+      {{"--mu", "-1", "--gamma0", "0.01"}, "mu"},
+      {{"--mu", "0.1", "--gamma0", "2"}, "gamma0"},
+      {{"--mu", "0.1", "--gamma0", "0"}, "gamma0"},
+      {{"--mu", "nan", "--gamma0", "0.01"}, "mu"},
+      {{"--mu", "0:1:3", "--gamma0", "0.01"}, "mu"},
+      {{"--mu", "0.1,,1", "--gamma0", "0.01"}, "mu"},
+      {{"--mu", "0.1", "--gamma0", "1e-3:1e-1:1"}, "gamma0"},
+      {{"--mu", "0.1", "--gamma0", "0.01", "--dt", "1"}, "dt"},
+      {{"--mu", "0.1", "--gamma0", "0.01", "--phi", "0.99"}, "phi"},
+      {{"--mu", "0.1", "--gamma0", "0.01", "--samples", "0"}, "samples"},
+      {{"--mu", "0.1", "--gamma0", "0.01", "--contact", "hertz"}, "contact_law"},
+  };
+  for (const BadSubmit& bad : cases) {
+    std::vector<std::string> arguments{"submit"};
+    arguments.insert(arguments.end(), bad.arguments.begin(), bad.arguments.end());
+    // No server listens there: the input is refused before any is asked.
+    arguments.insert(arguments.end(),
+                     {"--server", "127.0.0.1:" + std::to_string(free_loopback_port())});
+    const CommandResult result = granrheo(arguments, {{"GRANRHEO_TOKEN", "x"}});
+    SCOPED_TRACE(bad.field);
+    EXPECT_EQ(result.exit_code, 2) << result.err;
+    EXPECT_NE(result.err.find(bad.field), std::string::npos) << result.err;
+    EXPECT_EQ(std::count(result.err.begin(), result.err.end(), '\n'), 1) << result.err;
+    EXPECT_TRUE(result.out.empty());
+  }
+}
+
+TEST(Cli, AnUnreachableServerExits4) {
+  const std::string address = "127.0.0.1:" + std::to_string(free_loopback_port());
+  for (const std::vector<std::string>& command : {std::vector<std::string>{"status"},
+                                                  {"results", "nosuchsweep"},
+                                                  {"submit", "--mu", "0.1", "--gamma0", "0.01"}}) {
+    std::vector<std::string> arguments = command;
+    arguments.insert(arguments.end(), {"--server", address});
+    const CommandResult result = granrheo(arguments, {{"GRANRHEO_TOKEN", "x"}});
+    EXPECT_EQ(result.exit_code, 4) << command[0] << ": " << result.err;
+    EXPECT_NE(result.err.find("unreachable"), std::string::npos) << result.err;
+  }
+}
+
+TEST(Cli, NoTokenIsAUsageError) {
+  const CommandResult result =
+      granrheo({"status", "--server", "127.0.0.1:1"}, {{"GRANRHEO_TOKEN", ""}});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("token"), std::string::npos) << result.err;
+}
+
+TEST(Cli, LocalThenStatusAndResultsReadTheSameFile) {
+  char folder_template[] = "/tmp/granrheo-local-XXXXXX";
+  ASSERT_NE(mkdtemp(folder_template), nullptr);
+  const std::string folder = folder_template;
+  const CommandResult local =
+      granrheo({"local", "--mu", "0.1,1", "--gamma0", "1e-3,1e-2", "--N", "64", "--omega", "0.1",
+                "--cycles", "2", "--workers", "2", "--format", "csv"},
+               {}, folder);
+  ASSERT_EQ(local.exit_code, 0) << local.err;
+  EXPECT_EQ(local.out.rfind("mu,gamma0,samples,storage_modulus,", 0), 0u) << local.out;
+
+  const CommandResult status =
+      granrheo({"status", "--db", "granrheo.db", "--format", "json"}, {}, folder);
+  ASSERT_EQ(status.exit_code, 0) << status.err;
+  const json sweeps = json::parse(status.out);
+  ASSERT_EQ(sweeps.size(), 1u);
+  EXPECT_EQ(sweeps[0]["state"], "done");
+  const std::string sweep_id = sweeps[0]["sweep_id"];
+
+  const CommandResult results =
+      granrheo({"results", sweep_id, "--db", "granrheo.db", "--format", "json"}, {}, folder);
+  ASSERT_EQ(results.exit_code, 0) << results.err;
+  const json rows = json::parse(results.out);
+  ASSERT_EQ(rows.size(), 4u);
+  for (const json& row : rows) {
+    EXPECT_EQ(row["samples"], 1);
+    EXPECT_TRUE(row["storage_modulus"].is_number());
+  }
+  // The same table as the local run printed, through the same file.
+  const CommandResult csv =
+      granrheo({"results", sweep_id, "--db", "granrheo.db", "--format", "csv"}, {}, folder);
+  EXPECT_EQ(csv.out, local.out);
+  run_command({"/bin/rm", "-rf", folder});
+}
+
+}  // namespace
+}  // namespace granrheo::e2e

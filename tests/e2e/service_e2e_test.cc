@@ -1,0 +1,201 @@
+// The service end to end through real processes on loopback (issue 3 "Tests"): a sweep through
+// granrheo-server + two granrheo-worker + the granrheo CLI matches `granrheo run` bit for bit,
+// and stays right when a worker is killed, the server is killed, a lease expires under a
+// stopped worker, or a worker is told to stop.
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <nlohmann/json.hpp>
+#include <regex>
+#include <set>
+#include <sstream>
+
+#include "tests/e2e/harness.h"
+
+namespace granrheo::e2e {
+namespace {
+
+using nlohmann::json;
+using std::chrono::seconds;
+
+// One cycle of 64 disks at omega 1e-2 is ~12.6k steps, a few tenths of a second: long enough
+// to land a kill in the middle of a job, short enough for the suite.
+const std::vector<std::string> kSlowProtocol{"--N", "64", "--omega", "1e-2", "--dt", "0.05"};
+const std::vector<std::string> kFastProtocol{"--N", "64", "--omega", "1e-1", "--dt", "0.05"};
+
+std::vector<std::string> concat(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+class ServiceEndToEnd : public ServiceTest {
+ protected:
+  // Submits and returns the sweep id, checking that stdout holds the id alone.
+  std::string submit(const std::vector<std::string>& arguments) {
+    const CommandResult result = cli(concat({"submit"}, arguments));
+    EXPECT_EQ(result.exit_code, 0) << result.err;
+    EXPECT_TRUE(std::regex_match(result.out, std::regex("[A-Za-z0-9_-]+\n")))
+        << "submit must print the sweep id alone, got \"" << result.out << "\"";
+    return result.out.substr(0, result.out.find('\n'));
+  }
+
+  json results_json(const std::string& sweep_id) {
+    const CommandResult result = cli({"results", sweep_id, "--format", "json"});
+    EXPECT_EQ(result.exit_code, 0) << result.err;
+    return json::parse(result.out);
+  }
+
+  // Watches the sweep to its end; the exit code tells whether every job is done.
+  void watch_to_the_end(const std::string& sweep_id) {
+    const CommandResult watched = cli({"watch", sweep_id});
+    ASSERT_EQ(watched.exit_code, 0) << watched.err;
+  }
+
+  // Every row of the results equals `granrheo run` of the same job, to the last bit.
+  void expect_results_match_local_runs(const json& rows, const std::vector<std::string>& protocol,
+                                       int cycles) {
+    for (const json& row : rows) {
+      const double mu = row["mu"], gamma0 = row["gamma0"];
+      const json local = json::parse(
+          run_locally(mu, gamma0, 1, concat(protocol, {"--cycles", std::to_string(cycles)})));
+      SCOPED_TRACE("mu " + std::to_string(mu) + " gamma0 " + std::to_string(gamma0));
+      EXPECT_EQ(row["samples"], 1);
+      EXPECT_EQ(row["storage_modulus"].get<double>(), local["storage_modulus"].get<double>());
+      EXPECT_EQ(row["loss_modulus"].get<double>(), local["loss_modulus"].get<double>());
+      EXPECT_EQ(row["loop_area"].get<double>(), local["loop_area"].get<double>());
+    }
+  }
+
+  int64_t cycle_rows() const { return query_int("SELECT COUNT(*) FROM cycles"); }
+};
+
+TEST_F(ServiceEndToEnd, SweepThroughTwoWorkersMatchesGranrheoRunBitForBit) {
+  start_server();
+  start_worker("w1");
+  start_worker("w2");
+  const std::string sweep =
+      submit(concat({"--mu", "0.1,1", "--gamma0", "1e-3:1e-2:2", "--cycles", "2", "--name", "e2e"},
+                    kFastProtocol));
+  watch_to_the_end(sweep);
+
+  const json rows = results_json(sweep);
+  ASSERT_EQ(rows.size(), 4u);
+  expect_results_match_local_runs(rows, kFastProtocol, 2);
+  EXPECT_EQ(cycle_rows(), 8);
+  EXPECT_EQ(query_int("SELECT COUNT(*) FROM jobs WHERE attempts <> 1"), 0);
+
+  // CSV for pandas and gnuplot: a named header and one line per grid point.
+  const CommandResult csv = cli({"results", sweep, "--format", "csv"});
+  ASSERT_EQ(csv.exit_code, 0) << csv.err;
+  std::istringstream lines(csv.out);
+  std::string header;
+  std::getline(lines, header);
+  EXPECT_EQ(header.rfind("mu,gamma0,samples,storage_modulus,storage_modulus_se,loss_modulus,", 0),
+            0u)
+      << header;
+  int data_lines = 0;
+  for (std::string line; std::getline(lines, line);) ++data_lines;
+  EXPECT_EQ(data_lines, 4);
+
+  const CommandResult cycles =
+      cli({"cycles", sweep, "--mu", "1", "--gamma0", "0.01", "--format", "json"});
+  ASSERT_EQ(cycles.exit_code, 0) << cycles.err;
+  EXPECT_EQ(json::parse(cycles.out).size(), 2u);
+
+  const CommandResult status = cli({"status", sweep, "--format", "json"});
+  ASSERT_EQ(status.exit_code, 0) << status.err;
+  const json sweep_status = json::parse(status.out);
+  ASSERT_EQ(sweep_status.size(), 1u);
+  EXPECT_EQ(sweep_status[0]["state"], "done");
+  EXPECT_EQ(sweep_status[0]["done"], 4);
+
+  // A grid the server refuses (too many jobs) is bad input too: exit 2 with the server's reason.
+  const CommandResult huge =
+      cli(concat({"submit", "--mu", "1e-3:1:1000", "--gamma0", "1e-4:1:1000"}, kFastProtocol));
+  EXPECT_EQ(huge.exit_code, 2) << huge.err;
+  EXPECT_TRUE(huge.out.empty());
+}
+
+TEST_F(ServiceEndToEnd, AJobOfAKilledWorkerFinishesOnTheOtherWithTheSameNumbers) {
+  start_server(/*lease_seconds=*/2);
+  Process& doomed = start_worker("doomed");
+  const std::string sweep =
+      submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--cycles", "6"}, kSlowProtocol));
+  ASSERT_TRUE(wait_until([&] { return cycle_rows() >= 1; }, seconds(60)));
+  ASSERT_LT(cycle_rows(), 6) << "the job ended before the kill: make it longer";
+  doomed.signal(SIGKILL);
+  doomed.wait(seconds(10));
+  start_worker("survivor");
+  watch_to_the_end(sweep);
+
+  expect_results_match_local_runs(results_json(sweep), kSlowProtocol, 6);
+  EXPECT_EQ(cycle_rows(), 6);
+  EXPECT_EQ(query_int("SELECT attempts FROM jobs"), 2);
+}
+
+TEST_F(ServiceEndToEnd, AKilledServerRestartedOnItsFileLosesNoAcknowledgedRow) {
+  start_server();
+  start_worker("w1");
+  start_worker("w2");
+  const std::string sweep =
+      submit(concat({"--mu", "0.2,1", "--gamma0", "0.01,0.02", "--cycles", "4"}, kSlowProtocol));
+  ASSERT_TRUE(wait_until([&] { return cycle_rows() >= 2; }, seconds(60)));
+  kill_server();
+  const auto before = query_rows("SELECT job_id, cycle, storage_modulus, loss_modulus FROM cycles");
+  ASSERT_LT(before.size(), 16u) << "the sweep ended before the kill: make it longer";
+  // Workers keep computing and retry their reports while the server is away.
+  std::this_thread::sleep_for(seconds(1));
+  start_server();
+  watch_to_the_end(sweep);
+
+  const auto after = query_rows("SELECT job_id, cycle, storage_modulus, loss_modulus FROM cycles");
+  const std::set<std::vector<std::string>> stored(after.begin(), after.end());
+  for (const auto& row : before) EXPECT_TRUE(stored.count(row)) << "lost row of job " << row[0];
+  EXPECT_EQ(after.size(), 16u);
+  EXPECT_EQ(query_int("SELECT COUNT(*) FROM jobs WHERE attempts <> 1"), 0)
+      << "a job was computed twice";
+  expect_results_match_local_runs(results_json(sweep), kSlowProtocol, 4);
+}
+
+TEST_F(ServiceEndToEnd, LateReportsOfAWorkerWhoseLeaseExpiredAreRefused) {
+  start_server(/*lease_seconds=*/2);
+  Process& frozen = start_worker("frozen");
+  const std::string sweep =
+      submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--cycles", "6"}, kSlowProtocol));
+  ASSERT_TRUE(wait_until([&] { return cycle_rows() >= 1; }, seconds(60)));
+  frozen.signal(SIGSTOP);
+  // Past the lease: the server requeues the job and the other worker takes it over.
+  start_worker("taker");
+  ASSERT_TRUE(wait_until([&] { return query_int("SELECT attempts FROM jobs") == 2; }, seconds(30)));
+  frozen.signal(SIGCONT);
+  watch_to_the_end(sweep);
+
+  ASSERT_TRUE(wait_until([&] { return frozen.output().find("lease lost") != std::string::npos; },
+                         seconds(30)))
+      << frozen.output();
+  expect_results_match_local_runs(results_json(sweep), kSlowProtocol, 6);
+  EXPECT_EQ(cycle_rows(), 6) << "a cycle was counted twice";
+  EXPECT_EQ(query_int("SELECT attempts FROM jobs"), 2);
+}
+
+TEST_F(ServiceEndToEnd, ASigtermedWorkerHandsItsJobBackAndItResumesFromTheCheckpoint) {
+  start_server();
+  Process& stopping = start_worker("stopping", {"--checkpoint-every", "100"});
+  const std::string sweep =
+      submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--cycles", "6"}, kSlowProtocol));
+  ASSERT_TRUE(wait_until([&] { return cycle_rows() >= 1; }, seconds(60)));
+  stopping.signal(SIGTERM);
+  ASSERT_EQ(stopping.wait(seconds(30)), 0) << stopping.output();
+  ASSERT_LT(cycle_rows(), 6) << "the job ended before the stop: make it longer";
+  EXPECT_EQ(query_int("SELECT COUNT(*) FROM checkpoints"), 1);
+  EXPECT_EQ(query_rows("SELECT state FROM jobs")[0][0], "queued");
+
+  Process& resuming = start_worker("resuming");
+  watch_to_the_end(sweep);
+  EXPECT_NE(resuming.output().find("resuming after cycle"), std::string::npos) << resuming.output();
+  expect_results_match_local_runs(results_json(sweep), kSlowProtocol, 6);
+  EXPECT_EQ(cycle_rows(), 6);
+}
+
+}  // namespace
+}  // namespace granrheo::e2e
