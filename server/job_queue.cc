@@ -4,6 +4,7 @@
 #include <charconv>
 #include <cmath>
 #include <random>
+#include <variant>
 
 #include "server/results.h"
 #include "server/validation.h"
@@ -60,10 +61,83 @@ int64_t system_clock_ms() {
 JobQueue::JobQueue(const std::string& db_path, QueueOptions options, Clock clock)
     : options_(options), clock_(std::move(clock)), store_(db_path) {}
 
+// Group commit: concurrent changes share one transaction, so one fsync acknowledges many.
+// The first change of a batch opens it (BEGIN IMMEDIATE) and leads: it waits, with the
+// mutex released, until no other change is on its way in (or the batch is full), then
+// commits and wakes the batch. Each change runs in its own savepoint, so a refused one rolls
+// back alone. Nobody returns before the COMMIT that holds its change succeeded.
+template <typename Apply>
+auto JobQueue::write(Apply&& apply) -> decltype(apply()) {
+  constexpr int kMaxBatch = 256;
+  arriving_.fetch_add(1);
+  std::unique_lock lock(mutex_);
+  sqlite::Database& db = store_.database();
+  if (!batch_open_) {
+    db.execute("BEGIN IMMEDIATE");
+    batch_open_ = true;
+    ++batch_;
+  }
+  const uint64_t batch = batch_;
+  std::optional<decltype(apply())> result;
+  try {
+    db.execute("SAVEPOINT change");
+    try {
+      result.emplace(apply());
+      db.execute("RELEASE change");
+    } catch (...) {
+      db.execute("ROLLBACK TO change");
+      db.execute("RELEASE change");
+      throw;
+    }
+  } catch (...) {
+    arriving_.fetch_sub(1);
+    if (batch_size_ == 0 && !leader_) {
+      db.execute("ROLLBACK");  // nothing else in the batch: close it
+      batch_open_ = false;
+    }
+    gathered_.notify_all();
+    throw;
+  }
+  arriving_.fetch_sub(1);
+  ++batch_size_;
+  gathered_.notify_all();
+  if (!leader_) {
+    leader_ = true;
+    gathered_.wait(lock, [&] { return arriving_.load() == 0 || batch_size_ >= kMaxBatch; });
+    std::string failure;
+    try {
+      db.execute("COMMIT");
+    } catch (const std::exception& error) {
+      failure = error.what();
+      sqlite3_exec(db.handle(), "ROLLBACK", nullptr, nullptr, nullptr);
+    }
+    if (!failure.empty()) {
+      failed_batch_ = batch;
+      failed_batch_error_ = failure;
+    }
+    batch_open_ = false;
+    batch_size_ = 0;
+    leader_ = false;
+    committed_batch_ = batch;
+    committed_.notify_all();
+  } else {
+    committed_.wait(lock, [&] { return committed_batch_ >= batch; });
+  }
+  if (failed_batch_ == batch) {
+    throw std::runtime_error("storage: the commit failed, nothing was stored: " +
+                             failed_batch_error_);
+  }
+  lock.unlock();
+  changed();
+  return std::move(*result);
+}
+
 SubmitOutcome JobQueue::submit(const v1::SweepSpec& spec) {
-  std::lock_guard lock(mutex_);
+  return write([&] { return submit_locked(spec); });
+}
+
+SubmitOutcome JobQueue::submit_locked(const v1::SweepSpec& spec) {
   const int64_t now = clock_();
-  auto transaction = store_.transaction();
   SweepRow sweep;
   do {
     sweep.id = random_hex(8);
@@ -108,8 +182,6 @@ SubmitOutcome JobQueue::submit(const v1::SweepSpec& spec) {
       }
     }
   }
-  transaction.commit();
-  changed();
   return outcome;
 }
 
@@ -178,9 +250,11 @@ std::vector<v1::SweepStatus> JobQueue::list() {
 }
 
 int JobQueue::cancel(const std::string& sweep_id) {
-  std::lock_guard lock(mutex_);
+  return write([&] { return cancel_locked(sweep_id); });
+}
+
+int JobQueue::cancel_locked(const std::string& sweep_id) {
   const int64_t now = clock_();
-  auto transaction = store_.transaction();
   const auto sweep = store_.find_sweep(sweep_id);
   if (!sweep) throw QueueError(QueueError::Code::kNotFound, "no sweep '" + sweep_id + "'");
   if (sweep->cancelled) return 0;
@@ -198,8 +272,6 @@ int JobQueue::cancel(const std::string& sweep_id) {
     }
     store_.update_job(job, now);
   }
-  transaction.commit();
-  changed();
   return cancelled;
 }
 
@@ -276,35 +348,32 @@ void JobQueue::expire_locked(JobRow& job, int64_t now) {
 }
 
 int JobQueue::expire_leases() {
-  int expired = 0;
-  {
-    std::lock_guard lock(mutex_);
+  return write([&] {
     const int64_t now = clock_();
-    auto transaction = store_.transaction();
+    int expired = 0;
     for (int64_t id : store_.expired_leases(now)) {
       auto job = store_.find_job(id);
       expire_locked(*job, now);
       ++expired;
     }
-    transaction.commit();
-  }
-  if (expired) changed();
-  return expired;
+    return expired;
+  });
 }
 
 v1::LeaseResponse JobQueue::lease(const std::string& worker_id) {
+  return write([&] { return lease_locked(worker_id); });
+}
+
+v1::LeaseResponse JobQueue::lease_locked(const std::string& worker_id) {
   v1::LeaseResponse response;
   {
-    std::lock_guard lock(mutex_);
     const int64_t now = clock_();
-    auto transaction = store_.transaction();
     for (int64_t id : store_.expired_leases(now)) {
       auto job = store_.find_job(id);
       expire_locked(*job, now);
     }
     const auto next = store_.next_queued_job();
     if (!next) {
-      transaction.commit();
       response.set_has_job(false);
       return response;
     }
@@ -325,20 +394,23 @@ v1::LeaseResponse JobQueue::lease(const std::string& worker_id) {
       response.set_checkpoint(std::move(checkpoint->state));
       response.set_checkpoint_cycle(checkpoint->cycles_done);
     }
-    transaction.commit();
   }
-  changed();
   return response;
 }
 
 v1::ReportAck JobQueue::report(const v1::JobReport& report) {
   const int64_t job_id = parse_job_id(report.job_id());
+  auto outcome = write([&] { return report_locked(job_id, report); });
+  if (auto* refusal = std::get_if<QueueError>(&outcome)) throw *refusal;
+  return std::get<v1::ReportAck>(outcome);
+}
+
+std::variant<v1::ReportAck, QueueError> JobQueue::report_locked(int64_t job_id,
+                                                                const v1::JobReport& report) {
   v1::ReportAck ack;
   ack.set_sequence(report.sequence());
   {
-    std::lock_guard lock(mutex_);
     const int64_t now = clock_();
-    auto transaction = store_.transaction();
     auto found = store_.find_job(job_id);
     if (!found) throw QueueError(QueueError::Code::kNotFound, "no job '" + report.job_id() + "'");
     JobRow& job = *found;
@@ -352,10 +424,9 @@ v1::ReportAck JobQueue::report(const v1::JobReport& report) {
       return ack;  // nothing stored: the job is no longer wanted
     }
     if (job.lease_expiry_unix_ms < now) {
+      // The requeue is kept (committed), the report refused.
       expire_locked(job, now);
-      transaction.commit();
-      changed();
-      throw QueueError(
+      return QueueError(
           QueueError::Code::kFailedPrecondition,
           "job " + report.job_id() + ": the lease expired before this report; it was not stored");
     }
@@ -407,9 +478,7 @@ v1::ReportAck JobQueue::report(const v1::JobReport& report) {
       ack.set_lease_expiry_unix_ms(job.lease_expiry_unix_ms);
     }
     store_.update_job(job, now);
-    transaction.commit();
   }
-  changed();
   return ack;
 }
 

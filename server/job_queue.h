@@ -3,10 +3,13 @@
 // so that every rule of the job life (SERVICE.md "Job life") is unit-tested without a network;
 // the gRPC services only validate, call this, and map QueueError codes to status codes.
 //
-// Thread-safe: one mutex serialises every call (SQLite has one writer anyway); each state
-// change is committed before the call returns, so a caller may acknowledge what it returned.
+// Thread-safe: one mutex serialises every use of the store (SQLite has one writer anyway).
+// Each state change is committed (fsync'd) before its call returns, so a caller may
+// acknowledge what it returned; concurrent changes share one commit (group commit), so many
+// streaming workers cost one fsync per batch, not one per report.
 #pragma once
 
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
@@ -15,6 +18,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <variant>
 #include <vector>
 
 #include "granrheo.pb.h"
@@ -87,6 +91,17 @@ class JobQueue {
   int64_t stored_cycle_count();
 
  private:
+  // Runs `apply` (a change to the store, under mutex_) in the current group-commit batch and
+  // returns its result once the batch is committed; rethrows what `apply` threw, with its
+  // change rolled back.
+  template <typename Apply>
+  auto write(Apply&& apply) -> decltype(apply());
+  SubmitOutcome submit_locked(const v1::SweepSpec& spec);
+  int cancel_locked(const std::string& sweep_id);
+  v1::LeaseResponse lease_locked(const std::string& worker_id);
+  // A refusal that must still commit (an expired lease is requeued) is returned, not thrown.
+  std::variant<v1::ReportAck, QueueError> report_locked(int64_t job_id,
+                                                        const v1::JobReport& report);
   v1::SweepStatus status_locked(const SweepRow& sweep, int64_t now);
   // Requeues or fails one expired lease. REQUIRES: inside a transaction.
   void expire_locked(JobRow& job, int64_t now);
@@ -95,8 +110,18 @@ class JobQueue {
 
   QueueOptions options_;
   Clock clock_;
-  mutable std::mutex mutex_;  // guards store_
+  mutable std::mutex mutex_;  // guards store_ and the batch state below
   Store store_;
+  std::atomic<int> arriving_{0};  // changes between entering write() and being applied
+  bool batch_open_ = false;
+  bool leader_ = false;
+  int batch_size_ = 0;
+  uint64_t batch_ = 0;            // the open (or last) batch
+  uint64_t committed_batch_ = 0;  // the last batch whose COMMIT finished
+  uint64_t failed_batch_ = 0;     // the last batch whose COMMIT failed, and why
+  std::string failed_batch_error_;
+  std::condition_variable gathered_;
+  std::condition_variable committed_;
   mutable std::mutex change_mutex_;
   std::condition_variable change_;
   uint64_t version_ = 0;

@@ -91,6 +91,9 @@ class Store {
   // An IMMEDIATE transaction: every change below is made inside one, committed before the
   // caller acknowledges anything.
   sqlite::Transaction transaction() { return sqlite::Transaction(db_); }
+  // The connection, for callers that manage transactions themselves (JobQueue's group
+  // commit).
+  sqlite::Database& database() { return db_; }
 
   void insert_sweep(const SweepRow& sweep);
   std::optional<SweepRow> find_sweep(const std::string& id);
