@@ -4,7 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <set>
+#include <thread>
 
 #include "tests/server/test_support.h"
 
@@ -319,6 +321,39 @@ TEST_F(JobQueueTest, ChangesWakeWatchers) {
   EXPECT_FALSE(queue_.wait_for_change(now, std::chrono::milliseconds(10)));
   queue_.close();
   EXPECT_FALSE(queue_.wait_for_change(before, std::chrono::milliseconds(10)));
+}
+
+TEST_F(JobQueueTest, ConcurrentReportsAreAllStoredAndRefusedOnesRollBackAlone) {
+  constexpr int kJobs = 8;
+  constexpr int kCycles = 40;
+  queue_.submit(small_sweep({0.1, 0.2, 0.3, 0.4}, {0.01, 0.02}, 1, kCycles));
+  std::vector<v1::LeaseResponse> leases;
+  for (int i = 0; i < kJobs; ++i) leases.push_back(queue_.lease("w"));
+  std::atomic<int> refusals{0};
+  std::vector<std::thread> threads;
+  for (int i = 0; i < kJobs; ++i) {
+    threads.emplace_back([&, i] {
+      for (int cycle = 1; cycle <= kCycles; ++cycle) {
+        queue_.report(cycle_report(leases[i], cycle));
+        // Refusals land in the same batches as the good reports around them.
+        auto stale = cycle_report(leases[i], cycle);
+        stale.set_lease_id("not-the-lease");
+        try {
+          queue_.report(stale);
+        } catch (const QueueError&) {
+          ++refusals;
+        }
+        try {
+          queue_.report(cycle_report(leases[i], kCycles + 1));
+        } catch (const QueueError&) {
+          ++refusals;
+        }
+      }
+    });
+  }
+  for (auto& thread : threads) thread.join();
+  EXPECT_EQ(refusals, 2 * kJobs * kCycles);
+  EXPECT_EQ(queue_.stored_cycle_count(), kJobs * kCycles);
 }
 
 TEST(JobQueueRestart, QueueStateSurvivesReopeningTheFile) {
