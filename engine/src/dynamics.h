@@ -116,6 +116,10 @@ class Dynamics {
   // Memory slot of particle `id`.
   int slot(int id) const { return slot_of_id_[id]; }
   int size() const { return static_cast<int>(id.size()); }
+  // Force and torque on the particle in `slot` from the last evaluation.
+  double force_x(int slot) const { return fx[slot]; }
+  double force_y(int slot) const { return fy[slot]; }
+  double torque_on(int slot) const { return torque[slot]; }
   // u_t of the pair (id_a, id_b) if it is on the list, else 0.
   double tangential_displacement(int id_a, int id_b) const;
   // Sets u_t of a listed pair; returns false if the pair is not on the list.

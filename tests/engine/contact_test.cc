@@ -192,10 +192,10 @@ TEST(CoincidentCentres, FixedNormalNoNan) {
   dynamics.initialize(0.0, 0.0, 0.05);
   const int a = dynamics.slot(0);
   const int b = dynamics.slot(1);
-  EXPECT_TRUE(std::isfinite(dynamics.fx[a]));
-  EXPECT_EQ(std::fabs(dynamics.fx[a]), 1.0);
-  EXPECT_EQ(dynamics.fx[a], -dynamics.fx[b]);
-  EXPECT_EQ(dynamics.fy[a], 0.0);
+  EXPECT_TRUE(std::isfinite(dynamics.force_x(a)));
+  EXPECT_EQ(std::fabs(dynamics.force_x(a)), 1.0);
+  EXPECT_EQ(dynamics.force_x(a), -dynamics.force_x(b));
+  EXPECT_EQ(dynamics.force_y(a), 0.0);
   for (int k = 0; k < 200; ++k) dynamics.step(0.05, 0.0, 0.0, 0.0);
   EXPECT_TRUE(std::isfinite(dynamics.kinetic_energy()));
   EXPECT_GT(std::fabs(dynamics.s[a] - dynamics.s[b]), 0.9);  // pushed apart

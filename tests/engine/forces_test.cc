@@ -61,10 +61,10 @@ void expect_same_forces(Dynamics& dynamics, double gamma, double gdot, double dt
   const int n = dynamics.size();
   for (int k = 0; k < n; ++k) {
     const int particle = dynamics.id[k];
-    EXPECT_NEAR(dynamics.fx[k], reference.fx[particle], kTolerance) << "particle " << particle;
-    EXPECT_NEAR(dynamics.fy[k], reference.fy[particle], kTolerance) << "particle " << particle;
+    EXPECT_NEAR(dynamics.force_x(k), reference.fx[particle], kTolerance) << "particle " << particle;
+    EXPECT_NEAR(dynamics.force_y(k), reference.fy[particle], kTolerance) << "particle " << particle;
     if (dynamics.coefficients.frictional()) {
-      EXPECT_NEAR(dynamics.torque[k], reference.torque[particle], kTolerance);
+      EXPECT_NEAR(dynamics.torque_on(k), reference.torque[particle], kTolerance);
     }
   }
   EXPECT_EQ(totals.contacts, reference.contacts);
@@ -184,7 +184,7 @@ TEST(LeesEdwards, PairAcrossTheShearedBoundaryFeelsTheSameForce) {
     dynamics.set_tangential_displacement(0, 1, 0.0);
     dynamics.compute_forces(gamma, gdot, 0.05);
     const int i = dynamics.slot(0);
-    return std::vector<double>{dynamics.fx[i], dynamics.fy[i], dynamics.torque[i],
+    return std::vector<double>{dynamics.force_x(i), dynamics.force_y(i), dynamics.torque_on(i),
                                dynamics.tangential_displacement(0, 1)};
   };
   const std::vector<double> inside = forces_for(5.0, 5.0);
@@ -252,8 +252,8 @@ TEST(Crystal, AffinelyShearedSquareLatticeGivesTheAnalyticStress) {
     EXPECT_NEAR(totals.virial_trace, count * (a * f_x + bond * f_y), 1e-12);
     // Force balance: every disk's neighbours cancel.
     for (int k = 0; k < count; ++k) {
-      EXPECT_NEAR(dynamics.fx[k], 0.0, 1e-15);
-      EXPECT_NEAR(dynamics.fy[k], 0.0, 1e-15);
+      EXPECT_NEAR(dynamics.force_x(k), 0.0, 1e-15);
+      EXPECT_NEAR(dynamics.force_y(k), 0.0, 1e-15);
     }
   }
 }
@@ -280,8 +280,8 @@ TEST(Conservation, NewtonsThirdLawAndZeroMomentumUnderShear) {
     double fx = 0.0, fy = 0.0;
     px = py = 0.0;
     for (int i = 0; i < dynamics.size(); ++i) {
-      fx += dynamics.fx[i];
-      fy += dynamics.fy[i];
+      fx += dynamics.force_x(i);
+      fy += dynamics.force_y(i);
       px += dynamics.mass[i] * dynamics.vx[i];
       py += dynamics.mass[i] * dynamics.vy[i];
     }
