@@ -341,8 +341,10 @@ void Simulation::State::finish_cycle(const std::function<void(const CycleObserva
   }
   if (cycles_done >= params.cycles) finished = true;
   update_result();
-  if (on_cycle) on_cycle(c);
+  // The next cycle is set up before the callback, so that a checkpoint taken inside on_cycle
+  // resumes at the start of the next cycle.
   if (!finished) begin_cycle();
+  if (on_cycle) on_cycle(c);
 }
 
 void Simulation::State::update_result() {

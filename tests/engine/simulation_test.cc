@@ -173,6 +173,22 @@ TEST(Checkpoint, ResumeMidCycleIsBitIdentical) {
   expect_identical(uninterrupted, final_run->result());
 }
 
+TEST(Checkpoint, TakenInsideOnCycleResumesAtTheNextCycle) {
+  Params params = small_job(0.5, 0.02);
+  params.omega = 0.1;
+  const Packing& packing = packing_for(0.5);
+  const JobResult uninterrupted = run(params, packing);
+  Simulation simulation(params, packing);
+  std::string after_first;
+  simulation.run([&](const CycleObservables& c) {
+    if (c.cycle == 1) after_first = simulation.checkpoint();
+  });
+  std::unique_ptr<Simulation> resumed = Simulation::restore(after_first);
+  EXPECT_EQ(resumed->cycles_done(), 1);
+  ASSERT_EQ(resumed->run(), RunStatus::kFinished);
+  expect_identical(uninterrupted, resumed->result());
+}
+
 TEST(Checkpoint, CorruptBlobsAreRefused) {
   Params params = small_job(0.5, 0.01);
   Simulation simulation(params, packing_for(0.5));
