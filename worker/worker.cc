@@ -91,6 +91,18 @@ class StopSignal {
   Clock::time_point stopped_at_;
 };
 
+// Waits up to `wait` for the channel to (re)connect, returning early once it has (the channel
+// is asked to connect now rather than at the end of its own reconnect backoff) or, when
+// `stop` is given, once the worker is told to stop.
+void wait_for_server(grpc::Channel* channel, milliseconds wait, const StopSignal* stop) {
+  const auto deadline = std::chrono::system_clock::now() + wait;
+  while (std::chrono::system_clock::now() < deadline) {
+    if (stop && stop->stopped()) return;
+    const auto slice = std::min(deadline, std::chrono::system_clock::now() + milliseconds(250));
+    if (channel->WaitForConnected(slice)) return;
+  }
+}
+
 // Exponential backoff for reconnects: doubles from `initial` up to `cap`, each wait jittered by
 // +-25% so that many workers do not hammer a restarting server in step. The jitter comes from
 // std::random_device: it affects only timing, never results.
@@ -150,9 +162,10 @@ class JobReporter {
     kGaveUp,     // could not get it through (stopping, or refused for good)
   };
 
-  JobReporter(v1::WorkerService::Stub* stub, const std::string* token, StopSignal* stop,
-              const v1::LeaseResponse& lease)
-      : stub_(stub),
+  JobReporter(grpc::Channel* channel, v1::WorkerService::Stub* stub, const std::string* token,
+              StopSignal* stop, const v1::LeaseResponse& lease)
+      : channel_(channel),
+        stub_(stub),
         token_(token),
         stop_(stop),
         job_id_(lease.job_id()),
@@ -204,8 +217,9 @@ class JobReporter {
       const milliseconds wait = backoff.next();
       spdlog::warn("job {}: report stream broken ({}); retrying in {} ms", job_id_,
                    status.error_message(), wait.count());
-      // A stop does not cut this wait short: the final checkpoint still has to get through.
-      std::this_thread::sleep_for(wait);
+      // Waiting on the channel rather than sleeping resends as soon as the server is back. A
+      // stop does not cut this wait short: the final checkpoint still has to get through.
+      wait_for_server(channel_, wait, nullptr);
     }
   }
 
@@ -243,6 +257,7 @@ class JobReporter {
     return status;
   }
 
+  grpc::Channel* channel_;
   v1::WorkerService::Stub* stub_;
   const std::string* token_;
   StopSignal* stop_;
@@ -354,7 +369,7 @@ struct Worker::Impl {
         }
         const milliseconds wait = unavailable.next();
         spdlog::warn("lease failed ({}); retrying in {} ms", status.error_message(), wait.count());
-        stop_signal.wait_for(wait);
+        wait_for_server(channel.get(), wait, &stop_signal);
         continue;
       }
       unavailable.reset();
@@ -412,7 +427,7 @@ struct Worker::Impl {
   }
 
   void run_leased_job(const v1::LeaseResponse& lease) {
-    JobReporter reporter(stub.get(), &options.token, &stop_signal, lease);
+    JobReporter reporter(channel.get(), stub.get(), &options.token, &stop_signal, lease);
     std::atomic<bool> abandoned{false};
     const std::string& job_id = lease.job_id();
     auto fail = [&](const std::string& reason, const std::string& message) {

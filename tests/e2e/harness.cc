@@ -184,8 +184,8 @@ void ServiceTest::SetUp() {
 void ServiceTest::TearDown() {
   workers_.clear();
   server_.reset();
-  // Keep the folder of a failed test for its logs; clean up after a passing one.
-  if (!HasFailure()) {
+  // Keep the folder of a failed test (or of any test with GRANRHEO_E2E_KEEP set) for its logs.
+  if (!HasFailure() && std::getenv("GRANRHEO_E2E_KEEP") == nullptr) {
     run_command({"/bin/rm", "-rf", folder_});
   } else {
     std::fprintf(stderr, "logs kept in %s\n", folder_.c_str());
@@ -200,7 +200,7 @@ void ServiceTest::start_server(int lease_seconds) {
                                "--client-token-file", client_token_file_, "--worker-token-file",
                                worker_token_file_, "--lease-seconds", std::to_string(lease_seconds),
                                "--max-attempts", "5"},
-      folder_ + "/server.log");
+      folder_ + "/server-" + std::to_string(++server_starts_) + ".log");
   const std::regex listening("listening on port ([0-9]+)");
   std::smatch match;
   ASSERT_TRUE(wait_until(

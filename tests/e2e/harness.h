@@ -85,6 +85,7 @@ class ServiceTest : public testing::Test {
 
   std::string folder_, db_path_, client_token_file_, worker_token_file_;
   int port_ = 0;
+  int server_starts_ = 0;  // each start logs to its own file: server-1.log, server-2.log, ...
   std::unique_ptr<Process> server_;
   std::map<std::string, std::unique_ptr<Process>> workers_;
 };

@@ -1,12 +1,8 @@
 // The worker's lease loop against a scripted in-process WorkerService: what it streams, how it
 // reacts to a lost lease, a cancel, a broken stream, a stop, a bad job and an absent server.
 // The real server and real processes are exercised by tests/e2e.
-#include <arpa/inet.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <condition_variable>
@@ -165,23 +161,12 @@ class FakeServer {
   }
   ~FakeServer() { server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2)); }
   std::string address() const { return "127.0.0.1:" + std::to_string(port_); }
+  int port() const { return port_; }
 
  private:
   int port_ = 0;
   std::unique_ptr<grpc::Server> server_;
 };
-
-int free_loopback_port() {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in address{};
-  address.sin_family = AF_INET;
-  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof address);
-  socklen_t length = sizeof address;
-  getsockname(fd, reinterpret_cast<sockaddr*>(&address), &length);
-  close(fd);
-  return ntohs(address.sin_port);
-}
 
 WorkerOptions options_for(const std::string& address) {
   WorkerOptions options;
@@ -362,8 +347,9 @@ TEST(WorkerLoop, ABadJobFailsWithTheEnginesNamedReason) {
 }
 
 TEST(WorkerLoop, WaitsForAServerThatIsNotUpYet) {
-  const int port = free_loopback_port();
+  // A port that was free a moment ago: where a server will appear.
   FakeWorkerService service;
+  const int port = std::make_unique<FakeServer>(&service)->port();
   service.enqueue(lease_of("job", small_job(1)));
   Worker worker(options_for("127.0.0.1:" + std::to_string(port)));
   std::thread running([&worker] { worker.run(); });
