@@ -156,6 +156,46 @@ TEST_F(AuthOverLoopback, HealthCheckNeedsNoToken) {
   EXPECT_EQ(bytes, std::string("\x08\x01", 2)) << "HealthCheckResponse{status: SERVING}";
 }
 
+// Drives one tagged operation of a completion-queue call to its end.
+bool await(grpc::CompletionQueue& queue) {
+  void* tag = nullptr;
+  bool ok = false;
+  return queue.Next(&tag, &ok) && ok;
+}
+
+TEST_F(AuthOverLoopback, ReflectionListsBothServicesWithoutAToken) {
+  grpc::GenericStub stub(channel_);
+  grpc::CompletionQueue queue;
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  auto call = stub.PrepareCall(
+      &context, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &queue);
+  call->StartCall(nullptr);
+  ASSERT_TRUE(await(queue));
+  // ServerReflectionRequest{list_services: ""}: field 7, length 0.
+  grpc::Slice list_services(std::string("\x3a\x00", 2));
+  grpc::ByteBuffer request(&list_services, 1), response;
+  call->Write(request, nullptr);
+  ASSERT_TRUE(await(queue));
+  call->Read(&response, nullptr);
+  ASSERT_TRUE(await(queue));
+  std::vector<grpc::Slice> slices;
+  ASSERT_TRUE(response.Dump(&slices).ok());
+  std::string bytes;
+  for (const auto& slice : slices) {
+    bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
+  }
+  EXPECT_NE(bytes.find("granrheo.v1.SweepService"), std::string::npos);
+  EXPECT_NE(bytes.find("granrheo.v1.WorkerService"), std::string::npos);
+  EXPECT_NE(bytes.find("grpc.health.v1.Health"), std::string::npos);
+  call->WritesDone(nullptr);
+  ASSERT_TRUE(await(queue));
+  grpc::Status status;
+  call->Finish(&status, nullptr);
+  await(queue);
+  EXPECT_TRUE(status.ok()) << status.error_message();
+}
+
 TEST(ServerStart, RefusesNonLoopbackWithoutTls) {
   testing::ScratchDir dir;
   ServerOptions options = testing::loopback_options(dir);
