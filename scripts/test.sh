@@ -30,7 +30,11 @@ count_results() {
   local stage=$1 junit=$2
   local tests=0 failures=0 skipped=0 line
   if [[ -f "${junit}" ]]; then
-    line=$(grep -m1 -o '<testsuite [^>]*>' "${junit}" || true)
+    # ctest writes the <testsuite ...> attributes one per line. (No pipe into grep -m1: under
+    # pipefail the writer's SIGPIPE would fail the line.)
+    local flattened
+    flattened=$(tr '\n\t' '  ' <"${junit}")
+    line=$(grep -m1 -o '<testsuite [^>]*>' <<<"${flattened}" || true)
     tests=$(sed -n 's/.* tests="\([0-9]*\)".*/\1/p' <<<"${line}")
     failures=$(sed -n 's/.* failures="\([0-9]*\)".*/\1/p' <<<"${line}")
     skipped=$(sed -n 's/.* skipped="\([0-9]*\)".*/\1/p' <<<"${line}")
