@@ -467,30 +467,31 @@ struct Worker::Impl {
       abandoned = true;
       sim->request_stop();
     };
-    // Checkpoints are taken from on_progress, never from on_cycle: the engine calls on_cycle
-    // before it sets up the next cycle, so a state saved there does not resume. A checkpoint
-    // due after a cycle therefore goes out at the next progress call, a few thousand steps on.
+    // A checkpoint goes out right after the cycle row that it follows (the engine has set up
+    // the next cycle before on_cycle, so the state saved there resumes bit-identically), and
+    // mid-cycle from on_progress once checkpoint_every_seconds have passed without one.
     Clock::time_point last_checkpoint = Clock::now();
-    bool checkpoint_due = false;
     const int total_cycles = sim->params().cycles;
+    auto send_checkpoint = [&] {
+      abandon_unless_acked(reporter.send(checkpoint_report(sim->cycles_done(), sim->checkpoint())));
+      last_checkpoint = Clock::now();
+    };
     const auto on_cycle = [&](const engine::CycleObservables& cycle) {
       if (abandoned) return;
       v1::JobReport report;
       *report.mutable_cycle() = to_cycle_row(cycle);
       abandon_unless_acked(reporter.send(std::move(report)));
-      if (cycle.cycle < total_cycles && cycle.cycle % options.checkpoint_every_cycles == 0) {
-        checkpoint_due = true;
+      if (!abandoned && cycle.cycle < total_cycles &&
+          cycle.cycle % options.checkpoint_every_cycles == 0) {
+        send_checkpoint();
       }
     };
     const auto checkpoint_interval =
         std::chrono::duration<double>(options.checkpoint_every_seconds);
     const auto on_progress = [&](double fraction) {
       if (abandoned) return;
-      if (checkpoint_due || Clock::now() - last_checkpoint >= checkpoint_interval) {
-        abandon_unless_acked(
-            reporter.send(checkpoint_report(sim->cycles_done(), sim->checkpoint())));
-        last_checkpoint = Clock::now();
-        checkpoint_due = false;
+      if (Clock::now() - last_checkpoint >= checkpoint_interval) {
+        send_checkpoint();
       } else if (reporter.heartbeat_due()) {
         abandon_unless_acked(reporter.send(heartbeat_report(sim->cycles_done(), fraction)));
       }

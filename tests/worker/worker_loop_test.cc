@@ -210,12 +210,11 @@ TEST(WorkerLoop, StreamsEveryCycleThenTheSummaryBitForBitAsTheEngine) {
   for (int i = 0; i < 3; ++i) {
     expect_same_cycle(cycles[i].cycle(), to_cycle_row(expected.cycles[i]));
   }
-  // Checkpoints between cycles (--checkpoint-every 1), never after the last one.
-  ASSERT_FALSE(checkpoints.empty());
-  for (const v1::JobReport& checkpoint : checkpoints) {
-    EXPECT_GE(checkpoint.checkpoint().cycles_done(), 1);
-    EXPECT_LT(checkpoint.checkpoint().cycles_done(), 3);
-  }
+  // A checkpoint right after every cycle but the last (--checkpoint-every 1).
+  ASSERT_EQ(checkpoints.size(), 2u);
+  EXPECT_EQ(checkpoints[0].checkpoint().cycles_done(), 1);
+  EXPECT_EQ(checkpoints[1].checkpoint().cycles_done(), 2);
+  EXPECT_TRUE(reports[1].has_checkpoint()) << "the checkpoint follows its cycle row at once";
   ASSERT_TRUE(reports.back().has_finished());
   EXPECT_EQ(reports.back().finished().storage_modulus(), expected.storage_modulus);
   EXPECT_EQ(reports.back().finished().loss_modulus(), expected.loss_modulus);
