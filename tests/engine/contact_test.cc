@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 
 #include "engine/src/contact_law.h"
@@ -45,7 +46,10 @@ double restitution(double d_small, double dt) {
 void expect_first_order(double d_small, double exact, double low, double high) {
   double error = 0.0;
   for (double dt : {0.05, 0.025, 0.0125, 0.00625, 0.003125, 0.0015625}) {
-    error = std::fabs(restitution(d_small, dt) - exact);
+    const double e = restitution(d_small, dt);
+    error = std::fabs(e - exact);
+    std::printf("measured restitution d %.4g: dt %-9g e %.6g error/dt %.3g\n", d_small, dt, e,
+                error / dt);
     EXPECT_GT(error / dt, low) << "dt " << dt;
     EXPECT_LT(error / dt, high) << "dt " << dt;
   }

@@ -303,6 +303,7 @@ TEST(HardCases, DtPastTheStabilityLimitFailsWithANamedReason) {
     EXPECT_EQ(error.code(), ErrorCode::kDiverged);
     EXPECT_NE(std::string(error.what()).find("dt too large: blew up at step"), std::string::npos)
         << error.what();
+    std::printf("measured failure at dt 0.5: %s\n", error.what());
   }
 }
 
