@@ -266,6 +266,21 @@ TEST(HardCases, FrictionlessAndVeryFrictional) {
   }
 }
 
+TEST(LammpsLaw, RunsAndClosesTheEnergyBalance) {
+  // The cross-checking variant through a whole job: in a sticking-dominated state it differs
+  // little from the paper's law (SPEC.md), and its own energy bookkeeping (spring resets
+  // counted in the sliding channel) closes like the paper's.
+  Params params = small_job(1.0, 0.01);
+  params.omega = 0.1;
+  params.cycles = 2;
+  const JobResult paper = run(params, packing_for(1.0));
+  params.contact_law = ContactLaw::kLammps;
+  const JobResult lammps = run(params, packing_for(1.0));
+  EXPECT_NEAR(lammps.storage_modulus, paper.storage_modulus, 0.05 * paper.storage_modulus);
+  EXPECT_NE(lammps.storage_modulus, paper.storage_modulus);
+  EXPECT_LT(std::fabs(balance_residual(lammps.cycles.back())), 1e-2);
+}
+
 TEST(HardCases, LargeAmplitudeYields) {
   Params small = small_job(0.5, 0.01);
   Params large = small_job(0.5, 0.4);
