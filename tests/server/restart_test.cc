@@ -66,6 +66,14 @@ class ServerProcess {
   ServerProcess& operator=(const ServerProcess&) = delete;
 
   int port() const { return port_; }
+  // SIGTERM, then the exit status (-1 if it did not exit normally).
+  int terminate() {
+    kill(pid_, SIGTERM);
+    int status = 0;
+    waitpid(pid_, &status, 0);
+    pid_ = 0;
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
   void kill_now() {
     if (pid_ <= 0) return;
     kill(pid_, SIGKILL);
@@ -78,10 +86,30 @@ class ServerProcess {
   int port_ = 0;
 };
 
-TEST(ServerRestart, KillMinusNineLosesNoAcknowledgedRowAndTheSweepCompletes) {
-  testing::ScratchDir dir;
+void write_tokens(const testing::ScratchDir& dir) {
   write_file(dir.file("client.token"), std::string(kClientToken) + "\n");
   write_file(dir.file("worker.token"), std::string(kWorkerToken) + "\n");
+}
+
+TEST(ServerProcessTest, SigtermShutsDownGracefullyAndKeepsTheData) {
+  testing::ScratchDir dir;
+  write_tokens(dir);
+  std::string sweep;
+  {
+    ServerProcess server(dir);
+    ASSERT_GT(server.port(), 0);
+    testing::TestClient client(server.port());
+    sweep = client.submit(testing::small_sweep({0.1}, {0.01}, 2));
+    EXPECT_EQ(server.terminate(), 0);
+  }
+  ServerProcess again(dir);
+  ASSERT_GT(again.port(), 0);
+  EXPECT_EQ(testing::TestClient(again.port()).status(sweep).jobs_total(), 2);
+}
+
+TEST(ServerRestart, KillMinusNineLosesNoAcknowledgedRowAndTheSweepCompletes) {
+  testing::ScratchDir dir;
+  write_tokens(dir);
   constexpr int kCycles = 100'000;  // far more than the stream reaches before the kill
   auto server = std::make_unique<ServerProcess>(dir);
   ASSERT_GT(server->port(), 0) << "the server did not start; see its log";
