@@ -187,9 +187,11 @@ struct Simulation::State {
   double stored_energy() const {
     return dynamics.kinetic_energy() + dynamics.totals().spring_energy;
   }
-  // Phase 2 pi k / M of step k of a cycle: exact zero at the cycle start, so gamma(nT) = 0.
+  // Phase 2 pi k / M of step k of a cycle. The cycle's end (k = M) is the next cycle's start:
+  // phase exactly 0, not a rounded 2 pi, so the force evaluation at t = nT sees gamma = 0.
   double phase(double k) const {
-    return 2.0 * std::numbers::pi * k / static_cast<double>(steps_per_cycle);
+    const double steps = static_cast<double>(steps_per_cycle);
+    return 2.0 * std::numbers::pi * (k >= steps ? k - steps : k) / steps;
   }
   double gamma_at(double k) const { return params.gamma0 * std::sin(phase(k)); }
   double gdot_at(double k) const { return params.gamma0 * params.omega * std::cos(phase(k)); }
