@@ -2,7 +2,9 @@
 """Checks deploy/container/Containerfile without a container engine (none runs here):
 - a multi-stage build on Debian 12: a build stage, and a final stage that copies the
   binaries from it and runs as a non-root USER;
-- the build stage installs only packages that scripts/packages.txt lists;
+- the build stage installs only packages that scripts/packages.txt lists, and all of that
+  list's compilers, build tools and -dev packages (a -dev package added for a new
+  find_package() must reach the image build too);
 - the runtime stage installs what the built binaries load: every shared library `ldd` finds
   comes from a package that the runtime list, or its Depends as dpkg records them here,
   brings in (libc6 is in every Debian image), and nothing listed is left unused.
@@ -69,8 +71,14 @@ for line in open(packages_txt):
     name = line.split("#")[0].strip()
     if name:
         listed.add(name)
-for package in installed_by(build_stage):
-    check(package in listed, f"build stage installs {package}, which scripts/packages.txt lacks")
+build_packages = set(installed_by(build_stage))
+for package in sorted(build_packages - listed):
+    check(False, f"build stage installs {package}, which scripts/packages.txt lacks")
+BUILD_TOOLS = {"build-essential", "cmake", "ninja-build", "pkg-config"}
+for package in sorted(listed - build_packages):
+    check(not (package.endswith("-dev") or package.startswith("protobuf-compiler")
+               or package in BUILD_TOOLS),
+          f"scripts/packages.txt lists {package} to build with, which the build stage lacks")
 
 
 def installed_packages():
