@@ -157,6 +157,38 @@ TEST(FastVsReference, ListStaysValidThroughAStrongShearCycle) {
   EXPECT_GT(dynamics.neighbour_builds() - builds_before, 10);
 }
 
+TEST(FastVsReference, ShearAloneBringsPairsIntoContact) {
+  // Two disks at rest, beyond the list's reach at gamma = 0 (|r| = 1.346 > d + skin), that the
+  // affine deformation alone brings into contact (at gamma = -1, |r| = 0.90): no particle moves
+  // in sheared coordinates, so only the offset term of the rebuild test can catch it; once in
+  // contact, across the y boundary too.
+  // j sits 0.5 above i: inside the box, then across the y boundary.
+  for (double yi : {5.0, 9.8}) {
+    Packing packing;
+    packing.box_length = 10.0;
+    packing.x = {2.0, 3.25};
+    packing.y = {yi, std::fmod(yi + 0.5, 10.0)};
+    packing.vx = {0.0, 0.0};
+    packing.vy = {0.0, 0.0};
+    packing.spin = {0.0, 0.0};
+    packing.diameter = {1.0, 1.0};
+    ContactCoefficients coefficients;
+    coefficients.mu = 0.0;
+    Dynamics dynamics(packing, coefficients, kNeighbourSkin);
+    dynamics.initialize(0.0, 0.0, 0.05);
+    int contacts_seen = 0;
+    for (int k = 1; k <= 200; ++k) {
+      const double gamma = -0.005 * k;
+      dynamics.step(0.05, gamma + 0.0025, gamma, -0.1);
+      ReferenceSystem system = reference_of(dynamics, gamma, -0.1, 0.05);
+      const ReferenceForces reference = compute_reference_forces(coefficients, system);
+      ASSERT_EQ(dynamics.totals().contacts, reference.contacts) << "gamma " << gamma;
+      contacts_seen += static_cast<int>(reference.contacts);
+    }
+    EXPECT_GT(contacts_seen, 0);
+  }
+}
+
 TEST(LeesEdwards, PairAcrossTheShearedBoundaryFeelsTheSameForce) {
   const double length = 10.0, gamma = 0.3, gdot = 0.02;
   const double rx = 0.55, ry = 0.62;  // r_ij = r_i - r_j, touching (|r| < 1)
