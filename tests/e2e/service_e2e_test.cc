@@ -5,10 +5,12 @@
 #include <gtest/gtest.h>
 #include <signal.h>
 
+#include <cstdio>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <set>
 #include <sstream>
+#include <thread>
 
 #include "tests/e2e/harness.h"
 
@@ -123,10 +125,17 @@ TEST_F(ServiceEndToEnd, AJobOfAKilledWorkerFinishesOnTheOtherWithTheSameNumbers)
       submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--cycles", "6"}, kSlowProtocol));
   ASSERT_TRUE(wait_until([&] { return cycle_rows() >= 1; }, seconds(60)));
   ASSERT_LT(cycle_rows(), 6) << "the job ended before the kill: make it longer";
+  const int64_t rows_at_kill = cycle_rows();
   doomed.signal(SIGKILL);
   doomed.wait(seconds(10));
+  const auto killed = std::chrono::steady_clock::now();
   start_worker("survivor");
   watch_to_the_end(sweep);
+  std::printf(
+      "kill -9 of a worker after %lld of 6 cycles: the job finished on the other %.2f s "
+      "later (2 s lease)\n",
+      static_cast<long long>(rows_at_kill),
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - killed).count());
 
   expect_results_match_local_runs(results_json(sweep), kSlowProtocol, 6);
   EXPECT_EQ(cycle_rows(), 6);
@@ -139,13 +148,21 @@ TEST_F(ServiceEndToEnd, AKilledServerRestartedOnItsFileLosesNoAcknowledgedRow) {
   start_worker("w2");
   const std::string sweep =
       submit(concat({"--mu", "0.2,1", "--gamma0", "0.01,0.02", "--cycles", "4"}, kSlowProtocol));
-  ASSERT_TRUE(wait_until([&] { return cycle_rows() >= 2; }, seconds(60)));
+  ASSERT_TRUE(wait_until([&] { return cycle_rows() >= 6; }, seconds(60)));
   kill_server();
   const auto before = query_rows("SELECT job_id, cycle, storage_modulus, loss_modulus FROM cycles");
   ASSERT_LT(before.size(), 16u) << "the sweep ended before the kill: make it longer";
   // Workers keep computing and retry their reports while the server is away.
   std::this_thread::sleep_for(seconds(1));
   start_server();
+  const auto restarted = std::chrono::steady_clock::now();
+  ASSERT_TRUE(
+      wait_until([&] { return cycle_rows() > static_cast<int64_t>(before.size()); }, seconds(60)));
+  std::printf(
+      "kill -9 of the server after %zu acknowledged cycle rows: all kept; workers "
+      "streaming again %.2f s after the restart\n",
+      before.size(),
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - restarted).count());
   watch_to_the_end(sweep);
 
   const auto after = query_rows("SELECT job_id, cycle, storage_modulus, loss_modulus FROM cycles");
@@ -184,8 +201,11 @@ TEST_F(ServiceEndToEnd, ASigtermedWorkerHandsItsJobBackAndItResumesFromTheCheckp
   const std::string sweep =
       submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--cycles", "6"}, kSlowProtocol));
   ASSERT_TRUE(wait_until([&] { return cycle_rows() >= 1; }, seconds(60)));
+  const auto signalled = std::chrono::steady_clock::now();
   stopping.signal(SIGTERM);
   ASSERT_EQ(stopping.wait(seconds(30)), 0) << stopping.output();
+  std::printf("SIGTERM: the worker checkpointed, released and exited 0 in %.2f s\n",
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - signalled).count());
   ASSERT_LT(cycle_rows(), 6) << "the job ended before the stop: make it longer";
   EXPECT_EQ(query_int("SELECT COUNT(*) FROM checkpoints"), 1);
   EXPECT_EQ(query_rows("SELECT state FROM jobs")[0][0], "queued");

@@ -1,3 +1,4 @@
-granrheo_add_test(worker_job_params_test SOURCES job_params_test.cc LIBS granrheo_worker_lib)
+granrheo_add_test(worker_job_params_test SOURCES job_params_test.cc LIBS granrheo_worker_lib
+                  LABELS worker)
 granrheo_add_test(worker_loop_test SOURCES worker_loop_test.cc LIBS granrheo_worker_lib
-                  TIMEOUT 300)
+                  LABELS worker TIMEOUT 300)
