@@ -34,7 +34,9 @@ class Writer {
   void operator()(const std::vector<T>& values) {
     (*this)(static_cast<uint64_t>(values.size()));
     if constexpr (std::is_arithmetic_v<T>) {
-      bytes_.append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(T));
+      if (!values.empty()) {
+        bytes_.append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(T));
+      }
     } else {
       for (const T& value : values) (*this)(value);
     }
@@ -108,6 +110,7 @@ class Reader {
 
  private:
   void take(void* out, size_t size) {
+    if (size == 0) return;  // an empty vector's data() may be null
     if (size > bytes_.size() - position_) fail("truncated");
     std::memcpy(out, bytes_.data() + position_, size);
     position_ += size;
