@@ -34,16 +34,25 @@ std::string random_token() {
   return token;
 }
 
+// Blocks SIGINT, SIGTERM and SIGUSR1 in this thread and in every thread started after it, so
+// that only InterruptWatcher's sigwait sees them. REQUIRES: called before the server and the
+// workers start their threads (a thread that has them unblocked would die of them).
+sigset_t block_interrupt_signals() {
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGUSR1);  // sent by ~InterruptWatcher to end its thread
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  return signals;
+}
+
 // Turns SIGINT / SIGTERM into a clean stop of `granrheo local`: the workers checkpoint and hand
 // their jobs back to the queue in the file, so a later run resumes them.
 class InterruptWatcher {
  public:
-  InterruptWatcher(worker::Worker* workers, grpc::ClientContext* watch_context) {
-    sigemptyset(&signals_);
-    sigaddset(&signals_, SIGINT);
-    sigaddset(&signals_, SIGTERM);
-    sigaddset(&signals_, SIGUSR1);  // sent by the destructor to end the watcher
-    pthread_sigmask(SIG_BLOCK, &signals_, nullptr);
+  InterruptWatcher(sigset_t signals, worker::Worker* workers, grpc::ClientContext* watch_context)
+      : signals_(signals) {
     thread_ = std::thread([this, workers, watch_context] {
       int signal_number = 0;
       sigwait(&signals_, &signal_number);
@@ -113,6 +122,7 @@ void add_local_command(CLI::App& app) {
   add_format_option(command, format.get());
   command->callback([=] {
     const v1::SweepSpec spec = sweep->to_spec();
+    const sigset_t interrupt_signals = block_interrupt_signals();
     EmbeddedServer server(*db_path);
     worker::WorkerOptions worker_options;
     worker_options.server_address = server.address();
@@ -124,8 +134,17 @@ void add_local_command(CLI::App& app) {
     int exit_code = kExitOk;
     std::string sweep_id;
     {
-      InterruptWatcher interrupts(&worker_pool, watch_context.get());
-      std::thread workers_thread([&worker_pool] { worker_pool.run(); });
+      InterruptWatcher interrupts(interrupt_signals, &worker_pool, watch_context.get());
+      // A worker that cannot go on (its token refused) ends the watch rather than the process.
+      std::string worker_error;
+      std::thread workers_thread([&] {
+        try {
+          worker_pool.run();
+        } catch (const std::exception& error) {
+          worker_error = error.what();
+          watch_context->TryCancel();
+        }
+      });
       try {
         v1::SubmitRequest request;
         *request.mutable_spec() = spec;
@@ -139,6 +158,7 @@ void add_local_command(CLI::App& app) {
       } catch (const CommandError&) {
         worker_pool.stop();
         workers_thread.join();
+        if (!worker_error.empty()) throw CommandError(kExitFailed, "workers: " + worker_error);
         if (!interrupts.interrupted()) throw;
         throw CommandError(kExitFailed, "interrupted; sweep " + sweep_id + " stays in " + *db_path +
                                             " and resumes when run again");
