@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "tests/server/grpc_support.h"
+#include "tests/server/malformed_sweeps.h"
 
 namespace granrheo::server {
 namespace {
@@ -69,6 +70,22 @@ TEST_F(ServiceOverLoopback, MalformedSweepIsInvalidArgumentAndTheServerKeepsServ
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_EQ(status.error_message(), "spec.gamma0[0]: must be in (0, 1], got 0");
   EXPECT_FALSE(submit(testing::small_sweep({0.1}, {0.01}, 1)).empty());
+}
+
+TEST_F(ServiceOverLoopback, EveryMalformedSweepOfTheTableIsRefusedOverTheWire) {
+  for (const testing::MalformedCase& malformed : testing::kMalformed) {
+    v1::SubmitRequest request = testing::valid_request();
+    malformed.spoil(*request.mutable_spec());
+    v1::SubmitResponse response;
+    const auto status = sweeps_->Submit(context_with(kClientToken).get(), request, &response);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << malformed.what;
+    EXPECT_NE(status.error_message().find(malformed.message), std::string::npos)
+        << malformed.what << ": got \"" << status.error_message() << "\"";
+  }
+  EXPECT_FALSE(submit(testing::valid_request().spec()).empty()) << "the server still serves";
+  v1::ListSweepsResponse sweeps;
+  ASSERT_TRUE(sweeps_->ListSweeps(context_with(kClientToken).get(), {}, &sweeps).ok());
+  EXPECT_EQ(sweeps.sweeps_size(), 1) << "no refused sweep was stored";
 }
 
 TEST_F(ServiceOverLoopback, UnknownSweepIsNotFound) {

@@ -1,0 +1,118 @@
+// The table of malformed sweeps that validation must refuse, each with the words of its
+// refusal; shared by the validation test (the checks alone) and the service test (the same
+// table through a running server).
+#pragma once
+
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <ostream>
+
+#include "granrheo.pb.h"
+#include "tests/server/test_support.h"
+
+namespace granrheo::server::testing {
+
+inline constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+inline constexpr double kInf = std::numeric_limits<double>::infinity();
+
+inline v1::SubmitRequest valid_request() {
+  v1::SubmitRequest request;
+  *request.mutable_spec() = small_sweep({0.1, 1.0}, {1e-4, 1e-2}, 2);
+  return request;
+}
+
+struct MalformedCase {
+  const char* what;
+  std::function<void(v1::SweepSpec&)> spoil;
+  const char* message;  // expected substring of the refusal
+};
+
+inline void PrintTo(const MalformedCase& malformed, std::ostream* out) { *out << malformed.what; }
+
+inline const MalformedCase kMalformed[] = {
+    {"NaN mu", [](auto& s) { s.set_mu(1, kNaN); }, "spec.mu[1]: must be in [0, 1000], got nan"},
+    {"negative mu", [](auto& s) { s.set_mu(0, -0.1); },
+     "spec.mu[0]: must be in [0, 1000], got -0.1"},
+    {"infinite mu", [](auto& s) { s.set_mu(0, kInf); },
+     "spec.mu[0]: must be in [0, 1000], got inf"},
+    {"zero gamma0", [](auto& s) { s.add_gamma0(0); }, "spec.gamma0[2]: must be in (0, 1], got 0"},
+    {"gamma0 above 1", [](auto& s) { s.set_gamma0(0, 1.5); }, "spec.gamma0[0]: must be in (0, 1]"},
+    {"NaN gamma0", [](auto& s) { s.set_gamma0(0, kNaN); },
+     "spec.gamma0[0]: must be in (0, 1], got nan"},
+    {"duplicate gamma0", [](auto& s) { s.add_gamma0(1e-2); },
+     "spec.gamma0[2]: duplicate value 0.01"},
+    {"empty mu", [](auto& s) { s.clear_mu(); }, "spec.mu: must list at least one value"},
+    {"empty gamma0", [](auto& s) { s.clear_gamma0(); },
+     "spec.gamma0: must list at least one value"},
+    {"zero samples", [](auto& s) { s.set_samples(0); },
+     "spec.samples: must be in [1, 1000], got 0"},
+    {"negative samples", [](auto& s) { s.set_samples(-3); }, "spec.samples: must be in [1, 1000]"},
+    {"too many samples", [](auto& s) { s.set_samples(1001); },
+     "spec.samples: must be in [1, 1000]"},
+    {"huge grid",
+     [](auto& s) {
+       for (int i = 0; i < 98; ++i) s.add_mu(2.0 + i);
+       s.set_samples(100);
+     },
+     "spec.mu x gamma0 x samples: at most 10000 jobs, got 20000"},
+    {"long name", [](auto& s) { s.set_name(std::string(201, 'x')); },
+     "spec.name: at most 200 characters, got 201"},
+    {"seed overflow", [](auto& s) { s.set_base_seed(std::numeric_limits<uint64_t>::max()); },
+     "spec.base_seed"},
+    {"zero omega", [](auto& s) { s.mutable_protocol()->set_omega(0); },
+     "spec.protocol.omega: must be in (0, 1], got 0"},
+    {"negative omega", [](auto& s) { s.mutable_protocol()->set_omega(-1e-4); },
+     "spec.protocol.omega: must be in (0, 1]"},
+    {"NaN dt", [](auto& s) { s.mutable_protocol()->set_dt(kNaN); },
+     "spec.protocol.dt: must be in [1e-05, 0.15], got nan"},
+    {"dt too large", [](auto& s) { s.mutable_protocol()->set_dt(0.2); },
+     "spec.protocol.dt: must be in [1e-05, 0.15], got 0.2"},
+    {"phi too high", [](auto& s) { s.mutable_protocol()->set_phi(0.95); },
+     "spec.protocol.phi: must be in (0, 0.95), got 0.95"},
+    {"one particle", [](auto& s) { s.mutable_protocol()->set_n_particles(1); },
+     "spec.protocol.n_particles: must be in [2, 1000000], got 1"},
+    {"zero cycles", [](auto& s) { s.mutable_protocol()->set_cycles(0); },
+     "spec.protocol.cycles: must be in [1, 100000], got 0"},
+    {"too many cycles", [](auto& s) { s.mutable_protocol()->set_cycles(100001); },
+     "spec.protocol.cycles: must be in [1, 100000]"},
+    {"zero kn", [](auto& s) { s.mutable_protocol()->set_kn(0); },
+     "spec.protocol.kn: must be in (0, 1e+06], got 0"},
+    {"negative eta_t", [](auto& s) { s.mutable_protocol()->set_eta_t(-1); },
+     "spec.protocol.eta_t: must be in [0, 1e+06], got -1"},
+    {"unknown contact law", [](auto& s) { s.mutable_protocol()->set_contact_law("hertz"); },
+     "spec.protocol.contact_law: must be \"paper\" or \"lammps\", got \"hertz\""},
+    {"phi_initial above phi",
+     [](auto& s) { s.mutable_protocol()->mutable_preparation()->set_phi_initial(0.9); },
+     "spec.protocol.preparation.phi_initial: must be in (0, 0.87], got 0.9"},
+    {"zero phi_step", [](auto& s) { s.mutable_protocol()->mutable_preparation()->set_phi_step(0); },
+     "spec.protocol.preparation.phi_step: must be in (0, 0.1], got 0"},
+    {"zero relax steps",
+     [](auto& s) { s.mutable_protocol()->mutable_preparation()->set_relax_max_steps(0); },
+     "spec.protocol.preparation.relax_max_steps: must be in [1, 10000000000], got 0"},
+    {"msd reference past the end",
+     [](auto& s) { s.mutable_protocol()->set_msd_reference_cycle(4); },
+     "spec.protocol.msd_reference_cycle: must be in [0, 3], got 4"},
+    {"trajectory particle out of range",
+     [](auto& s) { s.mutable_protocol()->add_trajectory_particles(16); },
+     "spec.protocol.trajectory_particles[0]: must be in [0, 15], got 16"},
+    {"early stop tolerance NaN",
+     [](auto& s) {
+       s.mutable_protocol()->mutable_early_stop()->set_enabled(true);
+       s.mutable_protocol()->mutable_early_stop()->set_dr_tolerance(kNaN);
+     },
+     "spec.protocol.early_stop.dr_tolerance: must be in (0, 1], got nan"},
+    {"unknown field in the protocol",
+     [](auto& s) {
+       s.mutable_protocol()
+           ->GetReflection()
+           ->MutableUnknownFields(s.mutable_protocol())
+           ->AddVarint(99, 1);
+     },
+     "spec.protocol: unknown field number 99"},
+    {"unknown field in the spec",
+     [](auto& s) { s.GetReflection()->MutableUnknownFields(&s)->AddFixed64(42, 7); },
+     "spec: unknown field number 42"},
+};
+
+}  // namespace granrheo::server::testing
