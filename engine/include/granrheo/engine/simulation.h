@@ -37,12 +37,13 @@ struct CycleObservables {
   double dissipation_sliding = 0.0;     // Coulomb sliding
   double dissipation_frozen = 0.0;      // kt u_t^2 / 2 lost when contacts open
   double stored_energy_change = 0.0;    // kinetic + spring energies, end minus start
-  double contacts = 0.0;                // mean contact number per particle, cycle average
-  double sliding_fraction = 0.0;        // fraction of contacts sliding, cycle average
-  double pressure = 0.0;                // contact pressure, cycle average
-  double kinetic_temperature = 0.0;     // T_K at the cycle's end
-  int64_t steps = 0;                    // steps in this cycle
-  double wall_seconds = 0.0;            // wall time of this cycle
+  // Averages over every 16th step of the cycle and its last (docs/engine.md):
+  double contacts = 0.0;             // mean contact number per particle
+  double sliding_fraction = 0.0;     // fraction of contacts sliding
+  double pressure = 0.0;             // contact pressure
+  double kinetic_temperature = 0.0;  // T_K at the cycle's end
+  int64_t steps = 0;                 // steps in this cycle
+  double wall_seconds = 0.0;         // wall time of this cycle
 };
 
 // One sample of a non-affine trajectory (SPEC.md: x~ = x - gamma y, y~ = y, unwrapped).
