@@ -41,10 +41,6 @@ class Writer {
       for (const T& value : values) (*this)(value);
     }
   }
-  void operator()(const std::vector<bool>& values) {
-    (*this)(static_cast<uint64_t>(values.size()));
-    for (bool value : values) (*this)(static_cast<uint8_t>(value));
-  }
   template <class T>
   void operator()(const std::optional<T>& value) {
     (*this)(static_cast<uint8_t>(value.has_value()));
@@ -81,17 +77,6 @@ class Reader {
       take(values.data(), size * sizeof(T));
     } else {
       for (T& value : values) (*this)(value);
-    }
-  }
-  void operator()(std::vector<bool>& values) {
-    uint64_t size = 0;
-    (*this)(size);
-    if (size > bytes_.size() - position_) fail("vector length past the end of the data");
-    values.assign(size, false);
-    for (uint64_t i = 0; i < size; ++i) {
-      uint8_t flag = 0;
-      (*this)(flag);
-      values[i] = flag != 0;
     }
   }
   template <class T>
