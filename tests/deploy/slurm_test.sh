@@ -3,7 +3,8 @@
 # slurmctld and slurmd itself (no systemd), a granrheo-server on loopback, submits a small
 # sweep, submits the worker job array with README.md's own sbatch line (the block marked
 # readme-test: slurm), and checks that the sweep completed through the array alone (no other
-# worker exists) with a result row per grid point.
+# worker exists) with a result row per grid point. Then it cancels an array mid-job: the
+# worker must get Slurm's SIGTERM, hand its job back, and a new array must finish it.
 #
 # Usage: slurm_test.sh SERVER_BIN WORKER_BIN CLI_BIN SOURCE_DIR
 # Requires root (slurmd and munged) and the packages slurmctld slurmd slurm-client munge;
@@ -11,10 +12,11 @@
 # Slurm's default ports 6817/6818, so at most one such test per machine at a time.
 set -euo pipefail
 
-server_bin=$1
-worker_bin=$2
-cli_bin=$3
-source_dir=$4
+# Absolute paths: the array's tasks run in another folder.
+server_bin=$(realpath -m "$1")
+worker_bin=$(realpath -m "$2")
+cli_bin=$(realpath -m "$3")
+source_dir=$(realpath -m "$4")
 
 skip() {
   echo "SKIPPED: $*"
@@ -217,10 +219,20 @@ echo "slurm: submitted worker array ${job_id}"
 wait_for 300 bash -c "! squeue -h -j ${job_id} | grep -q ." ||
   fail "the worker array ${job_id} did not finish within 300 s"
 
-job_states=$(scontrol show job "${job_id}" | sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p' | sort | uniq -c)
-echo "slurm: array task states: ${job_states}"
-if grep -v -q COMPLETED <<<"$(scontrol show job "${job_id}" | sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p')"; then
-  fail "not every array task COMPLETED: ${job_states}"
+# The states of an array's tasks, one line each, while slurmctld remembers the job.
+array_states() {
+  scontrol show job "$1" | sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p'
+}
+# A count of `granrheo status SWEEP` (queued, leased, done, cycles_done, ...), as an integer.
+sweep_field() {
+  cli status "$1" --format json |
+    python3 -c "import json, sys; print(int(json.load(sys.stdin)[0]['$2']))"
+}
+
+states=$(array_states "${job_id}")
+echo "slurm: array task states: $(sort <<<"${states}" | uniq -c | tr -s ' \n' ' ')"
+if grep -q -v COMPLETED <<<"${states}"; then
+  fail "not every array task COMPLETED"
 fi
 
 timeout 60 "${cli_bin}" watch "${sweep}" --server "${server_address}" \
@@ -230,13 +242,33 @@ echo "${results}"
 python3 - "${results}" <<'PY' || fail "the results of ${sweep} are not two complete rows"
 import json, math, sys
 rows = json.loads(sys.argv[1])
-rows = rows.get("rows", rows) if isinstance(rows, dict) else rows
 assert len(rows) == 2, f"expected 2 rows (mu 0.1 and 1), got {len(rows)}"
 assert sorted(round(row["mu"], 6) for row in rows) == [0.1, 1.0], rows
 for row in rows:
     assert row["samples"] == 1, row
-    modulus = row["storage_modulus"]
-    value = modulus["mean"] if isinstance(modulus, dict) else modulus
-    assert math.isfinite(value) and value > 0, row
+    assert math.isfinite(row["storage_modulus"]) and row["storage_modulus"] > 0, row
 PY
 echo "slurm_test: sweep ${sweep} completed through Slurm array ${job_id}"
+
+# SIGTERM from Slurm: a task cancelled mid-job must checkpoint and hand its job back (queued
+# again at once, long before its 60 s lease would expire), and a new array finishes it.
+long_sweep=$(cli submit --name slurm-sigterm --mu 0.5 --gamma0 1e-2 --samples 1 --N 256 \
+  --omega 1e-3 --cycles 3)
+sbatch_flags=(--parsable --array=0-0 --output="${scratch}/sigterm-%A_%a.out"
+  --export="ALL,GRANRHEO_SERVER=${server_address},GRANRHEO_TOKEN_FILE=${scratch}/worker.token,GRANRHEO_WORKER=${worker_bin}")
+job_id=$(sbatch "${sbatch_flags[@]}" "${source_dir}/deploy/slurm/granrheo-workers.sbatch")
+cycles_done() { (($(sweep_field "${long_sweep}" cycles_done) >= 1)); }
+wait_for 120 cycles_done || fail "sweep ${long_sweep} finished no cycle on array ${job_id}"
+scancel "${job_id}"
+wait_for 60 bash -c "! squeue -h -j ${job_id} | grep -q ." ||
+  fail "the cancelled array ${job_id} did not end within 60 s"
+grep -q "signal 15" "${scratch}"/sigterm-*.out ||
+  fail "the worker of array ${job_id} never saw SIGTERM"
+if [[ $(sweep_field "${long_sweep}" leased) != 0 || $(sweep_field "${long_sweep}" queued) != 1 ]]; then
+  fail "after SIGTERM the job of sweep ${long_sweep} is not back in the queue"
+fi
+echo "slurm: scancel handed the job back after $(sweep_field "${long_sweep}" cycles_done) cycle(s)"
+job_id=$(sbatch "${sbatch_flags[@]}" "${source_dir}/deploy/slurm/granrheo-workers.sbatch")
+timeout 300 "${cli_bin}" watch "${long_sweep}" --server "${server_address}" \
+  --token-file "${scratch}/client.token" || fail "sweep ${long_sweep} did not finish after the resume"
+echo "slurm_test: sweep ${long_sweep} survived scancel and finished on array ${job_id}"
