@@ -192,15 +192,39 @@ void ServiceTest::TearDown() {
   }
 }
 
-void ServiceTest::start_server(int lease_seconds) {
+bool ServiceTest::use_tls() {
+  const std::string key = folder_ + "/server.key", certificate = folder_ + "/server.crt";
+  const CommandResult made =
+      run_command({"/usr/bin/openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days",
+                   "1", "-subj", "/CN=localhost", "-addext", "subjectAltName=DNS:localhost",
+                   "-keyout", key, "-out", certificate});
+  if (made.exit_code != 0) return false;
+  server_host_ = "localhost";
+  server_tls_flags_ = {"--tls-cert", certificate, "--tls-key", key};
+  client_tls_flags_ = {"--tls-ca", certificate};
+  return true;
+}
+
+void ServiceTest::start_server(int lease_seconds, const std::vector<std::string>& extra) {
   const bool restart = port_ != 0;
   const std::string listen = "127.0.0.1:" + std::to_string(restart ? port_ : 0);
+  std::vector<std::string> argv{GRANRHEO_SERVER_BINARY,
+                                "--db",
+                                db_path_,
+                                "--listen",
+                                listen,
+                                "--client-token-file",
+                                client_token_file_,
+                                "--worker-token-file",
+                                worker_token_file_,
+                                "--lease-seconds",
+                                std::to_string(lease_seconds),
+                                "--max-attempts",
+                                "5"};
+  argv.insert(argv.end(), server_tls_flags_.begin(), server_tls_flags_.end());
+  argv.insert(argv.end(), extra.begin(), extra.end());
   server_ = std::make_unique<Process>(
-      std::vector<std::string>{GRANRHEO_SERVER_BINARY, "--db", db_path_, "--listen", listen,
-                               "--client-token-file", client_token_file_, "--worker-token-file",
-                               worker_token_file_, "--lease-seconds", std::to_string(lease_seconds),
-                               "--max-attempts", "5"},
-      folder_ + "/server-" + std::to_string(++server_starts_) + ".log");
+      argv, folder_ + "/server-" + std::to_string(++server_starts_) + ".log");
   const std::regex listening("listening on port ([0-9]+)");
   std::smatch match;
   ASSERT_TRUE(wait_until(
@@ -221,13 +245,14 @@ void ServiceTest::kill_server() {
 Process& ServiceTest::start_worker(const std::string& name, const std::vector<std::string>& extra) {
   std::vector<std::string> argv{GRANRHEO_WORKER_BINARY,
                                 "--server",
-                                "127.0.0.1:" + std::to_string(port_),
+                                server_address(),
                                 "--token-file",
                                 worker_token_file_,
                                 "--jobs",
                                 "1",
                                 "--worker-id",
                                 name};
+  argv.insert(argv.end(), client_tls_flags_.begin(), client_tls_flags_.end());
   argv.insert(argv.end(), extra.begin(), extra.end());
   auto process = std::make_unique<Process>(argv, folder_ + "/" + name + ".log");
   Process& started = *process;
@@ -237,8 +262,9 @@ Process& ServiceTest::start_worker(const std::string& name, const std::vector<st
 
 CommandResult ServiceTest::cli(std::vector<std::string> arguments) const {
   arguments.insert(arguments.begin(), GRANRHEO_CLI_BINARY);
-  arguments.insert(arguments.end(), {"--server", "127.0.0.1:" + std::to_string(port_),
-                                     "--token-file", client_token_file_});
+  arguments.insert(arguments.end(),
+                   {"--server", server_address(), "--token-file", client_token_file_});
+  arguments.insert(arguments.end(), client_tls_flags_.begin(), client_tls_flags_.end());
   return run_command(arguments);
 }
 

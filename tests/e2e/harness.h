@@ -67,10 +67,16 @@ class ServiceTest : public testing::Test {
 
   // Starts granrheo-server on the scratch database (again on the same port after a restart)
   // and waits until it listens.
-  void start_server(int lease_seconds = 30);
+  void start_server(int lease_seconds = 30, const std::vector<std::string>& extra = {});
   void kill_server();
   // Starts granrheo-worker `name` (its --worker-id and log name) running one job at a time.
   Process& start_worker(const std::string& name, const std::vector<std::string>& extra = {});
+
+  // Serves TLS from a fresh self-signed certificate for "localhost" (made with the openssl
+  // command; false when it cannot be made): workers and the CLI then reach the server as
+  // localhost:PORT with that certificate as their CA. REQUIRES: before start_server().
+  bool use_tls();
+  std::string server_address() const { return server_host_ + ":" + std::to_string(port_); }
 
   // `granrheo ARGS --server ... --token-file ...`.
   CommandResult cli(std::vector<std::string> arguments) const;
@@ -85,7 +91,10 @@ class ServiceTest : public testing::Test {
 
   std::string folder_, db_path_, client_token_file_, worker_token_file_;
   int port_ = 0;
-  int server_starts_ = 0;  // each start logs to its own file: server-1.log, server-2.log, ...
+  int server_starts_ = 0;
+  std::string server_host_ = "127.0.0.1";
+  std::vector<std::string> server_tls_flags_,
+      client_tls_flags_;  // each start logs to its own file: server-1.log, server-2.log, ...
   std::unique_ptr<Process> server_;
   std::map<std::string, std::unique_ptr<Process>> workers_;
 };

@@ -217,5 +217,21 @@ TEST_F(ServiceEndToEnd, ASigtermedWorkerHandsItsJobBackAndItResumesFromTheCheckp
   EXPECT_EQ(cycle_rows(), 6);
 }
 
+TEST_F(ServiceEndToEnd, WorkersAndTheCliReachATlsServerWithItsCertificate) {
+  if (!use_tls()) GTEST_SKIP() << "no openssl command to make a certificate";
+  start_server();
+  start_worker("tls");
+  const std::string sweep =
+      submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--cycles", "2"}, kFastProtocol));
+  watch_to_the_end(sweep);
+  expect_results_match_local_runs(results_json(sweep), kFastProtocol, 2);
+
+  // The same port without TLS gets no answer: the CLI says the server is unreachable.
+  const CommandResult plaintext =
+      run_command({GRANRHEO_CLI_BINARY, "status", "--server", server_address(), "--token-file",
+                   client_token_file_});
+  EXPECT_EQ(plaintext.exit_code, 4) << plaintext.err;
+}
+
 }  // namespace
 }  // namespace granrheo::e2e
