@@ -97,10 +97,14 @@ Table cycles_table(const v1::CyclesResponse& response, bool readable) {
   return table;
 }
 
-// Flags that every service subcommand shares.
+// Flags that the service subcommands share (each uses those it registers).
 struct CommonFlags {
   ConnectionFlags connection;
   OutputFormat format = OutputFormat::kTable;
+  std::string sweep_id;
+  // `cycles` only: which job of the sweep.
+  double mu = 0.0, gamma0 = 0.0;
+  int sample = 0;
 };
 
 void add_submit(CLI::App& app) {
@@ -125,16 +129,15 @@ void add_submit(CLI::App& app) {
 
 void add_status(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
-  auto sweep_id = std::make_shared<std::string>();
   CLI::App* command = app.add_subcommand(
       "status", "list sweeps, or one sweep's jobs by state, cycles done and ETA");
-  command->add_option("sweep", *sweep_id, "sweep id (default: all sweeps)");
+  command->add_option("sweep", flags->sweep_id, "sweep id (default: all sweeps)");
   flags->connection.add_to(command);
   add_format_option(command, &flags->format);
-  command->callback([flags, sweep_id] {
+  command->callback([flags] {
     ServiceConnection connection(flags->connection);
     const bool readable = flags->format == OutputFormat::kTable;
-    if (sweep_id->empty()) {
+    if (flags->sweep_id.empty()) {
       v1::ListSweepsResponse response;
       check_rpc(connection.stub().ListSweeps(connection.unary_context().get(), {}, &response),
                 "status");
@@ -144,10 +147,10 @@ void add_status(CLI::App& app) {
       return;
     }
     v1::GetSweepRequest request;
-    request.set_sweep_id(*sweep_id);
+    request.set_sweep_id(flags->sweep_id);
     v1::SweepStatus sweep;
     check_rpc(connection.stub().GetSweep(connection.unary_context().get(), request, &sweep),
-              "status " + *sweep_id);
+              "status " + flags->sweep_id);
     write_table(status_table({&sweep}, readable), flags->format);
     for (const std::string& error : sweep.errors()) {
       std::fprintf(stderr, "failed job: %s\n", error.c_str());
@@ -157,87 +160,82 @@ void add_status(CLI::App& app) {
 
 void add_watch(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
-  auto sweep_id = std::make_shared<std::string>();
   CLI::App* command = app.add_subcommand(
       "watch", "show a sweep's progress until it ends (exit 0: all done, 5: a job failed)");
-  command->add_option("sweep", *sweep_id, "sweep id")->required();
+  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
   flags->connection.add_to(command);
-  command->callback([flags, sweep_id] {
+  command->callback([flags] {
     ServiceConnection connection(flags->connection);
     const auto context = connection.stream_context();
-    const int exit_code = watch_sweep(connection, context.get(), *sweep_id);
+    const int exit_code = watch_sweep(connection, context.get(), flags->sweep_id);
     if (exit_code != kExitOk) {
-      throw CommandError(exit_code, "sweep " + *sweep_id + " ended with failed or cancelled jobs");
+      throw CommandError(exit_code,
+                         "sweep " + flags->sweep_id + " ended with failed or cancelled jobs");
     }
   });
 }
 
 void add_results(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
-  auto sweep_id = std::make_shared<std::string>();
   CLI::App* command = app.add_subcommand(
       "results", "one row per (mu, gamma0): G', G'', A/(gamma0 d0)^2 with standard errors");
-  command->add_option("sweep", *sweep_id, "sweep id")->required();
+  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
   flags->connection.add_to(command);
   add_format_option(command, &flags->format);
-  command->callback([flags, sweep_id] {
+  command->callback([flags] {
     ServiceConnection connection(flags->connection);
     v1::ResultsRequest request;
-    request.set_sweep_id(*sweep_id);
+    request.set_sweep_id(flags->sweep_id);
     v1::ResultsResponse response;
     check_rpc(connection.stub().Results(connection.unary_context().get(), request, &response),
-              "results " + *sweep_id);
+              "results " + flags->sweep_id);
     write_table(results_table(response, flags->format == OutputFormat::kTable), flags->format);
     if (!response.complete()) {
       std::fprintf(stderr, "sweep %s is not finished: rows hold the samples done so far\n",
-                   sweep_id->c_str());
+                   flags->sweep_id.c_str());
     }
   });
 }
 
 void add_cycles(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
-  auto request = std::make_shared<v1::CyclesRequest>();
-  auto sweep_id = std::make_shared<std::string>();
-  auto mu = std::make_shared<double>(), gamma0 = std::make_shared<double>();
-  auto sample = std::make_shared<int>(0);
   CLI::App* command = app.add_subcommand("cycles", "per-cycle observables of one job of a sweep");
-  command->add_option("sweep", *sweep_id, "sweep id")->required();
-  command->add_option("--mu", *mu, "the job's mu")->required();
-  command->add_option("--gamma0", *gamma0, "the job's gamma0")->required();
-  command->add_option("--sample", *sample, "0-based sample index")
+  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
+  command->add_option("--mu", flags->mu, "the job's mu")->required();
+  command->add_option("--gamma0", flags->gamma0, "the job's gamma0")->required();
+  command->add_option("--sample", flags->sample, "0-based sample index")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   flags->connection.add_to(command);
   add_format_option(command, &flags->format);
-  command->callback([=] {
-    request->set_sweep_id(*sweep_id);
-    request->set_mu(*mu);
-    request->set_gamma0(*gamma0);
-    request->set_sample(*sample);
+  command->callback([flags] {
+    v1::CyclesRequest request;
+    request.set_sweep_id(flags->sweep_id);
+    request.set_mu(flags->mu);
+    request.set_gamma0(flags->gamma0);
+    request.set_sample(flags->sample);
     ServiceConnection connection(flags->connection);
     v1::CyclesResponse response;
-    check_rpc(connection.stub().Cycles(connection.unary_context().get(), *request, &response),
-              "cycles " + *sweep_id);
+    check_rpc(connection.stub().Cycles(connection.unary_context().get(), request, &response),
+              "cycles " + flags->sweep_id);
     write_table(cycles_table(response, flags->format == OutputFormat::kTable), flags->format);
   });
 }
 
 void add_cancel(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
-  auto sweep_id = std::make_shared<std::string>();
   CLI::App* command = app.add_subcommand("cancel", "cancel a sweep's queued and running jobs");
-  command->add_option("sweep", *sweep_id, "sweep id")->required();
+  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
   flags->connection.add_to(command);
-  command->callback([flags, sweep_id] {
+  command->callback([flags] {
     ServiceConnection connection(flags->connection);
     v1::CancelRequest request;
-    request.set_sweep_id(*sweep_id);
+    request.set_sweep_id(flags->sweep_id);
     v1::CancelResponse response;
     check_rpc(connection.stub().Cancel(connection.unary_context().get(), request, &response),
-              "cancel " + *sweep_id);
+              "cancel " + flags->sweep_id);
     std::fprintf(stderr, "cancelled %d jobs of sweep %s\n", response.jobs_cancelled(),
-                 sweep_id->c_str());
+                 flags->sweep_id.c_str());
   });
 }
 
