@@ -179,7 +179,7 @@ class JobReporter {
   Outcome send(v1::JobReport report) {
     report.set_job_id(job_id_);
     report.set_lease_id(lease_id_);
-    Backoff backoff(milliseconds(100), milliseconds(5000));
+    std::optional<Backoff> backoff;  // made on the first failure: most reports get through
     while (true) {
       if (!stream_) open();
       report.set_sequence(++sequence_);
@@ -214,7 +214,8 @@ class JobReporter {
                      job_id_);
         return Outcome::kGaveUp;
       }
-      const milliseconds wait = backoff.next();
+      if (!backoff) backoff.emplace(milliseconds(100), milliseconds(5000));
+      const milliseconds wait = backoff->next();
       spdlog::warn("job {}: report stream broken ({}); retrying in {} ms", job_id_,
                    status.error_message(), wait.count());
       // Waiting on the channel rather than sleeping resends as soon as the server is back. A
