@@ -98,6 +98,7 @@ Server::Server(ServerOptions options) : impl_(std::make_unique<Impl>(std::move(o
 Server::~Server() { shutdown(); }
 
 void Server::start() {
+  if (impl_->server) throw std::runtime_error("the server is already started");
   const ServerOptions& options = impl_->options;
   if (options.lease_seconds < 1 || options.lease_seconds > 86400) {
     throw std::runtime_error("lease seconds must be in [1, 86400], got " +
@@ -163,6 +164,8 @@ void Server::shutdown() {
     impl_->stopping = true;
   }
   server_log().info("granrheo-server shutting down");
+  // Load balancers and probes see the server leave before its calls end.
+  if (auto* health = impl_->server->GetHealthCheckService()) health->SetServingStatus(false);
   impl_->queue->close();
   impl_->stop_sweeper.notify_all();
   impl_->server->Shutdown(std::chrono::system_clock::now() + kShutdownGrace);

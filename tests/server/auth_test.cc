@@ -218,6 +218,14 @@ TEST(ServerStart, RefusesEmptyOrSharedTokens) {
   EXPECT_THROW(Server(options).start(), std::runtime_error);
 }
 
+TEST(ServerStart, RefusesASecondStart) {
+  testing::ScratchDir dir;
+  Server server(testing::loopback_options(dir));
+  server.start();
+  EXPECT_THROW(server.start(), std::runtime_error);
+  EXPECT_GT(server.port(), 0) << "the first start still serves";
+}
+
 TEST(ServerStart, LoopbackAddresses) {
   EXPECT_TRUE(is_loopback_address("127.0.0.1:50051"));
   EXPECT_TRUE(is_loopback_address("127.1.2.3:1"));
