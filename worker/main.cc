@@ -77,12 +77,20 @@ int main(int argc, char** argv) {
   }
   spdlog::set_level(spdlog::level::from_str(log_level));
 
+  // A missing or unreadable token is bad usage (exit 2), like a bad flag.
   try {
     options.token = load_token(token_file);
-    if (options.token.empty()) {
-      throw std::runtime_error(
-          "no worker token: give --token-file or set GRANRHEO_WORKER_TOKEN / GRANRHEO_TOKEN");
-    }
+  } catch (const std::exception& error) {
+    std::fprintf(stderr, "granrheo-worker: %s\n", error.what());
+    return 2;
+  }
+  if (options.token.empty()) {
+    std::fprintf(stderr,
+                 "granrheo-worker: no worker token: give --token-file or set "
+                 "GRANRHEO_WORKER_TOKEN / GRANRHEO_TOKEN\n");
+    return 2;
+  }
+  try {
     // Signals go to one thread that turns them into stop(): the jobs' threads never see them.
     sigset_t stop_signals;
     sigemptyset(&stop_signals);
