@@ -20,7 +20,10 @@ struct ServerOptions {
   std::string tls_cert_file;
   std::string tls_key_file;
   int lease_seconds = 60;  // a lease not renewed by a report within this expires
-  int max_attempts = 3;    // expired or failed attempts before a job fails for good
+  // Leases of a job (the first and its retries) before one that expires fails it for good;
+  // a worker's JobFailure fails it at once (the engine is deterministic). A Release does
+  // not count.
+  int max_attempts = 3;
 };
 
 // True for addresses only this machine can reach: 127.x.y.z, ::1, localhost, unix: sockets.
