@@ -6,6 +6,7 @@
 #include <signal.h>
 
 #include <cstdio>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <set>
@@ -169,8 +170,19 @@ TEST_F(ServiceEndToEnd, AKilledServerRestartedOnItsFileLosesNoAcknowledgedRow) {
   const std::set<std::vector<std::string>> stored(after.begin(), after.end());
   for (const auto& row : before) EXPECT_TRUE(stored.count(row)) << "lost row of job " << row[0];
   EXPECT_EQ(after.size(), 16u);
-  EXPECT_EQ(query_int("SELECT COUNT(*) FROM jobs WHERE attempts <> 1"), 0)
-      << "a job was computed twice";
+  // Nothing computed twice: no job was started by more than one worker. (The server's attempt
+  // count may still say 2 for a job whose lease the kill caught between its commit and its
+  // answer: no worker ever ran that lease, and it expired.)
+  std::map<std::string, int> starts;
+  const std::regex leased("job ([^:]+): leased");
+  for (const std::string name : {"w1", "w2"}) {
+    const std::string log = workers_[name]->output();
+    for (std::sregex_iterator match(log.begin(), log.end(), leased), end; match != end; ++match) {
+      ++starts[(*match)[1]];
+    }
+  }
+  EXPECT_EQ(starts.size(), 4u);
+  for (const auto& [job, count] : starts) EXPECT_EQ(count, 1) << "job " << job << " ran twice";
   expect_results_match_local_runs(results_json(sweep), kSlowProtocol, 4);
 }
 
