@@ -1,3 +1,7 @@
+# The CLI's grid parser on its own (no processes).
+granrheo_add_test(service_grid_test SOURCES grid_test.cc ${PROJECT_SOURCE_DIR}/client/service_sweep.cc
+                  LIBS granrheo_worker_lib CLI11::CLI11 LABELS worker)
+
 # End-to-end tests: real granrheo-server, granrheo-worker and granrheo processes on loopback.
 if(TARGET granrheo-server AND TARGET granrheo-worker AND TARGET granrheo)
   add_library(granrheo_e2e_harness STATIC harness.cc)
