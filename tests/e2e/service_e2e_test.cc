@@ -229,6 +229,39 @@ TEST_F(ServiceEndToEnd, ASigtermedWorkerHandsItsJobBackAndItResumesFromTheCheckp
   EXPECT_EQ(cycle_rows(), 6);
 }
 
+TEST_F(ServiceEndToEnd, AJobThatCannotBePreparedFailsWithTheEnginesReason) {
+  start_server();
+  start_worker("w1");
+  // Ten relaxation steps cannot bring the packing down to T_K < 1e-20.
+  const std::string sweep =
+      submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--cycles", "2", "--prep-relax-max-steps",
+                     "10", "--prep-relax-temperature", "1e-20"},
+                    kFastProtocol));
+  const CommandResult watched = cli({"watch", sweep});
+  EXPECT_EQ(watched.exit_code, 5) << watched.err;
+  EXPECT_NE(watched.err.find("preparation_failed"), std::string::npos) << watched.err;
+  EXPECT_EQ(query_rows("SELECT state FROM jobs")[0][0], "failed");
+  EXPECT_EQ(cycle_rows(), 0) << "a failed job stores no numbers";
+}
+
+TEST_F(ServiceEndToEnd, CancelStopsARunningJob) {
+  start_server();
+  Process& worker = start_worker("w1");
+  const std::string sweep =
+      submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--cycles", "20"}, kSlowProtocol));
+  ASSERT_TRUE(wait_until([&] { return cycle_rows() >= 1; }, seconds(60)));
+  const CommandResult cancelled = cli({"cancel", sweep});
+  ASSERT_EQ(cancelled.exit_code, 0) << cancelled.err;
+  EXPECT_NE(cancelled.err.find("cancelled 1 jobs"), std::string::npos) << cancelled.err;
+  EXPECT_EQ(cli({"watch", sweep}).exit_code, 5);
+  ASSERT_TRUE(wait_until([&] { return worker.output().find(": cancelled") != std::string::npos; },
+                         seconds(30)))
+      << worker.output();
+  EXPECT_LT(cycle_rows(), 20);
+  const json status = json::parse(cli({"status", sweep, "--format", "json"}).out);
+  EXPECT_EQ(status[0]["state"], "cancelled");
+}
+
 TEST_F(ServiceEndToEnd, WorkersAndTheCliReachATlsServerWithItsCertificate) {
   if (!use_tls()) GTEST_SKIP() << "no openssl command to make a certificate";
   start_server();
