@@ -18,10 +18,8 @@
 // dt, but keeps the explicit damping stable up to eta dt / m_t < 2 (m_t the tangential
 // effective mass m/6 of two small disks: dt < 0.17). An Euler-predicted velocity
 // v(n+1/2) + dt/2 a(n) at the force time is second order but halves that limit (the recurrence
-// for v' = -lambda v is stable only for lambda dt < 1), and frictional packings at dt = 0.05
-// then go quietly unstable in the tangential direction (measured: spurious sliding, a shear
-// work 1e2 times smaller than the booked dissipation at N = 64, mu = 0.5). docs/engine.md has
-// the measured orders.
+// for v' = -lambda v is stable only for lambda dt < 1), which the tangential dashpots of a
+// frictional packing exceed at dt = 0.05. docs/engine.md has the measured orders.
 // Dissipation is booked with the integer-time velocity v(n+1) = (v(n+1/2) + v(n+3/2)) / 2
 // (SPEC.md "Energy balance"): the force loop sums the dissipative forces per particle (normal
 // dashpots; tangential dashpots of sticking contacts together with the Coulomb force of sliding
