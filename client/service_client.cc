@@ -3,6 +3,7 @@
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -55,6 +56,10 @@ ServiceConnection::ServiceConnection(const ConnectionFlags& flags) {
   if (!flags.db.empty()) {
     if (!flags.server.empty()) {
       throw CommandError(kExitUsage, "--db and --server exclude each other");
+    }
+    // Reading a file that is not there would create an empty database: refuse instead.
+    if (!std::filesystem::exists(flags.db)) {
+      throw CommandError(kExitUsage, "--db: no such file " + flags.db);
     }
     embedded_ = std::make_unique<EmbeddedServer>(flags.db);
     token_ = embedded_->client_token();

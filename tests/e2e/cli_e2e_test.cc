@@ -72,6 +72,17 @@ TEST(Cli, NoTokenIsAUsageError) {
   EXPECT_NE(result.err.find("token"), std::string::npos) << result.err;
 }
 
+TEST(Cli, DbOfAMissingFileIsAUsageErrorAndCreatesNothing) {
+  char folder_template[] = "/tmp/granrheo-nodb-XXXXXX";
+  ASSERT_NE(mkdtemp(folder_template), nullptr);
+  const std::string folder = folder_template;
+  const CommandResult result = granrheo({"status", "--db", "missing.db"}, {}, folder);
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("missing.db"), std::string::npos) << result.err;
+  EXPECT_NE(run_command({"/usr/bin/test", "-e", folder + "/missing.db"}).exit_code, 0);
+  run_command({"/bin/rm", "-rf", folder});
+}
+
 TEST(Cli, LocalThenStatusAndResultsReadTheSameFile) {
   char folder_template[] = "/tmp/granrheo-local-XXXXXX";
   ASSERT_NE(mkdtemp(folder_template), nullptr);
