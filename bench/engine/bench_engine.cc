@@ -89,8 +89,9 @@ engine::Params paper_system(int n, double omega) {
 }
 
 engine::Packing cached_packing(const engine::Params& params, const fs::path& cache) {
-  const fs::path file =
-      cache / ("N" + std::to_string(params.n_particles) + "_phi0.87_mu1_seed1.data");
+  char name[64];
+  std::snprintf(name, sizeof name, "N%d_phi0.87_mu1_seed1.data", params.n_particles);
+  const fs::path file = cache / name;
   if (fs::exists(file)) {
     std::ifstream in(file);
     return engine::read_lammps_data(in);
