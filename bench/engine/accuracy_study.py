@@ -16,6 +16,7 @@ import argparse
 import json
 import math
 import os
+import statistics
 import subprocess
 import sys
 
@@ -152,6 +153,25 @@ def command_report(args):
                 cells.append(f"{last[key]:.5g}")
                 cells.append(pct(relative(last[key], previous[key])) if previous else "-")
                 cells.append(pct(relative(last[key], reference[key])) if reference else "-")
+            print("| " + " | ".join(cells) + " |")
+
+    # Cycle-to-cycle scatter: a small packing keeps rearranging now and then, so the last cycle
+    # alone can mislead; the mean and standard deviation over the last half of the cycles show
+    # how far a single cycle's number is from the run's typical value.
+    print("\nMean and standard deviation over the last half of the cycles:\n")
+    print("| dt | omega | " + " | ".join(f"{label} mean | sd" for _, label in QUANTITIES) + " |")
+    print("|---|---|" + "---|---|" * len(QUANTITIES))
+    for omega in OMEGAS:
+        for dt in DTS:
+            r = runs[(dt, omega)]
+            if not r:
+                continue
+            half = r["cycles"][len(r["cycles"]) // 2:]
+            cells = [f"{dt}", f"{omega:g}"]
+            for key, _ in QUANTITIES:
+                values = [c[key] for c in half]
+                cells += [f"{statistics.mean(values):.5g}",
+                          f"{statistics.stdev(values) if len(values) > 1 else 0:.2g}"]
             print("| " + " | ".join(cells) + " |")
 
     # Does a number still move between the two smallest omegas by more than its target?
