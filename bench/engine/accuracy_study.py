@@ -127,6 +127,16 @@ def pct(x):
     return "-" if x is None or math.isnan(x) else f"{100 * x:+.2f}%"
 
 
+def late_mean(run, key):
+    """Mean over the last half of a run's cycles, where the start-up transient has died out."""
+    half = run["cycles"][len(run["cycles"]) // 2:]
+    return statistics.mean(c[key] for c in half)
+
+
+def late_means(run):
+    return {key: late_mean(run, key) for key, _ in QUANTITIES} if run else None
+
+
 def command_report(args):
     runs = {(dt, omega): load(args, run_name(dt, omega)) for dt in DTS for omega in OMEGAS}
     reference = runs[(min(DTS), min(OMEGAS))]
@@ -158,9 +168,12 @@ def command_report(args):
     # Cycle-to-cycle scatter: a small packing keeps rearranging now and then, so the last cycle
     # alone can mislead; the mean and standard deviation over the last half of the cycles show
     # how far a single cycle's number is from the run's typical value.
-    print("\nMean and standard deviation over the last half of the cycles:\n")
-    print("| dt | omega | " + " | ".join(f"{label} mean | sd" for _, label in QUANTITIES) + " |")
-    print("|---|---|" + "---|---|" * len(QUANTITIES))
+    reference_means = late_means(reference)
+    print("\nMean and standard deviation over the last half of the cycles, and the error of the "
+          "mean against the reference's mean:\n")
+    print("| dt | omega | " + " | ".join(f"{label} mean | sd | err" for _, label in QUANTITIES)
+          + " |")
+    print("|---|---|" + "---|---|---|" * len(QUANTITIES))
     for omega in OMEGAS:
         for dt in DTS:
             r = runs[(dt, omega)]
@@ -170,13 +183,16 @@ def command_report(args):
             cells = [f"{dt}", f"{omega:g}"]
             for key, _ in QUANTITIES:
                 values = [c[key] for c in half]
-                cells += [f"{statistics.mean(values):.5g}",
-                          f"{statistics.stdev(values) if len(values) > 1 else 0:.2g}"]
+                mean = statistics.mean(values)
+                cells += [f"{mean:.5g}",
+                          f"{statistics.stdev(values) if len(values) > 1 else 0:.2g}",
+                          pct(relative(mean, reference_means[key])) if reference_means else "-"]
             print("| " + " | ".join(cells) + " |")
 
     # Does a number still move between the two smallest omegas by more than its target?
-    print("\nChange between omega = 3e-4 and 1e-4 (dt = 0.025) against the target error:\n")
-    slow, slower = runs[(min(DTS), OMEGAS[-2])], runs[(min(DTS), OMEGAS[-1])]
+    print("\nChange of the late-cycle means between omega = 3e-4 and 1e-4 (dt = 0.025) against "
+          "the target error:\n")
+    slow, slower = late_means(runs[(min(DTS), OMEGAS[-2])]), late_means(runs[(min(DTS), OMEGAS[-1])])
     for key, label in QUANTITIES:
         if slow and slower:
             change = relative(slow[key], slower[key])
@@ -194,7 +210,8 @@ def command_report(args):
                 for key, _ in QUANTITIES}
 
     limit = (extrapolate(slow, OMEGAS[-2], slower, OMEGAS[-1]) if slow and slower else None)
-    print("\nExtrapolation to omega -> 0 (linear in omega, dt = 0.05) against single runs, errors "
+    print("\nExtrapolation of the late-cycle means to omega -> 0 (linear in omega, dt = 0.05) "
+          "against single runs, errors "
           f"relative to the omega -> 0 limit from omega = {OMEGAS[-2]:g}, {OMEGAS[-1]:g} at dt = "
           f"{min(DTS)}" + (": " + ", ".join(f"{l} = {limit[k]:.5g}" for k, l in QUANTITIES)
                            if limit else " (not finished)") + ":\n")
@@ -202,15 +219,16 @@ def command_report(args):
           + " |")
     print("|---|---|" + "---|" * len(QUANTITIES))
     for fast, slower_omega in zip(OMEGAS, OMEGAS[1:]):
-        a, b = runs[(0.05, fast)], runs[(0.05, slower_omega)]
-        if not (a and b and limit):
+        run_a, run_b = runs[(0.05, fast)], runs[(0.05, slower_omega)]
+        if not (run_a and run_b and limit):
             continue
+        a, b = late_means(run_a), late_means(run_b)
         extrapolated = extrapolate(a, fast, b, slower_omega)
-        cost = (a["steps"] + b["steps"]) * n
+        cost = (run_a["steps"] + run_b["steps"]) * n
         print(f"| extrapolated from {fast:g} and {slower_omega:g} | {cost:.3g} | "
               + " | ".join(pct(relative(extrapolated[k], limit[k])) for k, _ in QUANTITIES)
               + " |")
-        print(f"| single run at {slower_omega:g} | {b['steps'] * n:.3g} | "
+        print(f"| single run at {slower_omega:g} | {run_b['steps'] * n:.3g} | "
               + " | ".join(pct(relative(b[k], limit[k])) for k, _ in QUANTITIES) + " |")
 
     # LAMMPS at omega = 1e-3 against granrheo's two contact laws, cycle by cycle, for both
