@@ -81,10 +81,13 @@ def lammps(args, packing, cycles, sllod_start):
         for line in f:
             if line.startswith("#"):
                 continue
-            step, sigma_sin, sigma_cos, _ = line.split()
-            cycles_out.append({"cycle": len(cycles_out) + 1,
-                               "storage_modulus": 2 * float(sigma_sin) / GAMMA0,
-                               "loss_modulus": 2 * float(sigma_cos) / GAMMA0})
+            columns = line.split()  # step, <sigma sin>, <sigma cos>, <sigma>[, <Z>]
+            cycle = {"cycle": len(cycles_out) + 1,
+                     "storage_modulus": 2 * float(columns[1]) / GAMMA0,
+                     "loss_modulus": 2 * float(columns[2]) / GAMMA0}
+            if len(columns) > 4:
+                cycle["contacts"] = float(columns[4])
+            cycles_out.append(cycle)
     with open(path, "w") as f:
         json.dump({"cycles": cycles_out}, f)
 
