@@ -196,10 +196,9 @@ bool ServiceTest::use_tls() {
   const std::string key = folder_ + "/server.key", certificate = folder_ + "/server.crt";
   const CommandResult made =
       run_command({"/usr/bin/openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days",
-                   "1", "-subj", "/CN=localhost", "-addext", "subjectAltName=DNS:localhost",
+                   "1", "-subj", "/CN=localhost", "-addext", "subjectAltName=IP:127.0.0.1",
                    "-keyout", key, "-out", certificate});
   if (made.exit_code != 0) return false;
-  server_host_ = "localhost";
   server_tls_flags_ = {"--tls-cert", certificate, "--tls-key", key};
   client_tls_flags_ = {"--tls-ca", certificate};
   return true;
@@ -226,15 +225,19 @@ void ServiceTest::start_server(int lease_seconds, const std::vector<std::string>
   server_ = std::make_unique<Process>(
       argv, folder_ + "/server-" + std::to_string(++server_starts_) + ".log");
   const std::regex listening("listening on port ([0-9]+)");
-  std::smatch match;
+  int bound_port = 0;
   ASSERT_TRUE(wait_until(
       [&] {
+        // The match points into `log`: take the port out before `log` goes away.
         const std::string log = server_->output();
-        return std::regex_search(log, match, listening);
+        std::smatch match;
+        if (!std::regex_search(log, match, listening)) return false;
+        bound_port = std::stoi(match[1]);
+        return true;
       },
       std::chrono::seconds(30)))
       << server_->output();
-  port_ = std::stoi(match[1]);
+  port_ = bound_port;
 }
 
 void ServiceTest::kill_server() {

@@ -72,11 +72,12 @@ class ServiceTest : public testing::Test {
   // Starts granrheo-worker `name` (its --worker-id and log name) running one job at a time.
   Process& start_worker(const std::string& name, const std::vector<std::string>& extra = {});
 
-  // Serves TLS from a fresh self-signed certificate for "localhost" (made with the openssl
-  // command; false when it cannot be made): workers and the CLI then reach the server as
-  // localhost:PORT with that certificate as their CA. REQUIRES: before start_server().
+  // Serves TLS from a fresh self-signed certificate for 127.0.0.1 (made with the openssl
+  // command; false when it cannot be made), which workers and the CLI then take as their CA.
+  // An IP rather than "localhost": resolving a name goes through c-ares, whose one small leak
+  // would fail the sanitizer build. REQUIRES: before start_server().
   bool use_tls();
-  std::string server_address() const { return server_host_ + ":" + std::to_string(port_); }
+  std::string server_address() const { return "127.0.0.1:" + std::to_string(port_); }
 
   // `granrheo ARGS --server ... --token-file ...`.
   CommandResult cli(std::vector<std::string> arguments) const;
@@ -92,7 +93,6 @@ class ServiceTest : public testing::Test {
   std::string folder_, db_path_, client_token_file_, worker_token_file_;
   int port_ = 0;
   int server_starts_ = 0;
-  std::string server_host_ = "127.0.0.1";
   std::vector<std::string> server_tls_flags_,
       client_tls_flags_;  // each start logs to its own file: server-1.log, server-2.log, ...
   std::unique_ptr<Process> server_;
