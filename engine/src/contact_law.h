@@ -107,17 +107,19 @@ inline ContactResult evaluate_contact(const ContactCoefficients& c, double dx, d
     } else {
       // LAMMPS `tangential linear_history` (pair_granular.cpp, 29 Sep 2021): the history
       // advances first; the cap is mu |F_el + F_damp| on spring + dashpot; when sliding the
-      // spring is reset so that spring + dashpot equals the cap, except on a contact whose
-      // history was zero before this step, which LAMMPS gives no tangential force. In 2D the
-      // history stays along t_ij, so LAMMPS's rotation into the tangent plane (which keeps
-      // its magnitude) leaves the scalar u_t unchanged. Torque arm r_i - delta/2.
+      // spring is reset so that spring + dashpot equals the cap. LAMMPS tests the history
+      // after this step's update, so a contact that slides on the step it forms is capped and
+      // reset too; only a history that is exactly zero after the update gets no tangential
+      // force (history_test.cc checks this against LAMMPS). In 2D the history stays along
+      // t_ij, so LAMMPS's rotation into the tangent plane (which keeps its magnitude) leaves
+      // the scalar u_t unchanged. Torque arm r_i - delta/2.
       const double previous = ut;
       ut += vt * dt;
       const double trial = -(c.kt * ut + c.eta_t * vt);
       const double critical = c.mu * std::fabs(fn);
       if (std::fabs(trial) > critical) {
         out.sliding = true;
-        if (previous != 0.0) {
+        if (ut != 0.0) {
           ft = trial >= 0.0 ? critical : -critical;
           ut = -(ft + c.eta_t * vt) / c.kt;
         }

@@ -137,14 +137,15 @@ TEST(LammpsLaw, ResetsSpringWhenSlidingAndCapsSpringPlusDashpot) {
   EXPECT_NEAR(ut, (cap - c.eta_t * vt) / c.kt, 1e-14);
   // Torque arm r_i - delta/2 = 0.5 - 0.005.
   EXPECT_NEAR(r.torque_i, 0.495 * cap, 1e-15);
-  // A contact with no history yet gets no tangential force when its trial exceeds the cap,
-  // as in LAMMPS, and keeps the advanced history.
+  // A contact with no history yet that slides on its first evaluation gets the cap too: LAMMPS
+  // tests the history after its update (0.05 here), and resets it.
   double fresh = 0.0;
   const ContactResult first = evaluate_contact<true, ContactLaw::kLammps>(
       c, dx, 0.0, dx * dx, 1.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.05, fresh);
+  const double elastic_cap = c.mu * c.kn * 0.01;
   EXPECT_TRUE(first.sliding);
-  EXPECT_EQ(first.fy, 0.0);
-  EXPECT_DOUBLE_EQ(fresh, 0.05);
+  EXPECT_NEAR(first.fy, -elastic_cap, 1e-15);
+  EXPECT_NEAR(fresh, (elastic_cap - c.eta_t * 1.0) / c.kt, 1e-13);
 }
 
 TEST(Symmetry, TorquesFollowTheLawAndLammpsConservesAngularMomentum) {

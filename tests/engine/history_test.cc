@@ -133,5 +133,49 @@ INSTANTIATE_TEST_SUITE_P(Laws, HistoryCarry,
                            return info.param == ContactLaw::kPaper ? "Paper" : "Lammps";
                          });
 
+// LAMMPS's `tangential linear_history` (pair_granular.cpp, 29 Sep 2021) caps a sliding
+// contact when its history AFTER this step's update is non-zero, so a contact that slides on
+// the very step it forms gets the cap mu |F_n| (a fresh history has just become v_t dt). The
+// reference is Debian's LAMMPS on two d0 disks, the second hitting the first obliquely:
+//   read_data (box 20 x 20; disk 1 at (5, 5) at rest, disk 2 at (6.01, 5) with v = (-0.5, 1))
+//   set type * density/disc 1.2732395447351628
+//   pair_style granular
+//   pair_coeff * * hooke 1.0 1.0 tangential linear_history 0.2 1.0 0.5 damping velocity
+//   fix 1 all nve/sphere disc ; fix 2 all enforce2d ; timestep 0.05
+//   dump d all custom 1 two.dump id fx fy tqz omegaz  (format %.12g) ; run 3
+// Disk 1's force, torque and spin after steps 1-3; the pair touches from step 1 on.
+TEST(LammpsFreshContact, SlidingOnItsFirstStepGetsTheCapAsInLammps) {
+  struct Reference {
+    double fx, fy, torque, spin;
+  };
+  const Reference lammps[3] = {
+      {-0.473518878704, 0.207457528541, 0.114010804774, 0.0228021609548},
+      {-0.400224607707, 0.151182924735, 0.0925504301607, 0.0641144079418},
+      {-0.325578868155, 0.103799125389, 0.0728333440183, 0.0971911627776},
+  };
+  Packing packing;
+  packing.box_length = 20.0;
+  packing.x = {5.0, 6.01};
+  packing.y = {5.0, 5.0};
+  packing.vx = {0.0, -0.5};
+  packing.vy = {0.0, 1.0};
+  packing.spin = {0.0, 0.0};
+  packing.diameter = {1.0, 1.0};
+  ContactCoefficients coefficients;
+  coefficients.mu = 0.5;
+  coefficients.law = ContactLaw::kLammps;
+  Dynamics dynamics(packing, coefficients, kNeighbourSkin);
+  dynamics.initialize(0.0, 0.0, kDt);
+  for (const Reference& expected : lammps) {
+    dynamics.step(kDt, 0.0, 0.0, 0.0);
+    const int first = dynamics.slot(0);
+    // 12 significant digits in the dump.
+    EXPECT_NEAR(dynamics.force_x(first), expected.fx, 1e-11);
+    EXPECT_NEAR(dynamics.force_y(first), expected.fy, 1e-11);
+    EXPECT_NEAR(dynamics.torque_on(first), expected.torque, 1e-11);
+    EXPECT_NEAR(dynamics.spin[first], expected.spin, 1e-11);
+  }
+}
+
 }  // namespace
 }  // namespace granrheo::engine::detail
