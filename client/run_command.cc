@@ -14,6 +14,7 @@
 
 #include "client/commands.h"
 #include "client/progress_bar.h"
+#include "client/protocol_options.h"
 #include "client/run_report.h"
 #include "client/table.h"
 #include "client/xyz_writer.h"
@@ -215,8 +216,7 @@ engine::JobResult shear(const RunOptions& options, const engine::Params& params,
 }
 
 void run_command(const RunOptions& options, const CLI::App& command) {
-  engine::Params params = options.params;
-  engine::parse_contact_law(options.contact_law, &params.contact_law);
+  engine::Params params = with_contact_law(options.params, options.contact_law);
   const bool have_packing = !options.packing_path.empty();
   engine::Packing packing;
   if (have_packing) packing = read_packing(options, command, &params);
@@ -256,52 +256,8 @@ void add_run_command(CLI::App& app) {
   };
   option("--mu", p.mu, "Coulomb friction coefficient mu (>= 0)");
   option("--gamma0", p.gamma0, "Strain amplitude gamma0, in (0, 1]");
-  option("--omega", p.omega,
-         "Angular frequency omega in 1/t0, in (0, 1]; the paper's quasi-static "
-         "value is 1e-4 (one cycle = 2 pi / omega)");
-  option("--cycles", p.cycles, "Number of shear cycles N_c");
-  option("--dt", p.dt,
-         "Time step in t0; the engine uses T / ceil(T / dt) so that a cycle is a "
-         "whole number of steps. Safe range (0, 0.15]");
-  option("--N", p.n_particles, "Number of disks");
-  option("--phi", p.phi, "Packing fraction (area of the disks / L^2), in (0, 0.95)");
   option("--seed", p.seed, "Random seed of the preparation (the job's sample)");
-  option("--kn", p.kn, "Normal spring constant (the unit of stress)");
-  option("--kt", p.kt, "Tangential spring constant");
-  option("--eta-n", p.eta_n, "Normal dashpot coefficient (velocity damping)");
-  option("--eta-t", p.eta_t, "Tangential dashpot coefficient");
-  option("--contact", options->contact_law,
-         "Tangential contact law: 'paper' (Coulomb cap on the trial force, spring "
-         "frozen while sliding) or 'lammps' (LAMMPS's linear_history, for "
-         "cross-checking only)")
-      ->check(CLI::IsMember({"paper", "lammps"}));
-  option("--msd-reference", p.msd_reference_cycle,
-         "Reference cycle n0 of the MSD (paper: 100); D needs 100 cycles past it");
-  command
-      ->add_option("--trajectory-particles", p.trajectory_particles,
-                   "Particle ids (0-based, comma separated) whose non-affine trajectory x~, y~ "
-                   "is sampled over the last two cycles (in --format json)")
-      ->delimiter(',');
-  option("--trajectory-samples", p.trajectory_samples_per_cycle,
-         "Samples per cycle of those trajectories");
-  command->add_flag("--early-stop", p.early_stop.enabled,
-                    "End the job early once it is periodic: dr/gamma0 and the cycle-to-cycle "
-                    "change of G', G'' below the tolerances for --early-stop-cycles cycles");
-  option("--early-stop-dr", p.early_stop.dr_tolerance, "dr/gamma0 tolerance (d0)");
-  option("--early-stop-modulus", p.early_stop.modulus_tolerance,
-         "Relative tolerance on the cycle-to-cycle change of G' and G''");
-  option("--early-stop-cycles", p.early_stop.consecutive_cycles,
-         "Cycles in a row that must meet the tolerances");
-  option("--prep-phi-initial", p.preparation.phi_initial,
-         "Preparation: packing fraction of the random start (overlaps allowed)");
-  option("--prep-phi-step", p.preparation.phi_step,
-         "Preparation: increase of phi per affine compression");
-  option("--prep-steps", p.preparation.steps_per_compression,
-         "Preparation: MD steps after each compression");
-  option("--prep-relax-max-steps", p.preparation.relax_max_steps,
-         "Preparation: step budget of the final relaxation; failing it is an error");
-  option("--prep-relax-temperature", p.preparation.relax_temperature,
-         "Preparation: relax until T_K = sum |p|^2 / (m N) is below this (kn d0^2)");
+  add_protocol_options(command, &p, &options->contact_law);
   command
       ->add_option("--packing", options->packing_path,
                    "Shear this packing instead of preparing one: a LAMMPS data file "

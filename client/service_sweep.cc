@@ -7,6 +7,7 @@
 #include <cstdlib>
 
 #include "client/commands.h"
+#include "client/protocol_options.h"
 #include "granrheo/engine/params.h"
 #include "worker/job_params.h"
 
@@ -73,12 +74,6 @@ void append_log_range(const std::string& field, const std::string& item,
   }
 }
 
-// Sets a proto field only when its flag was given, so that the server's defaults apply.
-template <typename Setter, typename Value>
-void set_if_given(const CLI::Option* option, const Value& value, Setter setter) {
-  if (option->count() > 0) setter(value);
-}
-
 }  // namespace
 
 std::vector<double> parse_grid(const std::string& field, const std::string& text) {
@@ -108,46 +103,7 @@ void SweepFlags::add_to(CLI::App* command) {
       ->capture_default_str();
   command->add_option("--name", name_, "a name for the sweep");
   command->add_option("--priority", priority_, "higher runs first")->capture_default_str();
-  n_particles_option_ = command->add_option("--N", n_particles_, "particles (default 1000)");
-  phi_option_ = command->add_option("--phi", phi_, "packing fraction (default 0.87)");
-  omega_option_ = command->add_option("--omega", omega_, "angular frequency (default 1e-4)");
-  dt_option_ = command->add_option("--dt", dt_, "time step (default 0.05)");
-  cycles_option_ = command->add_option("--cycles", cycles_, "shear cycles (default 10)");
-  kn_option_ = command->add_option("--kn", kn_, "normal stiffness (default 1)");
-  kt_option_ = command->add_option("--kt", kt_, "tangential stiffness (default 0.2)");
-  eta_n_option_ = command->add_option("--eta-n", eta_n_, "normal damping (default 1)");
-  eta_t_option_ = command->add_option("--eta-t", eta_t_, "tangential damping (default 1)");
-  contact_option_ =
-      command->add_option("--contact", contact_, "tangential law: paper (default) or lammps");
-  phi_initial_option_ = command->add_option("--prep-phi-initial", phi_initial_,
-                                            "preparation: start phi (default 0.75)");
-  phi_step_option_ = command->add_option("--prep-phi-step", phi_step_,
-                                         "preparation: compression step (default 1e-4)");
-  steps_per_compression_option_ =
-      command->add_option("--prep-steps", steps_per_compression_,
-                          "preparation: MD steps after each compression (default 20)");
-  relax_max_steps_option_ =
-      command->add_option("--prep-relax-max-steps", relax_max_steps_,
-                          "preparation: relaxation step budget (default 2e6)");
-  relax_temperature_option_ = command->add_option("--prep-relax-temperature", relax_temperature_,
-                                                  "preparation: target T_K (default 1e-8)");
-  msd_reference_cycle_option_ = command->add_option("--msd-reference", msd_reference_cycle_,
-                                                    "MSD reference cycle n0 (default 0)");
-  command
-      ->add_option("--trajectory-particles", trajectory_particles_,
-                   "particle ids whose non-affine trajectory is sampled")
-      ->delimiter(',');
-  trajectory_samples_option_ = command->add_option("--trajectory-samples", trajectory_samples_,
-                                                   "trajectory samples per cycle (default 200)");
-  command->add_flag("--early-stop", early_stop_, "end a job once it reaches a periodic state");
-  early_stop_dr_option_ = command->add_option("--early-stop-dr", early_stop_dr_,
-                                              "early stop: dr/gamma0 tolerance (default 1e-3)");
-  early_stop_modulus_option_ =
-      command->add_option("--early-stop-modulus", early_stop_modulus_,
-                          "early stop: relative G', G'' change tolerance (default 1e-3)");
-  early_stop_cycles_option_ =
-      command->add_option("--early-stop-cycles", early_stop_cycles_,
-                          "early stop: consecutive quiet cycles (default 3)");
+  add_protocol_options(command, &params_, &contact_law_);
 }
 
 v1::SweepSpec SweepFlags::to_spec() const {
@@ -162,52 +118,12 @@ v1::SweepSpec SweepFlags::to_spec() const {
     throw CommandError(kExitUsage, "samples: must be >= 1, got " + std::to_string(samples_));
   }
 
-  v1::Protocol& protocol = *spec.mutable_protocol();
-  set_if_given(n_particles_option_, n_particles_, [&](int v) { protocol.set_n_particles(v); });
-  set_if_given(phi_option_, phi_, [&](double v) { protocol.set_phi(v); });
-  set_if_given(omega_option_, omega_, [&](double v) { protocol.set_omega(v); });
-  set_if_given(dt_option_, dt_, [&](double v) { protocol.set_dt(v); });
-  set_if_given(cycles_option_, cycles_, [&](int v) { protocol.set_cycles(v); });
-  set_if_given(kn_option_, kn_, [&](double v) { protocol.set_kn(v); });
-  set_if_given(kt_option_, kt_, [&](double v) { protocol.set_kt(v); });
-  set_if_given(eta_n_option_, eta_n_, [&](double v) { protocol.set_eta_n(v); });
-  set_if_given(eta_t_option_, eta_t_, [&](double v) { protocol.set_eta_t(v); });
-  set_if_given(contact_option_, contact_,
-               [&](const std::string& v) { protocol.set_contact_law(v); });
-  v1::Preparation& preparation = *protocol.mutable_preparation();
-  set_if_given(phi_initial_option_, phi_initial_,
-               [&](double v) { preparation.set_phi_initial(v); });
-  set_if_given(phi_step_option_, phi_step_, [&](double v) { preparation.set_phi_step(v); });
-  set_if_given(steps_per_compression_option_, steps_per_compression_,
-               [&](int v) { preparation.set_steps_per_compression(v); });
-  set_if_given(relax_max_steps_option_, relax_max_steps_,
-               [&](int64_t v) { preparation.set_relax_max_steps(v); });
-  set_if_given(relax_temperature_option_, relax_temperature_,
-               [&](double v) { preparation.set_relax_temperature(v); });
-  set_if_given(msd_reference_cycle_option_, msd_reference_cycle_,
-               [&](int v) { protocol.set_msd_reference_cycle(v); });
-  for (int particle : trajectory_particles_) protocol.add_trajectory_particles(particle);
-  set_if_given(trajectory_samples_option_, trajectory_samples_,
-               [&](int v) { protocol.set_trajectory_samples_per_cycle(v); });
-  if (early_stop_) {
-    v1::EarlyStop& early_stop = *protocol.mutable_early_stop();
-    early_stop.set_enabled(true);
-    set_if_given(early_stop_dr_option_, early_stop_dr_,
-                 [&](double v) { early_stop.set_dr_tolerance(v); });
-    set_if_given(early_stop_modulus_option_, early_stop_modulus_,
-                 [&](double v) { early_stop.set_modulus_tolerance(v); });
-    set_if_given(early_stop_cycles_option_, early_stop_cycles_,
-                 [&](int v) { early_stop.set_consecutive_cycles(v); });
-  }
-
   // Every job of the grid goes through the engine's own range checks (the worker will run
   // exactly these parameters), so the first bad field is named before any server is asked.
-  engine::Params params;
-  try {
-    worker::apply_protocol(protocol, &params);
-  } catch (const std::invalid_argument& error) {
-    throw CommandError(kExitUsage, error.what());
-  }
+  engine::Params params = with_contact_law(params_, contact_law_);
+  *spec.mutable_protocol() = worker::to_protocol(params);
+  // Without --early-stop its tolerances mean nothing: send none, so that the server checks none.
+  if (!params.early_stop.enabled) spec.mutable_protocol()->clear_early_stop();
   for (double mu : spec.mu()) {
     for (double gamma0 : spec.gamma0()) {
       params.mu = mu;

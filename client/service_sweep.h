@@ -7,10 +7,10 @@
 #include <vector>
 
 #include "granrheo.pb.h"
+#include "granrheo/engine/params.h"
 
 namespace CLI {
 class App;
-class Option;
 }  // namespace CLI
 
 namespace granrheo::client {
@@ -26,9 +26,10 @@ class SweepFlags {
  public:
   // Registers the grid, protocol, preparation and bookkeeping flags on `command`.
   void add_to(CLI::App* command);
-  // The sweep the flags describe: only the protocol fields given on the command line are set,
-  // so that the server fills in its defaults. Throws CommandError(kExitUsage) naming the field
-  // when a grid does not parse or a job of the grid is outside the engine's ranges.
+  // The sweep the flags describe, every protocol field set (to the engine's default where
+  // no flag was given: the server's canonical form fills the same defaults). Throws
+  // CommandError(kExitUsage) naming the field when a grid does not parse or a job of the grid is
+  // outside the engine's ranges.
   v1::SweepSpec to_spec() const;
 
  private:
@@ -37,25 +38,9 @@ class SweepFlags {
   uint64_t seed_ = 1;
   std::string name_;
   int priority_ = 0;
-  int n_particles_ = 0, cycles_ = 0, steps_per_compression_ = 0, msd_reference_cycle_ = 0;
-  int trajectory_samples_ = 0, early_stop_cycles_ = 0;
-  int64_t relax_max_steps_ = 0;
-  double phi_ = 0, omega_ = 0, dt_ = 0, kn_ = 0, kt_ = 0, eta_n_ = 0, eta_t_ = 0;
-  double phi_initial_ = 0, phi_step_ = 0, relax_temperature_ = 0;
-  double early_stop_dr_ = 0, early_stop_modulus_ = 0;
-  std::string contact_;
-  std::vector<int> trajectory_particles_;
-  bool early_stop_ = false;
-  // Options whose presence decides whether a protocol field is sent.
-  CLI::Option *n_particles_option_ = nullptr, *phi_option_ = nullptr, *omega_option_ = nullptr,
-              *dt_option_ = nullptr, *cycles_option_ = nullptr, *kn_option_ = nullptr,
-              *kt_option_ = nullptr, *eta_n_option_ = nullptr, *eta_t_option_ = nullptr,
-              *contact_option_ = nullptr, *phi_initial_option_ = nullptr,
-              *phi_step_option_ = nullptr, *steps_per_compression_option_ = nullptr,
-              *relax_max_steps_option_ = nullptr, *relax_temperature_option_ = nullptr,
-              *msd_reference_cycle_option_ = nullptr, *trajectory_samples_option_ = nullptr,
-              *early_stop_dr_option_ = nullptr, *early_stop_modulus_option_ = nullptr,
-              *early_stop_cycles_option_ = nullptr;
+  // The protocol, bound to the same flags as `granrheo run` (client/protocol_options.h).
+  engine::Params params_;
+  std::string contact_law_ = "paper";
 };
 
 }  // namespace granrheo::client

@@ -54,6 +54,35 @@ void apply_protocol(const v1::Protocol& protocol, engine::Params* params) {
   }
 }
 
+v1::Protocol to_protocol(const engine::Params& params) {
+  v1::Protocol protocol;
+  protocol.set_n_particles(params.n_particles);
+  protocol.set_phi(params.phi);
+  protocol.set_omega(params.omega);
+  protocol.set_dt(params.dt);
+  protocol.set_cycles(params.cycles);
+  protocol.set_kn(params.kn);
+  protocol.set_kt(params.kt);
+  protocol.set_eta_n(params.eta_n);
+  protocol.set_eta_t(params.eta_t);
+  protocol.set_contact_law(engine::to_string(params.contact_law));
+  v1::Preparation& preparation = *protocol.mutable_preparation();
+  preparation.set_phi_initial(params.preparation.phi_initial);
+  preparation.set_phi_step(params.preparation.phi_step);
+  preparation.set_steps_per_compression(params.preparation.steps_per_compression);
+  preparation.set_relax_max_steps(params.preparation.relax_max_steps);
+  preparation.set_relax_temperature(params.preparation.relax_temperature);
+  protocol.set_msd_reference_cycle(params.msd_reference_cycle);
+  for (int particle : params.trajectory_particles) protocol.add_trajectory_particles(particle);
+  protocol.set_trajectory_samples_per_cycle(params.trajectory_samples_per_cycle);
+  v1::EarlyStop& early_stop = *protocol.mutable_early_stop();
+  early_stop.set_enabled(params.early_stop.enabled);
+  early_stop.set_dr_tolerance(params.early_stop.dr_tolerance);
+  early_stop.set_modulus_tolerance(params.early_stop.modulus_tolerance);
+  early_stop.set_consecutive_cycles(params.early_stop.consecutive_cycles);
+  return protocol;
+}
+
 engine::Params to_engine_params(const v1::JobParams& job) {
   engine::Params params;
   apply_protocol(job.protocol(), &params);

@@ -17,6 +17,10 @@ namespace granrheo::worker {
 // field when contact_law is neither "paper" nor "lammps".
 void apply_protocol(const v1::Protocol& protocol, engine::Params* params);
 
+// Every protocol field of `params` (all but mu, gamma0 and seed), set explicitly: the inverse
+// of apply_protocol.
+v1::Protocol to_protocol(const engine::Params& params);
+
 // The engine parameters of one leased job.
 engine::Params to_engine_params(const v1::JobParams& job);
 

@@ -1,5 +1,6 @@
 # The CLI's grid parser on its own (no processes).
 granrheo_add_test(service_grid_test SOURCES grid_test.cc ${PROJECT_SOURCE_DIR}/client/service_sweep.cc
+  ${PROJECT_SOURCE_DIR}/client/protocol_options.cc
                   LIBS granrheo_worker_lib CLI11::CLI11 LABELS cli)
 
 # End-to-end tests: real granrheo-server, granrheo-worker and granrheo processes on loopback.

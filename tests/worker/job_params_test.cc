@@ -83,6 +83,53 @@ TEST(JobParams, UnsetFieldsKeepTheEngineDefaults) {
   EXPECT_FALSE(params.early_stop.enabled);
 }
 
+TEST(JobParams, ToProtocolIsTheInverseOfApplyProtocol) {
+  engine::Params params;
+  params.n_particles = 300;
+  params.phi = 0.85;
+  params.omega = 2e-3;
+  params.dt = 0.03;
+  params.cycles = 7;
+  params.kn = 2.0;
+  params.kt = 0.3;
+  params.eta_n = 0.5;
+  params.eta_t = 0.25;
+  params.contact_law = engine::ContactLaw::kLammps;
+  params.preparation.phi_initial = 0.7;
+  params.preparation.phi_step = 2e-4;
+  params.preparation.steps_per_compression = 9;
+  params.preparation.relax_max_steps = 12345;
+  params.preparation.relax_temperature = 3e-9;
+  params.msd_reference_cycle = 2;
+  params.trajectory_particles = {4, 1};
+  params.trajectory_samples_per_cycle = 33;
+  params.early_stop = {true, 2e-3, 3e-3, 4};
+  engine::Params back;
+  apply_protocol(to_protocol(params), &back);
+  EXPECT_EQ(back.n_particles, params.n_particles);
+  EXPECT_EQ(back.phi, params.phi);
+  EXPECT_EQ(back.omega, params.omega);
+  EXPECT_EQ(back.dt, params.dt);
+  EXPECT_EQ(back.cycles, params.cycles);
+  EXPECT_EQ(back.kn, params.kn);
+  EXPECT_EQ(back.kt, params.kt);
+  EXPECT_EQ(back.eta_n, params.eta_n);
+  EXPECT_EQ(back.eta_t, params.eta_t);
+  EXPECT_EQ(back.contact_law, params.contact_law);
+  EXPECT_EQ(back.preparation.phi_initial, params.preparation.phi_initial);
+  EXPECT_EQ(back.preparation.phi_step, params.preparation.phi_step);
+  EXPECT_EQ(back.preparation.steps_per_compression, params.preparation.steps_per_compression);
+  EXPECT_EQ(back.preparation.relax_max_steps, params.preparation.relax_max_steps);
+  EXPECT_EQ(back.preparation.relax_temperature, params.preparation.relax_temperature);
+  EXPECT_EQ(back.msd_reference_cycle, params.msd_reference_cycle);
+  EXPECT_EQ(back.trajectory_particles, params.trajectory_particles);
+  EXPECT_EQ(back.trajectory_samples_per_cycle, params.trajectory_samples_per_cycle);
+  EXPECT_EQ(back.early_stop.enabled, params.early_stop.enabled);
+  EXPECT_EQ(back.early_stop.dr_tolerance, params.early_stop.dr_tolerance);
+  EXPECT_EQ(back.early_stop.modulus_tolerance, params.early_stop.modulus_tolerance);
+  EXPECT_EQ(back.early_stop.consecutive_cycles, params.early_stop.consecutive_cycles);
+}
+
 TEST(JobParams, AnUnknownContactLawIsRefusedByName) {
   v1::JobParams job;
   job.mutable_protocol()->set_contact_law("hertz");

@@ -1,0 +1,70 @@
+#include "client/protocol_options.h"
+
+#include <CLI/CLI.hpp>
+
+#include "client/commands.h"
+
+namespace granrheo::client {
+
+void add_protocol_options(CLI::App* command, engine::Params* params, std::string* contact_law) {
+  engine::Params& p = *params;
+  // Every option shows its default in --help.
+  auto option = [command](const std::string& name, auto& variable, const std::string& help) {
+    return command->add_option(name, variable, help)->capture_default_str();
+  };
+  option("--omega", p.omega,
+         "Angular frequency omega in 1/t0, in (0, 1]; the paper's quasi-static "
+         "value is 1e-4 (one cycle = 2 pi / omega)");
+  option("--cycles", p.cycles, "Number of shear cycles N_c");
+  option("--dt", p.dt,
+         "Time step in t0; the engine uses T / ceil(T / dt) so that a cycle is a "
+         "whole number of steps. Safe range (0, 0.15]");
+  option("--N", p.n_particles, "Number of disks");
+  option("--phi", p.phi, "Packing fraction (area of the disks / L^2), in (0, 0.95)");
+  option("--kn", p.kn, "Normal spring constant (the unit of stress)");
+  option("--kt", p.kt, "Tangential spring constant");
+  option("--eta-n", p.eta_n, "Normal dashpot coefficient (velocity damping)");
+  option("--eta-t", p.eta_t, "Tangential dashpot coefficient");
+  option("--contact", *contact_law,
+         "Tangential contact law: 'paper' (Coulomb cap on the trial force, spring "
+         "frozen while sliding) or 'lammps' (LAMMPS's linear_history, for "
+         "cross-checking only)");
+  option("--msd-reference", p.msd_reference_cycle,
+         "Reference cycle n0 of the MSD (paper: 100); D needs 100 cycles past it");
+  command
+      ->add_option("--trajectory-particles", p.trajectory_particles,
+                   "Particle ids (0-based, comma separated) whose non-affine trajectory x~, y~ "
+                   "is sampled over the last two cycles")
+      ->delimiter(',');
+  option("--trajectory-samples", p.trajectory_samples_per_cycle,
+         "Samples per cycle of those trajectories");
+  command->add_flag("--early-stop", p.early_stop.enabled,
+                    "End the job early once it is periodic: dr/gamma0 and the cycle-to-cycle "
+                    "change of G', G'' below the tolerances for --early-stop-cycles cycles");
+  option("--early-stop-dr", p.early_stop.dr_tolerance, "dr/gamma0 tolerance (d0)");
+  option("--early-stop-modulus", p.early_stop.modulus_tolerance,
+         "Relative tolerance on the cycle-to-cycle change of G' and G''");
+  option("--early-stop-cycles", p.early_stop.consecutive_cycles,
+         "Cycles in a row that must meet the tolerances");
+  option("--prep-phi-initial", p.preparation.phi_initial,
+         "Preparation: packing fraction of the random start (overlaps allowed)");
+  option("--prep-phi-step", p.preparation.phi_step,
+         "Preparation: increase of phi per affine compression");
+  option("--prep-steps", p.preparation.steps_per_compression,
+         "Preparation: MD steps after each compression");
+  option("--prep-relax-max-steps", p.preparation.relax_max_steps,
+         "Preparation: step budget of the final relaxation; failing it is an error");
+  option("--prep-relax-temperature", p.preparation.relax_temperature,
+         "Preparation: relax until T_K = sum |p|^2 / (m N) is below this (kn d0^2)");
+}
+
+engine::Params with_contact_law(engine::Params params, const std::string& contact_law) {
+  if (!engine::parse_contact_law(contact_law, &params.contact_law)) {
+    throw CommandError(
+        kExitUsage,
+        "--contact: contact_law must be \"paper\" or \"lammps\", got \"" + contact_law + "\"");
+  }
+  return params;
+}
+
+}  // namespace granrheo::client
