@@ -6,7 +6,7 @@
 
 namespace granrheo::client {
 
-void add_protocol_options(CLI::App* command, engine::Params* params, std::string* contact_law) {
+void add_protocol_options(CLI::App* command, engine::Params* params, NamedChoices* choices) {
   engine::Params& p = *params;
   // Every option shows its default in --help.
   auto option = [command](const std::string& name, auto& variable, const std::string& help) {
@@ -25,10 +25,13 @@ void add_protocol_options(CLI::App* command, engine::Params* params, std::string
   option("--kt", p.kt, "Tangential spring constant");
   option("--eta-n", p.eta_n, "Normal dashpot coefficient (velocity damping)");
   option("--eta-t", p.eta_t, "Tangential dashpot coefficient");
-  option("--contact", *contact_law,
+  option("--contact", choices->contact_law,
          "Tangential contact law: 'paper' (Coulomb cap on the trial force, spring "
          "frozen while sliding) or 'lammps' (LAMMPS's linear_history, for "
          "cross-checking only)");
+  option("--equations", choices->equations,
+         "Equations of motion: 'sllod' (SPEC.md) or 'newton' (adds Newton's -gddot(t) y, "
+         "what LAMMPS's fix deform with remap v integrates; for cross-checking)");
   option("--msd-reference", p.msd_reference_cycle,
          "Reference cycle n0 of the MSD (paper: 100); D needs 100 cycles past it");
   command
@@ -58,11 +61,14 @@ void add_protocol_options(CLI::App* command, engine::Params* params, std::string
          "Preparation: relax until T_K = sum |p|^2 / (m N) is below this (kn d0^2)");
 }
 
-engine::Params with_contact_law(engine::Params params, const std::string& contact_law) {
-  if (!engine::parse_contact_law(contact_law, &params.contact_law)) {
-    throw CommandError(
-        kExitUsage,
-        "--contact: contact_law must be \"paper\" or \"lammps\", got \"" + contact_law + "\"");
+engine::Params with_choices(engine::Params params, const NamedChoices& choices) {
+  if (!engine::parse_contact_law(choices.contact_law, &params.contact_law)) {
+    throw CommandError(kExitUsage, "--contact: contact_law must be \"paper\" or \"lammps\", got \"" +
+                                       choices.contact_law + "\"");
+  }
+  if (!engine::parse_equations(choices.equations, &params.equations)) {
+    throw CommandError(kExitUsage, "--equations: equations must be \"sllod\" or \"newton\", got \"" +
+                                       choices.equations + "\"");
   }
   return params;
 }

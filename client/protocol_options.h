@@ -14,12 +14,18 @@ class App;
 
 namespace granrheo::client {
 
-// Registers the protocol flags on `command`, bound to `params` (whose values are the defaults
-// shown in --help) and to `contact_law` (the text of --contact).
-void add_protocol_options(CLI::App* command, engine::Params* params, std::string* contact_law);
+// The protocol flags that take a name rather than a number, as typed.
+struct NamedChoices {
+  std::string contact_law = "paper";  // --contact
+  std::string equations = "sllod";    // --equations
+};
 
-// `params` with the contact law that `contact_law` names. Throws CommandError(kExitUsage)
-// naming --contact and the allowed values otherwise.
-engine::Params with_contact_law(engine::Params params, const std::string& contact_law);
+// Registers the protocol flags on `command`, bound to `params` (whose values are the defaults
+// shown in --help) and to `choices` (the text of --contact and --equations).
+void add_protocol_options(CLI::App* command, engine::Params* params, NamedChoices* choices);
+
+// `params` with the contact law and equations of motion that `choices` names. Throws
+// CommandError(kExitUsage) naming the flag and its allowed values otherwise.
+engine::Params with_choices(engine::Params params, const NamedChoices& choices);
 
 }  // namespace granrheo::client

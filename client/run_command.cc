@@ -31,7 +31,7 @@ using engine::ErrorCode;
 
 struct RunOptions {
   engine::Params params;
-  std::string contact_law = "paper";
+  NamedChoices choices;
   std::string packing_path;
   std::string write_packing_path;
   std::string trajectory_path;
@@ -46,6 +46,7 @@ std::string flag_for_field(const std::string& field) {
   static const std::map<std::string, std::string> flags = {
       {"n_particles", "--N"},
       {"contact_law", "--contact"},
+      {"equations", "--equations"},
       {"msd_reference_cycle", "--msd-reference"},
       {"trajectory_samples_per_cycle", "--trajectory-samples"},
       {"preparation.phi_initial", "--prep-phi-initial"},
@@ -216,7 +217,7 @@ engine::JobResult shear(const RunOptions& options, const engine::Params& params,
 }
 
 void run_command(const RunOptions& options, const CLI::App& command) {
-  engine::Params params = with_contact_law(options.params, options.contact_law);
+  engine::Params params = with_choices(options.params, options.choices);
   const bool have_packing = !options.packing_path.empty();
   engine::Packing packing;
   if (have_packing) packing = read_packing(options, command, &params);
@@ -257,7 +258,7 @@ void add_run_command(CLI::App& app) {
   option("--mu", p.mu, "Coulomb friction coefficient mu (>= 0)");
   option("--gamma0", p.gamma0, "Strain amplitude gamma0, in (0, 1]");
   option("--seed", p.seed, "Random seed of the preparation (the job's sample)");
-  add_protocol_options(command, &p, &options->contact_law);
+  add_protocol_options(command, &p, &options->choices);
   command
       ->add_option("--packing", options->packing_path,
                    "Shear this packing instead of preparing one: a LAMMPS data file "

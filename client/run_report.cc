@@ -88,6 +88,7 @@ nlohmann::json params_to_json(const engine::Params& params) {
       {"eta_n", params.eta_n},
       {"eta_t", params.eta_t},
       {"contact_law", engine::to_string(params.contact_law)},
+      {"equations", engine::to_string(params.equations)},
       {"dt", params.dt},
       {"gamma0", params.gamma0},
       {"omega", params.omega},

@@ -103,7 +103,7 @@ void SweepFlags::add_to(CLI::App* command) {
       ->capture_default_str();
   command->add_option("--name", name_, "a name for the sweep");
   command->add_option("--priority", priority_, "higher runs first")->capture_default_str();
-  add_protocol_options(command, &params_, &contact_law_);
+  add_protocol_options(command, &params_, &choices_);
 }
 
 v1::SweepSpec SweepFlags::to_spec() const {
@@ -120,7 +120,7 @@ v1::SweepSpec SweepFlags::to_spec() const {
 
   // Every job of the grid goes through the engine's own range checks (the worker will run
   // exactly these parameters), so the first bad field is named before any server is asked.
-  engine::Params params = with_contact_law(params_, contact_law_);
+  engine::Params params = with_choices(params_, choices_);
   *spec.mutable_protocol() = worker::to_protocol(params);
   // Without --early-stop its tolerances mean nothing: send none, so that the server checks none.
   if (!params.early_stop.enabled) spec.mutable_protocol()->clear_early_stop();

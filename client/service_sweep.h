@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "granrheo.pb.h"
+#include "client/protocol_options.h"
 #include "granrheo/engine/params.h"
 
 namespace CLI {
@@ -40,7 +41,7 @@ class SweepFlags {
   int priority_ = 0;
   // The protocol, bound to the same flags as `granrheo run` (client/protocol_options.h).
   engine::Params params_;
-  std::string contact_law_ = "paper";
+  NamedChoices choices_;
 };
 
 }  // namespace granrheo::client

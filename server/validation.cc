@@ -110,6 +110,10 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
     check.fail("protocol.contact_law",
                "must be \"paper\" or \"lammps\", got \"" + protocol.contact_law() + "\"");
   }
+  if (protocol.has_equations() && protocol.equations() != "newton") {
+    check.fail("protocol.equations",
+               "must be \"sllod\" or \"newton\", got \"" + protocol.equations() + "\"");
+  }
   check_preparation(given.preparation(), protocol.phi(), check);
   check.integer("protocol.msd_reference_cycle", protocol.msd_reference_cycle(), 0,
                 protocol.cycles());
@@ -324,6 +328,9 @@ v1::Protocol canonical_protocol(const v1::Protocol& given) {
   protocol.set_eta_t(normal(given.has_eta_t() ? given.eta_t() : defaults.eta_t));
   protocol.set_contact_law(given.has_contact_law() ? given.contact_law()
                                                    : contact_law_name(defaults.contact_law));
+  // Equations: "sllod" (the default) is left unset so that hashes of jobs from before the
+  // field existed do not change; anything else is kept for the check to judge.
+  if (given.has_equations() && given.equations() == "sllod") protocol.clear_equations();
   v1::Preparation* p = protocol.mutable_preparation();
   const v1::Preparation& g = given.preparation();
   p->set_phi_initial(g.has_phi_initial() ? g.phi_initial() : prep.phi_initial);

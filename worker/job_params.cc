@@ -20,6 +20,11 @@ void apply_protocol(const v1::Protocol& protocol, engine::Params* params) {
     throw std::invalid_argument("contact_law: must be \"paper\" or \"lammps\", got \"" +
                                 protocol.contact_law() + "\"");
   }
+  if (protocol.has_equations() &&
+      !engine::parse_equations(protocol.equations(), &params->equations)) {
+    throw std::invalid_argument("equations: must be \"sllod\" or \"newton\", got \"" +
+                                protocol.equations() + "\"");
+  }
   if (protocol.has_preparation()) {
     const v1::Preparation& preparation = protocol.preparation();
     engine::PreparationParams& target = params->preparation;
@@ -66,6 +71,10 @@ v1::Protocol to_protocol(const engine::Params& params) {
   protocol.set_eta_n(params.eta_n);
   protocol.set_eta_t(params.eta_t);
   protocol.set_contact_law(engine::to_string(params.contact_law));
+  // Unset means SLLOD (see the proto): a default job keeps the hash it always had.
+  if (params.equations != engine::Equations::kSllod) {
+    protocol.set_equations(engine::to_string(params.equations));
+  }
   v1::Preparation& preparation = *protocol.mutable_preparation();
   preparation.set_phi_initial(params.preparation.phi_initial);
   preparation.set_phi_step(params.preparation.phi_step);

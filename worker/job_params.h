@@ -14,11 +14,13 @@
 namespace granrheo::worker {
 
 // Copies every set field of `protocol` onto `params`. Throws std::invalid_argument naming the
-// field when contact_law is neither "paper" nor "lammps".
+// field when contact_law is neither "paper" nor "lammps", or equations neither "sllod" nor
+// "newton".
 void apply_protocol(const v1::Protocol& protocol, engine::Params* params);
 
-// Every protocol field of `params` (all but mu, gamma0 and seed), set explicitly: the inverse
-// of apply_protocol.
+// Every protocol field of `params` (all but mu, gamma0 and seed), set explicitly, except
+// `equations`, which is set only when it is not SLLOD (the canonical form): the inverse of
+// apply_protocol.
 v1::Protocol to_protocol(const engine::Params& params);
 
 // The engine parameters of one leased job.

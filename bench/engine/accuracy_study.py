@@ -7,8 +7,8 @@ LAMMPS on the same packing as an external cross-check (docs/accuracy.md).
 
 `run` prepares one packing (mu 0.5, phi 0.87, seed 1) with `granrheo run --write-packing`, then
 shears it with `granrheo run --packing` for every (dt, omega) of the grid, cheapest first, and
-runs LAMMPS (bench/engine/shear.lmp) on it at omega = 1e-3 next to granrheo's `--contact paper`
-and `--contact lammps`. Every run's JSON is kept in WORKDIR/runs, and runs already there are
+runs LAMMPS (bench/engine/shear.lmp) on it at omega = 1e-3 next to granrheo's `--contact paper`,
+`--contact lammps`, and `--contact lammps --equations newton` (the equations LAMMPS integrates). Every run's JSON is kept in WORKDIR/runs, and runs already there are
 skipped, so `run` resumes after an interruption and `report` can print a partial table while
 the slow runs go on. Everything is single-threaded; start it in the background (nohup).
 """
@@ -38,19 +38,22 @@ def steps_per_cycle(omega, dt):
     return math.ceil(2 * math.pi / omega / dt)
 
 
-def run_name(dt, omega, contact="paper"):
-    return f"dt{dt:g}_omega{omega:g}_{contact}.json"
+def run_name(dt, omega, contact="paper", equations="sllod"):
+    suffix = "" if equations == "sllod" else f"_{equations}"
+    return f"dt{dt:g}_omega{omega:g}_{contact}{suffix}.json"
 
 
-def granrheo(args, packing, dt, omega, cycles, contact="paper"):
-    path = os.path.join(args.workdir, "runs", run_name(dt, omega, contact))
+def granrheo(args, packing, dt, omega, cycles, contact="paper", equations="sllod"):
+    path = os.path.join(args.workdir, "runs", run_name(dt, omega, contact, equations))
     if os.path.exists(path):
         return
-    print(f"granrheo dt {dt:g} omega {omega:g} contact {contact} ...", flush=True)
+    print(f"granrheo dt {dt:g} omega {omega:g} contact {contact} equations {equations} ...",
+          flush=True)
     out = subprocess.run(
         [args.granrheo, "run", "--packing", packing, "--mu", str(MU), "--gamma0", str(GAMMA0),
          "--dt", repr(dt), "--omega", repr(omega), "--cycles", str(cycles), "--contact", contact,
-         "--format", "json", "--quiet"], check=True, capture_output=True, text=True).stdout
+         "--equations", equations, "--format", "json", "--quiet"],
+        check=True, capture_output=True, text=True).stdout
     with open(path + ".tmp", "w") as f:
         f.write(out)
     os.replace(path + ".tmp", path)
@@ -110,6 +113,7 @@ def command_run(args):
             granrheo(args, packing, dt, omega, args.cycles)
         if omega == LAMMPS_OMEGA:
             granrheo(args, packing, LAMMPS_DT, omega, args.cycles, "lammps")
+            granrheo(args, packing, LAMMPS_DT, omega, args.cycles, "lammps", "newton")
             lammps(args, packing, args.cycles, 0)
             lammps(args, packing, args.cycles, 1)
 
@@ -234,29 +238,44 @@ def command_report(args):
         print(f"| single run at {slower_omega:g} | {run_b['steps'] * n:.3g} | "
               + " | ".join(pct(relative(b[k], limit[k])) for k, _ in QUANTITIES) + " |")
 
-    # LAMMPS at omega = 1e-3 against granrheo's two contact laws, cycle by cycle, for both
-    # LAMMPS starts (from rest, as fix deform drives it, and with the SLLOD velocity profile).
-    ours = {law: load(args, run_name(LAMMPS_DT, LAMMPS_OMEGA, law)) for law in ("paper", "lammps")}
+    # LAMMPS at omega = 1e-3 against granrheo's two contact laws under SLLOD, and the LAMMPS
+    # law under Newton's equations (what fix deform ... remap v integrates), cycle by cycle,
+    # for both LAMMPS starts (from rest, as fix deform drives it, and with the SLLOD profile).
+    variants = [("lammps", "sllod", "--contact lammps"), ("lammps", "newton", "lammps + newton"),
+                ("paper", "sllod", "--contact paper")]
+    ours = {(law, eq): load(args, run_name(LAMMPS_DT, LAMMPS_OMEGA, law, eq))
+            for law, eq, _ in variants}
     for sllod_start in (0, 1):
         theirs = load(args, lammps_name(sllod_start))
         start = ("with the SLLOD profile gamma0 omega y added to the start velocities"
                  if sllod_start else "started from rest (fix deform's box-driven start)")
         print(f"\nLAMMPS {start}, against granrheo at omega = {LAMMPS_OMEGA:g}, dt = "
               f"{LAMMPS_DT}, per cycle (diff = granrheo / LAMMPS - 1):\n")
-        if not (theirs and ours["paper"] and ours["lammps"]):
+        present = [(law, eq, label) for law, eq, label in variants if ours[(law, eq)]]
+        if not (theirs and present):
             print("(runs not finished)")
             continue
-        print("| cycle | LAMMPS G' | --contact lammps | diff | --contact paper | diff "
-              "| LAMMPS G'' | --contact lammps | diff | --contact paper | diff |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|")
+        header = "| cycle |"
+        for quantity in ("G'", "G''"):
+            header += f" LAMMPS {quantity} |" + "".join(f" {label} | diff |"
+                                                     for _, _, label in present)
+        print(header)
+        print("|---|" + "---|" * (2 * (1 + 2 * len(present))))
+        worst = {}
         for index, theirs_cycle in enumerate(theirs["cycles"]):
             cells = [str(theirs_cycle["cycle"])]
             for key in ("storage_modulus", "loss_modulus"):
                 cells.append(f"{theirs_cycle[key]:.6g}")
-                for law in ("lammps", "paper"):
-                    value = ours[law]["cycles"][index][key]
-                    cells += [f"{value:.6g}", pct(relative(value, theirs_cycle[key]))]
+                for law, eq, _ in present:
+                    value = ours[(law, eq)]["cycles"][index][key]
+                    diff = relative(value, theirs_cycle[key])
+                    worst[(law, eq, key)] = max(worst.get((law, eq, key), 0.0), abs(diff))
+                    cells += [f"{value:.6g}", pct(diff)]
             print("| " + " | ".join(cells) + " |")
+        print("\nLargest |diff| over all cycles: " + "; ".join(
+            f"{label}: G' {100 * worst[(law, eq, 'storage_modulus')]:.3f}%, "
+            f"G'' {100 * worst[(law, eq, 'loss_modulus')]:.2f}%" for law, eq, label in present)
+            + ".")
 
 
 def main():

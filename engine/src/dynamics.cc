@@ -86,7 +86,12 @@ Dynamics::Dynamics(const Packing& packing, const ContactCoefficients& contact_co
   loop_area.assign(n, 0.0);
 }
 
-void Dynamics::initialize(double gamma, double gdot, double dt) {
+void Dynamics::add_newton_term(double gddot) {
+  const int n = size();
+  for (int i = 0; i < n; ++i) ax[i] -= gddot * wrap(y[i], box_length);
+}
+
+void Dynamics::initialize(double gamma, double gdot, double dt, double gddot) {
   compute_forces(gamma, gdot, dt);
   const int n = size();
   double kinetic = 0.0;
@@ -102,12 +107,13 @@ void Dynamics::initialize(double gamma, double gdot, double dt) {
       kinetic += 0.5 * inertia[i] * spin[i] * spin[i];
     }
   }
+  if (gddot != 0.0) add_newton_term(gddot);
   kinetic_energy_ = kinetic;
   kinetic_sum_ = translational;
 }
 
 const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end, double gdot_end,
-                                  bool diagnostics) {
+                                  bool diagnostics, double gddot_end) {
   const int n = size();
   const double half = 0.5 * dt;
   for (int i = 0; i < n; ++i) {
@@ -132,10 +138,12 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
   compute_forces(gamma_end, gdot_end, dt, diagnostics);
   double translational = 0.0;
   double normal_power = 0.0;
+  const bool newton = gddot_end != 0.0;
   for (int i = 0; i < n; ++i) {
     ay[i] = fy[i] * inverse_mass[i];
     vy[i] += half * ay[i];
     ax[i] = fx[i] * inverse_mass[i] - gdot_end * vy[i];
+    if (newton) ax[i] -= gddot_end * wrap(y[i], box_length);
     vx[i] += half * ax[i];
     translational += mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
     normal_power += normal_damping_x[i] * vx[i] + normal_damping_y[i] * vy[i];

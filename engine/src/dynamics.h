@@ -88,12 +88,14 @@ class Dynamics {
 
   // Evaluates forces at the current state with the current velocities (advancing histories by
   // one evaluation, as every evaluation does) and sets the accelerations.
-  void initialize(double gamma, double gdot, double dt);
+  void initialize(double gamma, double gdot, double dt, double gddot = 0.0);
 
   // One step from t to t + dt: gamma_mid = gamma(t + dt/2); gamma_end, gdot_end at t + dt.
-  // `diagnostics` asks the force evaluation for ForceTotals' diagnostics.
+  // `diagnostics` asks the force evaluation for ForceTotals' diagnostics. A non-zero
+  // `gddot_end` (d gdot/dt at t + dt) adds Newton's -gddot y (y wrapped into [0, L)) to the
+  // x acceleration (Equations::kNewton); SLLOD passes 0 and pays nothing for it.
   const ForceTotals& step(double dt, double gamma_mid, double gamma_end, double gdot_end,
-                          bool diagnostics = true);
+                          bool diagnostics = true, double gddot_end = 0.0);
 
   // Scales the box and all positions by `factor` (preparation's affine compression).
   void rescale(double factor);
@@ -152,6 +154,7 @@ class Dynamics {
   void rebuild(double gamma);
   void sort_by_cell(double gamma);
   void apply_permutation(const std::vector<int>& order);
+  void add_newton_term(double gddot);
 
   // Half Verlet list in CSR form.
   std::vector<int> list_start_;

@@ -67,6 +67,9 @@ std::vector<FieldError> validate(const Params& params) {
   if (params.contact_law != ContactLaw::kPaper && params.contact_law != ContactLaw::kLammps) {
     check.fail("contact_law", "contact_law must be \"paper\" or \"lammps\"");
   }
+  if (params.equations != Equations::kSllod && params.equations != Equations::kNewton) {
+    check.fail("equations", "equations must be \"sllod\" or \"newton\"");
+  }
   check.real("dt", params.dt, limits::kMinDt, false, limits::kMaxDt, false);
   check.real("gamma0", params.gamma0, 0.0, true, limits::kMaxGamma0, false);
   check.real("omega", params.omega, 0.0, true, limits::kMaxOmega, false);
@@ -116,6 +119,22 @@ bool parse_contact_law(const std::string& text, ContactLaw* law) {
   }
   if (text == "lammps") {
     *law = ContactLaw::kLammps;
+    return true;
+  }
+  return false;
+}
+
+const char* to_string(Equations equations) {
+  return equations == Equations::kNewton ? "newton" : "sllod";
+}
+
+bool parse_equations(const std::string& text, Equations* equations) {
+  if (text == "sllod") {
+    *equations = Equations::kSllod;
+    return true;
+  }
+  if (text == "newton") {
+    *equations = Equations::kNewton;
     return true;
   }
   return false;

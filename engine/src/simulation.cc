@@ -44,6 +44,7 @@ void visit_fields(Archive& a, Params& p) {
   a(p.eta_n);
   a(p.eta_t);
   a(p.contact_law);
+  a(p.equations);
   a(p.dt);
   a(p.gamma0);
   a(p.omega);
@@ -109,7 +110,7 @@ void visit_fields(Archive& a, JobResult& r) {
 namespace {
 
 constexpr char kCheckpointMagic[8] = {'G', 'R', 'R', 'H', 'E', 'O', 'C', 'K'};
-constexpr uint32_t kCheckpointVersion = 1;
+constexpr uint32_t kCheckpointVersion = 2;  // 2: Params gained `equations`
 // Steps between looks at request_stop() and calls of on_progress.
 constexpr int64_t kStopCheckInterval = 2048;
 // Steps between force evaluations with diagnostics (overlap check); cycle ends always have them
@@ -195,6 +196,11 @@ struct Simulation::State {
   }
   double gamma_at(double k) const { return params.gamma0 * std::sin(phase(k)); }
   double gdot_at(double k) const { return params.gamma0 * params.omega * std::cos(phase(k)); }
+  // d gdot / dt for Newton's equations; 0 under SLLOD, whose equations lack the term.
+  double gddot_at(double k) const {
+    return params.equations == Equations::kNewton ? -params.omega * params.omega * gamma_at(k)
+                                                  : 0.0;
+  }
 
   void start(const Packing& packing);
   void begin_cycle();
@@ -217,7 +223,7 @@ void Simulation::State::start(const Packing& packing) {
   detail::check_box_size(packing.box_length, dynamics.max_diameter, params.gamma0,
                          params.n_particles);
   dynamics.track_loop_area = true;
-  dynamics.initialize(0.0, gdot_at(0.0), dt);
+  dynamics.initialize(0.0, gdot_at(0.0), dt, gddot_at(0.0));
   result.dt_effective = dt;
   stored_energy_at_cycle_start = stored_energy();
   if (params.msd_reference_cycle == 0) {
@@ -419,7 +425,8 @@ RunStatus Simulation::run(const std::function<void(const CycleObservables&)>& on
     const bool diagnostics = k % kDiagnosticsInterval == 0 || k == st.steps_per_cycle;
     const detail::ForceTotals& totals =
         st.dynamics.step(st.dt, st.gamma_at(static_cast<double>(k) - 0.5),
-                         st.gamma_at(static_cast<double>(k)), gdot, diagnostics);
+                         st.gamma_at(static_cast<double>(k)), gdot, diagnostics,
+                         st.gddot_at(static_cast<double>(k)));
     st.step_in_cycle = k;
     const int64_t step_number = static_cast<int64_t>(st.cycles_done) * st.steps_per_cycle + k;
     detail::check_divergence(st.dynamics, step_number, "dt too large", true);

@@ -19,4 +19,11 @@ if(TARGET granrheo-server AND TARGET granrheo-worker AND TARGET granrheo)
     # The tests run the binaries: build them first.
     add_dependencies(${test}_test granrheo-server granrheo-worker granrheo)
   endforeach()
+  # granrheo against LAMMPS on one packing (skips without lmp).
+  granrheo_add_test(lammps_crosscheck_test SOURCES lammps_crosscheck_test.cc
+                    LIBS granrheo_e2e_harness nlohmann_json::nlohmann_json
+                    LABELS e2e lammps TIMEOUT 300)
+  target_compile_definitions(lammps_crosscheck_test PRIVATE
+    GRANRHEO_SHEAR_LMP="${PROJECT_SOURCE_DIR}/bench/engine/shear.lmp")
+  add_dependencies(lammps_crosscheck_test granrheo)
 endif()

@@ -60,5 +60,48 @@ TEST(EnergyConservation, SecondOrderInDtWithoutDampingOrFriction) {
   EXPECT_LT(coarse, 1e-2);
 }
 
+// Newton's equations (Equations::kNewton) against SLLOD on free disks (no contacts, v_y = 0):
+// Newton keeps the lab velocity u_x = v_x + gdot(t) y_w constant, y_w the height wrapped into
+// [0, L) (the box's streaming frame), so the peculiar v_x = (gdot(0) - gdot(t)) y_w; SLLOD
+// keeps v_x = 0. The trapezoid sum of gddot that velocity Verlet integrates is exact to
+// (omega dt)^2 / 12 ~ 2e-6 relative here. Disks outside [0, L) check the wrap.
+TEST(NewtonsEquations, KeepTheLabVelocityOfFreeDisks) {
+  constexpr double kGamma0 = 0.1, kOmega = 0.1, kDt = 0.05;
+  Packing packing;
+  packing.box_length = 20.0;
+  const double heights[] = {2.5, 7.5, 12.5, 17.5, 23.0, -4.0};
+  for (int i = 0; i < 6; ++i) {
+    packing.x.push_back(3.0 * i);
+    packing.y.push_back(heights[i]);
+    packing.vx.push_back(0.0);
+    packing.vy.push_back(0.0);
+    packing.spin.push_back(0.0);
+    packing.diameter.push_back(1.0);
+  }
+  auto gamma_at = [](double t) { return kGamma0 * std::sin(kOmega * t); };
+  auto gdot_at = [](double t) { return kGamma0 * kOmega * std::cos(kOmega * t); };
+  auto gddot_at = [](double t) { return -kGamma0 * kOmega * kOmega * std::sin(kOmega * t); };
+  const int steps = static_cast<int>(std::lround(0.5 * std::acos(-1.0) / kOmega / kDt));
+  for (bool newton : {false, true}) {
+    SCOPED_TRACE(newton ? "newton" : "sllod");
+    Dynamics dynamics(packing, ContactCoefficients{}, kNeighbourSkin);
+    dynamics.initialize(0.0, gdot_at(0.0), kDt, newton ? gddot_at(0.0) : 0.0);
+    for (int k = 1; k <= steps; ++k) {
+      const double t = k * kDt;
+      const ForceTotals& totals = dynamics.step(kDt, gamma_at(t - 0.5 * kDt), gamma_at(t),
+                                                gdot_at(t), true, newton ? gddot_at(t) : 0.0);
+      ASSERT_EQ(totals.contacts, 0);
+    }
+    const double t = steps * kDt;
+    for (int id = 0; id < 6; ++id) {
+      const int slot = dynamics.slot(id);
+      const double wrapped = heights[id] - packing.box_length * std::floor(heights[id] / 20.0);
+      const double expected = newton ? (gdot_at(0.0) - gdot_at(t)) * wrapped : 0.0;
+      EXPECT_NEAR(dynamics.vx[slot], expected, 1e-5 * std::fabs(expected) + 1e-15) << id;
+      EXPECT_EQ(dynamics.vy[slot], 0.0);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace granrheo::engine::detail

@@ -55,6 +55,7 @@ TEST(Validate, EveryFieldHasARange) {
       {"eta_n", [](Params& p) { p.eta_n = -1.0; }},
       {"eta_t", [](Params& p) { p.eta_t = -1.0; }},
       {"contact_law", [](Params& p) { p.contact_law = static_cast<ContactLaw>(7); }},
+      {"equations", [](Params& p) { p.equations = static_cast<Equations>(3); }},
       {"dt", [](Params& p) { p.dt = 0.2; }},
       {"gamma0", [](Params& p) { p.gamma0 = 0.0; }},
       {"omega", [](Params& p) { p.omega = 2.0; }},
@@ -85,6 +86,17 @@ TEST(Validate, TrajectoryParticlesMustBeDistinct) {
   Params params;
   params.trajectory_particles = {3, 3};
   EXPECT_NE(only_error(params).message.find("twice"), std::string::npos);
+}
+
+TEST(EquationsNames, RoundTrip) {
+  for (Equations equations : {Equations::kSllod, Equations::kNewton}) {
+    Equations parsed = equations == Equations::kSllod ? Equations::kNewton : Equations::kSllod;
+    ASSERT_TRUE(parse_equations(to_string(equations), &parsed));
+    EXPECT_EQ(parsed, equations);
+  }
+  Equations unchanged = Equations::kSllod;
+  EXPECT_FALSE(parse_equations("langevin", &unchanged));
+  EXPECT_EQ(unchanged, Equations::kSllod);
 }
 
 TEST(ContactLawNames, RoundTrip) {

@@ -177,10 +177,13 @@ TEST(Convergence, ModuliAndLoopAreaConvergeInDt) {
   EXPECT_GT(values[3][0], 0.0);
 }
 
-TEST(Checkpoint, ResumeMidCycleIsBitIdentical) {
+class CheckpointOf : public testing::TestWithParam<Equations> {};
+
+TEST_P(CheckpointOf, ResumeMidCycleIsBitIdentical) {
   // omega = 0.05: 2513 steps per cycle, so the stop checks (every 2048 steps) land in cycle 2
   // and, after the resume, in cycle 3.
   Params params = small_job(0.5, 0.04);
+  params.equations = GetParam();
   params.msd_reference_cycle = 1;
   params.trajectory_particles = {0, 17};
   params.trajectory_samples_per_cycle = 50;
@@ -205,6 +208,12 @@ TEST(Checkpoint, ResumeMidCycleIsBitIdentical) {
   ASSERT_EQ(final_run->run(), RunStatus::kFinished);
   expect_identical(uninterrupted, final_run->result());
 }
+
+INSTANTIATE_TEST_SUITE_P(Equations, CheckpointOf,
+                         testing::Values(Equations::kSllod, Equations::kNewton),
+                         [](const testing::TestParamInfo<Equations>& info) {
+                           return std::string(to_string(info.param));
+                         });
 
 TEST(Checkpoint, TakenInsideOnCycleResumesAtTheNextCycle) {
   Params params = small_job(0.5, 0.02);

@@ -82,6 +82,8 @@ inline const MalformedCase kMalformed[] = {
      "spec.protocol.eta_t: must be in [0, 1e+06], got -1"},
     {"unknown contact law", [](auto& s) { s.mutable_protocol()->set_contact_law("hertz"); },
      "spec.protocol.contact_law: must be \"paper\" or \"lammps\", got \"hertz\""},
+    {"unknown equations", [](auto& s) { s.mutable_protocol()->set_equations("langevin"); },
+     "spec.protocol.equations: must be \"sllod\" or \"newton\", got \"langevin\""},
     {"phi_initial above phi",
      [](auto& s) { s.mutable_protocol()->mutable_preparation()->set_phi_initial(0.9); },
      "spec.protocol.preparation.phi_initial: must be in (0, 0.87], got 0.9"},

@@ -100,6 +100,8 @@ TEST(CanonicalHash, DefaultsSpeltOutOrLeftUnsetAreTheSameJob) {
   explicit_spec.mutable_protocol()->set_trajectory_samples_per_cycle(50);  // no particle traced
   explicit_spec.mutable_protocol()->mutable_early_stop()->set_dr_tolerance(0.5);  // stop is off
   explicit_spec.set_base_seed(1);
+  // SLLOD spelt out is the job that predates the field.
+  explicit_spec.mutable_protocol()->set_equations("sllod");
   EXPECT_EQ(canonical_hash(job_of(implicit)), canonical_hash(job_of(explicit_spec)));
 }
 
@@ -118,6 +120,9 @@ TEST(CanonicalHash, AnyParameterThatMattersChangesTheHash) {
   EXPECT_NE(canonical_hash(job_of(other)), hash);
   other = base;
   other.mutable_protocol()->mutable_early_stop()->set_enabled(true);
+  EXPECT_NE(canonical_hash(job_of(other)), hash);
+  other = base;
+  other.mutable_protocol()->set_equations("newton");
   EXPECT_NE(canonical_hash(job_of(other)), hash);
 }
 

@@ -95,6 +95,7 @@ TEST(JobParams, ToProtocolIsTheInverseOfApplyProtocol) {
   params.eta_n = 0.5;
   params.eta_t = 0.25;
   params.contact_law = engine::ContactLaw::kLammps;
+  params.equations = engine::Equations::kNewton;
   params.preparation.phi_initial = 0.7;
   params.preparation.phi_step = 2e-4;
   params.preparation.steps_per_compression = 9;
@@ -116,6 +117,7 @@ TEST(JobParams, ToProtocolIsTheInverseOfApplyProtocol) {
   EXPECT_EQ(back.eta_n, params.eta_n);
   EXPECT_EQ(back.eta_t, params.eta_t);
   EXPECT_EQ(back.contact_law, params.contact_law);
+  EXPECT_EQ(back.equations, params.equations);
   EXPECT_EQ(back.preparation.phi_initial, params.preparation.phi_initial);
   EXPECT_EQ(back.preparation.phi_step, params.preparation.phi_step);
   EXPECT_EQ(back.preparation.steps_per_compression, params.preparation.steps_per_compression);
@@ -230,6 +232,23 @@ TEST(JobParams, PackingKeyIgnoresTheShearButNotThePreparation) {
     engine::Params changed = base;
     change(&changed);
     EXPECT_NE(packing_key(base), packing_key(changed));
+  }
+  // The preparation does not shear: the equations of the shear run share its packing.
+  engine::Params newton = base;
+  newton.equations = engine::Equations::kNewton;
+  EXPECT_EQ(packing_key(base), packing_key(newton));
+}
+
+TEST(JobParams, SllodIsLeftUnsetAndUnknownEquationsAreRefused) {
+  // Unset means SLLOD, so that job hashes from before the field existed still match.
+  EXPECT_FALSE(to_protocol(engine::Params{}).has_equations());
+  v1::JobParams job;
+  job.mutable_protocol()->set_equations("langevin");
+  try {
+    to_engine_params(job);
+    FAIL() << "accepted equations \"langevin\"";
+  } catch (const std::invalid_argument& error) {
+    EXPECT_NE(std::string(error.what()).find("equations"), std::string::npos) << error.what();
   }
 }
 

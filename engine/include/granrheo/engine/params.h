@@ -17,6 +17,16 @@ namespace granrheo::engine {
 // reset while sliding, torque arm r_i - delta/2); offered only for cross-checking.
 enum class ContactLaw { kPaper, kLammps };
 
+// The equations of motion of the shear run. kSllod is SPEC.md's: SLLOD with Lees–Edwards
+// boundaries, dv_x/dt = F_x/m - gdot v_y for the peculiar velocity. kNewton adds Newton's
+// -gddot(t) y (y in [0, L), the streaming profile gdot y of the box's frame): the lab
+// velocity u = v + gdot y then obeys du/dt = F/m exactly, which is what LAMMPS's box-driven
+// `fix deform ... remap v` integrates. With a constant rate the two coincide; under
+// oscillatory shear the term is gamma0 omega^2 y sin(omega t), tiny, but it acts coherently
+// every cycle, and a marginal packing follows it (docs/accuracy.md). Offered for
+// cross-checking against LAMMPS.
+enum class Equations { kSllod, kNewton };
+
 // SPEC.md "Preparation": random placement at phi_initial, affine compression in steps of
 // phi_step with steps_per_compression MD steps after each, then relaxation at fixed box until
 // T_K < relax_temperature, failing after relax_max_steps.
@@ -50,6 +60,7 @@ struct Params {
   double eta_n = 1.0;
   double eta_t = 1.0;
   ContactLaw contact_law = ContactLaw::kPaper;
+  Equations equations = Equations::kSllod;
   // Integration: the requested dt; the engine uses dt_eff = T / ceil(T / dt).
   double dt = 0.05;
   // Shear protocol: gamma(t) = gamma0 sin(omega t) for `cycles` cycles.
@@ -81,5 +92,9 @@ std::vector<FieldError> validate(const Params& params);
 const char* to_string(ContactLaw law);
 // Parses "paper" / "lammps"; returns false on anything else.
 bool parse_contact_law(const std::string& text, ContactLaw* law);
+// Name of the equations of motion as the CLI and API spell it: "sllod" or "newton".
+const char* to_string(Equations equations);
+// Parses "sllod" / "newton"; returns false on anything else.
+bool parse_equations(const std::string& text, Equations* equations);
 
 }  // namespace granrheo::engine
