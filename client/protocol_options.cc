@@ -18,7 +18,8 @@ void add_protocol_options(CLI::App* command, engine::Params* params, NamedChoice
   option("--cycles", p.cycles, "Number of shear cycles N_c");
   option("--dt", p.dt,
          "Time step in t0; the engine uses T / ceil(T / dt) so that a cycle is a "
-         "whole number of steps. Safe range (0, 0.15]");
+         "whole number of steps. Allowed up to 0.058 for the default kn, eta_n, eta_t "
+         "(larger dt over-damps a small disk's spin in one step; limits.h has the formula)");
   option("--N", p.n_particles, "Number of disks");
   option("--phi", p.phi, "Packing fraction (area of the disks / L^2), in (0, 0.95)");
   option("--kn", p.kn, "Normal spring constant (the unit of stress)");

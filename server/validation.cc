@@ -99,7 +99,18 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
   check.real("protocol.phi", protocol.phi(), limits::kMinPhiExclusive, false,
              limits::kMaxPhiExclusive, false);
   check.real("protocol.omega", protocol.omega(), 0.0, false, limits::kMaxOmega, true);
-  check.real("protocol.dt", protocol.dt(), limits::kMinDt, true, limits::kMaxDt, true);
+  // The same bound as engine::validate (limits::max_dt), with the same reason.
+  const double max_dt = limits::max_dt(protocol.kn(), protocol.eta_n(), protocol.eta_t());
+  if (!(std::isfinite(protocol.dt()) && protocol.dt() >= limits::kMinDt &&
+        protocol.dt() <= max_dt)) {
+    check.fail("protocol.dt", "must be in [" + number(limits::kMinDt) + ", " + number(max_dt) +
+                                  "] for kn = " + number(protocol.kn()) + ", eta_n = " +
+                                  number(protocol.eta_n()) + ", eta_t = " +
+                                  number(protocol.eta_t()) +
+                                  " (above it the dashpots over-damp a small disk in one step, "
+                                  "or its springs take under 10 steps per collision: limits.h), "
+                                  "got " + number(protocol.dt()));
+  }
   check.integer("protocol.cycles", protocol.cycles(), 1, limits::kMaxCycles);
   check.real("protocol.kn", protocol.kn(), 0.0, false, limits::kMaxStiffness, true);
   check.real("protocol.kt", protocol.kt(), 0.0, true, limits::kMaxStiffness, true);

@@ -49,11 +49,18 @@ def granrheo(args, packing, dt, omega, cycles, contact="paper", equations="sllod
         return
     print(f"granrheo dt {dt:g} omega {omega:g} contact {contact} equations {equations} ...",
           flush=True)
-    out = subprocess.run(
+    done = subprocess.run(
         [args.granrheo, "run", "--packing", packing, "--mu", str(MU), "--gamma0", str(GAMMA0),
          "--dt", repr(dt), "--omega", repr(omega), "--cycles", str(cycles), "--contact", contact,
          "--equations", equations, "--format", "json", "--quiet"],
-        check=True, capture_output=True, text=True).stdout
+        capture_output=True, text=True)
+    if done.returncode == 2 and "--dt" in done.stderr:
+        # dt above limits::max_dt (dt = 0.1 since that limit exists): the table keeps the
+        # rows an older build measured, if the workdir has them.
+        print(f"  refused: {done.stderr.strip()}", flush=True)
+        return
+    done.check_returncode()
+    out = done.stdout
     with open(path + ".tmp", "w") as f:
         f.write(out)
     os.replace(path + ".tmp", path)

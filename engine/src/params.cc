@@ -70,7 +70,16 @@ std::vector<FieldError> validate(const Params& params) {
   if (params.equations != Equations::kSllod && params.equations != Equations::kNewton) {
     check.fail("equations", "equations must be \"sllod\" or \"newton\"");
   }
-  check.real("dt", params.dt, limits::kMinDt, false, limits::kMaxDt, false);
+  const double max_dt = limits::max_dt(params.kn, params.eta_n, params.eta_t);
+  if (!(std::isfinite(params.dt) && params.dt >= limits::kMinDt && params.dt <= max_dt)) {
+    check.fail("dt", "dt must be in [" + format_number(limits::kMinDt) + ", " +
+                         format_number(max_dt) + "] for kn = " + format_number(params.kn) +
+                         ", eta_n = " + format_number(params.eta_n) + ", eta_t = " +
+                         format_number(params.eta_t) +
+                         " (above it the dashpots over-damp a small disk in one step, or its "
+                         "springs take under 10 steps per collision: limits.h), got " +
+                         format_number(params.dt));
+  }
   check.real("gamma0", params.gamma0, 0.0, true, limits::kMaxGamma0, false);
   check.real("omega", params.omega, 0.0, true, limits::kMaxOmega, false);
   check.integer("cycles", params.cycles, 1, limits::kMaxCycles);

@@ -112,11 +112,33 @@ TEST_F(RunCommand, MalformedPackingExitsTwoNamingTheLine) {
   EXPECT_NE(outcome.err.find("square"), std::string::npos) << outcome.err;
 }
 
+TEST_F(RunCommand, ADtTooLargeForTheSpringsIsRefusedNamingTheBound) {
+  // kn = 1e6: a collision of two small disks lasts ~ 1.6e-3 t0; dt must be <= 1.5e-4.
+  const Outcome outcome = run(small_job({"--kn", "1e6", "--dt", "0.05"}));
+  EXPECT_EQ(outcome.exit_code, 2) << outcome.err;
+  EXPECT_NE(outcome.err.find("--dt: dt must be in [1e-05, 0.000151523] for kn = 1e+06"),
+            std::string::npos)
+      << outcome.err;
+}
+
 TEST_F(RunCommand, BlowUpExitsFiveNamingTheReason) {
-  // kn = 1e6 makes a contact's period ~ 6e-3 t0, far below dt = 0.15: the run must diverge.
-  const Outcome outcome = run(small_job({"--kn", "1e6", "--dt", "0.15"}));
+  // The dt limit assumes SPEC.md's disks (limits.h); a packing of disks 0.05 d0 across has
+  // m = 2.5e-3, and its normal dashpots damp at eta_n / m_eff = 800 / t0, so dt = 0.05 sits
+  // 20 times past the damping's stability: the run must diverge and say so.
+  std::ofstream file(path("tiny.data"));
+  file << "LAMMPS data file\n\n16 atoms\n1 atom types\n\n0 4 xlo xhi\n0 4 ylo yhi\n"
+          "-0.5 0.5 zlo zhi\n\nAtoms # sphere\n\n";
+  for (int k = 0; k < 16; ++k) {
+    // Eight pairs, each overlapping by 0.04 of its 0.05 contact distance.
+    const double x = 0.25 + 0.5 * (k / 2) + (k % 2) * 0.01;
+    file << k + 1 << " 1 0.05 1 " << x << " 2 0\n";
+  }
+  file.close();
+  const Outcome outcome = run({"--packing", path("tiny.data").string(), "--mu", "0.5",
+                               "--gamma0", "0.01", "--omega", "0.1", "--cycles", "1"});
   EXPECT_EQ(outcome.exit_code, 5) << outcome.err;
   EXPECT_NE(outcome.err.find("diverged"), std::string::npos) << outcome.err;
+  EXPECT_NE(outcome.err.find("blew up"), std::string::npos) << outcome.err;
 }
 
 TEST_F(RunCommand, JsonHasTheKeysOfIssueTwo) {

@@ -65,9 +65,17 @@ inline const MalformedCase kMalformed[] = {
     {"negative omega", [](auto& s) { s.mutable_protocol()->set_omega(-1e-4); },
      "spec.protocol.omega: must be in (0, 1]"},
     {"NaN dt", [](auto& s) { s.mutable_protocol()->set_dt(kNaN); },
-     "spec.protocol.dt: must be in [1e-05, 0.15], got nan"},
-    {"dt too large", [](auto& s) { s.mutable_protocol()->set_dt(0.2); },
-     "spec.protocol.dt: must be in [1e-05, 0.15], got 0.2"},
+     "spec.protocol.dt: must be in [1e-05, 0.0579777] for kn = 1, eta_n = 1, eta_t = 1"},
+    {"dt too large", [](auto& s) { s.mutable_protocol()->set_dt(0.1); },
+     "spec.protocol.dt: must be in [1e-05, 0.0579777] for kn = 1, eta_n = 1, eta_t = 1 (above "
+     "it the dashpots over-damp a small disk in one step, or its springs take under 10 steps "
+     "per collision: limits.h), got 0.1"},
+    {"dt too large for stiff springs",
+     [](auto& s) {
+       s.mutable_protocol()->set_kn(100);
+       s.mutable_protocol()->set_dt(0.05);
+     },
+     "spec.protocol.dt: must be in [1e-05, 0.0151523] for kn = 100"},
     {"phi too high", [](auto& s) { s.mutable_protocol()->set_phi(0.95); },
      "spec.protocol.phi: must be in (0, 0.95), got 0.95"},
     {"one particle", [](auto& s) { s.mutable_protocol()->set_n_particles(1); },

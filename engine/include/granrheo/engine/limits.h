@@ -3,6 +3,7 @@
 // the same words. Header-only on purpose.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 
 namespace granrheo::engine::limits {
@@ -17,10 +18,46 @@ inline constexpr double kMaxMu = 1e3;
 inline constexpr double kMaxGamma0 = 1.0;
 // 0 < omega <= 1: above that the "oscillatory shear" is faster than a contact's period.
 inline constexpr double kMaxOmega = 1.0;
-// dt in (0, 0.15]: the tangential dashpot of two small disks goes unstable near dt ~ 0.17
-// (SPEC.md "Hard cases"); 0.15 keeps a margin. Tests may bypass this to exercise blow-up.
-inline constexpr double kMaxDt = 0.15;
+// dt in [kMinDt, max_dt(kn, eta_n, eta_t)]; tests may bypass this to exercise blow-up.
 inline constexpr double kMinDt = 1e-5;
+// The upper end depends on the contact coefficients, through the small disk of SPEC.md's
+// 50:50 mixture (d = d0 / 1.4, m = d^2, I = m d^2 / 8), where the contact time is shortest:
+// - damping: the tangential dashpots of a disk's z contacts damp its spin at the rate
+//   2 z eta_t / d^2 (its normal dashpots damp its motion at about z eta_n / (2 m)); the
+//   half-step explicit damping of the scheme turns that decay into a step-to-step oscillation
+//   once rate x dt > 1, long before it goes unstable (rate x dt = 2, SPEC.md's dt ~ 0.17).
+//   Measured on the accuracy study's packing (mu 0.5, gamma0 0.01, z = 4.4): G' within 0.7%
+//   of the dt -> 0 value at dt = 0.0625 (rate x dt = 1.08) and 11-12% low at dt = 0.075
+//   (1.30), 45-70% low at 0.1 (docs/accuracy.md). So rate x dt <= 1 with z = 4.4, the contact
+//   number of the paper's packings at phi 0.87: dt <= 0.058 for the default coefficients.
+// - springs: omega_pair dt <= 0.3 with omega_pair = sqrt(kn / m_eff), m_eff = m / 2 of two
+//   small disks (about 10 steps per collision; velocity Verlet is stable to 2). dt <= 0.15 at
+//   kn = 1, so it binds only for stiffer springs or undamped contacts.
+inline constexpr double kSmallDiameter = 1.0 / 1.4;
+inline constexpr double kSpinDampingContacts = 4.4;
+inline constexpr double kMaxPairFrequencyTimesDt = 0.3;
+// Above this no coefficients make dt acceptable (the bound of the formula at kn = 1 with no
+// damping, SPEC.md's stability margin).
+inline constexpr double kMaxDt = 0.15;
+// The largest dt allowed with these coefficients (kMaxDt when any of them is not a finite
+// number >= 0: their own checks report that).
+inline double max_dt(double kn, double eta_n, double eta_t) {
+  if (!(std::isfinite(kn) && std::isfinite(eta_n) && std::isfinite(eta_t) && kn >= 0.0 &&
+        eta_n >= 0.0 && eta_t >= 0.0)) {
+    return kMaxDt;
+  }
+  const double mass = kSmallDiameter * kSmallDiameter;
+  double bound = kMaxDt;
+  if (kn > 0.0) {
+    const double spring = kMaxPairFrequencyTimesDt / std::sqrt(kn / (0.5 * mass));
+    if (spring < bound) bound = spring;
+  }
+  const double spin_rate = 2.0 * kSpinDampingContacts * eta_t / mass;
+  const double translation_rate = kSpinDampingContacts * eta_n / (2.0 * mass);
+  const double rate = spin_rate > translation_rate ? spin_rate : translation_rate;
+  if (rate > 0.0 && 1.0 / rate < bound) bound = 1.0 / rate;
+  return bound;
+}
 inline constexpr int kMaxCycles = 100'000;
 inline constexpr double kMaxStiffness = 1e6;
 inline constexpr int kMaxStepsPerCompression = 1'000'000;
