@@ -106,10 +106,8 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
     check.fail("protocol.dt", "must be in [" + number(limits::kMinDt) + ", " + number(max_dt) +
                                   "] for kn = " + number(protocol.kn()) + ", eta_n = " +
                                   number(protocol.eta_n()) + ", eta_t = " +
-                                  number(protocol.eta_t()) +
-                                  " (above it the dashpots over-damp a small disk in one step, "
-                                  "or its springs take under 10 steps per collision: limits.h), "
-                                  "got " + number(protocol.dt()));
+                                  number(protocol.eta_t()) + " (" +
+                                  limits::kMaxDtReason + "), got " + number(protocol.dt()));
   }
   check.integer("protocol.cycles", protocol.cycles(), 1, limits::kMaxCycles);
   check.real("protocol.kn", protocol.kn(), 0.0, false, limits::kMaxStiffness, true);

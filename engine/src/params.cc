@@ -75,10 +75,8 @@ std::vector<FieldError> validate(const Params& params) {
     check.fail("dt", "dt must be in [" + format_number(limits::kMinDt) + ", " +
                          format_number(max_dt) + "] for kn = " + format_number(params.kn) +
                          ", eta_n = " + format_number(params.eta_n) + ", eta_t = " +
-                         format_number(params.eta_t) +
-                         " (above it the dashpots over-damp a small disk in one step, or its "
-                         "springs take under 10 steps per collision: limits.h), got " +
-                         format_number(params.dt));
+                         format_number(params.eta_t) + " (" + limits::kMaxDtReason +
+                         "), got " + format_number(params.dt));
   }
   check.real("gamma0", params.gamma0, 0.0, true, limits::kMaxGamma0, false);
   check.real("omega", params.omega, 0.0, true, limits::kMaxOmega, false);

@@ -95,7 +95,8 @@ TEST(NewtonsEquations, KeepTheLabVelocityOfFreeDisks) {
     const double t = steps * kDt;
     for (int id = 0; id < 6; ++id) {
       const int slot = dynamics.slot(id);
-      const double wrapped = heights[id] - packing.box_length * std::floor(heights[id] / 20.0);
+      const double wrapped =
+          heights[id] - packing.box_length * std::floor(heights[id] / packing.box_length);
       const double expected = newton ? (gdot_at(0.0) - gdot_at(t)) * wrapped : 0.0;
       EXPECT_NEAR(dynamics.vx[slot], expected, 1e-5 * std::fabs(expected) + 1e-15) << id;
       EXPECT_EQ(dynamics.vy[slot], 0.0);

@@ -39,6 +39,10 @@ inline constexpr double kMaxPairFrequencyTimesDt = 0.3;
 // Above this no coefficients make dt acceptable (the bound of the formula at kn = 1 with no
 // damping, SPEC.md's stability margin).
 inline constexpr double kMaxDt = 0.15;
+// Why a dt above max_dt is refused, in the words of both the engine's and the server's message.
+inline constexpr const char* kMaxDtReason =
+    "above it the dashpots over-damp a small disk in one step, or its springs take under 10 "
+    "steps per collision: limits.h";
 // The largest dt allowed with these coefficients (kMaxDt when any of them is not a finite
 // number >= 0: their own checks report that).
 inline double max_dt(double kn, double eta_n, double eta_t) {
