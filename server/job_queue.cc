@@ -73,7 +73,14 @@ auto JobQueue::write(Apply&& apply) -> decltype(apply()) {
   std::unique_lock lock(mutex_);
   sqlite::Database& db = store_.database();
   if (!batch_open_) {
-    db.execute("BEGIN IMMEDIATE");
+    try {
+      db.execute("BEGIN IMMEDIATE");  // SQLITE_BUSY after the busy timeout, or a full disk
+    } catch (...) {
+      // This change never joined a batch: a leader must not wait for it.
+      arriving_.fetch_sub(1);
+      gathered_.notify_all();
+      throw;
+    }
     batch_open_ = true;
     ++batch_;
   }

@@ -5,9 +5,13 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
 #include <set>
 #include <thread>
 
+#include "server/sqlite.h"
 #include "tests/server/test_support.h"
 
 namespace granrheo::server {
@@ -370,6 +374,31 @@ TEST(JobQueueRestart, QueueStateSurvivesReopeningTheFile) {
   JobQueue reopened(dir.file("g.db"), {}, [&] { return now; });
   reopened.report(cycle_report(lease, 2));  // the lease outlives the server process
   EXPECT_EQ(reopened.status(sweep).cycles_done(), 2);
+}
+
+TEST_F(JobQueueTest, AFailedBeginLeavesNoBatchWaiting) {
+  // Another connection holds the write lock past the busy timeout (5 s): the change's BEGIN
+  // IMMEDIATE fails. It never joined a batch, so the next change must commit at once instead of
+  // waiting forever for it (it once stayed counted as "arriving").
+  {
+    sqlite::Database other(dir_.file("g.db"));
+    other.execute("BEGIN IMMEDIATE");
+    EXPECT_ANY_THROW(queue_.submit(small_sweep({0.5}, {0.01}, 1)));
+    other.execute("ROLLBACK");
+  }
+  std::atomic<bool> done{false};
+  std::thread next([&] {
+    queue_.submit(small_sweep({0.5}, {0.02}, 1));
+    done = true;
+  });
+  for (int k = 0; k < 200 && !done; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  if (!done) {
+    ADD_FAILURE() << "the next submit waited 10 s for a change that never joined the batch";
+    std::fflush(nullptr);
+    std::_Exit(1);  // the stuck writer would hang the queue's destructor
+  }
+  next.join();
+  EXPECT_EQ(queue_.list().size(), 1u);
 }
 
 }  // namespace
