@@ -3,11 +3,13 @@
 // kPreparationFailed naming the budget and the T_K reached.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <numbers>
 #include <string>
 
+#include "engine/src/preparation.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/packing.h"
 #include "granrheo/engine/params.h"
@@ -51,21 +53,21 @@ TEST(Preparation, ReachesPhiAtRest) {
 }
 
 TEST(Preparation, BoxOfThePapersSystem) {
-  // SPEC.md: N = 1000 at phi = 0.870 gives L = 26.1089 d0 (checked without preparing).
-  double area = 0.0;
-  for (int i = 0; i < 1000; ++i) {
-    const double d = i < 500 ? 1.0 : 1.0 / 1.4;
-    area += std::numbers::pi * d * d / 4.0;
-  }
-  EXPECT_NEAR(std::sqrt(area / 0.870), 26.1089, 1e-4);
+  // SPEC.md: N = 1000 at phi = 0.870 gives L = 26.1089 d0 (the engine's own helpers, checked
+  // without preparing).
+  const std::vector<double> diameters = detail::bidisperse_diameters(1000);
+  ASSERT_EQ(diameters.size(), 1000u);
+  EXPECT_EQ(std::count(diameters.begin(), diameters.end(), 1.0), 500);
+  EXPECT_NEAR(detail::box_length_for(diameters, 0.870), 26.1089, 1e-4);
 }
 
 TEST(Preparation, DeterministicInTheSeed) {
   Params params = small_job();
   const Packing a = prepare_packing(params);
   const Packing b = prepare_packing(params);
-  EXPECT_TRUE(same_bits(a.x, b.x) && same_bits(a.y, b.y) && same_bits(a.vx, b.vx) &&
-              same_bits(a.spin, b.spin));
+  EXPECT_TRUE(a.box_length == b.box_length && same_bits(a.x, b.x) && same_bits(a.y, b.y) &&
+              same_bits(a.vx, b.vx) && same_bits(a.vy, b.vy) && same_bits(a.spin, b.spin) &&
+              same_bits(a.diameter, b.diameter));
   params.seed = 2;
   const Packing c = prepare_packing(params);
   EXPECT_FALSE(same_bits(a.x, c.x));
