@@ -122,8 +122,6 @@ v1::SweepSpec SweepFlags::to_spec() const {
   // exactly these parameters), so the first bad field is named before any server is asked.
   engine::Params params = with_choices(params_, choices_);
   *spec.mutable_protocol() = worker::to_protocol(params);
-  // Without --early-stop its tolerances mean nothing: send none, so that the server checks none.
-  if (!params.early_stop.enabled) spec.mutable_protocol()->clear_early_stop();
   for (double mu : spec.mu()) {
     for (double gamma0 : spec.gamma0()) {
       params.mu = mu;

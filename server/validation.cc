@@ -76,7 +76,8 @@ void check_preparation(const v1::Preparation& preparation, double phi, Checker& 
                true);
   }
   if (preparation.has_phi_step()) {
-    check.real("protocol.preparation.phi_step", preparation.phi_step(), 0.0, false, 0.1, true);
+    check.real("protocol.preparation.phi_step", preparation.phi_step(), 0.0, false,
+               limits::kMaxPhiStep, true);
   }
   if (preparation.has_steps_per_compression()) {
     check.integer("protocol.preparation.steps_per_compression", preparation.steps_per_compression(),
@@ -88,7 +89,7 @@ void check_preparation(const v1::Preparation& preparation, double phi, Checker& 
   }
   if (preparation.has_relax_temperature()) {
     check.real("protocol.preparation.relax_temperature", preparation.relax_temperature(), 0.0,
-               false, 1.0, true);
+               false, limits::kMaxRelaxTemperature, true);
   }
 }
 
@@ -111,9 +112,11 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
   }
   check.integer("protocol.cycles", protocol.cycles(), 1, limits::kMaxCycles);
   check.real("protocol.kn", protocol.kn(), 0.0, false, limits::kMaxStiffness, true);
-  check.real("protocol.kt", protocol.kt(), 0.0, true, limits::kMaxStiffness, true);
-  check.real("protocol.eta_n", protocol.eta_n(), 0.0, true, limits::kMaxStiffness, true);
-  check.real("protocol.eta_t", protocol.eta_t(), 0.0, true, limits::kMaxStiffness, true);
+  // kt > 0 as engine::validate asks (a zero tangential spring was accepted here and then
+  // refused by the worker); the dashpots may be 0.
+  check.real("protocol.kt", protocol.kt(), 0.0, false, limits::kMaxStiffness, true);
+  check.real("protocol.eta_n", protocol.eta_n(), 0.0, true, limits::kMaxDamping, true);
+  check.real("protocol.eta_t", protocol.eta_t(), 0.0, true, limits::kMaxDamping, true);
   if (protocol.contact_law() != contact_law_name(engine::ContactLaw::kPaper) &&
       protocol.contact_law() != contact_law_name(engine::ContactLaw::kLammps)) {
     check.fail("protocol.contact_law",
@@ -142,7 +145,10 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
   }
   check.integer("protocol.trajectory_samples_per_cycle", protocol.trajectory_samples_per_cycle(), 1,
                 limits::kMaxTrajectorySamplesPerCycle);
+  // The tolerances of an early stop that is off mean nothing (the canonical form drops them),
+  // so they are checked only when it is on.
   const v1::EarlyStop& early_stop = given.early_stop();
+  if (!early_stop.enabled()) return;
   if (early_stop.has_dr_tolerance()) {
     check.real("protocol.early_stop.dr_tolerance", early_stop.dr_tolerance(), 0.0, false, 1.0,
                true);

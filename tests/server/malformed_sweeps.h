@@ -86,6 +86,8 @@ inline const MalformedCase kMalformed[] = {
      "spec.protocol.cycles: must be in [1, 100000]"},
     {"zero kn", [](auto& s) { s.mutable_protocol()->set_kn(0); },
      "spec.protocol.kn: must be in (0, 1e+06], got 0"},
+    {"zero kt", [](auto& s) { s.mutable_protocol()->set_kt(0); },
+     "spec.protocol.kt: must be in (0, 1e+06], got 0"},
     {"negative eta_t", [](auto& s) { s.mutable_protocol()->set_eta_t(-1); },
      "spec.protocol.eta_t: must be in [0, 1e+06], got -1"},
     {"unknown contact law", [](auto& s) { s.mutable_protocol()->set_contact_law("hertz"); },

@@ -39,6 +39,18 @@ TEST(Validation, AcceptsAValidSweep) {
       << describe(validate_submit(valid_request()));
 }
 
+TEST(Validation, AnEarlyStopThatIsOffIsNotChecked) {
+  // `granrheo submit` without --early-stop sends the engine's default tolerances, whose
+  // consecutive_cycles (3) exceeds a 2-cycle run: meaningless while the stop is off.
+  v1::SubmitRequest request = valid_request();
+  request.mutable_spec()->mutable_protocol()->set_cycles(2);
+  request.mutable_spec()->mutable_protocol()->mutable_early_stop()->set_consecutive_cycles(3);
+  EXPECT_TRUE(validate_submit(request).empty()) << describe(validate_submit(request));
+  request.mutable_spec()->mutable_protocol()->mutable_early_stop()->set_enabled(true);
+  EXPECT_EQ(describe(validate_submit(request)),
+            "spec.protocol.early_stop.consecutive_cycles: must be in [1, 2], got 3");
+}
+
 TEST(Validation, AMissingSpecIsRequired) {
   EXPECT_EQ(describe(validate_submit(v1::SubmitRequest())), "spec: is required");
 }
