@@ -84,7 +84,8 @@ Packing prepare_packing(const Params& params,
   PreparationProgress report;
   int64_t steps = 0;
   auto advance = [&] {
-    dynamics.step(dt, 0.0, 0.0, 0.0);
+    // No diagnostics: nothing reads them here (the overlap check is off).
+    dynamics.step(dt, 0.0, 0.0, 0.0, /*diagnostics=*/false);
     ++steps;
     detail::check_divergence(dynamics, steps, "preparation: dt too large", false);
   };

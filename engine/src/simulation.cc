@@ -203,6 +203,16 @@ struct Simulation::State {
   }
 
   void start(const Packing& packing);
+  // The unwrapped positions by id, as the MSD's reference (cycle n0).
+  void capture_msd_reference() {
+    const int n = dynamics.size();
+    msd_reference_x.assign(n, 0.0);
+    msd_reference_y.assign(n, 0.0);
+    for (int k = 0; k < n; ++k) {
+      msd_reference_x[dynamics.id[k]] = dynamics.s[k];
+      msd_reference_y[dynamics.id[k]] = dynamics.y[k];
+    }
+  }
   void begin_cycle();
   void finish_cycle(const std::function<void(const CycleObservables&)>& on_cycle);
   void sample_trajectories(int64_t k);
@@ -226,14 +236,7 @@ void Simulation::State::start(const Packing& packing) {
   dynamics.initialize(0.0, gdot_at(0.0), dt, gddot_at(0.0));
   result.dt_effective = dt;
   stored_energy_at_cycle_start = stored_energy();
-  if (params.msd_reference_cycle == 0) {
-    msd_reference_x.assign(params.n_particles, 0.0);
-    msd_reference_y.assign(params.n_particles, 0.0);
-    for (int k = 0; k < params.n_particles; ++k) {
-      msd_reference_x[dynamics.id[k]] = dynamics.s[k];
-      msd_reference_y[dynamics.id[k]] = dynamics.y[k];
-    }
-  }
+  if (params.msd_reference_cycle == 0) capture_msd_reference();
   begin_cycle();
 }
 
@@ -288,14 +291,7 @@ void Simulation::State::finish_cycle(const std::function<void(const CycleObserva
   c.loop_area_raw = loop_sum / n;
   c.loop_area = c.loop_area_raw / (params.gamma0 * params.gamma0);
   c.dr = dr_sum / n;
-  if (c.cycle == params.msd_reference_cycle) {
-    msd_reference_x.assign(n, 0.0);
-    msd_reference_y.assign(n, 0.0);
-    for (int k = 0; k < n; ++k) {
-      msd_reference_x[dynamics.id[k]] = dynamics.s[k];
-      msd_reference_y[dynamics.id[k]] = dynamics.y[k];
-    }
-  }
+  if (c.cycle == params.msd_reference_cycle) capture_msd_reference();
   if (!msd_reference_x.empty()) {
     double msd = 0.0;
     for (int k = 0; k < n; ++k) {
@@ -421,19 +417,26 @@ RunStatus Simulation::run(const std::function<void(const CycleObservables&)>& on
       return RunStatus::kStopped;
     }
     const int64_t k = st.step_in_cycle + 1;
-    const double gdot = st.gdot_at(static_cast<double>(k));
+    // gamma, gdot, gddot at the step's end and the weights of G', G'' from one sine and one
+    // cosine (the same values gamma_at, gdot_at and gddot_at give).
+    const double phase = st.phase(static_cast<double>(k));
+    const double sin_phase = std::sin(phase);
+    const double cos_phase = std::cos(phase);
+    const double gamma = st.params.gamma0 * sin_phase;
+    const double gdot = st.params.gamma0 * st.params.omega * cos_phase;
+    const double gddot = st.params.equations == Equations::kNewton
+                             ? -st.params.omega * st.params.omega * gamma
+                             : 0.0;
     const bool diagnostics = k % kDiagnosticsInterval == 0 || k == st.steps_per_cycle;
     const detail::ForceTotals& totals =
-        st.dynamics.step(st.dt, st.gamma_at(static_cast<double>(k) - 0.5),
-                         st.gamma_at(static_cast<double>(k)), gdot, diagnostics,
-                         st.gddot_at(static_cast<double>(k)));
+        st.dynamics.step(st.dt, st.gamma_at(static_cast<double>(k) - 0.5), gamma, gdot,
+                         diagnostics, gddot);
     st.step_in_cycle = k;
     const int64_t step_number = static_cast<int64_t>(st.cycles_done) * st.steps_per_cycle + k;
     detail::check_divergence(st.dynamics, step_number, "dt too large", true);
     const double sigma = -totals.virial_xy / (2.0 * area);
-    const double phase = st.phase(static_cast<double>(k));
-    st.sigma_sin.add(sigma * std::sin(phase));
-    st.sigma_cos.add(sigma * std::cos(phase));
+    st.sigma_sin.add(sigma * sin_phase);
+    st.sigma_cos.add(sigma * cos_phase);
     st.work.add(area * sigma * gdot * st.dt);
     st.loss_normal.add(totals.normal_dashpot_loss);
     st.loss_tangential.add(totals.tangential_dashpot_loss);
@@ -514,13 +517,8 @@ Packing Simulation::packing() const {
 
 JobResult run_job(const Params& params, const Packing* packing,
                   const std::function<void(const CycleObservables&)>& on_cycle) {
-  if (packing != nullptr) {
-    Simulation simulation(params, *packing);
-    simulation.run(on_cycle);
-    return simulation.result();
-  }
-  const Packing prepared = prepare_packing(params);
-  Simulation simulation(params, prepared);
+  const Packing prepared = packing != nullptr ? Packing{} : prepare_packing(params);
+  Simulation simulation(params, packing != nullptr ? *packing : prepared);
   simulation.run(on_cycle);
   return simulation.result();
 }
