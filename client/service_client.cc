@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "client/commands.h"
+#include "proto/message_limits.h"
 
 namespace granrheo::client {
 namespace {
@@ -15,7 +16,6 @@ namespace {
 constexpr auto kUnaryCallTimeout = std::chrono::seconds(30);
 constexpr const char* kDefaultServer = "127.0.0.1:50051";
 // Results of a big sweep and per-cycle series are larger than gRPC's 4 MiB default.
-constexpr int kMaxReceiveBytes = 64 << 20;
 
 std::string trim(const std::string& text) {
   const auto first = text.find_first_not_of(" \t\r\n");
@@ -99,7 +99,7 @@ void ServiceConnection::connect(const std::string& address, const std::string& t
     credentials = grpc::SslCredentials(ssl);
   }
   grpc::ChannelArguments arguments;
-  arguments.SetMaxReceiveMessageSize(kMaxReceiveBytes);
+  arguments.SetMaxReceiveMessageSize(kMaxMessageBytes);
   stub_ = v1::SweepService::NewStub(grpc::CreateCustomChannel(address, credentials, arguments));
 }
 

@@ -15,14 +15,13 @@
 #include "server/auth.h"
 #include "server/job_queue.h"
 #include "server/log.h"
+#include "proto/message_limits.h"
 #include "server/services.h"
 
 namespace granrheo::server {
 
 namespace {
 
-// Largest message accepted or sent: room for a checkpoint of a large packing.
-constexpr int kMaxMessageBytes = 16 * 1024 * 1024;
 // How long shutdown() lets in-flight calls finish before cancelling them (report streams
 // that stay open, for instance).
 constexpr auto kShutdownGrace = std::chrono::seconds(2);

@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "granrheo.grpc.pb.h"
+#include "proto/message_limits.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/packing.h"
 #include "granrheo/engine/simulation.h"
@@ -34,8 +35,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using std::chrono::milliseconds;
 
-// A checkpoint of a big packing can be several MiB; the lease that carries it back must fit.
-constexpr int kMaxMessageBytes = 256 << 20;
 constexpr auto kLeaseCallTimeout = std::chrono::seconds(20);
 // While stopping, a job gives its final checkpoint and release this long to get through.
 constexpr auto kStopGrace = std::chrono::seconds(20);
@@ -277,6 +276,11 @@ v1::JobReport heartbeat_report(int cycles_done, double fraction_done) {
   return report;
 }
 
+// Whether a checkpoint of these state bytes fits under the server's message cap.
+bool fits_in_a_message(const std::string& state) {
+  return state.size() <= static_cast<size_t>(kMaxMessageBytes - kMessageOverheadBytes);
+}
+
 v1::JobReport checkpoint_report(int cycles_done, std::string state) {
   v1::JobReport report;
   report.mutable_checkpoint()->set_cycles_done(cycles_done);
@@ -473,16 +477,29 @@ struct Worker::Impl {
     // mid-cycle from on_progress once checkpoint_every_seconds have passed without one.
     Clock::time_point last_checkpoint = Clock::now();
     const int total_cycles = sim->params().cycles;
+    bool checkpoint_too_large = false;
     auto send_checkpoint = [&] {
-      abandon_unless_acked(reporter.send(checkpoint_report(sim->cycles_done(), sim->checkpoint())));
       last_checkpoint = Clock::now();
+      if (checkpoint_too_large) return;
+      std::string state = sim->checkpoint();
+      if (!fits_in_a_message(state)) {
+        // The server would refuse it (and the refusal would end the job): run on without.
+        spdlog::warn("job {}: checkpoint of {} bytes exceeds the {} byte message cap; the job "
+                     "runs on without checkpoints and restarts from scratch if interrupted",
+                     job_id, state.size(), kMaxMessageBytes);
+        checkpoint_too_large = true;
+        return;
+      }
+      abandon_unless_acked(reporter.send(checkpoint_report(sim->cycles_done(), std::move(state))));
     };
     const auto on_cycle = [&](const engine::CycleObservables& cycle) {
       if (abandoned) return;
       v1::JobReport report;
       *report.mutable_cycle() = to_cycle_row(cycle);
       abandon_unless_acked(reporter.send(std::move(report)));
-      if (!abandoned && cycle.cycle < total_cycles &&
+      // No checkpoint after the last cycle, nor after the one that stops the job early: the
+      // Finished report replaces it at once.
+      if (!abandoned && cycle.cycle < total_cycles && !sim->result().early_stopped &&
           cycle.cycle % options.checkpoint_every_cycles == 0) {
         send_checkpoint();
       }
@@ -521,8 +538,12 @@ struct Worker::Impl {
     // Stopped by stop(): hand the job back with its state, so another worker resumes it.
     spdlog::info("job {}: stopping after {} cycles; uploading a checkpoint", job_id,
                  sim->cycles_done());
-    if (reporter.send(checkpoint_report(sim->cycles_done(), sim->checkpoint())) ==
-        JobReporter::Outcome::kAcked) {
+    std::string state = checkpoint_too_large ? std::string() : sim->checkpoint();
+    if (state.empty() || !fits_in_a_message(state)) {
+      // Too large to upload: hand the job back without it (it restarts from scratch).
+      reporter.send(release_report("worker stopping"));
+    } else if (reporter.send(checkpoint_report(sim->cycles_done(), std::move(state))) ==
+               JobReporter::Outcome::kAcked) {
       reporter.send(release_report("worker stopping"));
     }
   }
