@@ -244,6 +244,7 @@ TEST_F(RunCommand, TrajectoryIsExtendedXyz) {
   // t = 0 and the two cycle ends; frames inside the cycles land on the engine's progress
   // reports, so there are at most three per cycle (the fourth is the cycle end).
   EXPECT_EQ(stroboscopic, 3);
+  EXPECT_GT(frames, stroboscopic) << "no frame inside a cycle";
   EXPECT_LE(frames, 9);
 }
 

@@ -342,6 +342,9 @@ TEST(HardCases, NearJamming) {
   EXPECT_TRUE(std::isfinite(result.storage_modulus));
   EXPECT_TRUE(std::isfinite(result.loss_modulus));
   EXPECT_GE(result.storage_modulus, 0.0);
+  // Still a contact network, and the energy balance closes as SPEC.md bounds it everywhere.
+  EXPECT_GT(result.cycles.back().contacts, 0.0);
+  EXPECT_LT(std::fabs(balance_residual(result.cycles.back())), 1e-2);
 }
 
 TEST(HardCases, DtPastTheStabilityLimitFailsWithANamedReason) {

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <set>
 #include <thread>
 
@@ -295,8 +296,16 @@ TEST_F(JobQueueTest, CycleOutsideTheJobIsInvalid) {
 }
 
 TEST_F(JobQueueTest, UnknownSweepsAndJobsAreNotFound) {
-  EXPECT_THROW(queue_.status("nope"), QueueError);
-  EXPECT_THROW(queue_.cancel("nope"), QueueError);
+  auto expect_not_found = [](const std::function<void()>& call) {
+    try {
+      call();
+      ADD_FAILURE() << "no QueueError";
+    } catch (const QueueError& error) {
+      EXPECT_EQ(error.code(), QueueError::Code::kNotFound) << error.what();
+    }
+  };
+  expect_not_found([&] { queue_.status("nope"); });
+  expect_not_found([&] { queue_.cancel("nope"); });
   v1::JobReport report;
   report.set_job_id("12345");
   report.set_lease_id("x");

@@ -2,6 +2,8 @@
 // right codes (bad input, late reports), Watch, and TLS.
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
 #include <cstdlib>
 #include <fstream>
 #include <thread>
@@ -103,8 +105,13 @@ TEST_F(ServiceOverLoopback, LateReportEndsTheStreamWithFailedPrecondition) {
   start(options);
   const std::string sweep = submit(testing::small_sweep({0.1}, {0.01}, 1, 2));
   const auto stale = lease("slow-worker");
-  std::this_thread::sleep_for(std::chrono::milliseconds(2500));  // lease expires, sweeper requeues
-  const auto fresh = lease("fast-worker");
+  // The 1 s lease expires and the sweeper requeues the job: poll for it (not a fixed sleep,
+  // which a loaded machine can outlast).
+  v1::LeaseResponse fresh;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(15);
+  while (!(fresh = lease("fast-worker")).has_job() && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
   ASSERT_TRUE(fresh.has_job());
   EXPECT_EQ(fresh.attempt(), 2);
   const auto late = run_job(stale, 2, 99.0);
@@ -131,17 +138,25 @@ TEST_F(ServiceOverLoopback, NonFiniteReportIsInvalidArgument) {
 
 TEST_F(ServiceOverLoopback, WatchStreamsUntilTheSweepIsFinished) {
   const std::string sweep = submit(testing::small_sweep({0.1}, {0.01}, 1, 3));
-  std::vector<v1::SweepStatus> seen;
+  std::vector<v1::SweepStatus> seen;  // read by this thread only after the join
+  std::atomic<int> updates{0};
   std::thread watcher([&] {
     auto context = context_with(kClientToken);
     v1::WatchRequest request;
     request.set_sweep_id(sweep);
     auto reader = sweeps_->Watch(context.get(), request);
     v1::SweepStatus update;
-    while (reader->Read(&update)) seen.push_back(update);
+    while (reader->Read(&update)) {
+      seen.push_back(update);
+      ++updates;
+    }
     EXPECT_TRUE(reader->Finish().ok());
   });
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  // The job runs only once the watch has its first (unfinished) status.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(15);
+  while (updates == 0 && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
   ASSERT_TRUE(run_job(lease("w"), 3, 1.0).ok());
   watcher.join();
   ASSERT_GE(seen.size(), 2u);

@@ -21,6 +21,7 @@ TEST(JobParams, EveryProtocolFieldReachesTheEngine) {
   protocol.set_eta_n(0.5);
   protocol.set_eta_t(0.25);
   protocol.set_contact_law("lammps");
+  protocol.set_equations("newton");
   protocol.mutable_preparation()->set_phi_initial(0.7);
   protocol.mutable_preparation()->set_phi_step(2e-4);
   protocol.mutable_preparation()->set_steps_per_compression(7);
@@ -49,6 +50,7 @@ TEST(JobParams, EveryProtocolFieldReachesTheEngine) {
   EXPECT_EQ(params.eta_n, 0.5);
   EXPECT_EQ(params.eta_t, 0.25);
   EXPECT_EQ(params.contact_law, engine::ContactLaw::kLammps);
+  EXPECT_EQ(params.equations, engine::Equations::kNewton);
   EXPECT_EQ(params.preparation.phi_initial, 0.7);
   EXPECT_EQ(params.preparation.phi_step, 2e-4);
   EXPECT_EQ(params.preparation.steps_per_compression, 7);
@@ -72,15 +74,11 @@ TEST(JobParams, UnsetFieldsKeepTheEngineDefaults) {
   job.set_gamma0(1e-3);
   job.set_seed(2);
   const engine::Params params = to_engine_params(job);
-  const engine::Params defaults;
-  EXPECT_EQ(params.n_particles, defaults.n_particles);
-  EXPECT_EQ(params.phi, defaults.phi);
-  EXPECT_EQ(params.omega, defaults.omega);
-  EXPECT_EQ(params.dt, defaults.dt);
-  EXPECT_EQ(params.cycles, defaults.cycles);
-  EXPECT_EQ(params.contact_law, defaults.contact_law);
-  EXPECT_EQ(params.preparation.steps_per_compression, defaults.preparation.steps_per_compression);
-  EXPECT_FALSE(params.early_stop.enabled);
+  engine::Params expected;  // the engine's defaults in every protocol field
+  expected.mu = 1.0;
+  expected.gamma0 = 1e-3;
+  expected.seed = 2;
+  EXPECT_EQ(params, expected);
 }
 
 TEST(JobParams, ToProtocolIsTheInverseOfApplyProtocol) {
@@ -107,29 +105,8 @@ TEST(JobParams, ToProtocolIsTheInverseOfApplyProtocol) {
   params.early_stop = {true, 2e-3, 3e-3, 4};
   engine::Params back;
   apply_protocol(to_protocol(params), &back);
-  EXPECT_EQ(back.n_particles, params.n_particles);
-  EXPECT_EQ(back.phi, params.phi);
-  EXPECT_EQ(back.omega, params.omega);
-  EXPECT_EQ(back.dt, params.dt);
-  EXPECT_EQ(back.cycles, params.cycles);
-  EXPECT_EQ(back.kn, params.kn);
-  EXPECT_EQ(back.kt, params.kt);
-  EXPECT_EQ(back.eta_n, params.eta_n);
-  EXPECT_EQ(back.eta_t, params.eta_t);
-  EXPECT_EQ(back.contact_law, params.contact_law);
-  EXPECT_EQ(back.equations, params.equations);
-  EXPECT_EQ(back.preparation.phi_initial, params.preparation.phi_initial);
-  EXPECT_EQ(back.preparation.phi_step, params.preparation.phi_step);
-  EXPECT_EQ(back.preparation.steps_per_compression, params.preparation.steps_per_compression);
-  EXPECT_EQ(back.preparation.relax_max_steps, params.preparation.relax_max_steps);
-  EXPECT_EQ(back.preparation.relax_temperature, params.preparation.relax_temperature);
-  EXPECT_EQ(back.msd_reference_cycle, params.msd_reference_cycle);
-  EXPECT_EQ(back.trajectory_particles, params.trajectory_particles);
-  EXPECT_EQ(back.trajectory_samples_per_cycle, params.trajectory_samples_per_cycle);
-  EXPECT_EQ(back.early_stop.enabled, params.early_stop.enabled);
-  EXPECT_EQ(back.early_stop.dr_tolerance, params.early_stop.dr_tolerance);
-  EXPECT_EQ(back.early_stop.modulus_tolerance, params.early_stop.modulus_tolerance);
-  EXPECT_EQ(back.early_stop.consecutive_cycles, params.early_stop.consecutive_cycles);
+  // Every field (mu, gamma0 and seed are not protocol fields and stay at their defaults).
+  EXPECT_EQ(back, params);
 }
 
 TEST(JobParams, AnUnknownContactLawIsRefusedByName) {

@@ -36,6 +36,7 @@ struct PreparationParams {
   int steps_per_compression = 20;
   int64_t relax_max_steps = 2'000'000;
   double relax_temperature = 1e-8;
+  bool operator==(const PreparationParams&) const = default;
 };
 
 // Optional early stop at a periodic state: after a cycle where dr/gamma0 < dr_tolerance and
@@ -46,6 +47,7 @@ struct EarlyStop {
   double dr_tolerance = 1e-3;
   double modulus_tolerance = 1e-3;
   int consecutive_cycles = 3;
+  bool operator==(const EarlyStop&) const = default;
 };
 
 struct Params {
@@ -76,6 +78,8 @@ struct Params {
   std::vector<int> trajectory_particles;
   int trajectory_samples_per_cycle = 200;
   EarlyStop early_stop;
+  // Field by field (exact doubles): the translation tests compare whole parameter sets.
+  bool operator==(const Params&) const = default;
 };
 
 // One rejected field: `field` is the parameter's name as the CLI and the API spell it
