@@ -30,7 +30,6 @@ void XyzWriter::write_frame(const engine::Packing& packing, double time, double 
   }
   out_.flush();
   if (!out_) throw std::runtime_error("writing trajectory file '" + path_ + "' failed");
-  ++frames_;
 }
 
 }  // namespace granrheo::client

@@ -25,12 +25,10 @@ class XyzWriter {
   // Throws std::runtime_error when the write fails (e.g. disk full).
   void write_frame(const engine::Packing& packing, double time, double strain, int cycle);
 
-  int frames_written() const { return frames_; }
 
  private:
   std::string path_;
   std::ofstream out_;
-  int frames_ = 0;
 };
 
 }  // namespace granrheo::client

@@ -354,17 +354,18 @@ void JobQueue::expire_locked(JobRow& job, int64_t now) {
   store_.update_job(job, now);
 }
 
+int JobQueue::expire_due_locked(int64_t now) {
+  int expired = 0;
+  for (int64_t id : store_.expired_leases(now)) {
+    auto job = store_.find_job(id);
+    expire_locked(*job, now);
+    ++expired;
+  }
+  return expired;
+}
+
 int JobQueue::expire_leases() {
-  return write([&] {
-    const int64_t now = clock_();
-    int expired = 0;
-    for (int64_t id : store_.expired_leases(now)) {
-      auto job = store_.find_job(id);
-      expire_locked(*job, now);
-      ++expired;
-    }
-    return expired;
-  });
+  return write([&] { return expire_due_locked(clock_()); });
 }
 
 v1::LeaseResponse JobQueue::lease(const std::string& worker_id) {
@@ -375,10 +376,7 @@ v1::LeaseResponse JobQueue::lease_locked(const std::string& worker_id) {
   v1::LeaseResponse response;
   {
     const int64_t now = clock_();
-    for (int64_t id : store_.expired_leases(now)) {
-      auto job = store_.find_job(id);
-      expire_locked(*job, now);
-    }
+    expire_due_locked(now);
     const auto next = store_.next_queued_job();
     if (!next) {
       response.set_has_job(false);

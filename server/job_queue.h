@@ -105,6 +105,8 @@ class JobQueue {
   v1::SweepStatus status_locked(const SweepRow& sweep, int64_t now);
   // Requeues or fails one expired lease. REQUIRES: inside a transaction.
   void expire_locked(JobRow& job, int64_t now);
+  // Expires every lease due at `now`; returns how many.
+  int expire_due_locked(int64_t now);
   SweepJob find_sweep_job_locked(const std::string& sweep_id, double mu, double gamma0, int sample);
   void changed();
 

@@ -37,7 +37,6 @@ void Database::execute(const std::string& sql) {
 
 int64_t Database::last_insert_rowid() const { return sqlite3_last_insert_rowid(db_); }
 
-int Database::changes() const { return sqlite3_changes(db_); }
 
 Statement::Statement(Database& db, std::string_view sql) : db_(db.handle()) {
   const int rc =
@@ -114,11 +113,6 @@ double Statement::column_double(int column) const {
   return sqlite3_column_double(statement_, column);
 }
 
-std::optional<double> Statement::column_optional_double(int column) const {
-  if (is_null(column)) return std::nullopt;
-  return column_double(column);
-}
-
 std::string Statement::column_text(int column) const {
   const auto* text = sqlite3_column_text(statement_, column);
   if (!text) return {};
@@ -133,9 +127,7 @@ std::string Statement::column_blob(int column) const {
                      static_cast<size_t>(sqlite3_column_bytes(statement_, column)));
 }
 
-Transaction::Transaction(Database& db, Mode mode) : db_(db) {
-  db_.execute(mode == Mode::kImmediate ? "BEGIN IMMEDIATE" : "BEGIN");
-}
+Transaction::Transaction(Database& db) : db_(db) { db_.execute("BEGIN IMMEDIATE"); }
 
 Transaction::~Transaction() {
   if (open_) {

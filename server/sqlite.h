@@ -36,7 +36,6 @@ class Database {
   // Runs SQL text with no parameters (schema, pragmas, BEGIN/COMMIT).
   void execute(const std::string& sql);
   int64_t last_insert_rowid() const;
-  int changes() const;
   sqlite3* handle() const { return db_; }
 
  private:
@@ -72,7 +71,6 @@ class Statement {
   int64_t column_int64(int column) const;
   int column_int(int column) const { return static_cast<int>(column_int64(column)); }
   double column_double(int column) const;
-  std::optional<double> column_optional_double(int column) const;
   std::string column_text(int column) const;
   std::string column_blob(int column) const;
 
@@ -82,13 +80,12 @@ class Statement {
   sqlite3_stmt* statement_ = nullptr;
 };
 
-// BEGIN (IMMEDIATE when asked: takes the write lock up front, so a read-then-write such as a
-// lease claim cannot be interleaved with another writer) ... COMMIT; rolls back if destroyed
-// without commit().
+// BEGIN IMMEDIATE (takes the write lock up front, so a read-then-write such as a lease claim
+// cannot be interleaved with another writer) ... COMMIT; rolls back if destroyed without
+// commit().
 class Transaction {
  public:
-  enum class Mode { kDeferred, kImmediate };
-  explicit Transaction(Database& db, Mode mode = Mode::kImmediate);
+  explicit Transaction(Database& db);
   ~Transaction();
   Transaction(const Transaction&) = delete;
   Transaction& operator=(const Transaction&) = delete;
