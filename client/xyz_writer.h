@@ -25,7 +25,6 @@ class XyzWriter {
   // Throws std::runtime_error when the write fails (e.g. disk full).
   void write_frame(const engine::Packing& packing, double time, double strain, int cycle);
 
-
  private:
   std::string path_;
   std::ofstream out_;

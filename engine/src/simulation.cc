@@ -368,8 +368,8 @@ void Simulation::State::update_result() {
   result.reversible = result.dr_over_gamma0 < kReversibleDrOverGamma0 &&
                       (!result.diffusion || *result.diffusion < kReversibleDiffusion);
   result.steps = static_cast<int64_t>(cycles_done) * steps_per_cycle;
-  result.wall_seconds = 0.0;
-  for (const CycleObservables& cycle : result.cycles) result.wall_seconds += cycle.wall_seconds;
+  // Once per finished cycle (finish_cycle): a running sum, in the order a full re-sum would add.
+  result.wall_seconds += last.wall_seconds;
   result.steps_per_second =
       result.wall_seconds > 0.0 ? static_cast<double>(result.steps) / result.wall_seconds : 0.0;
   result.trajectories.clear();
