@@ -1,6 +1,8 @@
 #include "client/protocol_options.h"
 
 #include <CLI/CLI.hpp>
+#include <map>
+#include <vector>
 
 #include "client/commands.h"
 
@@ -72,6 +74,48 @@ engine::Params with_choices(engine::Params params, const NamedChoices& choices) 
                                        choices.equations + "\"");
   }
   return params;
+}
+
+// The flag that sets each field validate() can name, so that an error reads as the user typed
+// it. A field missing here is shown as "--" + its name with '.' and '_' turned into '-'.
+std::string flag_for_field(const std::string& field) {
+  static const std::map<std::string, std::string> flags = {
+      {"n_particles", "--N"},
+      {"contact_law", "--contact"},
+      {"equations", "--equations"},
+      {"msd_reference_cycle", "--msd-reference"},
+      {"trajectory_samples_per_cycle", "--trajectory-samples"},
+      {"preparation.phi_initial", "--prep-phi-initial"},
+      {"preparation.phi_step", "--prep-phi-step"},
+      {"preparation.steps_per_compression", "--prep-steps"},
+      {"preparation.relax_max_steps", "--prep-relax-max-steps"},
+      {"preparation.relax_temperature", "--prep-relax-temperature"},
+      {"early_stop.dr_tolerance", "--early-stop-dr"},
+      {"early_stop.modulus_tolerance", "--early-stop-modulus"},
+      {"early_stop.consecutive_cycles", "--early-stop-cycles"},
+  };
+  const auto found = flags.find(field);
+  if (found != flags.end()) return found->second;
+  std::string flag = "--" + field;
+  for (char& c : flag) {
+    if (c == '_' || c == '.') c = '-';
+  }
+  return flag;
+}
+
+// engine::validate's verdict on `params`: every rejected field, one line each, named by
+// its flag. Throws CommandError(kExitUsage).
+void check_params(const engine::Params& params) {
+  const std::vector<engine::FieldError> errors = engine::validate(params);
+  if (errors.empty()) return;
+  // main() prefixes the first line with "granrheo: "; the others get the same prefix here so
+  // that every rejected field is one line of the same shape.
+  std::string message;
+  for (const engine::FieldError& error : errors) {
+    if (!message.empty()) message += "\ngranrheo: ";
+    message += flag_for_field(error.field) + ": " + error.message;
+  }
+  throw CommandError(kExitUsage, message);
 }
 
 }  // namespace granrheo::client

@@ -28,4 +28,12 @@ void add_protocol_options(CLI::App* command, engine::Params* params, NamedChoice
 // CommandError(kExitUsage) naming the flag and its allowed values otherwise.
 engine::Params with_choices(engine::Params params, const NamedChoices& choices);
 
+// The flag that sets a field engine::validate() names ("n_particles" -> "--N"), so that an
+// error reads as the user typed it.
+std::string flag_for_field(const std::string& field);
+
+// Throws CommandError(kExitUsage) listing every field engine::validate() rejects in
+// `params`, one line each, under its flag; returns when there is none.
+void check_params(const engine::Params& params);
+
 }  // namespace granrheo::client

@@ -126,14 +126,7 @@ v1::SweepSpec SweepFlags::to_spec() const {
     for (double gamma0 : spec.gamma0()) {
       params.mu = mu;
       params.gamma0 = gamma0;
-      const std::vector<engine::FieldError> errors = engine::validate(params);
-      if (!errors.empty()) {
-        const engine::FieldError& error = errors.front();
-        // The engine's messages usually start with the field's name already.
-        throw CommandError(kExitUsage, error.message.rfind(error.field, 0) == 0
-                                           ? error.message
-                                           : error.field + ": " + error.message);
-      }
+      check_params(params);
     }
   }
   return spec;
