@@ -24,6 +24,7 @@
 
 #include "granrheo.grpc.pb.h"
 #include "proto/message_limits.h"
+#include "worker/packing_cache.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/packing.h"
 #include "granrheo/engine/simulation.h"
@@ -38,7 +39,6 @@ using std::chrono::milliseconds;
 constexpr auto kLeaseCallTimeout = std::chrono::seconds(20);
 // While stopping, a job gives its final checkpoint and release this long to get through.
 constexpr auto kStopGrace = std::chrono::seconds(20);
-constexpr std::size_t kPackingCacheEntries = 16;
 
 int64_t now_unix_ms() {
   return std::chrono::duration_cast<milliseconds>(
@@ -119,33 +119,6 @@ class Backoff {
  private:
   milliseconds initial_, cap_, next_;
   std::mt19937 random_{std::random_device{}()};
-};
-
-// Prepared packings by packing_key(), so that the gamma0 values of one sample prepare once on
-// this worker (SERVICE.md "A sweep"). Small and least-recently-used.
-class PackingCache {
- public:
-  std::optional<engine::Packing> find(const std::string& key) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    auto found = entries_.find(key);
-    if (found == entries_.end()) return std::nullopt;
-    order_.remove(key);
-    order_.push_front(key);
-    return found->second;
-  }
-  void insert(const std::string& key, const engine::Packing& packing) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (entries_.emplace(key, packing).second) order_.push_front(key);
-    while (order_.size() > kPackingCacheEntries) {
-      entries_.erase(order_.back());
-      order_.pop_back();
-    }
-  }
-
- private:
-  std::mutex mutex_;
-  std::map<std::string, engine::Packing> entries_;
-  std::list<std::string> order_;
 };
 
 // One job's Report stream. Every report is written, then its ack awaited, so at most one report
@@ -414,21 +387,25 @@ struct Worker::Impl {
                      lease.job_id(), error.what());
       }
     }
-    const std::string key = packing_key(params);
-    std::optional<engine::Packing> packing = packings.find(key);
-    if (!packing) {
-      packing = engine::prepare_packing(params, [&](const engine::PreparationProgress&) {
-        if (stop_signal.stopped() || abandoned) throw PreparationAbandoned{};
-        if (!reporter.heartbeat_due()) return;
-        const JobReporter::Outcome outcome = reporter.send(heartbeat_report(0, 0.0));
-        if (outcome != JobReporter::Outcome::kAcked) {
-          abandoned = true;
-          throw PreparationAbandoned{};
-        }
-      });
-      packings.insert(key, *packing);
-    }
-    return std::make_unique<engine::Simulation>(params, *packing);
+    // While preparing, or waiting for another slot that prepares the same packing: stop
+    // checks and heartbeats.
+    auto keep_lease = [&] {
+      if (stop_signal.stopped() || abandoned) throw PreparationAbandoned{};
+      if (!reporter.heartbeat_due()) return;
+      const JobReporter::Outcome outcome = reporter.send(heartbeat_report(0, 0.0));
+      if (outcome != JobReporter::Outcome::kAcked) {
+        abandoned = true;
+        throw PreparationAbandoned{};
+      }
+    };
+    const engine::Packing packing = packings.get(
+        packing_key(params),
+        [&] {
+          return engine::prepare_packing(params,
+                                         [&](const engine::PreparationProgress&) { keep_lease(); });
+        },
+        keep_lease);
+    return std::make_unique<engine::Simulation>(params, packing);
   }
 
   void run_leased_job(const v1::LeaseResponse& lease) {
