@@ -66,12 +66,14 @@ void add_protocol_options(CLI::App* command, engine::Params* params, NamedChoice
 
 engine::Params with_choices(engine::Params params, const NamedChoices& choices) {
   if (!engine::parse_contact_law(choices.contact_law, &params.contact_law)) {
-    throw CommandError(kExitUsage, "--contact: contact_law must be \"paper\" or \"lammps\", got \"" +
-                                       choices.contact_law + "\"");
+    throw CommandError(kExitUsage,
+                       "--contact: contact_law must be \"paper\" or \"lammps\", got \"" +
+                           choices.contact_law + "\"");
   }
   if (!engine::parse_equations(choices.equations, &params.equations)) {
-    throw CommandError(kExitUsage, "--equations: equations must be \"sllod\" or \"newton\", got \"" +
-                                       choices.equations + "\"");
+    throw CommandError(kExitUsage,
+                       "--equations: equations must be \"sllod\" or \"newton\", got \"" +
+                           choices.equations + "\"");
   }
   return params;
 }

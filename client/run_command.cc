@@ -85,7 +85,6 @@ engine::Packing read_packing(const RunOptions& options, const CLI::App& command,
   return packing;
 }
 
-
 engine::Packing prepare(const engine::Params& params, bool show_progress) {
   const engine::PreparationParams& prep = params.preparation;
   const double compression_steps =

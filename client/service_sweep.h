@@ -6,8 +6,8 @@
 #include <string>
 #include <vector>
 
-#include "granrheo.pb.h"
 #include "client/protocol_options.h"
+#include "granrheo.pb.h"
 #include "granrheo/engine/params.h"
 
 namespace CLI {

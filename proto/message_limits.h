@@ -2,9 +2,9 @@
 // and the CLI so that none of them builds a message the others refuse.
 //
 // A job checkpoint is 277 bytes per particle (state arrays, neighbour list, histories;
-// measured at N = 1000 and 4000), so one fits under the cap up to N ~ 60 000; a worker skips checkpoints that would not fit
-// (the job then runs to its end without resumable state, and says so in its log) rather than
-// have every upload refused.
+// measured at N = 1000 and 4000), so one fits under the cap up to N ~ 60 000; a worker skips
+// checkpoints that would not fit (the job then runs to its end without resumable state, and says so
+// in its log) rather than have every upload refused.
 #pragma once
 
 namespace granrheo {

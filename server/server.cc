@@ -12,10 +12,10 @@
 #include <stdexcept>
 #include <thread>
 
+#include "proto/message_limits.h"
 #include "server/auth.h"
 #include "server/job_queue.h"
 #include "server/log.h"
-#include "proto/message_limits.h"
 #include "server/services.h"
 
 namespace granrheo::server {

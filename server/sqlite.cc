@@ -37,7 +37,6 @@ void Database::execute(const std::string& sql) {
 
 int64_t Database::last_insert_rowid() const { return sqlite3_last_insert_rowid(db_); }
 
-
 Statement::Statement(Database& db, std::string_view sql) : db_(db.handle()) {
   const int rc =
       sqlite3_prepare_v2(db_, sql.data(), static_cast<int>(sql.size()), &statement_, nullptr);

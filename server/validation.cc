@@ -105,9 +105,9 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
   if (!(std::isfinite(protocol.dt()) && protocol.dt() >= limits::kMinDt &&
         protocol.dt() <= max_dt)) {
     check.fail("protocol.dt", "must be in [" + number(limits::kMinDt) + ", " + number(max_dt) +
-                                  "] for kn = " + number(protocol.kn()) + ", eta_n = " +
-                                  number(protocol.eta_n()) + ", eta_t = " +
-                                  number(protocol.eta_t()) + " (" +
+                                  "] for kn = " + number(protocol.kn()) +
+                                  ", eta_n = " + number(protocol.eta_n()) +
+                                  ", eta_t = " + number(protocol.eta_t()) + " (" +
                                   limits::kMaxDtReason + "), got " + number(protocol.dt()));
   }
   check.integer("protocol.cycles", protocol.cycles(), 1, limits::kMaxCycles);

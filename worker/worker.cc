@@ -23,12 +23,12 @@
 #include <vector>
 
 #include "granrheo.grpc.pb.h"
-#include "proto/message_limits.h"
-#include "worker/packing_cache.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/packing.h"
 #include "granrheo/engine/simulation.h"
+#include "proto/message_limits.h"
 #include "worker/job_params.h"
+#include "worker/packing_cache.h"
 
 namespace granrheo::worker {
 namespace {
@@ -461,9 +461,10 @@ struct Worker::Impl {
       std::string state = sim->checkpoint();
       if (!fits_in_a_message(state)) {
         // The server would refuse it (and the refusal would end the job): run on without.
-        spdlog::warn("job {}: checkpoint of {} bytes exceeds the {} byte message cap; the job "
-                     "runs on without checkpoints and restarts from scratch if interrupted",
-                     job_id, state.size(), kMaxMessageBytes);
+        spdlog::warn(
+            "job {}: checkpoint of {} bytes exceeds the {} byte message cap; the job "
+            "runs on without checkpoints and restarts from scratch if interrupted",
+            job_id, state.size(), kMaxMessageBytes);
         checkpoint_too_large = true;
         return;
       }

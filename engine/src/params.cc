@@ -74,8 +74,8 @@ std::vector<FieldError> validate(const Params& params) {
   if (!(std::isfinite(params.dt) && params.dt >= limits::kMinDt && params.dt <= max_dt)) {
     check.fail("dt", "dt must be in [" + format_number(limits::kMinDt) + ", " +
                          format_number(max_dt) + "] for kn = " + format_number(params.kn) +
-                         ", eta_n = " + format_number(params.eta_n) + ", eta_t = " +
-                         format_number(params.eta_t) + " (" + limits::kMaxDtReason +
+                         ", eta_n = " + format_number(params.eta_n) +
+                         ", eta_t = " + format_number(params.eta_t) + " (" + limits::kMaxDtReason +
                          "), got " + format_number(params.dt));
   }
   check.real("gamma0", params.gamma0, 0.0, true, limits::kMaxGamma0, false);

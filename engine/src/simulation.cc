@@ -428,9 +428,8 @@ RunStatus Simulation::run(const std::function<void(const CycleObservables&)>& on
                              ? -st.params.omega * st.params.omega * gamma
                              : 0.0;
     const bool diagnostics = k % kDiagnosticsInterval == 0 || k == st.steps_per_cycle;
-    const detail::ForceTotals& totals =
-        st.dynamics.step(st.dt, st.gamma_at(static_cast<double>(k) - 0.5), gamma, gdot,
-                         diagnostics, gddot);
+    const detail::ForceTotals& totals = st.dynamics.step(
+        st.dt, st.gamma_at(static_cast<double>(k) - 0.5), gamma, gdot, diagnostics, gddot);
     st.step_in_cycle = k;
     const int64_t step_number = static_cast<int64_t>(st.cycles_done) * st.steps_per_cycle + k;
     detail::check_divergence(st.dynamics, step_number, "dt too large", true);

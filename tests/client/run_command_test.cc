@@ -134,8 +134,8 @@ TEST_F(RunCommand, BlowUpExitsFiveNamingTheReason) {
     file << k + 1 << " 1 0.05 1 " << x << " 2 0\n";
   }
   file.close();
-  const Outcome outcome = run({"--packing", path("tiny.data").string(), "--mu", "0.5",
-                               "--gamma0", "0.01", "--omega", "0.1", "--cycles", "1"});
+  const Outcome outcome = run({"--packing", path("tiny.data").string(), "--mu", "0.5", "--gamma0",
+                               "0.01", "--omega", "0.1", "--cycles", "1"});
   EXPECT_EQ(outcome.exit_code, 5) << outcome.err;
   EXPECT_NE(outcome.err.find("diverged"), std::string::npos) << outcome.err;
   EXPECT_NE(outcome.err.find("blew up"), std::string::npos) << outcome.err;

@@ -15,9 +15,8 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
-
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "tests/e2e/harness.h"
 
@@ -45,10 +44,10 @@ std::string lammps_binary() {
 }
 
 std::vector<Moduli> granrheo_cycles(const std::string& packing, const std::string& equations) {
-  const CommandResult run = run_command(
-      {GRANRHEO_CLI_BINARY, "run", "--packing", packing, "--mu", "0.5", "--gamma0", "0.01",
-       "--omega", "1e-2", "--cycles", std::to_string(kCycles), "--contact", "lammps",
-       "--equations", equations, "--format", "json", "--quiet"});
+  const CommandResult run =
+      run_command({GRANRHEO_CLI_BINARY, "run", "--packing", packing, "--mu", "0.5", "--gamma0",
+                   "0.01", "--omega", "1e-2", "--cycles", std::to_string(kCycles), "--contact",
+                   "lammps", "--equations", equations, "--format", "json", "--quiet"});
   EXPECT_EQ(run.exit_code, 0) << run.err;
   std::vector<Moduli> out;
   const nlohmann::json result = nlohmann::json::parse(run.out);
@@ -73,12 +72,39 @@ TEST(LammpsCrossCheck, NewtonsEquationsFollowLammpsEveryCycle) {
   ASSERT_EQ(prepared.exit_code, 0) << prepared.err;
 
   const std::string table = folder + "/cycles.txt";
-  const CommandResult lammps = run_command(
-      {lmp, "-in", GRANRHEO_SHEAR_LMP, "-log", "none", "-var", "data", packing, "-var", "mu",
-       "0.5", "-var", "gamma0", "0.01", "-var", "omega", "1e-2", "-var", "steps_per_cycle",
-       std::to_string(kStepsPerCycle), "-var", "cycles", std::to_string(kCycles), "-var",
-       "stress", "1", "-var", "out", table, "-var", "sllod_start", "1"},
-      {{"OMP_NUM_THREADS", "1"}}, folder);
+  const CommandResult lammps = run_command({lmp,
+                                            "-in",
+                                            GRANRHEO_SHEAR_LMP,
+                                            "-log",
+                                            "none",
+                                            "-var",
+                                            "data",
+                                            packing,
+                                            "-var",
+                                            "mu",
+                                            "0.5",
+                                            "-var",
+                                            "gamma0",
+                                            "0.01",
+                                            "-var",
+                                            "omega",
+                                            "1e-2",
+                                            "-var",
+                                            "steps_per_cycle",
+                                            std::to_string(kStepsPerCycle),
+                                            "-var",
+                                            "cycles",
+                                            std::to_string(kCycles),
+                                            "-var",
+                                            "stress",
+                                            "1",
+                                            "-var",
+                                            "out",
+                                            table,
+                                            "-var",
+                                            "sllod_start",
+                                            "1"},
+                                           {{"OMP_NUM_THREADS", "1"}}, folder);
   ASSERT_EQ(lammps.exit_code, 0) << lammps.out << lammps.err;
   std::vector<Moduli> theirs;
   std::ifstream lines(table);

@@ -1,6 +1,8 @@
 // SPEC.md "Preparation": the packing has the requested phi and box, the bidisperse mix,
 // T_K below the threshold; it is deterministic in the seed; a budget too small fails with
 // kPreparationFailed naming the budget and the T_K reached.
+#include "engine/src/preparation.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -9,7 +11,6 @@
 #include <numbers>
 #include <string>
 
-#include "engine/src/preparation.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/packing.h"
 #include "granrheo/engine/params.h"
