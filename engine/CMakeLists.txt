@@ -4,3 +4,8 @@ file(GLOB GRANRHEO_ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/
 add_library(granrheo_engine STATIC ${GRANRHEO_ENGINE_SOURCES})
 target_include_directories(granrheo_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                            PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+# The AVX2 force loop (dynamics.cc) is compiled for x86-64 only and chosen at run time; it is
+# bit-identical to the scalar loop, so every worker computes the same numbers either way.
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+  target_compile_definitions(granrheo_engine PRIVATE GRANRHEO_HAVE_AVX2_KERNEL=1)
+endif()

@@ -3,10 +3,15 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <numeric>
 #include <string>
 
 #include "granrheo/engine/errors.h"
+
+#if GRANRHEO_HAVE_AVX2_KERNEL
+#include <immintrin.h>
+#endif
 
 namespace granrheo::engine::detail {
 namespace {
@@ -78,9 +83,7 @@ Dynamics::Dynamics(const Packing& packing, const ContactCoefficients& contact_co
   ax.assign(n, 0.0);
   ay.assign(n, 0.0);
   spin_acceleration.assign(n, 0.0);
-  fx.assign(n, 0.0);
-  fy.assign(n, 0.0);
-  torque.assign(n, 0.0);
+  sums.assign(n, ParticleSums{});
   loop_s0 = s;
   loop_y0 = y;
   loop_area.assign(n, 0.0);
@@ -97,13 +100,13 @@ void Dynamics::initialize(double gamma, double gdot, double dt, double gddot) {
   double kinetic = 0.0;
   double translational = 0.0;
   for (int i = 0; i < n; ++i) {
-    ay[i] = fy[i] * inverse_mass[i];
-    ax[i] = fx[i] * inverse_mass[i] - gdot * vy[i];
+    ay[i] = sums[i].fy * inverse_mass[i];
+    ax[i] = sums[i].fx * inverse_mass[i] - gdot * vy[i];
     const double v2 = mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
     translational += v2;
     kinetic += 0.5 * v2;
     if (coefficients.frictional()) {
-      spin_acceleration[i] = torque[i] * inverse_inertia[i];
+      spin_acceleration[i] = sums[i].torque * inverse_inertia[i];
       kinetic += 0.5 * inertia[i] * spin[i] * spin[i];
     }
   }
@@ -140,13 +143,14 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
   double normal_power = 0.0;
   const bool newton = gddot_end != 0.0;
   for (int i = 0; i < n; ++i) {
-    ay[i] = fy[i] * inverse_mass[i];
+    const ParticleSums& f = sums[i];
+    ay[i] = f.fy * inverse_mass[i];
     vy[i] += half * ay[i];
-    ax[i] = fx[i] * inverse_mass[i] - gdot_end * vy[i];
+    ax[i] = f.fx * inverse_mass[i] - gdot_end * vy[i];
     if (newton) ax[i] -= gddot_end * wrap(y[i], box_length);
     vx[i] += half * ax[i];
     translational += mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
-    normal_power += normal_damping_x[i] * vx[i] + normal_damping_y[i] * vy[i];
+    normal_power += f.normal_damping_x * vx[i] + f.normal_damping_y * vy[i];
   }
   double kinetic = 0.5 * translational;
   totals_.normal_dashpot_loss = -dt * (normal_power + gdot_end * totals_.normal_affine);
@@ -154,11 +158,12 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
     double rotational = 0.0;
     double tangential_power = 0.0;
     for (int i = 0; i < n; ++i) {
-      spin_acceleration[i] = torque[i] * inverse_inertia[i];
+      const ParticleSums& f = sums[i];
+      spin_acceleration[i] = f.torque * inverse_inertia[i];
       spin[i] += half * spin_acceleration[i];
       rotational += inertia[i] * spin[i] * spin[i];
-      tangential_power += tangential_damping_x[i] * vx[i] + tangential_damping_y[i] * vy[i] +
-                          tangential_damping_torque[i] * spin[i];
+      tangential_power += f.tangential_damping_x * vx[i] + f.tangential_damping_y * vy[i] +
+                          f.tangential_damping_torque * spin[i];
     }
     kinetic += 0.5 * rotational;
     const double tangential_total = -dt * (tangential_power + gdot_end * totals_.tangential_affine);
@@ -193,6 +198,16 @@ const ForceTotals& Dynamics::compute_forces(double gamma, double gdot, double dt
       force_loop<true, ContactLaw::kLammps, true>(gamma, gdot, dt);
     }
   } else {
+#if GRANRHEO_HAVE_AVX2_KERNEL
+    if (use_vector_kernel && (!frictional || paper)) {
+      if (frictional) {
+        force_loop_avx2<true>(gamma, gdot, dt);
+      } else {
+        force_loop_avx2<false>(gamma, gdot, dt);
+      }
+      return totals_;
+    }
+#endif
     if (!frictional) {
       force_loop<false, ContactLaw::kPaper, false>(gamma, gdot, dt);
     } else if (paper) {
@@ -204,125 +219,426 @@ const ForceTotals& Dynamics::compute_forces(double gamma, double gdot, double dt
   return totals_;
 }
 
+// The arrays one force evaluation reads and adds into.
+struct LoopArrays {
+  const double* __restrict s;
+  const double* __restrict y;
+  const double* __restrict vx;
+  const double* __restrict vy;
+  const double* __restrict w;
+  const double* __restrict diameter;
+  ParticleSums* __restrict sums;
+  const int* __restrict partner;
+  const double* __restrict shift_s;
+  const double* __restrict shift_y;
+  double* __restrict history;
+  const int* __restrict id;
+};
+
+namespace {
+
+// One evaluated contact as the force loops book it: every product the sums need, so that
+// the AVX2 loop can form them four at a time and both loops then only add.
+struct Booking {
+  double fx, fy;              // force on i
+  double normal_x, normal_y;  // normal dashpot force on i
+  double normal_affine;       // normal_x * dy
+  double torque_i, torque_j;
+  double f_ny, f_nx;         // tangential dissipative force f times n_y, n_x
+  double arm_i_f, arm_j_f;   // torque arms times f
+  double tangential_affine;  // f n_y dy
+  double virial;             // dx F_y + dy F_x
+  bool sliding;
+  double sliding_loss;  // Coulomb sliding with the half-step velocity, times dt
+  double sliding_spring_change;
+};
+
+template <bool kFrictional>
+inline Booking book(const ContactResult& contact, double dx, double dy, double dt) {
+  Booking b;
+  b.fx = contact.fx;
+  b.fy = contact.fy;
+  b.normal_x = contact.normal_damping * contact.nx;
+  b.normal_y = contact.normal_damping * contact.ny;
+  b.normal_affine = b.normal_x * dy;
+  if constexpr (kFrictional) {
+    // t_ij = (-n_y, n_x).
+    const double f = contact.tangential_dissipative;
+    b.torque_i = contact.torque_i;
+    b.torque_j = contact.torque_j;
+    b.f_ny = f * contact.ny;
+    b.f_nx = f * contact.nx;
+    b.arm_i_f = contact.arm_i * f;
+    b.arm_j_f = contact.arm_j * f;
+    b.tangential_affine = b.f_ny * dy;
+    b.sliding = contact.sliding;
+    b.sliding_loss = contact.sliding_loss_rate * dt;
+    b.sliding_spring_change = contact.sliding_spring_change;
+  }
+  b.virial = dx * contact.fy + dy * contact.fx;
+  return b;
+}
+
+// What the contacts of one particle i add up, and how one booked contact is added: the
+// scalar loop's way. The AVX2 loop adds the same operands into the same sums in the same
+// order (a lane's "x - y" is this "x -= y"; the contacts it skips here it adds as zeros, a
+// no-op on sums that start at +0), so the two give bit-identical results.
+template <bool kFrictional, bool kDiagnostics>
+struct RowSums {
+  ParticleSums row{};
+
+  void add(const Booking& b, int j, const LoopArrays& a, ForceTotals& totals) {
+    ParticleSums& partner = a.sums[j];
+    row.fx += b.fx;
+    row.fy += b.fy;
+    partner.fx -= b.fx;
+    partner.fy -= b.fy;
+    row.normal_damping_x += b.normal_x;
+    row.normal_damping_y += b.normal_y;
+    partner.normal_damping_x -= b.normal_x;
+    partner.normal_damping_y -= b.normal_y;
+    totals.normal_affine += b.normal_affine;
+    if constexpr (kFrictional) {
+      row.torque += b.torque_i;
+      partner.torque += b.torque_j;
+      row.tangential_damping_x -= b.f_ny;
+      row.tangential_damping_y += b.f_nx;
+      row.tangential_damping_torque -= b.arm_i_f;
+      partner.tangential_damping_x += b.f_ny;
+      partner.tangential_damping_y -= b.f_nx;
+      partner.tangential_damping_torque -= b.arm_j_f;
+      totals.tangential_affine -= b.tangential_affine;
+      if (b.sliding) {
+        totals.sliding_half_step_loss += b.sliding_loss;
+        totals.sliding_spring_change += b.sliding_spring_change;
+        if constexpr (kDiagnostics) totals.sliding_contacts += 1;
+      }
+    }
+    totals.virial_xy += b.virial;
+  }
+
+  void add(const ContactResult& contact, double dx, double dy, int j, const LoopArrays& a,
+           double dt, ForceTotals& totals) {
+    add(book<kFrictional>(contact, dx, dy, dt), j, a, totals);
+    if constexpr (kDiagnostics) {
+      totals.virial_trace += dx * contact.fx + dy * contact.fy;
+      totals.spring_energy += contact.spring_energy;
+      totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, contact.overlap_ratio);
+      totals.contacts += 1;
+    }
+  }
+
+  // A listed pair that does not touch: an opening contact forgets u_t and its frozen spring
+  // energy is lost (SPEC.md).
+  static void open(double& ut, const ContactCoefficients& c, ForceTotals& totals) {
+    if constexpr (kFrictional) {
+      if (ut != 0.0) {
+        totals.frozen_loss += 0.5 * c.kt * ut * ut;
+        ut = 0.0;
+      }
+    }
+  }
+
+  void flush(int i, const LoopArrays& a) const {
+    ParticleSums& own = a.sums[i];
+    own.fx += row.fx;
+    own.fy += row.fy;
+    own.normal_damping_x += row.normal_damping_x;
+    own.normal_damping_y += row.normal_damping_y;
+    if constexpr (kFrictional) {
+      own.torque += row.torque;
+      own.tangential_damping_x += row.tangential_damping_x;
+      own.tangential_damping_y += row.tangential_damping_y;
+      own.tangential_damping_torque += row.tangential_damping_torque;
+    }
+  }
+};
+
+// Entry e of row i, evaluated by the scalar contact law (both loops use it; the AVX2 loop for
+// groups with coincident centres and for the entries past its last full group).
+template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
+inline void scalar_entry(int i, int e, const LoopArrays& a, const ContactCoefficients& c,
+                         double gamma, double gdot, double dt,
+                         RowSums<kFrictional, kDiagnostics>& sums, ForceTotals& totals) {
+  const int j = a.partner[e];
+  const double dy = a.y[i] - a.y[j] - a.shift_y[e];
+  const double dx = a.s[i] - a.s[j] - a.shift_s[e] + gamma * dy;
+  const double r2 = dx * dx + dy * dy;
+  const double dij = 0.5 * (a.diameter[i] + a.diameter[j]);
+  if (r2 >= dij * dij) {
+    RowSums<kFrictional, kDiagnostics>::open(a.history[e], c, totals);
+    return;
+  }
+  const double dvx = a.vx[i] - a.vx[j] + gdot * dy;
+  const double dvy = a.vy[i] - a.vy[j];
+  // The fixed normal for coincident centres, antisymmetric in the pair's ids.
+  const double orientation = r2 > 0.0 || a.id[i] < a.id[j] ? 1.0 : -1.0;
+  double unused_history = 0.0;
+  double& ut = kFrictional ? a.history[e] : unused_history;
+  const ContactResult contact = evaluate_contact<kFrictional, kLaw>(
+      c, dx, dy, r2, dij, dvx, dvy, a.diameter[i], a.diameter[j], kFrictional ? a.w[i] : 0.0,
+      kFrictional ? a.w[j] : 0.0, orientation, dt, ut);
+  sums.add(contact, dx, dy, j, a, dt, totals);
+}
+
+}  // namespace
+
+LoopArrays Dynamics::loop_arrays() {
+  return {s.data(),        y.data(),        vx.data(),       vy.data(),
+          spin.data(),     diameter.data(), sums.data(),     partner_.data(),
+          shift_s_.data(), shift_y_.data(), history_.data(), id.data()};
+}
+
+void Dynamics::clear_sums() { sums.assign(size(), ParticleSums{}); }
+
 template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
 void Dynamics::force_loop(double gamma, double gdot, double dt) {
   const int n = size();
-  for (std::vector<double>* values : {&fx, &fy, &normal_damping_x, &normal_damping_y}) {
-    values->assign(n, 0.0);
-  }
-  if constexpr (kFrictional) {
-    for (std::vector<double>* values :
-         {&torque, &tangential_damping_x, &tangential_damping_y, &tangential_damping_torque}) {
-      values->assign(n, 0.0);
-    }
-  }
+  clear_sums();
   ForceTotals totals;
   const ContactCoefficients c = coefficients;
-  const double* __restrict pos_s = s.data();
-  const double* __restrict pos_y = y.data();
-  const double* __restrict vel_x = vx.data();
-  const double* __restrict vel_y = vy.data();
-  const double* __restrict vel_w = spin.data();
-  const double* __restrict diam = diameter.data();
-  double* __restrict force_x = fx.data();
-  double* __restrict force_y = fy.data();
-  double* __restrict torques = torque.data();
-  double* __restrict damp_nx = normal_damping_x.data();
-  double* __restrict damp_ny = normal_damping_y.data();
-  double* __restrict damp_tx = tangential_damping_x.data();
-  double* __restrict damp_ty = tangential_damping_y.data();
-  double* __restrict damp_tw = tangential_damping_torque.data();
-  const int* __restrict partners = partner_.data();
-  const double* __restrict shifts_s = shift_s_.data();
-  const double* __restrict shifts_y = shift_y_.data();
-  double* __restrict histories = history_.data();
+  const LoopArrays a = loop_arrays();
   for (int i = 0; i < n; ++i) {
-    const double si = pos_s[i];
-    const double yi = pos_y[i];
-    const double vxi = vel_x[i];
-    const double vyi = vel_y[i];
-    const double wi = kFrictional ? vel_w[i] : 0.0;
-    const double di = diam[i];
-    double fxi = 0.0, fyi = 0.0, ti = 0.0;
-    double dnxi = 0.0, dnyi = 0.0;
-    double dtxi = 0.0, dtyi = 0.0, dtwi = 0.0;
+    RowSums<kFrictional, kDiagnostics> row;
     const int end = list_start_[i + 1];
     for (int e = list_start_[i]; e < end; ++e) {
-      const int j = partners[e];
-      const double dy = yi - pos_y[j] - shifts_y[e];
-      const double dx = si - pos_s[j] - shifts_s[e] + gamma * dy;
-      const double r2 = dx * dx + dy * dy;
-      const double dij = 0.5 * (di + diam[j]);
-      if (r2 >= dij * dij) {
-        if constexpr (kFrictional) {
-          // A contact that opens forgets u_t; its frozen spring energy is lost (SPEC.md).
-          const double ut = histories[e];
-          if (ut != 0.0) {
-            totals.frozen_loss += 0.5 * c.kt * ut * ut;
-            histories[e] = 0.0;
-          }
-        }
-        continue;
-      }
-      const double dvx = vxi - vel_x[j] + gdot * dy;
-      const double dvy = vyi - vel_y[j];
-      // The fixed normal for coincident centres, antisymmetric in the pair's ids.
-      const double orientation = r2 > 0.0 || id[i] < id[j] ? 1.0 : -1.0;
-      double unused_history = 0.0;
-      double& ut = kFrictional ? histories[e] : unused_history;
-      const ContactResult contact =
-          evaluate_contact<kFrictional, kLaw>(c, dx, dy, r2, dij, dvx, dvy, di, diam[j], wi,
-                                              kFrictional ? vel_w[j] : 0.0, orientation, dt, ut);
-      fxi += contact.fx;
-      fyi += contact.fy;
-      force_x[j] -= contact.fx;
-      force_y[j] -= contact.fy;
-      const double normal_x = contact.normal_damping * contact.nx;
-      const double normal_y = contact.normal_damping * contact.ny;
-      dnxi += normal_x;
-      dnyi += normal_y;
-      damp_nx[j] -= normal_x;
-      damp_ny[j] -= normal_y;
-      totals.normal_affine += normal_x * dy;
-      if constexpr (kFrictional) {
-        ti += contact.torque_i;
-        torques[j] += contact.torque_j;
-        // t_ij = (-n_y, n_x).
-        const double f = contact.tangential_dissipative;
-        dtxi -= f * contact.ny;
-        dtyi += f * contact.nx;
-        dtwi -= contact.arm_i * f;
-        damp_tx[j] += f * contact.ny;
-        damp_ty[j] -= f * contact.nx;
-        damp_tw[j] -= contact.arm_j * f;
-        totals.tangential_affine -= f * contact.ny * dy;
-        if (contact.sliding) {
-          totals.sliding_half_step_loss += contact.sliding_loss_rate * dt;
-          totals.sliding_spring_change += contact.sliding_spring_change;
-          if constexpr (kDiagnostics) totals.sliding_contacts += 1;
-        }
-      }
-      totals.virial_xy += dx * contact.fy + dy * contact.fx;
-      if constexpr (kDiagnostics) {
-        totals.virial_trace += dx * contact.fx + dy * contact.fy;
-        totals.spring_energy += contact.spring_energy;
-        totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, contact.overlap_ratio);
-        totals.contacts += 1;
-      }
+      scalar_entry<kFrictional, kLaw, kDiagnostics>(i, e, a, c, gamma, gdot, dt, row, totals);
     }
-    force_x[i] += fxi;
-    force_y[i] += fyi;
-    damp_nx[i] += dnxi;
-    damp_ny[i] += dnyi;
-    if constexpr (kFrictional) {
-      torques[i] += ti;
-      damp_tx[i] += dtxi;
-      damp_ty[i] += dtyi;
-      damp_tw[i] += dtwi;
-    }
+    row.flush(i, a);
   }
   totals.has_diagnostics = kDiagnostics;
   totals_ = totals;
+}
+
+#if GRANRHEO_HAVE_AVX2_KERNEL
+
+// The paper's law (and the frictionless one) for groups of four list entries with AVX2: the
+// entries are taken in list order regardless of which particle owns them, the contact law is
+// evaluated in the four lanes with exactly the operations of evaluate_contact (no FMA: each
+// lane rounds as the scalar code does), and each lane's contribution to its two particles is
+// then added as two 4-wide vectors (ParticleSums' halves), lane by lane in list order, which
+// is the scalar loop's order: the result is bit-identical to force_loop's. A listed pair that
+// does not touch contributes zeros; a group with coincident centres is left to the scalar law.
+template <bool kFrictional>
+__attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics::force_loop_avx2(
+    double gamma, double gdot, double dt) {
+  constexpr bool kDiagnostics = false;
+  using Sums = RowSums<kFrictional, kDiagnostics>;
+  clear_sums();
+  ForceTotals totals;
+  const ContactCoefficients c = coefficients;
+  const LoopArrays a = loop_arrays();
+  const int entries = static_cast<int>(partner_.size());
+  if (static_cast<int>(owner_.size()) != entries) set_owners();
+  const int* __restrict owner = owner_.data();
+
+  const __m256d v_gamma = _mm256_set1_pd(gamma);
+  const __m256d v_gdot = _mm256_set1_pd(gdot);
+  const __m256d v_dt = _mm256_set1_pd(dt);
+  const __m256d v_half = _mm256_set1_pd(0.5);
+  const __m256d v_one = _mm256_set1_pd(1.0);
+  const __m256d v_zero = _mm256_setzero_pd();
+  const __m256d v_sign = _mm256_set1_pd(-0.0);
+  const __m256d v_minus_kn = _mm256_set1_pd(-c.kn);
+  const __m256d v_minus_eta_n = _mm256_set1_pd(-c.eta_n);
+  const __m256d v_kt = _mm256_set1_pd(c.kt);
+  const __m256d v_half_kt = _mm256_set1_pd(0.5 * c.kt);
+  const __m256d v_eta_t = _mm256_set1_pd(c.eta_t);
+  const __m256d v_minus_eta_t = _mm256_set1_pd(-c.eta_t);
+  const __m256d v_mu = _mm256_set1_pd(c.mu);
+
+  // Per lane of a group of eight: its Booking's fields (zeros for a pair that does not touch)
+  // and the frozen energy of a contact that opened.
+  alignas(64) double lane_fx[8], lane_fy[8], lane_normal_x[8], lane_normal_y[8],
+      lane_normal_affine[8], lane_torque_i[8], lane_torque_j[8], lane_f_ny[8], lane_f_nx[8],
+      lane_arm_i_f[8], lane_arm_j_f[8], lane_tangential_affine[8], lane_virial[8],
+      lane_sliding_loss[8], lane_frozen[8];
+
+  Sums sums;
+  int row = entries > 0 ? owner[0] : 0;
+  int e0 = 0;
+  // Groups of eight entries, evaluated as two independent groups of four so that the two
+  // square roots and divisions overlap, then added lane by lane.
+  for (; e0 + 8 <= entries; e0 += 8) {
+    int scalar_bits = 0;  // groups of four left to the scalar law
+    for (int h = 0; h < 8; h += 4) {
+      const int eh = e0 + h;
+      // Four scalar loads per operand: cheaper than vgatherdpd on the CPUs measured.
+      const int i0 = owner[eh], i1 = owner[eh + 1], i2 = owner[eh + 2], i3 = owner[eh + 3];
+      const int j0 = a.partner[eh], j1 = a.partner[eh + 1], j2 = a.partner[eh + 2],
+                j3 = a.partner[eh + 3];
+#define GRANRHEO_LOAD_I(array) _mm256_set_pd(array[i3], array[i2], array[i1], array[i0])
+#define GRANRHEO_LOAD_J(array) _mm256_set_pd(array[j3], array[j2], array[j1], array[j0])
+      const __m256d yi = GRANRHEO_LOAD_I(a.y);
+      const __m256d yj = GRANRHEO_LOAD_J(a.y);
+      const __m256d si = GRANRHEO_LOAD_I(a.s);
+      const __m256d sj = GRANRHEO_LOAD_J(a.s);
+      const __m256d di = GRANRHEO_LOAD_I(a.diameter);
+      const __m256d dj = GRANRHEO_LOAD_J(a.diameter);
+      const __m256d dy = _mm256_sub_pd(_mm256_sub_pd(yi, yj), _mm256_loadu_pd(a.shift_y + eh));
+      const __m256d dx =
+          _mm256_add_pd(_mm256_sub_pd(_mm256_sub_pd(si, sj), _mm256_loadu_pd(a.shift_s + eh)),
+                        _mm256_mul_pd(v_gamma, dy));
+      const __m256d r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+      const __m256d dij = _mm256_mul_pd(v_half, _mm256_add_pd(di, dj));
+      // Touching is !(r2 >= dij^2), as in the scalar test (a NaN counts as touching there too).
+      const __m256d touch = _mm256_cmp_pd(r2, _mm256_mul_pd(dij, dij), _CMP_NGE_UQ);
+      // Coincident centres need the scalar law's fixed normal.
+      const __m256d coincident = _mm256_andnot_pd(_mm256_cmp_pd(r2, v_zero, _CMP_GT_OQ), touch);
+      if (_mm256_movemask_pd(coincident) != 0) {
+        scalar_bits |= 1 << h;
+        continue;
+      }
+      const __m256d dvx = _mm256_add_pd(_mm256_sub_pd(GRANRHEO_LOAD_I(a.vx), GRANRHEO_LOAD_J(a.vx)),
+                                        _mm256_mul_pd(v_gdot, dy));
+      const __m256d dvy = _mm256_sub_pd(GRANRHEO_LOAD_I(a.vy), GRANRHEO_LOAD_J(a.vy));
+      const __m256d r = _mm256_sqrt_pd(r2);
+      const __m256d inv_r = _mm256_div_pd(v_one, r);
+      const __m256d nx = _mm256_mul_pd(dx, inv_r);
+      const __m256d ny = _mm256_mul_pd(dy, inv_r);
+      const __m256d un = _mm256_sub_pd(r, dij);
+      const __m256d vn = _mm256_add_pd(_mm256_mul_pd(dvx, nx), _mm256_mul_pd(dvy, ny));
+      const __m256d elastic = _mm256_mul_pd(v_minus_kn, un);
+      const __m256d nd = _mm256_mul_pd(v_minus_eta_n, vn);
+      const __m256d fn = _mm256_add_pd(elastic, nd);
+      __m256d fx = _mm256_mul_pd(fn, nx);
+      __m256d fy = _mm256_mul_pd(fn, ny);
+      __m256d torque_i = v_zero, torque_j = v_zero, f_ny = v_zero, f_nx = v_zero;
+      __m256d arm_i_f = v_zero, arm_j_f = v_zero, sliding_loss = v_zero, frozen = v_zero;
+      if constexpr (kFrictional) {
+        const __m256d tx = _mm256_xor_pd(ny, v_sign);
+        const __m256d ty = nx;
+        const __m256d wi = GRANRHEO_LOAD_I(a.w);
+        const __m256d wj = GRANRHEO_LOAD_J(a.w);
+        const __m256d vt = _mm256_sub_pd(
+            _mm256_add_pd(_mm256_mul_pd(dvx, tx), _mm256_mul_pd(dvy, ty)),
+            _mm256_mul_pd(v_half, _mm256_add_pd(_mm256_mul_pd(di, wi), _mm256_mul_pd(dj, wj))));
+        const __m256d ut = _mm256_loadu_pd(a.history + eh);
+        const __m256d trial = _mm256_xor_pd(
+            _mm256_add_pd(_mm256_mul_pd(v_kt, ut), _mm256_mul_pd(v_eta_t, vt)), v_sign);
+        const __m256d critical = _mm256_mul_pd(v_mu, elastic);
+        const __m256d stick = _mm256_cmp_pd(_mm256_andnot_pd(v_sign, trial), critical, _CMP_LT_OQ);
+        const __m256d positive = _mm256_cmp_pd(trial, v_zero, _CMP_GE_OQ);
+        const __m256d capped =
+            _mm256_blendv_pd(_mm256_xor_pd(critical, v_sign), critical, positive);
+        const __m256d ft = _mm256_blendv_pd(capped, trial, stick);
+        const __m256d tdiss = _mm256_blendv_pd(ft, _mm256_mul_pd(v_minus_eta_t, vt), stick);
+        // u_t: advanced on sticking contacts, kept on sliding ones, forgotten by opening ones
+        // (whose frozen spring energy is lost).
+        const __m256d advanced = _mm256_add_pd(ut, _mm256_mul_pd(vt, v_dt));
+        const __m256d kept = _mm256_blendv_pd(ut, advanced, stick);
+        _mm256_storeu_pd(a.history + eh, _mm256_and_pd(touch, kept));
+        frozen = _mm256_andnot_pd(touch, _mm256_mul_pd(_mm256_mul_pd(v_half_kt, ut), ut));
+        fx = _mm256_add_pd(fx, _mm256_mul_pd(ft, tx));
+        fy = _mm256_add_pd(fy, _mm256_mul_pd(ft, ty));
+        const __m256d arm_i = _mm256_mul_pd(v_half, di);
+        const __m256d arm_j = _mm256_mul_pd(v_half, dj);
+        torque_i = _mm256_and_pd(touch, _mm256_mul_pd(_mm256_xor_pd(arm_i, v_sign), ft));
+        torque_j = _mm256_and_pd(touch, _mm256_mul_pd(_mm256_xor_pd(arm_j, v_sign), ft));
+        f_ny = _mm256_and_pd(touch, _mm256_mul_pd(tdiss, ny));
+        f_nx = _mm256_and_pd(touch, _mm256_mul_pd(tdiss, nx));
+        arm_i_f = _mm256_and_pd(touch, _mm256_mul_pd(arm_i, tdiss));
+        arm_j_f = _mm256_and_pd(touch, _mm256_mul_pd(arm_j, tdiss));
+        sliding_loss = _mm256_andnot_pd(
+            stick, _mm256_and_pd(
+                       touch, _mm256_mul_pd(_mm256_mul_pd(_mm256_xor_pd(ft, v_sign), vt), v_dt)));
+      }
+      fx = _mm256_and_pd(touch, fx);
+      fy = _mm256_and_pd(touch, fy);
+      const __m256d normal_x = _mm256_and_pd(touch, _mm256_mul_pd(nd, nx));
+      const __m256d normal_y = _mm256_and_pd(touch, _mm256_mul_pd(nd, ny));
+      _mm256_store_pd(lane_fx + h, fx);
+      _mm256_store_pd(lane_fy + h, fy);
+      _mm256_store_pd(lane_normal_x + h, normal_x);
+      _mm256_store_pd(lane_normal_y + h, normal_y);
+      _mm256_store_pd(lane_normal_affine + h, _mm256_mul_pd(normal_x, dy));
+      _mm256_store_pd(lane_virial + h, _mm256_and_pd(touch, _mm256_add_pd(_mm256_mul_pd(dx, fy),
+                                                                          _mm256_mul_pd(dy, fx))));
+      if constexpr (kFrictional) {
+        _mm256_store_pd(lane_torque_i + h, torque_i);
+        _mm256_store_pd(lane_torque_j + h, torque_j);
+        _mm256_store_pd(lane_f_ny + h, f_ny);
+        _mm256_store_pd(lane_f_nx + h, f_nx);
+        _mm256_store_pd(lane_arm_i_f + h, arm_i_f);
+        _mm256_store_pd(lane_arm_j_f + h, arm_j_f);
+        _mm256_store_pd(lane_tangential_affine + h, _mm256_mul_pd(f_ny, dy));
+        _mm256_store_pd(lane_sliding_loss + h, sliding_loss);
+        _mm256_store_pd(lane_frozen + h, frozen);
+      }
+    }
+#undef GRANRHEO_LOAD_I
+#undef GRANRHEO_LOAD_J
+    for (int lane = 0; lane < 8; ++lane) {
+      const int e = e0 + lane;
+      const int i = owner[e];
+      if (i != row) {
+        sums.flush(row, a);
+        sums = Sums();
+        row = i;
+      }
+      if (scalar_bits & (1 << (lane & ~3))) {
+        scalar_entry<kFrictional, ContactLaw::kPaper, kDiagnostics>(i, e, a, c, gamma, gdot, dt,
+                                                                    sums, totals);
+        continue;
+      }
+      Booking booking;
+      booking.fx = lane_fx[lane];
+      booking.fy = lane_fy[lane];
+      booking.normal_x = lane_normal_x[lane];
+      booking.normal_y = lane_normal_y[lane];
+      booking.normal_affine = lane_normal_affine[lane];
+      if constexpr (kFrictional) {
+        booking.torque_i = lane_torque_i[lane];
+        booking.torque_j = lane_torque_j[lane];
+        booking.f_ny = lane_f_ny[lane];
+        booking.f_nx = lane_f_nx[lane];
+        booking.arm_i_f = lane_arm_i_f[lane];
+        booking.arm_j_f = lane_arm_j_f[lane];
+        booking.tangential_affine = lane_tangential_affine[lane];
+        // Zero where the contact sticks or does not touch: adding it is then a no-op.
+        booking.sliding = true;
+        booking.sliding_loss = lane_sliding_loss[lane];
+        booking.sliding_spring_change = 0.0;  // the paper's law resets no spring
+        totals.frozen_loss += lane_frozen[lane];
+      }
+      booking.virial = lane_virial[lane];
+      sums.add(booking, a.partner[e], a, totals);
+    }
+  }
+  for (int e = e0; e < entries; ++e) {
+    const int i = owner[e];
+    if (i != row) {
+      sums.flush(row, a);
+      sums = Sums();
+      row = i;
+    }
+    scalar_entry<kFrictional, ContactLaw::kPaper, kDiagnostics>(i, e, a, c, gamma, gdot, dt, sums,
+                                                                totals);
+  }
+  if (entries > 0) sums.flush(row, a);
+  totals.has_diagnostics = kDiagnostics;
+  totals_ = totals;
+}
+#endif
+
+void Dynamics::set_owners() {
+  owner_.resize(partner_.size());
+  const int n = size();
+  for (int i = 0; i < n; ++i) {
+    for (int e = list_start_[i]; e < list_start_[i + 1]; ++e) owner_[e] = i;
+  }
+}
+
+bool vector_kernel_available() {
+#if GRANRHEO_HAVE_AVX2_KERNEL
+  static const bool available = __builtin_cpu_supports("avx2") && [] {
+    const char* scalar = std::getenv("GRANRHEO_SCALAR_KERNEL");
+    return scalar == nullptr || *scalar == '\0' || std::string(scalar) == "0";
+  }();
+  return available;
+#else
+  return false;
+#endif
 }
 
 bool Dynamics::needs_rebuild(double gamma) const {
@@ -348,7 +664,7 @@ void Dynamics::apply_permutation(const std::vector<int>& order) {
   };
   for (std::vector<double>* values :
        {&s, &y, &vx, &vy, &spin, &ax, &ay, &spin_acceleration, &diameter, &inverse_mass,
-        &inverse_inertia, &mass, &inertia, &fx, &fy, &torque, &loop_s0, &loop_y0, &loop_area}) {
+        &inverse_inertia, &mass, &inertia, &loop_s0, &loop_y0, &loop_area}) {
     permute(*values);
   }
   scratch_int_.resize(n);
@@ -459,6 +775,7 @@ void Dynamics::rebuild(double gamma) {
       }
     }
   }
+  set_owners();
   s_at_build_ = s;
   y_at_build_ = y;
   gamma_at_build_ = gamma;

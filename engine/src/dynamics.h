@@ -78,6 +78,24 @@ struct ForceTotals {
   double max_overlap_ratio = 0.0;
 };
 
+struct LoopArrays;  // the arrays one force evaluation reads and writes (dynamics.cc)
+
+// What one force evaluation adds up per particle, as one 64-byte line so that the AVX2 loop
+// adds a contact into a particle with two vector additions: the force and torque, and the
+// dissipative forces by channel (normal dashpot; tangential dashpot of sticking contacts
+// together with the Coulomb force of sliding ones, and its torque).
+struct alignas(64) ParticleSums {
+  double fx, fy, torque;
+  double normal_damping_x;
+  double normal_damping_y;
+  double tangential_damping_x, tangential_damping_y, tangential_damping_torque;
+};
+static_assert(sizeof(ParticleSums) == 64);
+
+// Whether this CPU runs the AVX2 force loop (x86-64 builds; detected once at run time).
+// GRANRHEO_SCALAR_KERNEL=1 in the environment turns it off, for measuring what it gains.
+bool vector_kernel_available();
+
 class Dynamics {
  public:
   // Particles in the packing's order get ids 0..N-1; m = d^2, I = m d^2 / 8 (SPEC.md). The
@@ -117,9 +135,9 @@ class Dynamics {
   int slot(int id) const { return slot_of_id_[id]; }
   int size() const { return static_cast<int>(id.size()); }
   // Force and torque on the particle in `slot` from the last evaluation.
-  double force_x(int slot) const { return fx[slot]; }
-  double force_y(int slot) const { return fy[slot]; }
-  double torque_on(int slot) const { return torque[slot]; }
+  double force_x(int slot) const { return sums[slot].fx; }
+  double force_y(int slot) const { return sums[slot].fy; }
+  double torque_on(int slot) const { return sums[slot].torque; }
   // u_t of the pair (id_a, id_b) if it is on the list, else 0.
   double tangential_displacement(int id_a, int id_b) const;
   // Sets u_t of a listed pair; returns false if the pair is not on the list.
@@ -127,6 +145,11 @@ class Dynamics {
 
   template <class Archive>
   void visit(Archive& archive);
+
+  // Evaluate the paper's law (and mu = 0) four contacts at a time with AVX2 where the CPU has
+  // it. The results are bit-identical to the scalar loop's (tests/engine/forces_test.cc), so
+  // this is a speed choice only and is not part of the state.
+  bool use_vector_kernel = vector_kernel_available();
 
   // ---- State (memory order; `id` maps a slot to the particle id). ----
   ContactCoefficients coefficients;
@@ -138,10 +161,9 @@ class Dynamics {
   std::vector<double> vx, vy, spin;
   std::vector<double> ax, ay, spin_acceleration;  // at the current time (SLLOD term included)
   std::vector<double> diameter, inverse_mass, inverse_inertia, mass, inertia;
-  std::vector<double> fx, fy, torque;
-  // Per-particle sums of the dissipative forces of the last evaluation, by channel.
-  std::vector<double> normal_damping_x, normal_damping_y;
-  std::vector<double> tangential_damping_x, tangential_damping_y, tangential_damping_torque;
+  // Forces, torques and dissipative forces of the last evaluation (recomputed by every
+  // evaluation, so not part of the saved state).
+  std::vector<ParticleSums> sums;
   // Loop areas (SPEC.md "Observables"), accumulated by step() when track_loop_area is set:
   // the trapezoid sum of x~ dy~ relative to (loop_s0, loop_y0).
   bool track_loop_area = false;
@@ -150,6 +172,15 @@ class Dynamics {
  private:
   template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
   void force_loop(double gamma, double gdot, double dt);
+  template <bool kFrictional>
+#if defined(__x86_64__)
+  __attribute__((target("avx2"), optimize("no-tree-slp-vectorize")))
+#endif
+  void
+  force_loop_avx2(double gamma, double gdot, double dt);
+  LoopArrays loop_arrays();
+  void clear_sums();
+  void set_owners();
   bool needs_rebuild(double gamma) const;
   void rebuild(double gamma);
   void sort_by_cell(double gamma);
@@ -159,6 +190,7 @@ class Dynamics {
   // Half Verlet list in CSR form.
   std::vector<int> list_start_;
   std::vector<int> partner_;
+  std::vector<int> owner_;  // the row (particle slot) of each entry, for the AVX2 loop
   std::vector<double> shift_s_, shift_y_;
   std::vector<double> history_;  // u_t per entry
   std::vector<double> s_at_build_, y_at_build_;
@@ -202,9 +234,6 @@ void Dynamics::visit(Archive& archive) {
   archive(inverse_inertia);
   archive(mass);
   archive(inertia);
-  archive(fx);
-  archive(fy);
-  archive(torque);
   archive(track_loop_area);
   archive(loop_s0);
   archive(loop_y0);
@@ -228,8 +257,16 @@ void Dynamics::visit(Archive& archive) {
 
 namespace granrheo::engine::detail {
 
-// Verlet skin in d0. Also sets the smallest box the list supports (minimum_box_length).
+// Verlet skin in d0 for the preparation, where particles move far between rebuilds. Also
+// sets the smallest box the list supports (minimum_box_length).
 inline constexpr double kNeighbourSkin = 0.3;
+// The shear run's skin: under oscillatory shear the list is rebuilt a few times per cycle
+// whatever the skin (the offset term of the rebuild test), so a thinner skin, with fewer
+// listed pairs that do not touch, is cheaper: 7% fewer instructions than 0.3 at gamma0 =
+// 0.01, and at omega <= 1e-3 even at gamma0 = 0.4 (docs/speed.md). Must not exceed
+// kNeighbourSkin (the box-size check uses that).
+inline constexpr double kShearSkin = 0.15;
+static_assert(kShearSkin <= kNeighbourSkin);
 
 // The list finds each pair through one image only, which is right while the box is at least
 // 2 (d_max + skin)(1 + |gamma|max) wide.

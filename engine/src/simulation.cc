@@ -110,7 +110,7 @@ void visit_fields(Archive& a, JobResult& r) {
 namespace {
 
 constexpr char kCheckpointMagic[8] = {'G', 'R', 'R', 'H', 'E', 'O', 'C', 'K'};
-constexpr uint32_t kCheckpointVersion = 2;  // 2: Params gained `equations`
+constexpr uint32_t kCheckpointVersion = 3;  // 2: Params gained `equations`; 3: forces not saved
 // Steps between looks at request_stop() and calls of on_progress.
 constexpr int64_t kStopCheckInterval = 2048;
 // Steps between force evaluations with diagnostics (overlap check); cycle ends always have them
@@ -229,7 +229,7 @@ void Simulation::State::start(const Packing& packing) {
   steps_per_cycle = static_cast<int64_t>(std::ceil(period / params.dt));
   dt = period / static_cast<double>(steps_per_cycle);
   dynamics =
-      detail::Dynamics(packing, detail::ContactCoefficients::from(params), detail::kNeighbourSkin);
+      detail::Dynamics(packing, detail::ContactCoefficients::from(params), detail::kShearSkin);
   detail::check_box_size(packing.box_length, dynamics.max_diameter, params.gamma0,
                          params.n_particles);
   dynamics.track_loop_area = true;

@@ -290,6 +290,60 @@ TEST(Crystal, AffinelyShearedSquareLatticeGivesTheAnalyticStress) {
   }
 }
 
+// The AVX2 force loop (steps without diagnostics, paper's law and mu = 0) must give exactly
+// the scalar loop's numbers, so that workers with and without AVX2 agree bit for bit
+// (SPEC.md "Determinism"). Random overlapping systems with random u_t exercise sticking,
+// sliding and opening contacts; one pair with coincident centres exercises the fallback.
+TEST(VectorKernel, StepsAreBitIdenticalToTheScalarLoop) {
+  if (!vector_kernel_available()) GTEST_SKIP() << "this CPU has no AVX2";
+  for (double mu : {0.0, 0.05, 0.5, 10.0}) {
+    SCOPED_TRACE(testing::Message() << "mu " << mu);
+    Dynamics scalar = random_system(150, mu, ContactLaw::kPaper, 0.1, 5);
+    // Particle 1 onto particle 0's centre.
+    scalar.s[scalar.slot(1)] = scalar.s[scalar.slot(0)];
+    scalar.y[scalar.slot(1)] = scalar.y[scalar.slot(0)];
+    Dynamics vector = scalar;
+    scalar.use_vector_kernel = false;
+    vector.use_vector_kernel = true;
+    double sliding = 0.0, frozen = 0.0;
+    const double dt = 0.02;
+    for (int k = 1; k <= 200; ++k) {
+      const double gamma_mid = 0.1 + 0.01 * std::sin(0.05 * (k - 0.5));
+      const double gamma_end = 0.1 + 0.01 * std::sin(0.05 * k);
+      const double gdot = 0.01 * 0.05 / dt * std::cos(0.05 * k);
+      const ForceTotals a = scalar.step(dt, gamma_mid, gamma_end, gdot, false);
+      const ForceTotals b = vector.step(dt, gamma_mid, gamma_end, gdot, false);
+      ASSERT_EQ(a.virial_xy, b.virial_xy) << "step " << k;
+      ASSERT_EQ(a.normal_dashpot_loss, b.normal_dashpot_loss) << "step " << k;
+      ASSERT_EQ(a.tangential_dashpot_loss, b.tangential_dashpot_loss) << "step " << k;
+      ASSERT_EQ(a.sliding_loss, b.sliding_loss) << "step " << k;
+      ASSERT_EQ(a.frozen_loss, b.frozen_loss) << "step " << k;
+      sliding += a.sliding_loss;
+      frozen += a.frozen_loss;
+    }
+    ASSERT_EQ(scalar.id, vector.id);
+    for (int k = 0; k < scalar.size(); ++k) {
+      ASSERT_EQ(scalar.s[k], vector.s[k]) << k;
+      ASSERT_EQ(scalar.y[k], vector.y[k]) << k;
+      ASSERT_EQ(scalar.vx[k], vector.vx[k]) << k;
+      ASSERT_EQ(scalar.vy[k], vector.vy[k]) << k;
+      ASSERT_EQ(scalar.spin[k], vector.spin[k]) << k;
+      ASSERT_EQ(scalar.force_x(k), vector.force_x(k)) << k;
+      ASSERT_EQ(scalar.torque_on(k), vector.torque_on(k)) << k;
+    }
+    for (int a = 0; a < scalar.size(); ++a) {
+      for (int b = a + 1; b < scalar.size(); ++b) {
+        ASSERT_EQ(scalar.tangential_displacement(a, b), vector.tangential_displacement(a, b));
+      }
+    }
+    if (mu > 0.0) {
+      // The states the comparison must cover did occur.
+      EXPECT_GT(sliding, 0.0);
+      EXPECT_GT(frozen, 0.0);
+    }
+  }
+}
+
 TEST(Conservation, NewtonsThirdLawAndZeroMomentumUnderShear) {
   Dynamics dynamics = random_system(100, 0.5, ContactLaw::kPaper, 0.0, 11);
   // Remove the random system's mean momentum, then shear it for a while.
