@@ -83,7 +83,9 @@ Dynamics::Dynamics(const Packing& packing, const ContactCoefficients& contact_co
   ax.assign(n, 0.0);
   ay.assign(n, 0.0);
   spin_acceleration.assign(n, 0.0);
-  sums.assign(n, ParticleSums{});
+  fx.assign(n, 0.0);
+  fy.assign(n, 0.0);
+  torque.assign(n, 0.0);
   loop_s0 = s;
   loop_y0 = y;
   loop_area.assign(n, 0.0);
@@ -100,13 +102,13 @@ void Dynamics::initialize(double gamma, double gdot, double dt, double gddot) {
   double kinetic = 0.0;
   double translational = 0.0;
   for (int i = 0; i < n; ++i) {
-    ay[i] = sums[i].fy * inverse_mass[i];
-    ax[i] = sums[i].fx * inverse_mass[i] - gdot * vy[i];
+    ay[i] = fy[i] * inverse_mass[i];
+    ax[i] = fx[i] * inverse_mass[i] - gdot * vy[i];
     const double v2 = mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
     translational += v2;
     kinetic += 0.5 * v2;
     if (coefficients.frictional()) {
-      spin_acceleration[i] = sums[i].torque * inverse_inertia[i];
+      spin_acceleration[i] = torque[i] * inverse_inertia[i];
       kinetic += 0.5 * inertia[i] * spin[i] * spin[i];
     }
   }
@@ -115,9 +117,23 @@ void Dynamics::initialize(double gamma, double gdot, double dt, double gddot) {
   kinetic_sum_ = translational;
 }
 
-const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end, double gdot_end,
-                                  bool diagnostics, double gddot_end) {
-  const int n = size();
+namespace {
+
+// The integration loops of step(), as free functions compiled twice (AVX2 and baseline, picked
+// at load time): they are elementwise, and their sums are kept as four partial sums, lane
+// i % 4, added as (l0 + l1) + (l2 + l3), so both versions compute exactly the same numbers
+// whether or not the compiler vectorizes them.
+constexpr int kLanes = 4;
+
+double lane_total(const double* partial) {
+  return (partial[0] + partial[1]) + (partial[2] + partial[3]);
+}
+
+// v(n+1/2) = v(n) + dt/2 a(n); drift (s, y); the loop areas' trapezoid sums.
+__attribute__((target_clones("avx2", "default"))) void drift(
+    int n, double dt, double gamma_mid, bool track_loop_area, double* __restrict s,
+    double* __restrict y, double* __restrict vx, double* __restrict vy, const double* __restrict ax,
+    const double* __restrict ay, const double* __restrict loop_s0, double* __restrict loop_area) {
   const double half = 0.5 * dt;
   for (int i = 0; i < n; ++i) {
     const double vx_half = vx[i] + half * ax[i];
@@ -134,6 +150,65 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
     vx[i] = vx_half;
     vy[i] = vy_half;
   }
+}
+
+// The closing kick of the translational velocities (v_y first, then v_x with SLLOD's -gdot v_y
+// term), with sum m v^2 and the normal dashpots' power at the integer-time velocity.
+__attribute__((target_clones("avx2", "default"))) void kick_translation(
+    int n, double half, double gdot, const double* __restrict fx, const double* __restrict fy,
+    const double* __restrict inverse_mass, const double* __restrict mass,
+    const double* __restrict damp_nx, const double* __restrict damp_ny, double* __restrict ax,
+    double* __restrict ay, double* __restrict vx, double* __restrict vy,
+    double* __restrict translational, double* __restrict normal_power) {
+  double t[kLanes] = {}, p[kLanes] = {};
+  auto one = [&](int i, int lane) {
+    ay[i] = fy[i] * inverse_mass[i];
+    vy[i] += half * ay[i];
+    ax[i] = fx[i] * inverse_mass[i] - gdot * vy[i];
+    vx[i] += half * ax[i];
+    t[lane] += mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
+    p[lane] += damp_nx[i] * vx[i] + damp_ny[i] * vy[i];
+  };
+  int i = 0;
+  for (; i + kLanes <= n; i += kLanes) {
+    for (int lane = 0; lane < kLanes; ++lane) one(i + lane, lane);
+  }
+  for (int lane = 0; i < n; ++i, ++lane) one(i, lane);
+  *translational = lane_total(t);
+  *normal_power = lane_total(p);
+}
+
+// The closing kick of the spins, with sum I w^2 and the tangential channel's power.
+__attribute__((target_clones("avx2", "default"))) void kick_rotation(
+    int n, double half, const double* __restrict torque, const double* __restrict inverse_inertia,
+    const double* __restrict inertia, const double* __restrict vx, const double* __restrict vy,
+    const double* __restrict damp_tx, const double* __restrict damp_ty,
+    const double* __restrict damp_tw, double* __restrict spin_acceleration, double* __restrict spin,
+    double* __restrict rotational, double* __restrict tangential_power) {
+  double r[kLanes] = {}, p[kLanes] = {};
+  auto one = [&](int i, int lane) {
+    spin_acceleration[i] = torque[i] * inverse_inertia[i];
+    spin[i] += half * spin_acceleration[i];
+    r[lane] += inertia[i] * spin[i] * spin[i];
+    p[lane] += damp_tx[i] * vx[i] + damp_ty[i] * vy[i] + damp_tw[i] * spin[i];
+  };
+  int i = 0;
+  for (; i + kLanes <= n; i += kLanes) {
+    for (int lane = 0; lane < kLanes; ++lane) one(i + lane, lane);
+  }
+  for (int lane = 0; i < n; ++i, ++lane) one(i, lane);
+  *rotational = lane_total(r);
+  *tangential_power = lane_total(p);
+}
+
+}  // namespace
+
+const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end, double gdot_end,
+                                  bool diagnostics, double gddot_end) {
+  const int n = size();
+  const double half = 0.5 * dt;
+  drift(n, dt, gamma_mid, track_loop_area, s.data(), y.data(), vx.data(), vy.data(), ax.data(),
+        ay.data(), loop_s0.data(), loop_area.data());
   const bool frictional = coefficients.frictional();
   if (frictional) {
     for (int i = 0; i < n; ++i) spin[i] += half * spin_acceleration[i];
@@ -141,30 +216,34 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
   compute_forces(gamma_end, gdot_end, dt, diagnostics);
   double translational = 0.0;
   double normal_power = 0.0;
-  const bool newton = gddot_end != 0.0;
-  for (int i = 0; i < n; ++i) {
-    const ParticleSums& f = sums[i];
-    ay[i] = f.fy * inverse_mass[i];
-    vy[i] += half * ay[i];
-    ax[i] = f.fx * inverse_mass[i] - gdot_end * vy[i];
-    if (newton) ax[i] -= gddot_end * wrap(y[i], box_length);
-    vx[i] += half * ax[i];
-    translational += mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
-    normal_power += f.normal_damping_x * vx[i] + f.normal_damping_y * vy[i];
+  if (gddot_end != 0.0) {
+    // Newton's -gddot y term (Equations::kNewton): applied in a loop of its own, same sums.
+    double t[kLanes] = {}, p[kLanes] = {};
+    for (int i = 0; i < n; ++i) {
+      ay[i] = fy[i] * inverse_mass[i];
+      vy[i] += half * ay[i];
+      ax[i] = fx[i] * inverse_mass[i] - gdot_end * vy[i];
+      ax[i] -= gddot_end * wrap(y[i], box_length);
+      vx[i] += half * ax[i];
+      t[i % kLanes] += mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
+      p[i % kLanes] += normal_damping_x[i] * vx[i] + normal_damping_y[i] * vy[i];
+    }
+    translational = lane_total(t);
+    normal_power = lane_total(p);
+  } else {
+    kick_translation(n, half, gdot_end, fx.data(), fy.data(), inverse_mass.data(), mass.data(),
+                     normal_damping_x.data(), normal_damping_y.data(), ax.data(), ay.data(),
+                     vx.data(), vy.data(), &translational, &normal_power);
   }
   double kinetic = 0.5 * translational;
   totals_.normal_dashpot_loss = -dt * (normal_power + gdot_end * totals_.normal_affine);
   if (frictional) {
     double rotational = 0.0;
     double tangential_power = 0.0;
-    for (int i = 0; i < n; ++i) {
-      const ParticleSums& f = sums[i];
-      spin_acceleration[i] = f.torque * inverse_inertia[i];
-      spin[i] += half * spin_acceleration[i];
-      rotational += inertia[i] * spin[i] * spin[i];
-      tangential_power += f.tangential_damping_x * vx[i] + f.tangential_damping_y * vy[i] +
-                          f.tangential_damping_torque * spin[i];
-    }
+    kick_rotation(n, half, torque.data(), inverse_inertia.data(), inertia.data(), vx.data(),
+                  vy.data(), tangential_damping_x.data(), tangential_damping_y.data(),
+                  tangential_damping_torque.data(), spin_acceleration.data(), spin.data(),
+                  &rotational, &tangential_power);
     kinetic += 0.5 * rotational;
     const double tangential_total = -dt * (tangential_power + gdot_end * totals_.tangential_affine);
     totals_.sliding_loss = totals_.sliding_half_step_loss - totals_.sliding_spring_change;
@@ -227,7 +306,14 @@ struct LoopArrays {
   const double* __restrict vy;
   const double* __restrict w;
   const double* __restrict diameter;
-  ParticleSums* __restrict sums;
+  double* __restrict fx;
+  double* __restrict fy;
+  double* __restrict torque;
+  double* __restrict damp_nx;
+  double* __restrict damp_ny;
+  double* __restrict damp_tx;
+  double* __restrict damp_ty;
+  double* __restrict damp_tw;
   const int* __restrict partner;
   const double* __restrict shift_s;
   const double* __restrict shift_y;
@@ -285,28 +371,29 @@ inline Booking book(const ContactResult& contact, double dx, double dy, double d
 // no-op on sums that start at +0), so the two give bit-identical results.
 template <bool kFrictional, bool kDiagnostics>
 struct RowSums {
-  ParticleSums row{};
+  double fx = 0.0, fy = 0.0, torque = 0.0;
+  double dnx = 0.0, dny = 0.0;
+  double dtx = 0.0, dty = 0.0, dtw = 0.0;
 
   void add(const Booking& b, int j, const LoopArrays& a, ForceTotals& totals) {
-    ParticleSums& partner = a.sums[j];
-    row.fx += b.fx;
-    row.fy += b.fy;
-    partner.fx -= b.fx;
-    partner.fy -= b.fy;
-    row.normal_damping_x += b.normal_x;
-    row.normal_damping_y += b.normal_y;
-    partner.normal_damping_x -= b.normal_x;
-    partner.normal_damping_y -= b.normal_y;
+    fx += b.fx;
+    fy += b.fy;
+    a.fx[j] -= b.fx;
+    a.fy[j] -= b.fy;
+    dnx += b.normal_x;
+    dny += b.normal_y;
+    a.damp_nx[j] -= b.normal_x;
+    a.damp_ny[j] -= b.normal_y;
     totals.normal_affine += b.normal_affine;
     if constexpr (kFrictional) {
-      row.torque += b.torque_i;
-      partner.torque += b.torque_j;
-      row.tangential_damping_x -= b.f_ny;
-      row.tangential_damping_y += b.f_nx;
-      row.tangential_damping_torque -= b.arm_i_f;
-      partner.tangential_damping_x += b.f_ny;
-      partner.tangential_damping_y -= b.f_nx;
-      partner.tangential_damping_torque -= b.arm_j_f;
+      torque += b.torque_i;
+      a.torque[j] += b.torque_j;
+      dtx -= b.f_ny;
+      dty += b.f_nx;
+      dtw -= b.arm_i_f;
+      a.damp_tx[j] += b.f_ny;
+      a.damp_ty[j] -= b.f_nx;
+      a.damp_tw[j] -= b.arm_j_f;
       totals.tangential_affine -= b.tangential_affine;
       if (b.sliding) {
         totals.sliding_half_step_loss += b.sliding_loss;
@@ -340,16 +427,15 @@ struct RowSums {
   }
 
   void flush(int i, const LoopArrays& a) const {
-    ParticleSums& own = a.sums[i];
-    own.fx += row.fx;
-    own.fy += row.fy;
-    own.normal_damping_x += row.normal_damping_x;
-    own.normal_damping_y += row.normal_damping_y;
+    a.fx[i] += fx;
+    a.fy[i] += fy;
+    a.damp_nx[i] += dnx;
+    a.damp_ny[i] += dny;
     if constexpr (kFrictional) {
-      own.torque += row.torque;
-      own.tangential_damping_x += row.tangential_damping_x;
-      own.tangential_damping_y += row.tangential_damping_y;
-      own.tangential_damping_torque += row.tangential_damping_torque;
+      a.torque[i] += torque;
+      a.damp_tx[i] += dtx;
+      a.damp_ty[i] += dty;
+      a.damp_tw[i] += dtw;
     }
   }
 };
@@ -384,12 +470,39 @@ inline void scalar_entry(int i, int e, const LoopArrays& a, const ContactCoeffic
 }  // namespace
 
 LoopArrays Dynamics::loop_arrays() {
-  return {s.data(),        y.data(),        vx.data(),       vy.data(),
-          spin.data(),     diameter.data(), sums.data(),     partner_.data(),
-          shift_s_.data(), shift_y_.data(), history_.data(), id.data()};
+  return {s.data(),
+          y.data(),
+          vx.data(),
+          vy.data(),
+          spin.data(),
+          diameter.data(),
+          fx.data(),
+          fy.data(),
+          torque.data(),
+          normal_damping_x.data(),
+          normal_damping_y.data(),
+          tangential_damping_x.data(),
+          tangential_damping_y.data(),
+          tangential_damping_torque.data(),
+          partner_.data(),
+          shift_s_.data(),
+          shift_y_.data(),
+          history_.data(),
+          id.data()};
 }
 
-void Dynamics::clear_sums() { sums.assign(size(), ParticleSums{}); }
+void Dynamics::clear_sums() {
+  const int n = size();
+  for (std::vector<double>* values : {&fx, &fy, &normal_damping_x, &normal_damping_y}) {
+    values->assign(n, 0.0);
+  }
+  if (coefficients.frictional()) {
+    for (std::vector<double>* values :
+         {&torque, &tangential_damping_x, &tangential_damping_y, &tangential_damping_torque}) {
+      values->assign(n, 0.0);
+    }
+  }
+}
 
 template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
 void Dynamics::force_loop(double gamma, double gdot, double dt) {
@@ -415,10 +528,10 @@ void Dynamics::force_loop(double gamma, double gdot, double dt) {
 // The paper's law (and the frictionless one) for groups of four list entries with AVX2: the
 // entries are taken in list order regardless of which particle owns them, the contact law is
 // evaluated in the four lanes with exactly the operations of evaluate_contact (no FMA: each
-// lane rounds as the scalar code does), and each lane's contribution to its two particles is
-// then added as two 4-wide vectors (ParticleSums' halves), lane by lane in list order, which
-// is the scalar loop's order: the result is bit-identical to force_loop's. A listed pair that
-// does not touch contributes zeros; a group with coincident centres is left to the scalar law.
+// lane rounds as the scalar code does), and each lane's Booking is then added by
+// RowSums::add, lane by lane in list order, which is the scalar loop's order: the result is
+// bit-identical to force_loop's. A listed pair that does not touch is booked as zeros; a
+// group of four with coincident centres is left to the scalar law.
 template <bool kFrictional>
 __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics::force_loop_avx2(
     double gamma, double gdot, double dt) {
@@ -664,7 +777,7 @@ void Dynamics::apply_permutation(const std::vector<int>& order) {
   };
   for (std::vector<double>* values :
        {&s, &y, &vx, &vy, &spin, &ax, &ay, &spin_acceleration, &diameter, &inverse_mass,
-        &inverse_inertia, &mass, &inertia, &loop_s0, &loop_y0, &loop_area}) {
+        &inverse_inertia, &mass, &inertia, &fx, &fy, &torque, &loop_s0, &loop_y0, &loop_area}) {
     permute(*values);
   }
   scratch_int_.resize(n);

@@ -80,18 +80,6 @@ struct ForceTotals {
 
 struct LoopArrays;  // the arrays one force evaluation reads and writes (dynamics.cc)
 
-// What one force evaluation adds up per particle, as one 64-byte line so that the AVX2 loop
-// adds a contact into a particle with two vector additions: the force and torque, and the
-// dissipative forces by channel (normal dashpot; tangential dashpot of sticking contacts
-// together with the Coulomb force of sliding ones, and its torque).
-struct alignas(64) ParticleSums {
-  double fx, fy, torque;
-  double normal_damping_x;
-  double normal_damping_y;
-  double tangential_damping_x, tangential_damping_y, tangential_damping_torque;
-};
-static_assert(sizeof(ParticleSums) == 64);
-
 // Whether this CPU runs the AVX2 force loop (x86-64 builds; detected once at run time).
 // GRANRHEO_SCALAR_KERNEL=1 in the environment turns it off, for measuring what it gains.
 bool vector_kernel_available();
@@ -135,9 +123,9 @@ class Dynamics {
   int slot(int id) const { return slot_of_id_[id]; }
   int size() const { return static_cast<int>(id.size()); }
   // Force and torque on the particle in `slot` from the last evaluation.
-  double force_x(int slot) const { return sums[slot].fx; }
-  double force_y(int slot) const { return sums[slot].fy; }
-  double torque_on(int slot) const { return sums[slot].torque; }
+  double force_x(int slot) const { return fx[slot]; }
+  double force_y(int slot) const { return fy[slot]; }
+  double torque_on(int slot) const { return torque[slot]; }
   // u_t of the pair (id_a, id_b) if it is on the list, else 0.
   double tangential_displacement(int id_a, int id_b) const;
   // Sets u_t of a listed pair; returns false if the pair is not on the list.
@@ -161,9 +149,10 @@ class Dynamics {
   std::vector<double> vx, vy, spin;
   std::vector<double> ax, ay, spin_acceleration;  // at the current time (SLLOD term included)
   std::vector<double> diameter, inverse_mass, inverse_inertia, mass, inertia;
-  // Forces, torques and dissipative forces of the last evaluation (recomputed by every
-  // evaluation, so not part of the saved state).
-  std::vector<ParticleSums> sums;
+  std::vector<double> fx, fy, torque;
+  // Per-particle sums of the dissipative forces of the last evaluation, by channel.
+  std::vector<double> normal_damping_x, normal_damping_y;
+  std::vector<double> tangential_damping_x, tangential_damping_y, tangential_damping_torque;
   // Loop areas (SPEC.md "Observables"), accumulated by step() when track_loop_area is set:
   // the trapezoid sum of x~ dy~ relative to (loop_s0, loop_y0).
   bool track_loop_area = false;
@@ -234,6 +223,9 @@ void Dynamics::visit(Archive& archive) {
   archive(inverse_inertia);
   archive(mass);
   archive(inertia);
+  archive(fx);
+  archive(fy);
+  archive(torque);
   archive(track_loop_area);
   archive(loop_s0);
   archive(loop_y0);

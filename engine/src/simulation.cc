@@ -110,7 +110,7 @@ void visit_fields(Archive& a, JobResult& r) {
 namespace {
 
 constexpr char kCheckpointMagic[8] = {'G', 'R', 'R', 'H', 'E', 'O', 'C', 'K'};
-constexpr uint32_t kCheckpointVersion = 3;  // 2: Params gained `equations`; 3: forces not saved
+constexpr uint32_t kCheckpointVersion = 2;  // 2: Params gained `equations`
 // Steps between looks at request_stop() and calls of on_progress.
 constexpr int64_t kStopCheckInterval = 2048;
 // Steps between force evaluations with diagnostics (overlap check); cycle ends always have them
