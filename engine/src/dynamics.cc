@@ -544,7 +544,6 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
   const int entries = static_cast<int>(partner_.size());
   if (static_cast<int>(owner_.size()) != entries) set_owners();
   const int* __restrict owner = owner_.data();
-
   const __m256d v_gamma = _mm256_set1_pd(gamma);
   const __m256d v_gdot = _mm256_set1_pd(gdot);
   const __m256d v_dt = _mm256_set1_pd(dt);
@@ -619,10 +618,10 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       __m256d torque_i = v_zero, torque_j = v_zero, f_ny = v_zero, f_nx = v_zero;
       __m256d arm_i_f = v_zero, arm_j_f = v_zero, sliding_loss = v_zero, frozen = v_zero;
       if constexpr (kFrictional) {
-        const __m256d tx = _mm256_xor_pd(ny, v_sign);
-        const __m256d ty = nx;
         const __m256d wi = GRANRHEO_LOAD_I(a.w);
         const __m256d wj = GRANRHEO_LOAD_J(a.w);
+        const __m256d tx = _mm256_xor_pd(ny, v_sign);
+        const __m256d ty = nx;
         const __m256d vt = _mm256_sub_pd(
             _mm256_add_pd(_mm256_mul_pd(dvx, tx), _mm256_mul_pd(dvy, ty)),
             _mm256_mul_pd(v_half, _mm256_add_pd(_mm256_mul_pd(di, wi), _mm256_mul_pd(dj, wj))));
@@ -754,16 +753,34 @@ bool vector_kernel_available() {
 #endif
 }
 
+namespace {
+
+// The largest squared real-space displacement since the list was built. A maximum does not
+// depend on the order it is taken in, so the AVX2 clone gives exactly the baseline's value.
+__attribute__((target_clones("avx2", "default"))) double largest_displacement2(
+    int n, double gamma, const double* __restrict s, const double* __restrict y,
+    const double* __restrict s0, const double* __restrict y0) {
+  double largest[kLanes] = {};
+  auto one = [&](int i, int lane) {
+    const double dy = y[i] - y0[i];
+    const double dx = s[i] - s0[i] + gamma * dy;
+    const double d2 = dx * dx + dy * dy;
+    largest[lane] = largest[lane] < d2 ? d2 : largest[lane];
+  };
+  int i = 0;
+  for (; i + kLanes <= n; i += kLanes) {
+    for (int lane = 0; lane < kLanes; ++lane) one(i + lane, lane);
+  }
+  for (int lane = 0; i < n; ++i, ++lane) one(i, lane);
+  return std::max(std::max(largest[0], largest[1]), std::max(largest[2], largest[3]));
+}
+
+}  // namespace
+
 bool Dynamics::needs_rebuild(double gamma) const {
   if (force_rebuild_) return true;
-  const int n = size();
-  double max_displacement2 = 0.0;
-  for (int i = 0; i < n; ++i) {
-    const double dy = y[i] - y_at_build_[i];
-    const double dx = s[i] - s_at_build_[i] + gamma * dy;
-    max_displacement2 = std::max(max_displacement2, dx * dx + dy * dy);
-  }
-  const double largest = std::sqrt(max_displacement2);
+  const double largest = std::sqrt(largest_displacement2(size(), gamma, s.data(), y.data(),
+                                                         s_at_build_.data(), y_at_build_.data()));
   return 2.0 * largest + std::fabs(gamma - gamma_at_build_) * (max_diameter + 2.0 * largest) >=
          skin;
 }
