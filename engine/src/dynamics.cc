@@ -365,6 +365,31 @@ inline Booking book(const ContactResult& contact, double dx, double dy, double d
   return b;
 }
 
+// The totals a force evaluation adds up over its contacts, each as four partial sums by list
+// entry (entry e into lane e % 4, the lanes added as (l0 + l1) + (l2 + l3)): the AVX2 loop
+// keeps them as four-wide vector sums, the scalar loop as arrays, and both add the same
+// operands in the same order.
+struct EntryTotals {
+  double normal_affine[4] = {};
+  double tangential_affine[4] = {};
+  double sliding_half_step_loss[4] = {};
+  double sliding_spring_change[4] = {};
+  double frozen_loss[4] = {};
+  double virial_xy[4] = {};
+  int64_t sliding_contacts = 0;  // diagnostics only
+
+  static double total(const double* lanes) { return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]); }
+  void into(ForceTotals& totals) const {
+    totals.normal_affine = total(normal_affine);
+    totals.tangential_affine = total(tangential_affine);
+    totals.sliding_half_step_loss = total(sliding_half_step_loss);
+    totals.sliding_spring_change = total(sliding_spring_change);
+    totals.frozen_loss = total(frozen_loss);
+    totals.virial_xy = total(virial_xy);
+    totals.sliding_contacts = sliding_contacts;
+  }
+};
+
 // What the contacts of one particle i add up, and how one booked contact is added: the
 // scalar loop's way. The AVX2 loop adds the same operands into the same sums in the same
 // order (a lane's "x - y" is this "x -= y"; the contacts it skips here it adds as zeros, a
@@ -375,7 +400,8 @@ struct RowSums {
   double dnx = 0.0, dny = 0.0;
   double dtx = 0.0, dty = 0.0, dtw = 0.0;
 
-  void add(const Booking& b, int j, const LoopArrays& a, ForceTotals& totals) {
+  // The contact's forces on i (into the row sums) and on j.
+  void add_particles(const Booking& b, int j, const LoopArrays& a) {
     fx += b.fx;
     fy += b.fy;
     a.fx[j] -= b.fx;
@@ -384,7 +410,6 @@ struct RowSums {
     dny += b.normal_y;
     a.damp_nx[j] -= b.normal_x;
     a.damp_ny[j] -= b.normal_y;
-    totals.normal_affine += b.normal_affine;
     if constexpr (kFrictional) {
       torque += b.torque_i;
       a.torque[j] += b.torque_j;
@@ -394,19 +419,28 @@ struct RowSums {
       a.damp_tx[j] += b.f_ny;
       a.damp_ty[j] -= b.f_nx;
       a.damp_tw[j] -= b.arm_j_f;
-      totals.tangential_affine -= b.tangential_affine;
+    }
+  }
+
+  // The contact's share of the totals, in lane e % 4.
+  static void add_totals(const Booking& b, EntryTotals& totals, int lane) {
+    totals.normal_affine[lane] += b.normal_affine;
+    if constexpr (kFrictional) {
+      totals.tangential_affine[lane] -= b.tangential_affine;
       if (b.sliding) {
-        totals.sliding_half_step_loss += b.sliding_loss;
-        totals.sliding_spring_change += b.sliding_spring_change;
+        totals.sliding_half_step_loss[lane] += b.sliding_loss;
+        totals.sliding_spring_change[lane] += b.sliding_spring_change;
         if constexpr (kDiagnostics) totals.sliding_contacts += 1;
       }
     }
-    totals.virial_xy += b.virial;
+    totals.virial_xy[lane] += b.virial;
   }
 
   void add(const ContactResult& contact, double dx, double dy, int j, const LoopArrays& a,
-           double dt, ForceTotals& totals) {
-    add(book<kFrictional>(contact, dx, dy, dt), j, a, totals);
+           double dt, EntryTotals& entry_totals, int lane, ForceTotals& totals) {
+    const Booking b = book<kFrictional>(contact, dx, dy, dt);
+    add_particles(b, j, a);
+    add_totals(b, entry_totals, lane);
     if constexpr (kDiagnostics) {
       totals.virial_trace += dx * contact.fx + dy * contact.fy;
       totals.spring_energy += contact.spring_energy;
@@ -417,10 +451,10 @@ struct RowSums {
 
   // A listed pair that does not touch: an opening contact forgets u_t and its frozen spring
   // energy is lost (SPEC.md).
-  static void open(double& ut, const ContactCoefficients& c, ForceTotals& totals) {
+  static void open(double& ut, const ContactCoefficients& c, EntryTotals& totals, int lane) {
     if constexpr (kFrictional) {
       if (ut != 0.0) {
-        totals.frozen_loss += 0.5 * c.kt * ut * ut;
+        totals.frozen_loss[lane] += 0.5 * c.kt * ut * ut;
         ut = 0.0;
       }
     }
@@ -445,14 +479,16 @@ struct RowSums {
 template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
 inline void scalar_entry(int i, int e, const LoopArrays& a, const ContactCoefficients& c,
                          double gamma, double gdot, double dt,
-                         RowSums<kFrictional, kDiagnostics>& sums, ForceTotals& totals) {
+                         RowSums<kFrictional, kDiagnostics>& sums, EntryTotals& entry_totals,
+                         ForceTotals& totals) {
   const int j = a.partner[e];
+  const int lane = e % 4;
   const double dy = a.y[i] - a.y[j] - a.shift_y[e];
   const double dx = a.s[i] - a.s[j] - a.shift_s[e] + gamma * dy;
   const double r2 = dx * dx + dy * dy;
   const double dij = 0.5 * (a.diameter[i] + a.diameter[j]);
   if (r2 >= dij * dij) {
-    RowSums<kFrictional, kDiagnostics>::open(a.history[e], c, totals);
+    RowSums<kFrictional, kDiagnostics>::open(a.history[e], c, entry_totals, lane);
     return;
   }
   const double dvx = a.vx[i] - a.vx[j] + gdot * dy;
@@ -464,7 +500,7 @@ inline void scalar_entry(int i, int e, const LoopArrays& a, const ContactCoeffic
   const ContactResult contact = evaluate_contact<kFrictional, kLaw>(
       c, dx, dy, r2, dij, dvx, dvy, a.diameter[i], a.diameter[j], kFrictional ? a.w[i] : 0.0,
       kFrictional ? a.w[j] : 0.0, orientation, dt, ut);
-  sums.add(contact, dx, dy, j, a, dt, totals);
+  sums.add(contact, dx, dy, j, a, dt, entry_totals, lane, totals);
 }
 
 }  // namespace
@@ -509,21 +545,49 @@ void Dynamics::force_loop(double gamma, double gdot, double dt) {
   const int n = size();
   clear_sums();
   ForceTotals totals;
+  EntryTotals entry_totals;
   const ContactCoefficients c = coefficients;
   const LoopArrays a = loop_arrays();
   for (int i = 0; i < n; ++i) {
     RowSums<kFrictional, kDiagnostics> row;
     const int end = list_start_[i + 1];
     for (int e = list_start_[i]; e < end; ++e) {
-      scalar_entry<kFrictional, kLaw, kDiagnostics>(i, e, a, c, gamma, gdot, dt, row, totals);
+      scalar_entry<kFrictional, kLaw, kDiagnostics>(i, e, a, c, gamma, gdot, dt, row, entry_totals,
+                                                    totals);
     }
     row.flush(i, a);
   }
+  entry_totals.into(totals);
   totals.has_diagnostics = kDiagnostics;
   totals_ = totals;
 }
 
 #if GRANRHEO_HAVE_AVX2_KERNEL
+
+namespace {
+
+// The AVX2 loop's running totals (EntryTotals' lanes as vectors; the paper's law resets no
+// spring, so it has no sliding_spring_change), and the way to and from the scalar law.
+struct VectorTotals {
+  __m256d normal_affine, tangential_affine, sliding_half_step_loss, frozen_loss, virial_xy;
+
+  __attribute__((target("avx2"))) void store(EntryTotals& t) const {
+    _mm256_storeu_pd(t.normal_affine, normal_affine);
+    _mm256_storeu_pd(t.tangential_affine, tangential_affine);
+    _mm256_storeu_pd(t.sliding_half_step_loss, sliding_half_step_loss);
+    _mm256_storeu_pd(t.frozen_loss, frozen_loss);
+    _mm256_storeu_pd(t.virial_xy, virial_xy);
+  }
+  __attribute__((target("avx2"))) void load(const EntryTotals& t) {
+    normal_affine = _mm256_loadu_pd(t.normal_affine);
+    tangential_affine = _mm256_loadu_pd(t.tangential_affine);
+    sliding_half_step_loss = _mm256_loadu_pd(t.sliding_half_step_loss);
+    frozen_loss = _mm256_loadu_pd(t.frozen_loss);
+    virial_xy = _mm256_loadu_pd(t.virial_xy);
+  }
+};
+
+}  // namespace
 
 // The paper's law (and the frictionless one) for groups of four list entries with AVX2: the
 // entries are taken in list order regardless of which particle owns them, the contact law is
@@ -538,7 +602,6 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
   constexpr bool kDiagnostics = false;
   using Sums = RowSums<kFrictional, kDiagnostics>;
   clear_sums();
-  ForceTotals totals;
   const ContactCoefficients c = coefficients;
   const LoopArrays a = loop_arrays();
   const int entries = static_cast<int>(partner_.size());
@@ -559,12 +622,16 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
   const __m256d v_minus_eta_t = _mm256_set1_pd(-c.eta_t);
   const __m256d v_mu = _mm256_set1_pd(c.mu);
 
-  // Per lane of a group of eight: its Booking's fields (zeros for a pair that does not touch)
-  // and the frozen energy of a contact that opened.
-  alignas(64) double lane_fx[8], lane_fy[8], lane_normal_x[8], lane_normal_y[8],
-      lane_normal_affine[8], lane_torque_i[8], lane_torque_j[8], lane_f_ny[8], lane_f_nx[8],
-      lane_arm_i_f[8], lane_arm_j_f[8], lane_tangential_affine[8], lane_virial[8],
-      lane_sliding_loss[8], lane_frozen[8];
+  // Per lane of a group of eight: what its Booking adds to the particles (zeros for a pair
+  // that does not touch) and its new u_t; per half, what it adds to the totals.
+  alignas(64) double lane_fx[8], lane_fy[8], lane_normal_x[8], lane_normal_y[8], lane_torque_i[8],
+      lane_torque_j[8], lane_f_ny[8], lane_f_nx[8], lane_arm_i_f[8], lane_arm_j_f[8],
+      lane_history[8];
+  __m256d half_normal_affine[2], half_tangential_affine[2], half_sliding_loss[2], half_frozen[2],
+      half_virial[2];
+  VectorTotals sum{v_zero, v_zero, v_zero, v_zero, v_zero};
+  EntryTotals spilled;  // the totals while the scalar law adds to them
+  ForceTotals no_diagnostics;
 
   Sums sums;
   int row = entries > 0 ? owner[0] : 0;
@@ -639,7 +706,7 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
         // (whose frozen spring energy is lost).
         const __m256d advanced = _mm256_add_pd(ut, _mm256_mul_pd(vt, v_dt));
         const __m256d kept = _mm256_blendv_pd(ut, advanced, stick);
-        _mm256_storeu_pd(a.history + eh, _mm256_and_pd(touch, kept));
+        _mm256_store_pd(lane_history + h, _mm256_and_pd(touch, kept));
         frozen = _mm256_andnot_pd(touch, _mm256_mul_pd(_mm256_mul_pd(v_half_kt, ut), ut));
         fx = _mm256_add_pd(fx, _mm256_mul_pd(ft, tx));
         fy = _mm256_add_pd(fy, _mm256_mul_pd(ft, ty));
@@ -663,9 +730,12 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       _mm256_store_pd(lane_fy + h, fy);
       _mm256_store_pd(lane_normal_x + h, normal_x);
       _mm256_store_pd(lane_normal_y + h, normal_y);
-      _mm256_store_pd(lane_normal_affine + h, _mm256_mul_pd(normal_x, dy));
-      _mm256_store_pd(lane_virial + h, _mm256_and_pd(touch, _mm256_add_pd(_mm256_mul_pd(dx, fy),
-                                                                          _mm256_mul_pd(dy, fx))));
+      half_normal_affine[h / 4] = _mm256_mul_pd(normal_x, dy);
+      half_virial[h / 4] =
+          _mm256_and_pd(touch, _mm256_add_pd(_mm256_mul_pd(dx, fy), _mm256_mul_pd(dy, fx)));
+      half_tangential_affine[h / 4] = _mm256_mul_pd(f_ny, dy);
+      half_sliding_loss[h / 4] = sliding_loss;
+      half_frozen[h / 4] = frozen;
       if constexpr (kFrictional) {
         _mm256_store_pd(lane_torque_i + h, torque_i);
         _mm256_store_pd(lane_torque_j + h, torque_j);
@@ -673,13 +743,43 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
         _mm256_store_pd(lane_f_nx + h, f_nx);
         _mm256_store_pd(lane_arm_i_f + h, arm_i_f);
         _mm256_store_pd(lane_arm_j_f + h, arm_j_f);
-        _mm256_store_pd(lane_tangential_affine + h, _mm256_mul_pd(f_ny, dy));
-        _mm256_store_pd(lane_sliding_loss + h, sliding_loss);
-        _mm256_store_pd(lane_frozen + h, frozen);
       }
     }
 #undef GRANRHEO_LOAD_I
 #undef GRANRHEO_LOAD_J
+    if (scalar_bits != 0) {
+      // Coincident centres somewhere in the group: all eight by the scalar law, which keeps
+      // every total's lanes in entry order.
+      sum.store(spilled);
+      for (int lane = 0; lane < 8; ++lane) {
+        const int e = e0 + lane;
+        const int i = owner[e];
+        if (i != row) {
+          sums.flush(row, a);
+          sums = Sums();
+          row = i;
+        }
+        scalar_entry<kFrictional, ContactLaw::kPaper, kDiagnostics>(i, e, a, c, gamma, gdot, dt,
+                                                                    sums, spilled, no_diagnostics);
+      }
+      sum.load(spilled);
+      continue;
+    }
+    for (int k = 0; k < 2; ++k) {
+      sum.normal_affine = _mm256_add_pd(sum.normal_affine, half_normal_affine[k]);
+      sum.virial_xy = _mm256_add_pd(sum.virial_xy, half_virial[k]);
+      if constexpr (kFrictional) {
+        // (x - y is x + (-y): the scalar law's tangential_affine -= ...)
+        sum.tangential_affine = _mm256_sub_pd(sum.tangential_affine, half_tangential_affine[k]);
+        sum.sliding_half_step_loss =
+            _mm256_add_pd(sum.sliding_half_step_loss, half_sliding_loss[k]);
+        sum.frozen_loss = _mm256_add_pd(sum.frozen_loss, half_frozen[k]);
+      }
+    }
+    if constexpr (kFrictional) {
+      _mm256_storeu_pd(a.history + e0, _mm256_load_pd(lane_history));
+      _mm256_storeu_pd(a.history + e0 + 4, _mm256_load_pd(lane_history + 4));
+    }
     for (int lane = 0; lane < 8; ++lane) {
       const int e = e0 + lane;
       const int i = owner[e];
@@ -688,17 +788,11 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
         sums = Sums();
         row = i;
       }
-      if (scalar_bits & (1 << (lane & ~3))) {
-        scalar_entry<kFrictional, ContactLaw::kPaper, kDiagnostics>(i, e, a, c, gamma, gdot, dt,
-                                                                    sums, totals);
-        continue;
-      }
       Booking booking;
       booking.fx = lane_fx[lane];
       booking.fy = lane_fy[lane];
       booking.normal_x = lane_normal_x[lane];
       booking.normal_y = lane_normal_y[lane];
-      booking.normal_affine = lane_normal_affine[lane];
       if constexpr (kFrictional) {
         booking.torque_i = lane_torque_i[lane];
         booking.torque_j = lane_torque_j[lane];
@@ -706,17 +800,11 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
         booking.f_nx = lane_f_nx[lane];
         booking.arm_i_f = lane_arm_i_f[lane];
         booking.arm_j_f = lane_arm_j_f[lane];
-        booking.tangential_affine = lane_tangential_affine[lane];
-        // Zero where the contact sticks or does not touch: adding it is then a no-op.
-        booking.sliding = true;
-        booking.sliding_loss = lane_sliding_loss[lane];
-        booking.sliding_spring_change = 0.0;  // the paper's law resets no spring
-        totals.frozen_loss += lane_frozen[lane];
       }
-      booking.virial = lane_virial[lane];
-      sums.add(booking, a.partner[e], a, totals);
+      sums.add_particles(booking, a.partner[e], a);
     }
   }
+  sum.store(spilled);
   for (int e = e0; e < entries; ++e) {
     const int i = owner[e];
     if (i != row) {
@@ -725,9 +813,11 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       row = i;
     }
     scalar_entry<kFrictional, ContactLaw::kPaper, kDiagnostics>(i, e, a, c, gamma, gdot, dt, sums,
-                                                                totals);
+                                                                spilled, no_diagnostics);
   }
   if (entries > 0) sums.flush(row, a);
+  ForceTotals totals;
+  spilled.into(totals);
   totals.has_diagnostics = kDiagnostics;
   totals_ = totals;
 }
