@@ -589,13 +589,15 @@ struct VectorTotals {
 
 }  // namespace
 
-// The paper's law (and the frictionless one) for groups of four list entries with AVX2: the
+// The paper's law (and the frictionless one) for groups of eight list entries with AVX2: the
 // entries are taken in list order regardless of which particle owns them, the contact law is
-// evaluated in the four lanes with exactly the operations of evaluate_contact (no FMA: each
-// lane rounds as the scalar code does), and each lane's Booking is then added by
-// RowSums::add, lane by lane in list order, which is the scalar loop's order: the result is
-// bit-identical to force_loop's. A listed pair that does not touch is booked as zeros; a
-// group of four with coincident centres is left to the scalar law.
+// evaluated in two groups of four lanes with exactly the operations of evaluate_contact (no
+// FMA: each lane rounds as the scalar code does), each lane's forces are then added into the
+// particles by RowSums::add_particles, lane by lane in list order, and the totals into
+// EntryTotals' four lanes as vectors (entry e into lane e % 4, in entry order): the scalar
+// loop's operands in the scalar loop's order, so the result is bit-identical to force_loop's.
+// A listed pair that does not touch is booked as zeros; a group with coincident centres goes
+// to the scalar law whole.
 template <bool kFrictional>
 __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics::force_loop_avx2(
     double gamma, double gdot, double dt) {
@@ -639,7 +641,7 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
   // Groups of eight entries, evaluated as two independent groups of four so that the two
   // square roots and divisions overlap, then added lane by lane.
   for (; e0 + 8 <= entries; e0 += 8) {
-    int scalar_bits = 0;  // groups of four left to the scalar law
+    int scalar_bits = 0;  // halves with coincident centres (the group goes to the scalar law)
     for (int h = 0; h < 8; h += 4) {
       const int eh = e0 + h;
       // Four scalar loads per operand: cheaper than vgatherdpd on the CPUs measured.
