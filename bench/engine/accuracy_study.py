@@ -3,6 +3,7 @@
 LAMMPS on the same packing as an external cross-check (docs/accuracy.md).
 
     bench/engine/accuracy_study.py run    --granrheo BIN [--N 256] [--cycles 10] [--workdir D]
+                                          [--jobs 1]
     bench/engine/accuracy_study.py report [--workdir D] > tables.md
 
 `run` prepares one packing (mu 0.5, phi 0.87, seed 1) with `granrheo run --write-packing`, then
@@ -13,6 +14,7 @@ skipped, so `run` resumes after an interruption and `report` can print a partial
 the slow runs go on. Everything is single-threaded; start it in the background (nohup).
 """
 import argparse
+import concurrent.futures
 import json
 import math
 import os
@@ -79,7 +81,8 @@ def lammps(args, packing, cycles, sllod_start):
     print(f"LAMMPS (sllod_start {sllod_start}) ...", flush=True)
     table = os.path.join(args.workdir, f"lammps_cycles_{sllod_start}.txt")
     subprocess.run(
-        [args.lmp, "-in", SHEAR_INPUT, "-log", os.path.join(args.workdir, "lammps.log"),
+        [args.lmp, "-in", SHEAR_INPUT,
+         "-log", os.path.join(args.workdir, f"lammps_{sllod_start}.log"),
          "-var", "data", packing, "-var", "mu", str(MU), "-var", "gamma0", str(GAMMA0),
          "-var", "omega", repr(LAMMPS_OMEGA),
          "-var", "steps_per_cycle", str(steps_per_cycle(LAMMPS_OMEGA, LAMMPS_DT)),
@@ -113,16 +116,27 @@ def command_run(args):
              str(GAMMA0), "--omega", "0.1", "--cycles", "1", "--seed", "1",
              "--write-packing", packing, "--quiet", "--format", "json"],
             check=True, capture_output=True)
-    # Cheapest first, so that a partial table exists early; the LAMMPS cross-check right
-    # after the omega = 1e-3 runs at its dt.
-    for omega in OMEGAS:
-        for dt in DTS:
-            granrheo(args, packing, dt, omega, args.cycles)
-        if omega == LAMMPS_OMEGA:
-            granrheo(args, packing, LAMMPS_DT, omega, args.cycles, "lammps")
-            granrheo(args, packing, LAMMPS_DT, omega, args.cycles, "lammps", "newton")
-            lammps(args, packing, args.cycles, 0)
-            lammps(args, packing, args.cycles, 1)
+    # Every run with its cost in steps; the LAMMPS cross-check at its dt and omega.
+    tasks = [(steps_per_cycle(omega, dt), granrheo, (args, packing, dt, omega, args.cycles))
+             for omega in OMEGAS for dt in DTS]
+    cross_check_steps = steps_per_cycle(LAMMPS_OMEGA, LAMMPS_DT)
+    tasks += [(cross_check_steps, granrheo,
+               (args, packing, LAMMPS_DT, LAMMPS_OMEGA, args.cycles, "lammps")),
+              (cross_check_steps, granrheo,
+               (args, packing, LAMMPS_DT, LAMMPS_OMEGA, args.cycles, "lammps", "newton")),
+              (cross_check_steps, lammps, (args, packing, args.cycles, 0)),
+              (cross_check_steps, lammps, (args, packing, args.cycles, 1))]
+    if args.jobs <= 1:
+        # Cheapest first, so that a partial table exists early.
+        for _, function, function_args in sorted(tasks, key=lambda task: task[0]):
+            function(*function_args)
+    else:
+        # Dearest first over --jobs processes: the shortest time to the whole table.
+        with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
+            futures = [pool.submit(function, *function_args) for _, function, function_args in
+                       sorted(tasks, key=lambda task: -task[0])]
+            for future in futures:
+                future.result()
 
 
 def load(args, name):
@@ -292,6 +306,8 @@ def main():
     parser.add_argument("--lmp", default="lmp", help="the LAMMPS binary")
     parser.add_argument("--N", type=int, default=256)
     parser.add_argument("--cycles", type=int, default=10)
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="runs at a time (each single-threaded; one per core)")
     parser.add_argument("--workdir", default="/tmp/granrheo-accuracy")
     args = parser.parse_args()
     if args.command == "run":
