@@ -11,6 +11,10 @@
 
 #if GRANRHEO_HAVE_AVX2_KERNEL
 #include <immintrin.h>
+// An AVX2 clone next to the baseline one, picked at load time (x86-64 only).
+#define GRANRHEO_AVX2_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define GRANRHEO_AVX2_CLONES
 #endif
 
 namespace granrheo::engine::detail {
@@ -120,9 +124,9 @@ void Dynamics::initialize(double gamma, double gdot, double dt, double gddot) {
 namespace {
 
 // The integration loops of step(), as free functions compiled twice (AVX2 and baseline, picked
-// at load time): they are elementwise, and their sums are kept as four partial sums, lane
-// i % 4, added as (l0 + l1) + (l2 + l3), so both versions compute exactly the same numbers
-// whether or not the compiler vectorizes them.
+// at load time). Without -ffast-math the compiler keeps every operation's order, so both
+// versions compute the same numbers; the sums are written as four partial sums (lane i % 4,
+// added as (l0 + l1) + (l2 + l3)) so that it can vectorize them at all.
 constexpr int kLanes = 4;
 
 double lane_total(const double* partial) {
@@ -130,10 +134,11 @@ double lane_total(const double* partial) {
 }
 
 // v(n+1/2) = v(n) + dt/2 a(n); drift (s, y); the loop areas' trapezoid sums.
-__attribute__((target_clones("avx2", "default"))) void drift(
-    int n, double dt, double gamma_mid, bool track_loop_area, double* __restrict s,
-    double* __restrict y, double* __restrict vx, double* __restrict vy, const double* __restrict ax,
-    const double* __restrict ay, const double* __restrict loop_s0, double* __restrict loop_area) {
+GRANRHEO_AVX2_CLONES void drift(int n, double dt, double gamma_mid, bool track_loop_area,
+                                double* __restrict s, double* __restrict y, double* __restrict vx,
+                                double* __restrict vy, const double* __restrict ax,
+                                const double* __restrict ay, const double* __restrict loop_s0,
+                                double* __restrict loop_area) {
   const double half = 0.5 * dt;
   for (int i = 0; i < n; ++i) {
     const double vx_half = vx[i] + half * ax[i];
@@ -154,7 +159,7 @@ __attribute__((target_clones("avx2", "default"))) void drift(
 
 // The closing kick of the translational velocities (v_y first, then v_x with SLLOD's -gdot v_y
 // term), with sum m v^2 and the normal dashpots' power at the integer-time velocity.
-__attribute__((target_clones("avx2", "default"))) void kick_translation(
+GRANRHEO_AVX2_CLONES void kick_translation(
     int n, double half, double gdot, const double* __restrict fx, const double* __restrict fy,
     const double* __restrict inverse_mass, const double* __restrict mass,
     const double* __restrict damp_nx, const double* __restrict damp_ny, double* __restrict ax,
@@ -179,7 +184,7 @@ __attribute__((target_clones("avx2", "default"))) void kick_translation(
 }
 
 // The closing kick of the spins, with sum I w^2 and the tangential channel's power.
-__attribute__((target_clones("avx2", "default"))) void kick_rotation(
+GRANRHEO_AVX2_CLONES void kick_rotation(
     int n, double half, const double* __restrict torque, const double* __restrict inverse_inertia,
     const double* __restrict inertia, const double* __restrict vx, const double* __restrict vy,
     const double* __restrict damp_tx, const double* __restrict damp_ty,
@@ -278,7 +283,7 @@ const ForceTotals& Dynamics::compute_forces(double gamma, double gdot, double dt
     }
   } else {
 #if GRANRHEO_HAVE_AVX2_KERNEL
-    if (use_vector_kernel && (!frictional || paper)) {
+    if (use_vector_kernel && vector_kernel_available() && (!frictional || paper)) {
       if (frictional) {
         force_loop_avx2<true>(gamma, gdot, dt);
       } else {
@@ -708,7 +713,9 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
         // (whose frozen spring energy is lost).
         const __m256d advanced = _mm256_add_pd(ut, _mm256_mul_pd(vt, v_dt));
         const __m256d kept = _mm256_blendv_pd(ut, advanced, stick);
-        _mm256_store_pd(lane_history + h, _mm256_and_pd(touch, kept));
+        // An opening contact's u_t becomes +0 only if it was not zero, as in open().
+        const __m256d opened = _mm256_andnot_pd(_mm256_cmp_pd(ut, v_zero, _CMP_NEQ_UQ), ut);
+        _mm256_store_pd(lane_history + h, _mm256_blendv_pd(opened, kept, touch));
         frozen = _mm256_andnot_pd(touch, _mm256_mul_pd(_mm256_mul_pd(v_half_kt, ut), ut));
         fx = _mm256_add_pd(fx, _mm256_mul_pd(ft, tx));
         fy = _mm256_add_pd(fy, _mm256_mul_pd(ft, ty));
@@ -732,10 +739,10 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       _mm256_store_pd(lane_fy + h, fy);
       _mm256_store_pd(lane_normal_x + h, normal_x);
       _mm256_store_pd(lane_normal_y + h, normal_y);
-      half_normal_affine[h / 4] = _mm256_mul_pd(normal_x, dy);
+      half_normal_affine[h / 4] = _mm256_and_pd(touch, _mm256_mul_pd(normal_x, dy));
       half_virial[h / 4] =
           _mm256_and_pd(touch, _mm256_add_pd(_mm256_mul_pd(dx, fy), _mm256_mul_pd(dy, fx)));
-      half_tangential_affine[h / 4] = _mm256_mul_pd(f_ny, dy);
+      half_tangential_affine[h / 4] = _mm256_and_pd(touch, _mm256_mul_pd(f_ny, dy));
       half_sliding_loss[h / 4] = sliding_loss;
       half_frozen[h / 4] = frozen;
       if constexpr (kFrictional) {
@@ -790,7 +797,7 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
         sums = Sums();
         row = i;
       }
-      Booking booking;
+      Booking booking{};
       booking.fx = lane_fx[lane];
       booking.fy = lane_fy[lane];
       booking.normal_x = lane_normal_x[lane];
@@ -849,9 +856,10 @@ namespace {
 
 // The largest squared real-space displacement since the list was built. A maximum does not
 // depend on the order it is taken in, so the AVX2 clone gives exactly the baseline's value.
-__attribute__((target_clones("avx2", "default"))) double largest_displacement2(
-    int n, double gamma, const double* __restrict s, const double* __restrict y,
-    const double* __restrict s0, const double* __restrict y0) {
+GRANRHEO_AVX2_CLONES double largest_displacement2(int n, double gamma, const double* __restrict s,
+                                                  const double* __restrict y,
+                                                  const double* __restrict s0,
+                                                  const double* __restrict y0) {
   double largest[kLanes] = {};
   auto one = [&](int i, int lane) {
     const double dy = y[i] - y0[i];

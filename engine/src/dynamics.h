@@ -135,8 +135,9 @@ class Dynamics {
   void visit(Archive& archive);
 
   // Evaluate the paper's law (and mu = 0) four contacts at a time with AVX2 where the CPU has
-  // it. The results are bit-identical to the scalar loop's (tests/engine/forces_test.cc), so
-  // this is a speed choice only and is not part of the state.
+  // it (setting it true on a CPU without AVX2 changes nothing). The results are bit-identical
+  // to the scalar loop's (tests/engine/forces_test.cc), so this is a speed choice only and is
+  // not part of the state.
   bool use_vector_kernel = vector_kernel_available();
 
   // ---- State (memory order; `id` maps a slot to the particle id). ----
@@ -243,6 +244,7 @@ void Dynamics::visit(Archive& archive) {
   archive(slot_of_id_);
   archive(kinetic_energy_);
   archive(kinetic_sum_);
+  owner_.clear();  // derived from list_start_; set again on its next use
 }
 
 }  // namespace granrheo::engine::detail

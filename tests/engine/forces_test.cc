@@ -293,15 +293,27 @@ TEST(Crystal, AffinelyShearedSquareLatticeGivesTheAnalyticStress) {
 // The AVX2 force loop (steps without diagnostics, paper's law and mu = 0) must give exactly
 // the scalar loop's numbers, so that workers with and without AVX2 agree bit for bit
 // (SPEC.md "Determinism"). Random overlapping systems with random u_t exercise sticking,
-// sliding and opening contacts; one pair with coincident centres exercises the fallback.
+// sliding and opening contacts; pairs with coincident centres exercise the scalar fallback
+// (the vector lanes alone would give them NaN normals).
 TEST(VectorKernel, StepsAreBitIdenticalToTheScalarLoop) {
-  if (!vector_kernel_available()) GTEST_SKIP() << "this CPU has no AVX2";
+  if (!vector_kernel_available()) {
+    GTEST_SKIP() << "no AVX2 loop here (a CPU without AVX2, or GRANRHEO_SCALAR_KERNEL set)";
+  }
   for (double mu : {0.0, 0.05, 0.5, 10.0}) {
     SCOPED_TRACE(testing::Message() << "mu " << mu);
     Dynamics scalar = random_system(150, mu, ContactLaw::kPaper, 0.1, 5);
-    // Particle 1 onto particle 0's centre.
-    scalar.s[scalar.slot(1)] = scalar.s[scalar.slot(0)];
-    scalar.y[scalar.slot(1)] = scalar.y[scalar.slot(0)];
+    // Particles 2k + 1 onto particle 2k's centre, moving with it, so that they still coincide
+    // when the first step evaluates the forces (ten pairs: some fall in full groups of eight).
+    for (int k = 0; k < 10; ++k) {
+      const int a = scalar.slot(2 * k);
+      const int b = scalar.slot(2 * k + 1);
+      scalar.s[b] = scalar.s[a];
+      scalar.y[b] = scalar.y[a];
+      scalar.vx[b] = scalar.vx[a];
+      scalar.vy[b] = scalar.vy[a];
+      scalar.ax[b] = scalar.ax[a];
+      scalar.ay[b] = scalar.ay[a];
+    }
     Dynamics vector = scalar;
     scalar.use_vector_kernel = false;
     vector.use_vector_kernel = true;
@@ -318,6 +330,7 @@ TEST(VectorKernel, StepsAreBitIdenticalToTheScalarLoop) {
       ASSERT_EQ(a.tangential_dashpot_loss, b.tangential_dashpot_loss) << "step " << k;
       ASSERT_EQ(a.sliding_loss, b.sliding_loss) << "step " << k;
       ASSERT_EQ(a.frozen_loss, b.frozen_loss) << "step " << k;
+      ASSERT_TRUE(std::isfinite(b.virial_xy)) << "step " << k;
       sliding += a.sliding_loss;
       frozen += a.frozen_loss;
     }
@@ -329,6 +342,7 @@ TEST(VectorKernel, StepsAreBitIdenticalToTheScalarLoop) {
       ASSERT_EQ(scalar.vy[k], vector.vy[k]) << k;
       ASSERT_EQ(scalar.spin[k], vector.spin[k]) << k;
       ASSERT_EQ(scalar.force_x(k), vector.force_x(k)) << k;
+      ASSERT_EQ(scalar.force_y(k), vector.force_y(k)) << k;
       ASSERT_EQ(scalar.torque_on(k), vector.torque_on(k)) << k;
     }
     for (int a = 0; a < scalar.size(); ++a) {
