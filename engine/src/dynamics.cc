@@ -158,18 +158,21 @@ GRANRHEO_AVX2_CLONES void drift(int n, double dt, double gamma_mid, bool track_l
 }
 
 // The closing kick of the translational velocities (v_y first, then v_x with SLLOD's -gdot v_y
-// term), with sum m v^2 and the normal dashpots' power at the integer-time velocity.
+// term and, when gddot != 0, Newton's -gddot y with y wrapped into [0, L)), with sum m v^2 and
+// the normal dashpots' power at the integer-time velocity.
 GRANRHEO_AVX2_CLONES void kick_translation(
-    int n, double half, double gdot, const double* __restrict fx, const double* __restrict fy,
-    const double* __restrict inverse_mass, const double* __restrict mass,
-    const double* __restrict damp_nx, const double* __restrict damp_ny, double* __restrict ax,
-    double* __restrict ay, double* __restrict vx, double* __restrict vy,
-    double* __restrict translational, double* __restrict normal_power) {
+    int n, double half, double gdot, double gddot, double box_length, const double* __restrict y,
+    const double* __restrict fx, const double* __restrict fy, const double* __restrict inverse_mass,
+    const double* __restrict mass, const double* __restrict damp_nx,
+    const double* __restrict damp_ny, double* __restrict ax, double* __restrict ay,
+    double* __restrict vx, double* __restrict vy, double* __restrict translational,
+    double* __restrict normal_power) {
   double t[kLanes] = {}, p[kLanes] = {};
   auto one = [&](int i, int lane) {
     ay[i] = fy[i] * inverse_mass[i];
     vy[i] += half * ay[i];
     ax[i] = fx[i] * inverse_mass[i] - gdot * vy[i];
+    if (gddot != 0.0) ax[i] -= gddot * wrap(y[i], box_length);
     vx[i] += half * ax[i];
     t[lane] += mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
     p[lane] += damp_nx[i] * vx[i] + damp_ny[i] * vy[i];
@@ -221,25 +224,10 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
   compute_forces(gamma_end, gdot_end, dt, diagnostics);
   double translational = 0.0;
   double normal_power = 0.0;
-  if (gddot_end != 0.0) {
-    // Newton's -gddot y term (Equations::kNewton): applied in a loop of its own, same sums.
-    double t[kLanes] = {}, p[kLanes] = {};
-    for (int i = 0; i < n; ++i) {
-      ay[i] = fy[i] * inverse_mass[i];
-      vy[i] += half * ay[i];
-      ax[i] = fx[i] * inverse_mass[i] - gdot_end * vy[i];
-      ax[i] -= gddot_end * wrap(y[i], box_length);
-      vx[i] += half * ax[i];
-      t[i % kLanes] += mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
-      p[i % kLanes] += normal_damping_x[i] * vx[i] + normal_damping_y[i] * vy[i];
-    }
-    translational = lane_total(t);
-    normal_power = lane_total(p);
-  } else {
-    kick_translation(n, half, gdot_end, fx.data(), fy.data(), inverse_mass.data(), mass.data(),
-                     normal_damping_x.data(), normal_damping_y.data(), ax.data(), ay.data(),
-                     vx.data(), vy.data(), &translational, &normal_power);
-  }
+  kick_translation(n, half, gdot_end, gddot_end, box_length, y.data(), fx.data(), fy.data(),
+                   inverse_mass.data(), mass.data(), normal_damping_x.data(),
+                   normal_damping_y.data(), ax.data(), ay.data(), vx.data(), vy.data(),
+                   &translational, &normal_power);
   double kinetic = 0.5 * translational;
   totals_.normal_dashpot_loss = -dt * (normal_power + gdot_end * totals_.normal_affine);
   if (frictional) {
@@ -602,7 +590,9 @@ struct VectorTotals {
 // EntryTotals' four lanes as vectors (entry e into lane e % 4, in entry order): the scalar
 // loop's operands in the scalar loop's order, so the result is bit-identical to force_loop's.
 // A listed pair that does not touch is booked as zeros; a group with coincident centres goes
-// to the scalar law whole.
+// to the scalar law whole. (no-tree-slp-vectorize: GCC's SLP pass paired the scalar row
+// sums into 16-byte loads of two 8-byte stores, a store-forwarding stall, in this loop's
+// first form.)
 template <bool kFrictional>
 __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics::force_loop_avx2(
     double gamma, double gdot, double dt) {
@@ -642,6 +632,24 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
 
   Sums sums;
   int row = entries > 0 ? owner[0] : 0;
+  // Entry e's row is `i`: flush the finished row's sums first.
+  auto enter_row = [&](int i) {
+    if (i != row) {
+      sums.flush(row, a);
+      sums = Sums();
+      row = i;
+    }
+  };
+  // Entries [begin, end) by the scalar law, the vector totals handed over and back.
+  auto scalar_entries = [&](int begin, int end, VectorTotals& vector_totals) {
+    vector_totals.store(spilled);
+    for (int e = begin; e < end; ++e) {
+      enter_row(owner[e]);
+      scalar_entry<kFrictional, ContactLaw::kPaper, kDiagnostics>(
+          owner[e], e, a, c, gamma, gdot, dt, sums, spilled, no_diagnostics);
+    }
+    vector_totals.load(spilled);
+  };
   int e0 = 0;
   // Groups of eight entries, evaluated as two independent groups of four so that the two
   // square roots and divisions overlap, then added lane by lane.
@@ -759,19 +767,7 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
     if (scalar_bits != 0) {
       // Coincident centres somewhere in the group: all eight by the scalar law, which keeps
       // every total's lanes in entry order.
-      sum.store(spilled);
-      for (int lane = 0; lane < 8; ++lane) {
-        const int e = e0 + lane;
-        const int i = owner[e];
-        if (i != row) {
-          sums.flush(row, a);
-          sums = Sums();
-          row = i;
-        }
-        scalar_entry<kFrictional, ContactLaw::kPaper, kDiagnostics>(i, e, a, c, gamma, gdot, dt,
-                                                                    sums, spilled, no_diagnostics);
-      }
-      sum.load(spilled);
+      scalar_entries(e0, e0 + 8, sum);
       continue;
     }
     for (int k = 0; k < 2; ++k) {
@@ -791,12 +787,7 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
     }
     for (int lane = 0; lane < 8; ++lane) {
       const int e = e0 + lane;
-      const int i = owner[e];
-      if (i != row) {
-        sums.flush(row, a);
-        sums = Sums();
-        row = i;
-      }
+      enter_row(owner[e]);
       Booking booking{};
       booking.fx = lane_fx[lane];
       booking.fy = lane_fy[lane];
@@ -813,17 +804,8 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       sums.add_particles(booking, a.partner[e], a);
     }
   }
+  scalar_entries(e0, entries, sum);  // past the last full group
   sum.store(spilled);
-  for (int e = e0; e < entries; ++e) {
-    const int i = owner[e];
-    if (i != row) {
-      sums.flush(row, a);
-      sums = Sums();
-      row = i;
-    }
-    scalar_entry<kFrictional, ContactLaw::kPaper, kDiagnostics>(i, e, a, c, gamma, gdot, dt, sums,
-                                                                spilled, no_diagnostics);
-  }
   if (entries > 0) sums.flush(row, a);
   ForceTotals totals;
   spilled.into(totals);
