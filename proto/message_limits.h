@@ -7,10 +7,28 @@
 // in its log) rather than have every upload refused.
 #pragma once
 
+#include <cstddef>
+
 namespace granrheo {
 
 inline constexpr int kMaxMessageBytes = 16 * 1024 * 1024;
-// Room left in a message for everything but a checkpoint's state bytes.
-inline constexpr int kMessageOverheadBytes = 4096;
+// Room left in a message for everything but its one large payload (a checkpoint's engine
+// state, or a summary's trajectories): the job's parameters with up to 1000 trajectory particle
+// ids (under 7 KB), ids, counters and the payload's own framing.
+inline constexpr int kMessageOverheadBytes = 64 * 1024;
+
+// Whether a payload of `bytes` fits in one message next to everything else. The server
+// applies the same test to an uploaded checkpoint, so a checkpoint it stores always fits in
+// the lease that hands it out again.
+inline constexpr bool fits_in_a_message(double bytes) {
+  return bytes <= static_cast<double>(kMaxMessageBytes - kMessageOverheadBytes);
+}
+
+// An upper bound on the encoded size of a summary's trajectories: `particles` trajectories of
+// the two cycles a summary keeps, each sample three tagged doubles (27 bytes) in a tagged,
+// length-prefixed entry (2 bytes), each trajectory with its particle id and framing (16 bytes).
+inline constexpr double trajectory_bytes(double particles, double samples_per_cycle) {
+  return particles * (16.0 + 2.0 * samples_per_cycle * 29.0);
+}
 
 }  // namespace granrheo

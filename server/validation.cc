@@ -13,6 +13,7 @@
 
 #include "granrheo/engine/limits.h"
 #include "granrheo/engine/params.h"
+#include "proto/message_limits.h"
 
 namespace granrheo::server {
 
@@ -47,6 +48,8 @@ class Checker {
     fail(field, "must be in " + std::string(lo_inclusive ? "[" : "(") + number(lo) + ", " +
                     number(hi) + (hi_inclusive ? "]" : ")") + ", got " + number(value));
   }
+
+  size_t count() const { return errors_->size(); }
 
   void integer(const std::string& field, int64_t value, int64_t lo, int64_t hi) {
     if (value >= lo && value <= hi) return;
@@ -94,6 +97,7 @@ void check_preparation(const v1::Preparation& preparation, double phi, Checker& 
 }
 
 void check_protocol(const v1::Protocol& given, Checker& check) {
+  const size_t errors_before = check.count();
   const v1::Protocol protocol = canonical_protocol(given);
   check.integer("protocol.n_particles", protocol.n_particles(), limits::kMinParticles,
                 limits::kMaxParticles);
@@ -145,6 +149,30 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
   }
   check.integer("protocol.trajectory_samples_per_cycle", protocol.trajectory_samples_per_cycle(), 1,
                 limits::kMaxTrajectorySamplesPerCycle);
+  // The finished job's summary carries the trajectories in one message.
+  const int particles = protocol.trajectory_particles_size();
+  if (particles > 0 &&
+      !fits_in_a_message(trajectory_bytes(particles, protocol.trajectory_samples_per_cycle()))) {
+    const double largest =
+        ((kMaxMessageBytes - kMessageOverheadBytes) / static_cast<double>(particles) - 16.0) /
+        58.0;
+    check.fail("protocol.trajectory_samples_per_cycle",
+               "must be <= " + number(static_cast<int64_t>(largest)) + " with " +
+                   number(int64_t{particles}) +
+                   " trajectory particles (their two cycles of samples must fit the summary's " +
+                   number(int64_t{kMaxMessageBytes}) + "-byte message), got " +
+                   number(int64_t{protocol.trajectory_samples_per_cycle()}));
+  }
+  // The cost bounds (limits.h), once every quantity they combine passed its own check.
+  if (check.count() == errors_before) {
+    const v1::Preparation& prep = protocol.preparation();
+    for (const limits::CostProblem& problem : limits::cost_problems(
+             protocol.n_particles(), protocol.omega(), protocol.dt(), protocol.cycles(),
+             prep.phi_initial(), protocol.phi(), prep.phi_step(), prep.steps_per_compression(),
+             static_cast<double>(prep.relax_max_steps()))) {
+      check.fail(std::string("protocol.") + problem.field, problem.reason);
+    }
+  }
   // The tolerances of an early stop that is off mean nothing (the canonical form drops them),
   // so they are checked only when it is on.
   const v1::EarlyStop& early_stop = given.early_stop();
@@ -229,7 +257,7 @@ std::vector<FieldError> validate_submit(const v1::SubmitRequest& request) {
   }
   check_protocol(spec.protocol(), check);
   check_grid("mu", spec.mu(), 0.0, true, limits::kMaxMu, check);
-  check_grid("gamma0", spec.gamma0(), 0.0, false, limits::kMaxGamma0, check);
+  check_grid("gamma0", spec.gamma0(), limits::kMinGamma0, true, limits::kMaxGamma0, check);
   check.integer("samples", spec.samples(), 1, kMaxSamples);
   const uint64_t base_seed = spec.base_seed() == 0 ? 1 : spec.base_seed();
   if (spec.samples() > 0 && base_seed > std::numeric_limits<uint64_t>::max() -

@@ -48,6 +48,7 @@ class Checker {
     errors_.push_back({field, message});
   }
   std::vector<FieldError> take() { return std::move(errors_); }
+  size_t count() const { return errors_.size(); }
 
  private:
   std::vector<FieldError> errors_;
@@ -78,7 +79,7 @@ std::vector<FieldError> validate(const Params& params) {
                          ", eta_t = " + format_number(params.eta_t) + " (" + limits::kMaxDtReason +
                          "), got " + format_number(params.dt));
   }
-  check.real("gamma0", params.gamma0, 0.0, true, limits::kMaxGamma0, false);
+  check.real("gamma0", params.gamma0, limits::kMinGamma0, false, limits::kMaxGamma0, false);
   check.real("omega", params.omega, 0.0, true, limits::kMaxOmega, false);
   check.integer("cycles", params.cycles, 1, limits::kMaxCycles);
 
@@ -109,6 +110,16 @@ std::vector<FieldError> validate(const Params& params) {
   }
   check.integer("trajectory_samples_per_cycle", params.trajectory_samples_per_cycle, 1,
                 limits::kMaxTrajectorySamplesPerCycle);
+
+  // The cost bounds, once every quantity they combine is in its own range.
+  if (check.count() == 0) {
+    for (const limits::CostProblem& problem : limits::cost_problems(
+             params.n_particles, params.omega, params.dt, params.cycles, prep.phi_initial,
+             params.phi, prep.phi_step, prep.steps_per_compression,
+             static_cast<double>(prep.relax_max_steps))) {
+      check.fail(problem.field, std::string(problem.field) + " " + problem.reason);
+    }
+  }
 
   const EarlyStop& stop = params.early_stop;
   check.positive("early_stop.dr_tolerance", stop.dr_tolerance);

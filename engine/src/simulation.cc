@@ -319,6 +319,18 @@ void Simulation::State::finish_cycle(const std::function<void(const CycleObserva
                            : 0.0;
   c.pressure = pressure.value() / (2.0 * area * samples);
   c.kinetic_temperature = dynamics.kinetic_temperature();
+  // A cycle's numbers are finite or the job fails with a named reason, never stores them.
+  for (const auto& [name, value] :
+       {std::pair{"storage_modulus", c.storage_modulus}, std::pair{"loss_modulus", c.loss_modulus},
+        std::pair{"loop_area", c.loop_area}, std::pair{"dr", c.dr},
+        std::pair{"pressure", c.pressure}}) {
+    if (!std::isfinite(value)) {
+      char buffer[160];
+      std::snprintf(buffer, sizeof buffer, "non-finite observables at cycle %d: %s = %g", c.cycle,
+                    name, value);
+      throw EngineError(ErrorCode::kDiverged, buffer);
+    }
+  }
   c.steps = steps_per_cycle;
   c.wall_seconds = cycle_wall_seconds;
   result.cycles.push_back(c);

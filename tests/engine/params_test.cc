@@ -27,7 +27,7 @@ TEST(Validate, MessageNamesFieldAndRange) {
   params.gamma0 = -0.1;
   const FieldError error = only_error(params);
   EXPECT_EQ(error.field, "gamma0");
-  EXPECT_EQ(error.message, "gamma0 must be in (0, 1], got -0.1");
+  EXPECT_EQ(error.message, "gamma0 must be in [1e-08, 1], got -0.1");
 }
 
 TEST(Validate, RefusesNanAndInfinity) {
@@ -86,6 +86,38 @@ TEST(Validate, TrajectoryParticlesMustBeDistinct) {
   Params params;
   params.trajectory_particles = {3, 3};
   EXPECT_NE(only_error(params).message.find("twice"), std::string::npos);
+}
+
+TEST(Validate, AJobThatCouldNeverFinishIsRefusedNamingWhatToChange) {
+  Params tiny_gamma0;
+  tiny_gamma0.gamma0 = 5e-324;  // its moduli overflow to infinity
+  EXPECT_EQ(only_error(tiny_gamma0).field, "gamma0");
+
+  Params endless_cycle;
+  endless_cycle.omega = 1e-300;
+  const FieldError omega = only_error(endless_cycle);
+  EXPECT_EQ(omega.field, "omega");
+  EXPECT_EQ(omega.message,
+            "omega must be >= 1.26e-08 at dt = 0.05 (omega = 1e-300 gives 1.26e+302 steps per "
+            "cycle; at most 1e+10)");
+  endless_cycle.omega = 1.3e-8;  // just above the bound: accepted
+  EXPECT_TRUE(validate(endless_cycle).empty());
+
+  Params endless_compression;
+  endless_compression.preparation.phi_step = 1e-300;
+  const FieldError phi_step = only_error(endless_compression);
+  EXPECT_EQ(phi_step.field, "preparation.phi_step");
+  EXPECT_NE(phi_step.message.find("must be >= 2.4e-09 with steps_per_compression = 20"),
+            std::string::npos)
+      << phi_step.message;
+
+  Params core_years;
+  core_years.n_particles = 1'000'000;
+  core_years.cycles = 100'000;
+  const FieldError cost = only_error(core_years);
+  EXPECT_EQ(cost.field, "cycles");
+  EXPECT_NE(cost.message.find("the job would take 1.26e+17 particle-steps"), std::string::npos)
+      << cost.message;
 }
 
 TEST(EquationsNames, RoundTrip) {

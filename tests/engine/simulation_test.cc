@@ -362,6 +362,24 @@ TEST(HardCases, DtPastTheStabilityLimitFailsWithANamedReason) {
   }
 }
 
+TEST(HardCases, NonFiniteModuliFailTheJobInsteadOfBeingReported) {
+  // gamma0 = 5e-324 (below limits::kMinGamma0, through the test hook): G' = 2 <sigma sin> /
+  // gamma0 overflows to infinity in the first cycle.
+  Params params = small_job(0.5, 5e-324);
+  Simulation simulation(params, packing_for(0.5), SkipValidationForTesting{});
+  int reported = 0;
+  try {
+    simulation.run([&](const CycleObservables&) { ++reported; });
+    FAIL() << "a run with infinite moduli returned numbers";
+  } catch (const EngineError& error) {
+    EXPECT_EQ(error.code(), ErrorCode::kDiverged);
+    EXPECT_NE(std::string(error.what()).find("non-finite observables at cycle 1: storage_modulus"),
+              std::string::npos)
+        << error.what();
+  }
+  EXPECT_EQ(reported, 0) << "no cycle with a non-finite value reached the callback";
+}
+
 TEST(Validation, BadParamsAndPackingsAreRefused) {
   Params params = small_job(0.5, 0.01);
   params.dt = 0.5;

@@ -36,10 +36,10 @@ inline const MalformedCase kMalformed[] = {
      "spec.mu[0]: must be in [0, 1000], got -0.1"},
     {"infinite mu", [](auto& s) { s.set_mu(0, kInf); },
      "spec.mu[0]: must be in [0, 1000], got inf"},
-    {"zero gamma0", [](auto& s) { s.add_gamma0(0); }, "spec.gamma0[2]: must be in (0, 1], got 0"},
-    {"gamma0 above 1", [](auto& s) { s.set_gamma0(0, 1.5); }, "spec.gamma0[0]: must be in (0, 1]"},
+    {"zero gamma0", [](auto& s) { s.add_gamma0(0); }, "spec.gamma0[2]: must be in [1e-08, 1], got 0"},
+    {"gamma0 above 1", [](auto& s) { s.set_gamma0(0, 1.5); }, "spec.gamma0[0]: must be in [1e-08, 1]"},
     {"NaN gamma0", [](auto& s) { s.set_gamma0(0, kNaN); },
-     "spec.gamma0[0]: must be in (0, 1], got nan"},
+     "spec.gamma0[0]: must be in [1e-08, 1], got nan"},
     {"duplicate gamma0", [](auto& s) { s.add_gamma0(1e-2); },
      "spec.gamma0[2]: duplicate value 0.01"},
     {"empty mu", [](auto& s) { s.clear_mu(); }, "spec.mu: must list at least one value"},
@@ -108,6 +108,29 @@ inline const MalformedCase kMalformed[] = {
     {"trajectory particle out of range",
      [](auto& s) { s.mutable_protocol()->add_trajectory_particles(16); },
      "spec.protocol.trajectory_particles[0]: must be in [0, 15], got 16"},
+    // Inputs that used to be accepted and then could never finish, or finished as garbage.
+    {"subnormal gamma0", [](auto& s) { s.set_gamma0(0, 5e-324); },
+     "spec.gamma0[0]: must be in [1e-08, 1], got 4.94066e-324"},
+    {"omega with no end of cycle", [](auto& s) { s.mutable_protocol()->set_omega(1e-300); },
+     "spec.protocol.omega: must be >= 1.26e-08 at dt = 0.05 (omega = 1e-300 gives 1.26e+302 "
+     "steps per cycle; at most 1e+10)"},
+    {"phi_step that compresses for ever",
+     [](auto& s) { s.mutable_protocol()->mutable_preparation()->set_phi_step(1e-300); },
+     "spec.protocol.preparation.phi_step: must be >= 2.4e-09 with steps_per_compression = 20"},
+    {"trajectories larger than a message",
+     [](auto& s) {
+       for (int particle = 0; particle < 16; ++particle) {
+         s.mutable_protocol()->add_trajectory_particles(particle);
+       }
+       s.mutable_protocol()->set_trajectory_samples_per_cycle(100000);
+     },
+     "spec.protocol.trajectory_samples_per_cycle: must be <= 18008 with 16 trajectory particles"},
+    {"a job of a million core-hours",
+     [](auto& s) {
+       s.mutable_protocol()->set_n_particles(1000000);
+       s.mutable_protocol()->set_cycles(100000);
+     },
+     "spec.protocol.cycles: must be smaller: the job would take 1.26e+17 particle-steps"},
     {"early stop tolerance NaN",
      [](auto& s) {
        s.mutable_protocol()->mutable_early_stop()->set_enabled(true);

@@ -70,7 +70,7 @@ TEST_F(ServiceOverLoopback, MalformedSweepIsInvalidArgumentAndTheServerKeepsServ
   v1::SubmitResponse response;
   const auto status = sweeps_->Submit(context_with(kClientToken).get(), request, &response);
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_EQ(status.error_message(), "spec.gamma0[0]: must be in (0, 1], got 0");
+  EXPECT_EQ(status.error_message(), "spec.gamma0[0]: must be in [1e-08, 1], got 0");
   EXPECT_FALSE(submit(testing::small_sweep({0.1}, {0.01}, 1)).empty());
 }
 

@@ -5,6 +5,9 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
+#include <string>
+#include <vector>
 
 namespace granrheo::engine::limits {
 
@@ -14,7 +17,10 @@ inline constexpr int kMaxParticles = 1'000'000;
 inline constexpr double kMinPhiExclusive = 0.0;
 inline constexpr double kMaxPhiExclusive = 0.95;
 inline constexpr double kMaxMu = 1e3;
-// 0 < gamma0 <= 1 (SERVICE.md).
+// kMinGamma0 <= gamma0 <= 1 (SERVICE.md). Below kMinGamma0 the imposed displacement at the
+// box's edge (gamma0 L, L ~ 30 d0 at N = 1000) is within 1e-6 of the positions' round-off, so
+// the moduli would be round-off; at gamma0 ~ 1e-320 they overflow to infinity.
+inline constexpr double kMinGamma0 = 1e-8;
 inline constexpr double kMaxGamma0 = 1.0;
 // 0 < omega <= 1: above that the "oscillatory shear" is faster than a contact's period.
 inline constexpr double kMaxOmega = 1.0;
@@ -63,6 +69,88 @@ inline double max_dt(double kn, double eta_n, double eta_t) {
   return bound;
 }
 inline constexpr int kMaxCycles = 100'000;
+
+// What a job costs, in the engine's own step counts (doubles, so that no bound overflows), and
+// the bounds that keep every accepted job finite: the engine refuses what exceeds them before
+// it runs, and the server at submit, with the same words.
+//
+// Steps of one cycle: the engine runs ceil(T / dt) steps of T / ceil(T / dt), T = 2 pi / omega.
+inline double steps_per_cycle(double omega, double dt) {
+  return std::ceil(2.0 * 3.14159265358979323846 / omega / dt);
+}
+// 1e10 steps per cycle: omega >= 1.3e-8 at dt = 0.05.
+inline constexpr double kMaxStepsPerCycle = 1e10;
+// The smallest omega whose cycle fits kMaxStepsPerCycle steps of dt.
+inline double min_omega(double dt) { return 2.0 * 3.14159265358979323846 / dt / kMaxStepsPerCycle; }
+// Compression steps of the preparation: one compression per phi_step from phi_initial up to
+// phi, each followed by steps_per_compression steps (a compression with none still costs a
+// rescale, counted as one).
+inline double compression_steps(double phi_initial, double phi, double phi_step,
+                                int steps_per_compression) {
+  const double compressions = phi > phi_initial ? std::ceil((phi - phi_initial) / phi_step) : 0.0;
+  return compressions * static_cast<double>(steps_per_compression > 1 ? steps_per_compression : 1);
+}
+// 1e9 compression steps (the default protocol takes 24 000): a phi_step of 1e-300 would
+// compress for ever.
+inline constexpr double kMaxCompressionSteps = 1e9;
+// A job's particle-steps at most: N x (compression + relaxation budget + cycles x steps).
+inline double job_particle_steps(int n_particles, double compression, double relax_max_steps,
+                                 int cycles, double cycle_steps) {
+  return static_cast<double>(n_particles) *
+         (compression + relax_max_steps + static_cast<double>(cycles) * cycle_steps);
+}
+// 1e15 particle-steps: about 1.5 core-years at the engine's ~2e7 particle-steps/s.
+inline constexpr double kMaxJobParticleSteps = 1e15;
+
+// A parameter that makes a job cost more than the bounds above allow: its field (as the engine
+// names it; the API prefixes "protocol.") and what it must be, with the numbers.
+struct CostProblem {
+  const char* field;
+  std::string reason;  // "must be >= ... (...)"
+};
+// REQUIRES: each argument already passed its own range check (the caller skips this when one
+// did not, so that a bad value is reported once, under its own bound).
+inline std::vector<CostProblem> cost_problems(int n_particles, double omega, double dt, int cycles,
+                                              double phi_initial, double phi, double phi_step,
+                                              int steps_per_compression,
+                                              double relax_max_steps) {
+  std::vector<CostProblem> problems;
+  char text[320];
+  const double cycle_steps = steps_per_cycle(omega, dt);
+  if (!(cycle_steps <= kMaxStepsPerCycle)) {
+    std::snprintf(text, sizeof text,
+                  "must be >= %.3g at dt = %g (omega = %g gives %.3g steps per cycle; at most "
+                  "%.3g)",
+                  min_omega(dt), dt, omega, cycle_steps, kMaxStepsPerCycle);
+    problems.push_back({"omega", text});
+  }
+  const double compression =
+      compression_steps(phi_initial, phi, phi_step, steps_per_compression);
+  if (!(compression <= kMaxCompressionSteps)) {
+    std::snprintf(text, sizeof text,
+                  "must be >= %.3g with steps_per_compression = %d (phi_step = %g compresses "
+                  "from %g to %g in %.3g steps; at most %.3g)",
+                  (phi - phi_initial) * (steps_per_compression > 1 ? steps_per_compression : 1) /
+                      kMaxCompressionSteps,
+                  steps_per_compression, phi_step, phi_initial, phi, compression,
+                  kMaxCompressionSteps);
+    problems.push_back({"preparation.phi_step", text});
+  }
+  if (problems.empty()) {
+    const double total =
+        job_particle_steps(n_particles, compression, relax_max_steps, cycles, cycle_steps);
+    if (!(total <= kMaxJobParticleSteps)) {
+      std::snprintf(text, sizeof text,
+                    "must be smaller: the job would take %.3g particle-steps (n_particles x "
+                    "(compression + relax_max_steps + cycles x %.3g steps per cycle)); at most "
+                    "%.3g: use fewer cycles or particles, a larger omega, or a smaller "
+                    "relax_max_steps",
+                    total, cycle_steps, kMaxJobParticleSteps);
+      problems.push_back({"cycles", text});
+    }
+  }
+  return problems;
+}
 inline constexpr double kMaxStiffness = 1e6;
 inline constexpr int kMaxStepsPerCompression = 1'000'000;
 inline constexpr int64_t kMaxRelaxSteps = 10'000'000'000LL;
