@@ -6,6 +6,7 @@
 #include <random>
 #include <variant>
 
+#include "proto/message_limits.h"
 #include "server/results.h"
 #include "server/validation.h"
 
@@ -48,6 +49,48 @@ void clear_lease(JobRow& job) {
   job.lease_id.clear();
   job.lease_owner.clear();
   job.lease_expiry_unix_ms = 0;
+  job.lease_reported = false;
+}
+
+QueueError refused(const std::string& message) {
+  return QueueError(QueueError::Code::kInvalidArgument, message);
+}
+
+std::string shortest(double value) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.17g", value);
+  return text;
+}
+
+// The first field in which a resent cycle row differs from the stored one, or "" when it
+// repeats it. wall_seconds is timing, not a result: a cycle recomputed after a restart from an
+// earlier checkpoint has the same values and another wall time.
+std::string first_difference(const v1::CycleRow& stored, const v1::CycleRow& sent) {
+  const auto* descriptor = v1::CycleRow::descriptor();
+  const auto* reflection = stored.GetReflection();
+  for (int i = 0; i < descriptor->field_count(); ++i) {
+    const auto* field = descriptor->field(i);
+    if (field->name() == "wall_seconds") continue;
+    const bool present = !field->has_presence() || reflection->HasField(stored, field);
+    const bool sent_present = !field->has_presence() || reflection->HasField(sent, field);
+    if (present != sent_present) return field->name() + " (present in one of them only)";
+    if (!present) continue;
+    if (field->cpp_type() == google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE) {
+      const double a = reflection->GetDouble(stored, field);
+      const double b = reflection->GetDouble(sent, field);
+      if (a != b) return field->name() + " (stored " + shortest(a) + ", sent " + shortest(b) + ")";
+    } else if (field->cpp_type() == google::protobuf::FieldDescriptor::CPPTYPE_INT64) {
+      const int64_t a = reflection->GetInt64(stored, field);
+      const int64_t b = reflection->GetInt64(sent, field);
+      if (a != b) {
+        return field->name() + " (stored " + std::to_string(a) + ", sent " + std::to_string(b) +
+               ")";
+      }
+    } else if (reflection->GetInt32(stored, field) != reflection->GetInt32(sent, field)) {
+      return field->name();
+    }
+  }
+  return "";
 }
 
 }  // namespace
@@ -340,7 +383,26 @@ v1::TrajectoriesResponse JobQueue::trajectories(const v1::TrajectoriesRequest& r
 
 void JobQueue::expire_locked(JobRow& job, int64_t now) {
   const std::string owner = job.lease_owner;
+  const bool reported = job.lease_reported;
   clear_lease(job);
+  if (!reported) {
+    // No report at all under this lease: the lease message may never have reached the worker
+    // (it could not be sent, or the network dropped it), so it is no attempt of the job.
+    job.attempts = std::max(0, job.attempts - 1);
+    job.unreported_leases += 1;
+    if (job.unreported_leases >= options_.max_unreported_leases) {
+      job.state = v1::FAILED;
+      job.last_error = "leased " + std::to_string(job.unreported_leases) +
+                       " times without a single report from the workers that held it (last " +
+                       owner + "): its lease may not reach them";
+    } else {
+      job.state = v1::QUEUED;
+      job.last_error =
+          "lease of " + owner + " expired before any report (not counted as an " + "attempt)";
+    }
+    store_.update_job(job, now);
+    return;
+  }
   if (job.attempts >= options_.max_attempts) {
     job.state = v1::FAILED;
     job.last_error = "lease expired " + std::to_string(job.attempts) + " times (last holder " +
@@ -368,15 +430,24 @@ int JobQueue::expire_leases() {
   return write([&] { return expire_due_locked(clock_()); });
 }
 
-v1::LeaseResponse JobQueue::lease(const std::string& worker_id) {
-  return write([&] { return lease_locked(worker_id); });
+v1::LeaseResponse JobQueue::lease(const std::string& worker_id, int slots) {
+  auto outcome = write([&] { return lease_locked(worker_id, slots); });
+  if (auto* refusal = std::get_if<QueueError>(&outcome)) throw *refusal;
+  return std::get<v1::LeaseResponse>(outcome);
 }
 
-v1::LeaseResponse JobQueue::lease_locked(const std::string& worker_id) {
+std::variant<v1::LeaseResponse, QueueError> JobQueue::lease_locked(const std::string& worker_id,
+                                                                   int slots) {
   v1::LeaseResponse response;
   {
     const int64_t now = clock_();
-    expire_due_locked(now);
+    expire_due_locked(now);  // kept (committed) even when this worker is refused
+    if (const int held = store_.leases_held(worker_id); held >= slots) {
+      return QueueError(QueueError::Code::kResourceExhausted,
+                        "worker '" + worker_id + "' already holds " + std::to_string(held) +
+                            " lease(s), as many as the " + std::to_string(slots) +
+                            " slot(s) it runs (its --jobs); one must end or expire first");
+    }
     const auto next = store_.next_queued_job();
     if (!next) {
       response.set_has_job(false);
@@ -388,17 +459,29 @@ v1::LeaseResponse JobQueue::lease_locked(const std::string& worker_id) {
     job.lease_id = random_hex(16);
     job.lease_owner = worker_id;
     job.lease_expiry_unix_ms = now + int64_t{options_.lease_seconds} * 1000;
-    store_.update_job(job, now);
+    job.lease_reported = false;
     response.set_has_job(true);
     response.set_job_id(std::to_string(job.id));
     response.set_lease_id(job.lease_id);
+    response.set_params_hash(job.params_hash);
     *response.mutable_params() = store_.job_params(job.id);
     response.set_lease_expiry_unix_ms(job.lease_expiry_unix_ms);
     response.set_attempt(job.attempts);
     if (auto checkpoint = store_.checkpoint(job.id)) {
       response.set_checkpoint(std::move(checkpoint->state));
       response.set_checkpoint_cycle(checkpoint->cycles_done);
+      if (response.ByteSizeLong() > static_cast<size_t>(kMaxMessageBytes)) {
+        // Only a checkpoint stored before uploads were size-checked can get here: a lease
+        // that cannot be sent would expire unseen, again and again.
+        job.last_error = "its checkpoint (cycle " + std::to_string(checkpoint->cycles_done) + ", " +
+                         std::to_string(response.checkpoint().size()) +
+                         " bytes) does not fit in a lease message; restarted from the beginning";
+        store_.delete_checkpoint(job.id);
+        response.clear_checkpoint();
+        response.clear_checkpoint_cycle();
+      }
     }
+    store_.update_job(job, now);
   }
   return response;
 }
@@ -435,6 +518,8 @@ std::variant<v1::ReportAck, QueueError> JobQueue::report_locked(int64_t job_id,
           QueueError::Code::kFailedPrecondition,
           "job " + report.job_id() + ": the lease expired before this report; it was not stored");
     }
+    job.lease_reported = true;
+    job.unreported_leases = 0;
     auto outside = [&](const char* field, int value, int lo) {
       return QueueError(QueueError::Code::kInvalidArgument,
                         std::string(field) + ": must be in [" + std::to_string(lo) + ", " +
@@ -445,18 +530,58 @@ std::variant<v1::ReportAck, QueueError> JobQueue::report_locked(int64_t job_id,
         if (report.cycle().cycle() < 1 || report.cycle().cycle() > job.cycles_total) {
           throw outside("report.cycle.cycle", report.cycle().cycle(), 1);
         }
-        store_.upsert_cycle(job.id, report.cycle(), now);
+        if (auto stored = store_.cycle(job.id, report.cycle().cycle())) {
+          // A resend (after a lost ack, or a recomputation after a restart) must repeat the
+          // acknowledged row; it is never overwritten.
+          const std::string difference = first_difference(*stored, report.cycle());
+          if (!difference.empty()) {
+            throw refused("report.cycle: cycle " + std::to_string(report.cycle().cycle()) +
+                          " of job " + report.job_id() + " is already stored with other values: " +
+                          difference + "; an acknowledged row is never changed");
+          }
+        } else {
+          store_.insert_cycle(job.id, report.cycle(), now);
+        }
         job.cycles_done = std::max(job.cycles_done, report.cycle().cycle());
         break;
-      case v1::JobReport::kCheckpoint:
-        if (report.checkpoint().cycles_done() < 0 ||
-            report.checkpoint().cycles_done() > job.cycles_total) {
-          throw outside("report.checkpoint.cycles_done", report.checkpoint().cycles_done(), 0);
+      case v1::JobReport::kCheckpoint: {
+        const v1::Checkpoint& checkpoint = report.checkpoint();
+        if (checkpoint.cycles_done() < 0 || checkpoint.cycles_done() > job.cycles_total) {
+          throw outside("report.checkpoint.cycles_done", checkpoint.cycles_done(), 0);
         }
-        store_.put_checkpoint(job.id, report.checkpoint().cycles_done(),
-                              report.checkpoint().state(), now);
+        if (!fits_in_a_message(static_cast<double>(checkpoint.state().size()))) {
+          throw refused("report.checkpoint.state: " + std::to_string(checkpoint.state().size()) +
+                        " bytes would not fit in the lease that hands it out again (at most " +
+                        std::to_string(kMaxMessageBytes - kMessageOverheadBytes) + ")");
+        }
+        v1::CheckpointState state;
+        if (!state.ParseFromString(checkpoint.state())) {
+          throw refused("report.checkpoint.state: not a CheckpointState");
+        }
+        if (state.params_hash() != job.params_hash) {
+          throw refused("report.checkpoint.state: taken from another job (its params_hash " +
+                        state.params_hash().substr(0, 16) + "... is not job " + report.job_id() +
+                        "'s " + job.params_hash.substr(0, 16) + "...)");
+        }
+        if (state.cycles_done() != checkpoint.cycles_done()) {
+          throw refused("report.checkpoint.state: holds cycle " +
+                        std::to_string(state.cycles_done()) + ", reported as cycle " +
+                        std::to_string(checkpoint.cycles_done()));
+        }
+        const int stored = store_.count_cycles(job.id, 1, checkpoint.cycles_done());
+        if (stored != checkpoint.cycles_done()) {
+          throw refused(
+              "report.checkpoint.cycles_done: " + std::to_string(checkpoint.cycles_done()) +
+              " cycles, but only " + std::to_string(stored) + " of them are stored");
+        }
+        store_.put_checkpoint(job.id, checkpoint.cycles_done(), checkpoint.state(), now);
         break;
+      }
       case v1::JobReport::kFinished:
+        if (const std::string problem = check_summary_locked(job, report.finished());
+            !problem.empty()) {
+          throw refused("report.finished: " + problem);
+        }
         store_.put_result(job.id, report.finished(), now);
         store_.delete_checkpoint(job.id);
         job.state = v1::DONE;
@@ -485,6 +610,54 @@ std::variant<v1::ReportAck, QueueError> JobQueue::report_locked(int64_t job_id,
     store_.update_job(job, now);
   }
   return ack;
+}
+
+std::string JobQueue::check_summary_locked(const JobRow& job, const v1::JobSummary& summary) {
+  if (summary.early_stopped() != (summary.cycles_saved() > 0)) {
+    return "early_stopped is " + std::string(summary.early_stopped() ? "true" : "false") +
+           " with cycles_saved = " + std::to_string(summary.cycles_saved());
+  }
+  const int last = job.cycles_total - summary.cycles_saved();
+  if (last < 1) {
+    return "cycles_saved = " + std::to_string(summary.cycles_saved()) + " leaves no cycle of " +
+           std::to_string(job.cycles_total);
+  }
+  const std::vector<v1::CycleRow> rows = store_.cycles(job.id);
+  if (static_cast<int>(rows.size()) != last || rows.back().cycle() != last) {
+    return "the job ends after cycle " + std::to_string(last) + ", but " +
+           std::to_string(rows.size()) + " cycle rows are stored" +
+           (rows.empty() ? std::string() : " (last " + std::to_string(rows.back().cycle()) + ")");
+  }
+  // The summary is the last cycle's values and the cycles' step count (engine JobResult).
+  const v1::CycleRow& final = rows.back();
+  const v1::JobParams params = store_.job_params(job.id);
+  int64_t steps = 0;
+  for (const v1::CycleRow& row : rows) steps += row.steps();
+  auto differs = [](const char* field, double summary_value, double cycle_value) {
+    return std::string(field) + " = " + shortest(summary_value) + " is not the last cycle's " +
+           shortest(cycle_value);
+  };
+  if (summary.storage_modulus() != final.storage_modulus()) {
+    return differs("storage_modulus", summary.storage_modulus(), final.storage_modulus());
+  }
+  if (summary.loss_modulus() != final.loss_modulus()) {
+    return differs("loss_modulus", summary.loss_modulus(), final.loss_modulus());
+  }
+  if (summary.loop_area() != final.loop_area()) {
+    return differs("loop_area", summary.loop_area(), final.loop_area());
+  }
+  if (summary.dr_over_gamma0() != final.dr() / params.gamma0()) {
+    return differs("dr_over_gamma0", summary.dr_over_gamma0(), final.dr() / params.gamma0());
+  }
+  if (summary.steps() != steps || steps <= 0) {
+    return "steps = " + std::to_string(summary.steps()) + ", but its cycles took " +
+           std::to_string(steps);
+  }
+  if (summary.trajectories_size() != params.protocol().trajectory_particles_size()) {
+    return std::to_string(summary.trajectories_size()) + " trajectories for " +
+           std::to_string(params.protocol().trajectory_particles_size()) + " trajectory particles";
+  }
+  return "";
 }
 
 int64_t JobQueue::stored_cycle_count() {

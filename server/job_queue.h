@@ -29,7 +29,7 @@ namespace granrheo::server {
 // A refused call, with the kind of refusal the service maps to a status code.
 class QueueError : public std::runtime_error {
  public:
-  enum class Code { kNotFound, kFailedPrecondition, kInvalidArgument };
+  enum class Code { kNotFound, kFailedPrecondition, kInvalidArgument, kResourceExhausted };
   QueueError(Code code, const std::string& message) : std::runtime_error(message), code_(code) {}
   Code code() const { return code_; }
 
@@ -40,6 +40,9 @@ class QueueError : public std::runtime_error {
 struct QueueOptions {
   int lease_seconds = 60;  // a lease not renewed by a report within this expires
   int max_attempts = 3;    // leases (first and retries) before an expiring job fails for good
+  // Leases that expire before any report under them are not attempts (the lease may never
+  // have reached its worker); this many in a row fail the job all the same.
+  int max_unreported_leases = 10;
 };
 
 // Milliseconds since the Unix epoch; tests pass a fake.
@@ -70,11 +73,15 @@ class JobQueue {
   v1::CyclesResponse cycles(const v1::CyclesRequest& request);
   v1::TrajectoriesResponse trajectories(const v1::TrajectoriesRequest& request);
 
-  // The next queued job (expired leases are requeued first), with its latest checkpoint.
-  v1::LeaseResponse lease(const std::string& worker_id);
+  // The next queued job (expired leases are requeued first), with its latest checkpoint when
+  // the lease message can carry it. Throws kResourceExhausted when `worker_id` already holds
+  // `slots` leases.
+  v1::LeaseResponse lease(const std::string& worker_id, int slots = 1);
   // Stores one report under its lease and renews the lease. Throws kFailedPrecondition (and
-  // stores nothing) when the lease is not held, kNotFound for an unknown job,
-  // kInvalidArgument for a cycle outside the job.
+  // stores nothing) when the lease is not held, kNotFound for an unknown job, and
+  // kInvalidArgument for a report that contradicts what is stored: a cycle outside the job, a
+  // resent cycle with other values than its acknowledged row, a checkpoint of another job or
+  // ahead of the stored cycles, a summary that is not the one its cycle rows give.
   v1::ReportAck report(const v1::JobReport& report);
   // Requeues (or fails, past max_attempts) every lease expired by now; returns how many.
   int expire_leases();
@@ -98,7 +105,10 @@ class JobQueue {
   auto write(Apply&& apply) -> decltype(apply());
   SubmitOutcome submit_locked(const v1::SweepSpec& spec);
   int cancel_locked(const std::string& sweep_id);
-  v1::LeaseResponse lease_locked(const std::string& worker_id);
+  // A refused lease returns its refusal, so that the expiries done first still commit.
+  std::variant<v1::LeaseResponse, QueueError> lease_locked(const std::string& worker_id, int slots);
+  // Why a finished report does not match the job's stored cycles, or "" when it does.
+  std::string check_summary_locked(const JobRow& job, const v1::JobSummary& summary);
   // A refusal that must still commit (an expired lease is requeued) is returned, not thrown.
   std::variant<v1::ReportAck, QueueError> report_locked(int64_t job_id,
                                                         const v1::JobReport& report);

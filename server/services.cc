@@ -25,6 +25,8 @@ grpc::Status guarded(const char* method, Call&& call) {
         return {grpc::StatusCode::FAILED_PRECONDITION, error.what()};
       case QueueError::Code::kInvalidArgument:
         return {grpc::StatusCode::INVALID_ARGUMENT, error.what()};
+      case QueueError::Code::kResourceExhausted:
+        return {grpc::StatusCode::RESOURCE_EXHAUSTED, error.what()};
     }
     return {grpc::StatusCode::INTERNAL, error.what()};
   } catch (const sqlite::SqliteError& error) {
@@ -180,9 +182,13 @@ grpc::Status WorkerServiceImpl::Lease(grpc::ServerContext* context, const v1::Le
   std::vector<FieldError> errors;
   find_unknown_fields(*request, "", &errors);
   check_id("worker_id", request->worker_id(), &errors);
+  if (request->slots() < 0 || request->slots() > kMaxWorkerSlots) {
+    errors.push_back({"slots", "must be in [0, " + std::to_string(kMaxWorkerSlots) +
+                                   "] (0 means 1), got " + std::to_string(request->slots())});
+  }
   if (!errors.empty()) return invalid(errors);
   return guarded("Lease", [&] {
-    *response = queue_.lease(request->worker_id());
+    *response = queue_.lease(request->worker_id(), std::max(1, request->slots()));
     if (response->has_job()) {
       server_log().info("job {} leased to {} (attempt {}, from cycle {})", response->job_id(),
                         request->worker_id(), response->attempt(), response->checkpoint_cycle());
@@ -194,8 +200,21 @@ grpc::Status WorkerServiceImpl::Report(
     grpc::ServerContext* context, grpc::ServerReaderWriter<v1::ReportAck, v1::JobReport>* stream) {
   if (auto status = auth_.check(*context, Role::kWorker); !status.ok()) return status;
   v1::JobReport report;
+  uint64_t expected_sequence = 1;
   while (stream->Read(&report)) {
-    if (const auto errors = validate_report(report); !errors.empty()) return invalid(errors);
+    std::vector<FieldError> errors = validate_report(report);
+    // Reports on one stream count 1, 2, 3, ...: a gap or a repeat means a confused or forged
+    // sender (a worker resends on a new stream, which counts from 1 again).
+    if (report.sequence() != expected_sequence) {
+      errors.push_back({"report.sequence", "must be " + std::to_string(expected_sequence) +
+                                               " on this stream, got " +
+                                               std::to_string(report.sequence())});
+    }
+    if (!errors.empty()) {
+      server_log().warn("report refused: {}", describe(errors));
+      return invalid(errors);
+    }
+    ++expected_sequence;
     v1::ReportAck ack;
     const grpc::Status status = guarded("Report", [&] { ack = queue_.report(report); });
     if (!status.ok()) {

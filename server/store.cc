@@ -101,6 +101,12 @@ CREATE TABLE results (
   stored_unix_ms    INTEGER NOT NULL
 );
 )sql",
+    // 2: whether the current lease has seen a report, and how many leases expired without
+    // any (a lease that never reached its worker is not a failed attempt).
+    R"sql(
+ALTER TABLE jobs ADD COLUMN lease_reported INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE jobs ADD COLUMN unreported_leases INTEGER NOT NULL DEFAULT 0;
+)sql",
 };
 
 std::string to_json(const google::protobuf::Message& message) {
@@ -130,17 +136,15 @@ std::vector<const google::protobuf::FieldDescriptor*> cycle_value_fields() {
   return fields;
 }
 
-const std::string& upsert_cycle_sql() {
+const std::string& insert_cycle_sql() {
   static const std::string sql = [] {
-    std::string columns, values, updates;
+    std::string columns, values;
     for (const auto* field : cycle_value_fields()) {
       columns += ", " + field->name();
       values += ", ?";
-      updates += field->name() + " = excluded." + field->name() + ", ";
     }
     return "INSERT INTO cycles (job_id, cycle" + columns + ", stored_unix_ms) VALUES (?, ?" +
-           values + ", ?) ON CONFLICT (job_id, cycle) DO UPDATE SET " + updates +
-           "stored_unix_ms = excluded.stored_unix_ms";
+           values + ", ?)";
   }();
   return sql;
 }
@@ -149,7 +153,8 @@ const std::string& select_cycles_sql() {
   static const std::string sql = [] {
     std::string columns;
     for (const auto* field : cycle_value_fields()) columns += ", " + field->name();
-    return "SELECT cycle" + columns + " FROM cycles WHERE job_id = ? ORDER BY cycle";
+    return "SELECT cycle" + columns + " FROM cycles WHERE job_id = ?1 AND cycle >= ?2 AND " +
+           "cycle <= ?3 ORDER BY cycle";
   }();
   return sql;
 }
@@ -157,7 +162,9 @@ const std::string& select_cycles_sql() {
 constexpr const char* kJobColumns =
     "j.id, j.params_hash, j.cycles_total, j.priority, j.state, j.attempts, "
     "j.lease_id, j.lease_owner, j.lease_expiry_unix_ms, j.cycles_done, j.last_error, "
-    "j.created_unix_ms";
+    "j.created_unix_ms, j.lease_reported, j.unreported_leases";
+// How many columns kJobColumns lists (read_job reads them; a join's own columns follow).
+constexpr int kJobColumnCount = 14;
 
 }  // namespace
 
@@ -312,6 +319,8 @@ JobRow Store::read_job(sqlite::Statement& row, int c) {
   job.cycles_done = row.column_int(c + 9);
   job.last_error = row.column_text(c + 10);
   job.created_unix_ms = row.column_int64(c + 11);
+  job.lease_reported = row.column_int(c + 12) != 0;
+  job.unreported_leases = row.column_int(c + 13);
   return job;
 }
 
@@ -344,8 +353,8 @@ std::optional<JobRow> Store::find_job_by_hash(const std::string& params_hash) {
 void Store::update_job(const JobRow& job, int64_t now_unix_ms) {
   auto q = query(
       "UPDATE jobs SET priority = ?, state = ?, attempts = ?, lease_id = ?, lease_owner = ?, "
-      "lease_expiry_unix_ms = ?, cycles_done = ?, last_error = ?, updated_unix_ms = ? "
-      "WHERE id = ?");
+      "lease_expiry_unix_ms = ?, cycles_done = ?, last_error = ?, updated_unix_ms = ?, "
+      "lease_reported = ?, unreported_leases = ? WHERE id = ?");
   q->bind(1, job.priority).bind(2, job_state_name(job.state)).bind(3, job.attempts);
   if (job.lease_id.empty()) {
     q->bind_null(4).bind_null(5).bind_null(6);
@@ -358,7 +367,10 @@ void Store::update_job(const JobRow& job, int64_t now_unix_ms) {
   } else {
     q->bind(8, job.last_error);
   }
-  q->bind(9, now_unix_ms).bind(10, job.id);
+  q->bind(9, now_unix_ms)
+      .bind(10, job.lease_reported ? 1 : 0)
+      .bind(11, job.unreported_leases)
+      .bind(12, job.id);
   q->run();
 }
 
@@ -374,6 +386,13 @@ std::vector<int64_t> Store::expired_leases(int64_t now_unix_ms) {
   std::vector<int64_t> ids;
   while (q->step()) ids.push_back(q->column_int64(0));
   return ids;
+}
+
+int Store::leases_held(const std::string& owner) {
+  auto q = query("SELECT count(*) FROM jobs WHERE state = 'leased' AND lease_owner = ?");
+  q->bind(1, owner);
+  q->step();
+  return q->column_int(0);
 }
 
 void Store::link_sweep_job(const std::string& sweep_id, int64_t job_id, double mu, double gamma0,
@@ -395,9 +414,9 @@ std::vector<SweepJob> Store::sweep_jobs(const std::string& sweep_id) {
   while (q->step()) {
     SweepJob job;
     job.job = read_job(q.row(), 0);
-    job.mu = q->column_double(12);
-    job.gamma0 = q->column_double(13);
-    job.sample = q->column_int(14);
+    job.mu = q->column_double(kJobColumnCount);
+    job.gamma0 = q->column_double(kJobColumnCount + 1);
+    job.sample = q->column_int(kJobColumnCount + 2);
     jobs.push_back(std::move(job));
   }
   return jobs;
@@ -452,9 +471,9 @@ std::optional<SweepJob> Store::find_sweep_job(const std::string& sweep_id, doubl
   if (!q->step()) return std::nullopt;
   SweepJob job;
   job.job = read_job(q.row(), 0);
-  job.mu = q->column_double(12);
-  job.gamma0 = q->column_double(13);
-  job.sample = q->column_int(14);
+  job.mu = q->column_double(kJobColumnCount);
+  job.gamma0 = q->column_double(kJobColumnCount + 1);
+  job.sample = q->column_int(kJobColumnCount + 2);
   return job;
 }
 
@@ -467,8 +486,8 @@ std::optional<int> Store::live_priority(int64_t job_id) {
   return q->column_int(0);
 }
 
-void Store::upsert_cycle(int64_t job_id, const v1::CycleRow& row, int64_t now_unix_ms) {
-  auto q = query(upsert_cycle_sql().c_str());
+void Store::insert_cycle(int64_t job_id, const v1::CycleRow& row, int64_t now_unix_ms) {
+  auto q = query(insert_cycle_sql().c_str());
   q->bind(1, job_id).bind(2, row.cycle());
   const auto* reflection = row.GetReflection();
   int index = 3;
@@ -486,9 +505,9 @@ void Store::upsert_cycle(int64_t job_id, const v1::CycleRow& row, int64_t now_un
   q->run();
 }
 
-std::vector<v1::CycleRow> Store::cycles(int64_t job_id) {
+std::vector<v1::CycleRow> Store::cycles(int64_t job_id, int first, int last) {
   auto q = query(select_cycles_sql().c_str());
-  q->bind(1, job_id);
+  q->bind(1, job_id).bind(2, first).bind(3, last);
   const auto fields = cycle_value_fields();
   std::vector<v1::CycleRow> rows;
   while (q->step()) {
@@ -507,6 +526,19 @@ std::vector<v1::CycleRow> Store::cycles(int64_t job_id) {
     rows.push_back(std::move(row));
   }
   return rows;
+}
+
+std::optional<v1::CycleRow> Store::cycle(int64_t job_id, int cycle) {
+  std::vector<v1::CycleRow> rows = cycles(job_id, cycle, cycle);
+  if (rows.empty()) return std::nullopt;
+  return std::move(rows.front());
+}
+
+int Store::count_cycles(int64_t job_id, int first, int last) {
+  auto q = query("SELECT count(*) FROM cycles WHERE job_id = ? AND cycle >= ? AND cycle <= ?");
+  q->bind(1, job_id).bind(2, first).bind(3, last);
+  q->step();
+  return q->column_int(0);
 }
 
 int64_t Store::cycle_count() {

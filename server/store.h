@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <map>
 #include <memory>
 #include <optional>
@@ -18,7 +19,7 @@
 
 namespace granrheo::server {
 
-inline constexpr int kSchemaVersion = 1;
+inline constexpr int kSchemaVersion = 2;
 
 // Text of a job state in the jobs table ("queued", "leased", ...) and back.
 const char* job_state_name(v1::JobState state);
@@ -48,6 +49,8 @@ struct JobRow {
   int cycles_done = 0;
   std::string last_error;
   int64_t created_unix_ms = 0;
+  bool lease_reported = false;  // a report arrived under the current lease
+  int unreported_leases = 0;    // leases that expired before any report
 };
 
 // A job as one sweep sees it: its grid point and sample index in that sweep.
@@ -109,6 +112,8 @@ class Store {
   void update_job(const JobRow& job, int64_t now_unix_ms);
   // The queued job to run next: highest priority, then oldest.
   std::optional<int64_t> next_queued_job();
+  // Jobs leased to this worker id now.
+  int leases_held(const std::string& owner);
   // Leased jobs whose lease expired before `now`.
   std::vector<int64_t> expired_leases(int64_t now_unix_ms);
 
@@ -125,9 +130,15 @@ class Store {
   std::optional<SweepJob> find_sweep_job(const std::string& sweep_id, double mu, double gamma0,
                                          int sample);
 
-  // Idempotent by (job, cycle): a repeated report of a cycle overwrites it with its values.
-  void upsert_cycle(int64_t job_id, const v1::CycleRow& row, int64_t now_unix_ms);
-  std::vector<v1::CycleRow> cycles(int64_t job_id);
+  // Stores a new row. REQUIRES: the job has no row of that cycle yet (an acknowledged row is
+  // never overwritten: JobQueue compares a resend with cycle()).
+  void insert_cycle(int64_t job_id, const v1::CycleRow& row, int64_t now_unix_ms);
+  // The job's rows of cycles first..last (all by default), in cycle order.
+  std::vector<v1::CycleRow> cycles(int64_t job_id, int first = 1,
+                                   int last = std::numeric_limits<int>::max());
+  std::optional<v1::CycleRow> cycle(int64_t job_id, int cycle);
+  // How many of cycles first..last the job has rows of.
+  int count_cycles(int64_t job_id, int first, int last);
   int64_t cycle_count();
   RecentCycles recent_cycles(const std::string& sweep_id, int64_t since_unix_ms);
 

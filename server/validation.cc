@@ -154,8 +154,7 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
   if (particles > 0 &&
       !fits_in_a_message(trajectory_bytes(particles, protocol.trajectory_samples_per_cycle()))) {
     const double largest =
-        ((kMaxMessageBytes - kMessageOverheadBytes) / static_cast<double>(particles) - 16.0) /
-        58.0;
+        ((kMaxMessageBytes - kMessageOverheadBytes) / static_cast<double>(particles) - 16.0) / 58.0;
     check.fail("protocol.trajectory_samples_per_cycle",
                "must be <= " + number(static_cast<int64_t>(largest)) + " with " +
                    number(int64_t{particles}) +

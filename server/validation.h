@@ -17,6 +17,8 @@ inline constexpr int kMaxGridValues = 1000;  // entries of the mu or of the gamm
 inline constexpr int64_t kMaxJobsPerSweep = 10'000;
 inline constexpr size_t kMaxNameLength = 200;
 inline constexpr size_t kMaxIdLength = 128;  // sweep, job, lease and worker ids
+// A worker's slots (LeaseRequest.slots): the leases one worker id may hold at once.
+inline constexpr int kMaxWorkerSlots = 1024;
 
 // One refused field, spelt as in the API ("spec.gamma0[2]") with the allowed range.
 struct FieldError {

@@ -131,6 +131,7 @@ class JobReporter {
     kAcked,      // stored and committed by the server
     kCancelled,  // stored, and the job was cancelled: stop working on it
     kLeaseLost,  // the server refused it: this worker no longer holds the lease
+    kRefused,    // the server refused its content (refusal() says why): the job cannot go on
     kGaveUp,     // could not get it through (stopping, or refused for good)
   };
 
@@ -172,6 +173,9 @@ class JobReporter {
           spdlog::warn("job {}: lease lost ({}); abandoning it", job_id_, status.error_message());
           return Outcome::kLeaseLost;
         case grpc::StatusCode::INVALID_ARGUMENT:
+          spdlog::error("job {}: report refused: {}", job_id_, status.error_message());
+          refusal_ = status.error_message();
+          return Outcome::kRefused;
         case grpc::StatusCode::UNAUTHENTICATED:
         case grpc::StatusCode::PERMISSION_DENIED:
         case grpc::StatusCode::RESOURCE_EXHAUSTED:
@@ -195,6 +199,9 @@ class JobReporter {
       wait_for_server(channel_, wait, nullptr);
     }
   }
+
+  // The server's reason for the last kRefused.
+  const std::string& refusal() const { return refusal_; }
 
   // Whether a heartbeat is due: a third of the time left on the lease has passed since the
   // last report, so that two heartbeats can be lost before the lease expires.
@@ -240,6 +247,7 @@ class JobReporter {
   std::unique_ptr<grpc::ClientContext> context_;
   std::unique_ptr<grpc::ClientReaderWriter<v1::JobReport, v1::ReportAck>> stream_;
   uint64_t sequence_ = 0;
+  std::string refusal_;
 };
 
 v1::JobReport heartbeat_report(int cycles_done, double fraction_done) {
@@ -249,9 +257,14 @@ v1::JobReport heartbeat_report(int cycles_done, double fraction_done) {
   return report;
 }
 
-// Whether a checkpoint of these state bytes fits under the server's message cap.
-bool fits_in_a_message(const std::string& state) {
-  return state.size() <= static_cast<size_t>(kMaxMessageBytes - kMessageOverheadBytes);
+// The engine's state bound to its job (proto CheckpointState), as a Checkpoint's bytes.
+std::string checkpoint_bytes(const v1::LeaseResponse& lease, int cycles_done,
+                             std::string engine_state) {
+  v1::CheckpointState state;
+  state.set_params_hash(lease.params_hash());
+  state.set_cycles_done(cycles_done);
+  state.set_engine_state(std::move(engine_state));
+  return state.SerializeAsString();
 }
 
 v1::JobReport checkpoint_report(int cycles_done, std::string state) {
@@ -259,6 +272,22 @@ v1::JobReport checkpoint_report(int cycles_done, std::string state) {
   report.mutable_checkpoint()->set_cycles_done(cycles_done);
   report.mutable_checkpoint()->set_state(std::move(state));
   return report;
+}
+
+// The engine state of the lease's checkpoint, or why it is not this job's.
+std::string engine_state_of(const v1::LeaseResponse& lease, std::string* problem) {
+  v1::CheckpointState state;
+  if (!state.ParseFromString(lease.checkpoint())) {
+    *problem = "not a CheckpointState";
+  } else if (state.params_hash() != lease.params_hash() || lease.params_hash().empty()) {
+    *problem = "taken from another job";
+  } else if (state.cycles_done() != lease.checkpoint_cycle()) {
+    *problem = "it holds cycle " + std::to_string(state.cycles_done()) + ", not the lease's " +
+               std::to_string(lease.checkpoint_cycle());
+  } else {
+    return std::move(*state.mutable_engine_state());
+  }
+  return std::string();
 }
 
 v1::JobReport failure_report(const std::string& reason, const std::string& message) {
@@ -334,6 +363,7 @@ struct Worker::Impl {
     while (!stop_signal.stopped()) {
       v1::LeaseRequest request;
       request.set_worker_id(options.worker_id);
+      request.set_slots(options.jobs);
       v1::LeaseResponse lease;
       grpc::ClientContext context;
       context.AddMetadata("authorization", "Bearer " + options.token);
@@ -379,13 +409,20 @@ struct Worker::Impl {
                                                        JobReporter& reporter,
                                                        std::atomic<bool>& abandoned) {
     if (!lease.checkpoint().empty()) {
-      try {
-        return engine::Simulation::restore(lease.checkpoint());
-      } catch (const engine::EngineError& error) {
-        // A fresh start gives the same bits (a job is determined by its parameters), only later.
-        spdlog::warn("job {}: checkpoint unusable ({}); starting from the beginning",
-                     lease.job_id(), error.what());
+      // A fresh start gives the same bits (a job is determined by its parameters), only later.
+      std::string problem;
+      const std::string engine_state = engine_state_of(lease, &problem);
+      if (problem.empty()) {
+        try {
+          auto restored = engine::Simulation::restore(engine_state);
+          if (restored->params() == params) return restored;
+          problem = "its parameters are not this job's";
+        } catch (const engine::EngineError& error) {
+          problem = error.what();
+        }
       }
+      spdlog::warn("job {}: checkpoint unusable ({}); starting from the beginning", lease.job_id(),
+                   problem);
     }
     // While preparing, or waiting for another slot that prepares the same packing: stop
     // checks and heartbeats.
@@ -415,6 +452,11 @@ struct Worker::Impl {
     auto fail = [&](const std::string& reason, const std::string& message) {
       spdlog::error("job {}: failed ({}): {}", job_id, reason, message);
       reporter.send(failure_report(reason, message));
+    };
+    // A report the server refused for its content: the job cannot go on, and fails with the
+    // server's reason (not, much later, as an expired lease).
+    auto fail_if_refused = [&](JobReporter::Outcome outcome) {
+      if (outcome == JobReporter::Outcome::kRefused) fail("report_refused", reporter.refusal());
     };
 
     engine::Params params;
@@ -446,6 +488,7 @@ struct Worker::Impl {
       if (outcome == JobReporter::Outcome::kCancelled) {
         spdlog::info("job {}: cancelled", job_id);
       }
+      fail_if_refused(outcome);
       abandoned = true;
       sim->request_stop();
     };
@@ -458,8 +501,8 @@ struct Worker::Impl {
     auto send_checkpoint = [&] {
       last_checkpoint = Clock::now();
       if (checkpoint_too_large) return;
-      std::string state = sim->checkpoint();
-      if (!fits_in_a_message(state)) {
+      std::string state = checkpoint_bytes(lease, sim->cycles_done(), sim->checkpoint());
+      if (!fits_in_a_message(static_cast<double>(state.size()))) {
         // The server would refuse it (and the refusal would end the job): run on without.
         spdlog::warn(
             "job {}: checkpoint of {} bytes exceeds the {} byte message cap; the job "
@@ -507,22 +550,38 @@ struct Worker::Impl {
     if (*run_status == engine::RunStatus::kFinished) {
       v1::JobReport report;
       *report.mutable_finished() = to_job_summary(sim->result());
-      if (reporter.send(std::move(report)) == JobReporter::Outcome::kAcked) {
+      const size_t bytes = report.ByteSizeLong();
+      if (!fits_in_a_message(static_cast<double>(bytes))) {
+        fail("summary_too_large", "the summary is " + std::to_string(bytes) +
+                                      " bytes, more than a message may carry (" +
+                                      std::to_string(kMaxMessageBytes - kMessageOverheadBytes) +
+                                      "): ask for fewer trajectory particles or samples");
+        return;
+      }
+      const JobReporter::Outcome outcome = reporter.send(std::move(report));
+      if (outcome == JobReporter::Outcome::kAcked) {
         spdlog::info("job {}: done ({} cycles, {:.1f} s)", job_id, sim->cycles_done(),
                      sim->result().wall_seconds);
       }
+      fail_if_refused(outcome);
       return;
     }
     // Stopped by stop(): hand the job back with its state, so another worker resumes it.
     spdlog::info("job {}: stopping after {} cycles; uploading a checkpoint", job_id,
                  sim->cycles_done());
-    std::string state = checkpoint_too_large ? std::string() : sim->checkpoint();
-    if (state.empty() || !fits_in_a_message(state)) {
+    std::string state = checkpoint_too_large
+                            ? std::string()
+                            : checkpoint_bytes(lease, sim->cycles_done(), sim->checkpoint());
+    if (state.empty() || !fits_in_a_message(static_cast<double>(state.size()))) {
       // Too large to upload: hand the job back without it (it restarts from scratch).
       reporter.send(release_report("worker stopping"));
-    } else if (reporter.send(checkpoint_report(sim->cycles_done(), std::move(state))) ==
-               JobReporter::Outcome::kAcked) {
-      reporter.send(release_report("worker stopping"));
+    } else {
+      const JobReporter::Outcome outcome =
+          reporter.send(checkpoint_report(sim->cycles_done(), std::move(state)));
+      if (outcome == JobReporter::Outcome::kAcked) {
+        reporter.send(release_report("worker stopping"));
+      }
+      fail_if_refused(outcome);
     }
   }
 

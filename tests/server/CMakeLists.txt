@@ -8,3 +8,5 @@ granrheo_add_test(server_restart_test SOURCES restart_test.cc LIBS granrheo_serv
 target_compile_definitions(server_restart_test PRIVATE
                            GRANRHEO_SERVER_BINARY="$<TARGET_FILE:granrheo-server>")
 add_dependencies(server_restart_test granrheo-server)
+# What the server refuses so that a job's numbers are its own (label faults: the fault suite).
+granrheo_add_test(server_trust_test SOURCES trust_test.cc LIBS granrheo_server_lib LABELS server faults)

@@ -94,9 +94,9 @@ class TestClient {
     return response;
   }
 
-  // Streams cycles first..last and then (when `finish`) the summary of a leased job, each
-  // report waiting for its ack; `acked` (if given) counts the cycles acknowledged. Returns
-  // the stream's status.
+  // Streams cycles first..last and then (when `finish`) the summary of a job that ends after
+  // `last` (early, when the job has more cycles), each report waiting for its ack; `acked`
+  // (if given) counts the cycles acknowledged. Returns the stream's status.
   grpc::Status report_cycles(const v1::LeaseResponse& job, int first, int last,
                              double storage_modulus, bool finish, int* acked = nullptr) {
     auto context = context_with(kWorkerToken);
@@ -114,7 +114,7 @@ class TestClient {
       open = send(cycle_report(job, cycle, storage_modulus));
       if (open && acked) *acked = cycle;
     }
-    if (open && finish) send(finished_report(job, storage_modulus));
+    if (open && finish) send(finished_report(job, storage_modulus, last));
     stream->WritesDone();
     return stream->Finish();
   }

@@ -18,8 +18,11 @@
 namespace granrheo::server {
 namespace {
 
+using testing::checkpoint_report;
 using testing::cycle_report;
+using testing::engine_state_of;
 using testing::finished_report;
+using testing::heartbeat_report;
 using testing::small_sweep;
 
 class JobQueueTest : public ::testing::Test {
@@ -30,16 +33,8 @@ class JobQueueTest : public ::testing::Test {
 
   void advance_seconds(double seconds) { now_ms_ += static_cast<int64_t>(seconds * 1000); }
 
-  // Runs a report expecting a refusal of `code`; returns its message.
   std::string refused(const v1::JobReport& report, QueueError::Code code) {
-    try {
-      queue_.report(report);
-    } catch (const QueueError& error) {
-      EXPECT_EQ(error.code(), code) << error.what();
-      return error.what();
-    }
-    ADD_FAILURE() << "report was accepted";
-    return {};
+    return testing::refusal(queue_, report, code);
   }
 
   testing::ScratchDir dir_;
@@ -136,6 +131,7 @@ TEST_F(JobQueueTest, JobFailsAfterMaxAttemptsWithTheLastErrorKept) {
     const auto lease = queue_.lease(std::string("worker-").append(std::to_string(attempt)));
     ASSERT_TRUE(lease.has_job()) << attempt;
     EXPECT_EQ(lease.attempt(), attempt);
+    queue_.report(heartbeat_report(lease));  // the worker got the lease, then died
     advance_seconds(kLeaseSeconds + 1);
     queue_.expire_leases();
   }
@@ -167,12 +163,7 @@ TEST_F(JobQueueTest, ReleaseRequeuesAtOnceWithoutCountingAnAttemptAndKeepsTheChe
   queue_.submit(small_sweep({0.5}, {0.01}, 1));
   const auto first = queue_.lease("w1");
   queue_.report(cycle_report(first, 1));
-  v1::JobReport checkpoint;
-  checkpoint.set_job_id(first.job_id());
-  checkpoint.set_lease_id(first.lease_id());
-  checkpoint.mutable_checkpoint()->set_cycles_done(1);
-  checkpoint.mutable_checkpoint()->set_state("engine state after cycle 1");
-  queue_.report(checkpoint);
+  queue_.report(checkpoint_report(first, 1, "engine state after cycle 1"));
   v1::JobReport release;
   release.set_job_id(first.job_id());
   release.set_lease_id(first.lease_id());
@@ -181,7 +172,7 @@ TEST_F(JobQueueTest, ReleaseRequeuesAtOnceWithoutCountingAnAttemptAndKeepsTheChe
   const auto second = queue_.lease("w2");
   ASSERT_TRUE(second.has_job());
   EXPECT_EQ(second.attempt(), 1) << "a release is not a failed attempt";
-  EXPECT_EQ(second.checkpoint(), "engine state after cycle 1");
+  EXPECT_EQ(engine_state_of(second), "engine state after cycle 1");
   EXPECT_EQ(second.checkpoint_cycle(), 1);
   refused(cycle_report(first, 2), QueueError::Code::kFailedPrecondition);
 }
@@ -190,16 +181,12 @@ TEST_F(JobQueueTest, RequeuedJobCarriesTheLatestCheckpoint) {
   queue_.submit(small_sweep({0.5}, {0.01}, 1));
   const auto first = queue_.lease("w1");
   for (int cycle = 1; cycle <= 2; ++cycle) {
-    v1::JobReport checkpoint;
-    checkpoint.set_job_id(first.job_id());
-    checkpoint.set_lease_id(first.lease_id());
-    checkpoint.mutable_checkpoint()->set_cycles_done(cycle);
-    checkpoint.mutable_checkpoint()->set_state("state " + std::to_string(cycle));
-    queue_.report(checkpoint);
+    queue_.report(cycle_report(first, cycle));
+    queue_.report(checkpoint_report(first, cycle, "state " + std::to_string(cycle)));
   }
   advance_seconds(kLeaseSeconds + 1);
   const auto second = queue_.lease("w2");
-  EXPECT_EQ(second.checkpoint(), "state 2");
+  EXPECT_EQ(engine_state_of(second), "state 2");
   EXPECT_EQ(second.checkpoint_cycle(), 2);
 }
 
@@ -211,9 +198,9 @@ TEST_F(JobQueueTest, HigherPrioritySweepsRunFirstThenOlderJobs) {
   queue_.submit(low);
   advance_seconds(1);
   queue_.submit(high);
-  EXPECT_EQ(queue_.lease("w").params().mu(), 0.2);
-  const auto second = queue_.lease("w");
-  const auto third = queue_.lease("w");
+  EXPECT_EQ(queue_.lease("w", 3).params().mu(), 0.2);
+  const auto second = queue_.lease("w", 3);
+  const auto third = queue_.lease("w", 3);
   EXPECT_EQ(second.params().mu(), 0.1);
   EXPECT_EQ(second.params().seed(), 1u) << "older (first-created) job first";
   EXPECT_EQ(third.params().seed(), 2u);
@@ -233,8 +220,7 @@ TEST_F(JobQueueTest, IdenticalJobsAreSharedAcrossSweepsAndComputedOnce) {
     const auto lease = queue_.lease("w");
     if (!lease.has_job()) break;
     EXPECT_TRUE(leased.insert(lease.job_id()).second);
-    for (int cycle = 1; cycle <= 3; ++cycle) queue_.report(cycle_report(lease, cycle));
-    queue_.report(finished_report(lease, lease.params().mu()));
+    testing::report_all_cycles_and_finish(queue_, lease, lease.params().mu());
   }
   EXPECT_EQ(leased.size(), 3u) << "mu = 0.5 is computed once for both sweeps";
   EXPECT_TRUE(queue_.status(first.sweep_id).finished());
@@ -271,10 +257,10 @@ TEST_F(JobQueueTest, CancelKeepsJobsAnotherLiveSweepShares) {
   const auto first = queue_.submit(small_sweep({0.1, 0.2}, {0.01}, 1)).sweep_id;
   const auto second = queue_.submit(small_sweep({0.2}, {0.01}, 1)).sweep_id;
   EXPECT_EQ(queue_.cancel(first), 1);
-  const auto lease = queue_.lease("w");
+  const auto lease = queue_.lease("w1");
   ASSERT_TRUE(lease.has_job());
   EXPECT_EQ(lease.params().mu(), 0.2);
-  EXPECT_FALSE(queue_.lease("w").has_job());
+  EXPECT_FALSE(queue_.lease("w2").has_job());
   EXPECT_TRUE(queue_.status(first).finished()) << "a cancelled sweep waits for nothing";
   EXPECT_FALSE(queue_.status(second).finished());
 }
@@ -341,7 +327,7 @@ TEST_F(JobQueueTest, ConcurrentReportsAreAllStoredAndRefusedOnesRollBackAlone) {
   constexpr int kCycles = 40;
   queue_.submit(small_sweep({0.1, 0.2, 0.3, 0.4}, {0.01, 0.02}, 1, kCycles));
   std::vector<v1::LeaseResponse> leases;
-  for (int i = 0; i < kJobs; ++i) leases.push_back(queue_.lease("w"));
+  for (int i = 0; i < kJobs; ++i) leases.push_back(queue_.lease("w", kJobs));
   std::atomic<int> refusals{0};
   std::vector<std::thread> threads;
   for (int i = 0; i < kJobs; ++i) {

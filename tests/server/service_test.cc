@@ -113,7 +113,7 @@ TEST_F(ServiceOverLoopback, LateReportEndsTheStreamWithFailedPrecondition) {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
   ASSERT_TRUE(fresh.has_job());
-  EXPECT_EQ(fresh.attempt(), 2);
+  EXPECT_EQ(fresh.attempt(), 1) << "a lease that expired before any report is no attempt";
   const auto late = run_job(stale, 2, 99.0);
   EXPECT_EQ(late.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << late.error_message();
   ASSERT_TRUE(run_job(fresh, 2, 1.0).ok());

@@ -78,19 +78,26 @@ TEST(Store, RefusesAFileFromANewerSchema) {
   }
 }
 
-TEST(Store, CycleUpsertIsIdempotentByJobAndCycle) {
+TEST(Store, ACycleRowIsStoredOnceAndReadBackByCycle) {
   ScratchDir dir;
   Store store(dir.file("g.db"));
   const int64_t job = store.insert_job(sample_job("h1"), sample_params());
-  store.upsert_cycle(job, testing::cycle_row(1, 2.0), 10);
-  store.upsert_cycle(job, testing::cycle_row(2, 3.0), 11);
-  store.upsert_cycle(job, testing::cycle_row(1, 2.0), 12);  // a resumed worker repeats cycle 1
+  store.insert_cycle(job, testing::cycle_row(1, 2.0), 10);
+  store.insert_cycle(job, testing::cycle_row(2, 3.0), 11);
+  // A second row of a cycle is refused by the key: an acknowledged row is never replaced.
+  EXPECT_THROW(store.insert_cycle(job, testing::cycle_row(1, 9.0), 12), sqlite::SqliteError);
   const auto rows = store.cycles(job);
   ASSERT_EQ(rows.size(), 2u);
   EXPECT_EQ(rows[0].cycle(), 1);
   EXPECT_EQ(rows[0].storage_modulus(), 2.0);
   EXPECT_EQ(rows[1].storage_modulus(), 3.0);
   EXPECT_EQ(store.cycle_count(), 2);
+  ASSERT_TRUE(store.cycle(job, 2).has_value());
+  EXPECT_EQ(store.cycle(job, 2)->storage_modulus(), 3.0);
+  EXPECT_FALSE(store.cycle(job, 3).has_value());
+  EXPECT_EQ(store.count_cycles(job, 1, 2), 2);
+  EXPECT_EQ(store.count_cycles(job, 2, 5), 1);
+  EXPECT_EQ(store.cycles(job, 2, 2).size(), 1u);
 }
 
 TEST(Store, CycleRowRoundTripsEveryFieldAndAnAbsentMsd) {
@@ -100,10 +107,10 @@ TEST(Store, CycleRowRoundTripsEveryFieldAndAnAbsentMsd) {
   v1::CycleRow row = testing::cycle_row(1, 1.25);
   row.set_dissipation_frozen(0.125);
   row.set_steps(123456789012);
-  store.upsert_cycle(job, row, 10);
+  store.insert_cycle(job, row, 10);
   row.set_cycle(2);
   row.set_msd(0.5);
-  store.upsert_cycle(job, row, 10);
+  store.insert_cycle(job, row, 10);
   const auto rows = store.cycles(job);
   ASSERT_EQ(rows.size(), 2u);
   EXPECT_FALSE(rows[0].has_msd());
@@ -125,11 +132,11 @@ TEST(Store, CommittedRowsSurviveAProcessKilledMidTransaction) {
     Store store(dir.file("g.db"));
     {
       auto transaction = store.transaction();
-      store.upsert_cycle(job, testing::cycle_row(1), 10);
+      store.insert_cycle(job, testing::cycle_row(1), 10);
       transaction.commit();
     }
     auto transaction = store.transaction();
-    store.upsert_cycle(job, testing::cycle_row(2), 11);
+    store.insert_cycle(job, testing::cycle_row(2), 11);
     raise(SIGKILL);  // dies holding the write lock and an uncommitted row
   }
   int status = 0;
@@ -183,7 +190,7 @@ TEST(Store, ResultKeepsItsTrajectories) {
 TEST(Store, ForeignKeysRefuseACycleOfAnUnknownJob) {
   ScratchDir dir;
   Store store(dir.file("g.db"));
-  EXPECT_THROW(store.upsert_cycle(42, testing::cycle_row(1), 10), sqlite::SqliteError);
+  EXPECT_THROW(store.insert_cycle(42, testing::cycle_row(1), 10), sqlite::SqliteError);
 }
 
 }  // namespace

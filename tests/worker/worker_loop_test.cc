@@ -42,8 +42,19 @@ v1::LeaseResponse lease_of(const std::string& job_id, const v1::JobParams& param
   lease.set_job_id(job_id);
   lease.set_lease_id("lease-" + job_id);
   *lease.mutable_params() = params;
+  lease.set_params_hash("hash-of-" + job_id);
   lease.set_attempt(1);
   return lease;
+}
+
+// The engine state inside a checkpoint the worker sent, after checking that it is bound to
+// the lease's job.
+std::string engine_state_in(const v1::Checkpoint& checkpoint, const std::string& job_id) {
+  v1::CheckpointState state;
+  EXPECT_TRUE(state.ParseFromString(checkpoint.state()));
+  EXPECT_EQ(state.params_hash(), "hash-of-" + job_id);
+  EXPECT_EQ(state.cycles_done(), checkpoint.cycles_done());
+  return state.engine_state();
 }
 
 struct StoredReport {
@@ -73,6 +84,10 @@ class FakeWorkerService final : public v1::WorkerService::Service {
     std::lock_guard<std::mutex> lock(mutex_);
     return stored_;
   }
+  int slots_asked() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return slots_asked_;
+  }
   std::vector<v1::JobReport> reports_of(const std::string& job_id) {
     std::vector<v1::JobReport> of_job;
     for (const StoredReport& stored : reports()) {
@@ -92,6 +107,7 @@ class FakeWorkerService final : public v1::WorkerService::Service {
     if (!authorized(*context)) return {grpc::StatusCode::UNAUTHENTICATED, "bad token"};
     EXPECT_FALSE(request->worker_id().empty());
     std::lock_guard<std::mutex> lock(mutex_);
+    slots_asked_ = request->slots();
     if (queue_.empty()) {
       response->set_has_job(false);
       return grpc::Status::OK;
@@ -148,6 +164,7 @@ class FakeWorkerService final : public v1::WorkerService::Service {
   std::string cancelled_job_;
   std::vector<StoredReport> stored_;
   int streams_ = 0;
+  int slots_asked_ = -1;
 };
 
 class FakeServer {
@@ -228,7 +245,7 @@ TEST(WorkerLoop, StreamsEveryCycleThenTheSummaryBitForBitAsTheEngine) {
 
   // Every checkpoint resumes to the same bits (what a requeued job relies on).
   for (const v1::JobReport& checkpoint : checkpoints) {
-    auto resumed = engine::Simulation::restore(checkpoint.checkpoint().state());
+    auto resumed = engine::Simulation::restore(engine_state_in(checkpoint.checkpoint(), "job-1"));
     ASSERT_EQ(resumed->run(), engine::RunStatus::kFinished);
     EXPECT_EQ(resumed->result().storage_modulus, expected.storage_modulus);
     EXPECT_EQ(resumed->result().loss_modulus, expected.loss_modulus);
@@ -322,7 +339,7 @@ TEST(WorkerLoop, StopHandsTheJobBackWithACheckpointThatResumesToTheSameBits) {
   EXPECT_LT(checkpoint.cycles_done(), 6);
 
   const engine::JobResult expected = engine::run_job(to_engine_params(job));
-  auto resumed = engine::Simulation::restore(checkpoint.state());
+  auto resumed = engine::Simulation::restore(engine_state_in(checkpoint, "job"));
   ASSERT_EQ(resumed->run(), engine::RunStatus::kFinished);
   EXPECT_EQ(resumed->result().storage_modulus, expected.storage_modulus);
   EXPECT_EQ(resumed->result().loss_modulus, expected.loss_modulus);
@@ -374,6 +391,84 @@ TEST(WorkerLoop, ARefusedTokenEndsRunWithAReason) {
     EXPECT_EQ(std::string(error.what()).find("not-the-worker-token"), std::string::npos)
         << "the token itself must never be printed";
   }
+}
+
+// Runs `lease` on a fresh worker and returns the cycle rows it reported.
+std::vector<v1::CycleRow> cycles_reported(const v1::LeaseResponse& lease) {
+  FakeWorkerService service;
+  FakeServer server(&service);
+  service.enqueue(lease);
+  Worker worker(options_for(server.address()));
+  worker.run();
+  std::vector<v1::CycleRow> cycles;
+  for (const v1::JobReport& report : service.reports_of(lease.job_id())) {
+    if (report.has_cycle()) cycles.push_back(report.cycle());
+  }
+  return cycles;
+}
+
+TEST(WorkerLoop, ACheckpointOfAnotherJobIsNeverResumed) {
+  // Job A's checkpoint after its first cycle, as the worker uploads it.
+  FakeWorkerService service;
+  FakeServer server(&service);
+  service.enqueue(lease_of("a", small_job(3)));
+  Worker(options_for(server.address())).run();
+  v1::Checkpoint checkpoint_of_a;
+  for (const v1::JobReport& report : service.reports_of("a")) {
+    if (report.has_checkpoint() && report.checkpoint().cycles_done() == 1) {
+      checkpoint_of_a = report.checkpoint();
+    }
+  }
+  ASSERT_FALSE(checkpoint_of_a.state().empty());
+
+  // Job B (another mu) leased with it: as stored (bound to A), and forged (A's engine state
+  // under B's hash). Either way B runs from its own start and reports B's own numbers.
+  v1::JobParams job_b = small_job(3);
+  job_b.set_mu(0.7);
+  const engine::JobResult expected = engine::run_job(to_engine_params(job_b));
+  v1::CheckpointState forged;
+  ASSERT_TRUE(forged.ParseFromString(checkpoint_of_a.state()));
+  forged.set_params_hash("hash-of-b");
+  for (const std::string& state : {checkpoint_of_a.state(), forged.SerializeAsString()}) {
+    v1::LeaseResponse lease = lease_of("b", job_b);
+    lease.set_checkpoint(state);
+    lease.set_checkpoint_cycle(1);
+    const std::vector<v1::CycleRow> cycles = cycles_reported(lease);
+    ASSERT_EQ(cycles.size(), 3u) << "B restarted from cycle 1";
+    for (int i = 0; i < 3; ++i) expect_same_cycle(cycles[i], to_cycle_row(expected.cycles[i]));
+  }
+}
+
+TEST(WorkerLoop, AReportTheServerRefusesFailsTheJobWithTheServersReason) {
+  FakeWorkerService service;
+  FakeServer server(&service);
+  service.enqueue(lease_of("job", small_job(3)));
+  service.set_policy([](const v1::JobReport& report) {
+    if (report.has_cycle() && report.cycle().cycle() == 2) {
+      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                          "report.cycle: cycle 2 is already stored with other values");
+    }
+    return grpc::Status::OK;
+  });
+  Worker(options_for(server.address())).run();
+  const std::vector<v1::JobReport> reports = service.reports_of("job");
+  ASSERT_FALSE(reports.empty());
+  const v1::JobReport& last = reports.back();
+  ASSERT_TRUE(last.has_failed()) << last.DebugString();
+  EXPECT_EQ(last.failed().reason(), "report_refused");
+  EXPECT_EQ(last.failed().message(), "report.cycle: cycle 2 is already stored with other values");
+  for (const v1::JobReport& report : reports) {
+    EXPECT_FALSE(report.has_cycle() && report.cycle().cycle() > 2) << "the job did not go on";
+  }
+}
+
+TEST(WorkerLoop, AsksForAsManyLeasesAsItRunsJobs) {
+  FakeWorkerService service;
+  FakeServer server(&service);
+  WorkerOptions options = options_for(server.address());
+  options.jobs = 2;
+  Worker(options).run();
+  EXPECT_EQ(service.slots_asked(), 2);
 }
 
 }  // namespace

@@ -112,8 +112,7 @@ struct CostProblem {
 // did not, so that a bad value is reported once, under its own bound).
 inline std::vector<CostProblem> cost_problems(int n_particles, double omega, double dt, int cycles,
                                               double phi_initial, double phi, double phi_step,
-                                              int steps_per_compression,
-                                              double relax_max_steps) {
+                                              int steps_per_compression, double relax_max_steps) {
   std::vector<CostProblem> problems;
   char text[320];
   const double cycle_steps = steps_per_cycle(omega, dt);
@@ -124,8 +123,7 @@ inline std::vector<CostProblem> cost_problems(int n_particles, double omega, dou
                   min_omega(dt), dt, omega, cycle_steps, kMaxStepsPerCycle);
     problems.push_back({"omega", text});
   }
-  const double compression =
-      compression_steps(phi_initial, phi, phi_step, steps_per_compression);
+  const double compression = compression_steps(phi_initial, phi, phi_step, steps_per_compression);
   if (!(compression <= kMaxCompressionSteps)) {
     std::snprintf(text, sizeof text,
                   "must be >= %.3g with steps_per_compression = %d (phi_step = %g compresses "
