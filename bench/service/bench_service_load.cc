@@ -102,6 +102,7 @@ void run_worker(int port, int index, const Settings& settings, Totals& totals,
   while (!totals.give_up && !all_done(totals)) {
     granrheo::v1::LeaseRequest request;
     request.set_worker_id(worker_id);
+    request.set_slots(1);
     granrheo::v1::LeaseResponse lease;
     const auto begun = Clock::now();
     const grpc::Status leased = stub->Lease(context_with(kWorkerToken).get(), request, &lease);
@@ -138,15 +139,22 @@ void run_worker(int port, int index, const Settings& settings, Totals& totals,
       open = send(report);
       if (open) ++totals.cycles_acked;
       if (open && cycle % settings.checkpoint_every == 0) {
+        granrheo::v1::CheckpointState state;
+        state.set_params_hash(lease.params_hash());
+        state.set_cycles_done(cycle);
+        state.set_engine_state(checkpoint_state);
         granrheo::v1::JobReport checkpoint;
         checkpoint.mutable_checkpoint()->set_cycles_done(cycle);
-        checkpoint.mutable_checkpoint()->set_state(checkpoint_state);
+        checkpoint.mutable_checkpoint()->set_state(state.SerializeAsString());
         open = send(checkpoint);
       }
     }
     if (open) {
+      // The summary the rows give (the server checks it): the last row's values, their steps.
       granrheo::v1::JobReport finished;
       finished.mutable_finished()->set_storage_modulus(0.1 * settings.cycles);
+      finished.mutable_finished()->set_loss_modulus(0.01 * settings.cycles);
+      finished.mutable_finished()->set_steps(int64_t{125'664} * settings.cycles);
       open = send(finished);
     }
     stream->WritesDone();
