@@ -100,6 +100,10 @@ void ServiceConnection::connect(const std::string& address, const std::string& t
   }
   grpc::ChannelArguments arguments;
   arguments.SetMaxReceiveMessageSize(kMaxMessageBytes);
+  // A watch over a link that goes dead ends with UNAVAILABLE within ~15 s instead of waiting
+  // for ever (the server allows these pings, server.cc).
+  arguments.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 10000);
+  arguments.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 5000);
   stub_ = v1::SweepService::NewStub(grpc::CreateCustomChannel(address, credentials, arguments));
 }
 

@@ -141,6 +141,10 @@ void Server::start() {
   builder.AddListeningPort(options.listen_address, credentials, &impl_->port);
   builder.SetMaxReceiveMessageSize(kMaxMessageBytes);
   builder.SetMaxSendMessageSize(kMaxMessageBytes);
+  // Workers and clients ping every 10 s to notice a dead link (worker.cc, service_client.cc): allow
+  // it, also on an idle connection, instead of answering with GOAWAY "too_many_pings".
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 5000);
   builder.RegisterService(impl_->sweep_service.get());
   builder.RegisterService(impl_->worker_service.get());
   impl_->server = builder.BuildAndStart();
