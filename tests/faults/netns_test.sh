@@ -114,12 +114,23 @@ start_worker() {
   children+=($!)
 }
 db_query() { sqlite3 -cmd ".timeout 5000" "${work}/granrheo.db" "$1"; }
-# wait_until SECONDS WHAT CONDITION: polls the shell condition (a string, evaluated afresh each
-# time) every 0.2 s.
+# query_is SQL OP VALUE: the query's single value compared with [[ ... ]] (OP: -ge, -eq, ==).
+query_is() {
+  local value
+  value=$(db_query "$1")
+  case $2 in
+    -ge) [[ ${value} -ge $3 ]] ;;
+    -eq) [[ ${value} -eq $3 ]] ;;
+    *) [[ ${value} == "$3" ]] ;;
+  esac
+}
+not_running() { ! kill -0 "$1" 2>/dev/null; }
+# wait_until SECONDS WHAT COMMAND...: runs COMMAND every 0.2 s until it succeeds.
 wait_until() {
-  local seconds=$1 what=$2 condition=$3
+  local seconds=$1 what=$2
+  shift 2
   local deadline=$((SECONDS + seconds))
-  until eval "${condition}" >/dev/null 2>&1; do
+  until "$@" >/dev/null 2>&1; do
     ((SECONDS < deadline)) || fail "timed out after ${seconds} s waiting for ${what}"
     sleep 0.2
   done
@@ -138,7 +149,7 @@ in_ns "${ns_server}" "${server_bin}" --db "${work}/granrheo.db" --listen "${addr
   --tls-cert "${work}/cert.pem" --tls-key "${work}/key.pem" --lease-seconds 3 \
   >"${work}/server.log" 2>&1 &
 children+=($!)
-wait_until 30 "the server to answer over TLS" 'client status'
+wait_until 30 "the server to answer over TLS" client status
 
 # 3a. A plaintext client against the TLS server.
 if in_ns "${ns_client}" "${client_bin}" status --server "${address}" \
@@ -152,17 +163,16 @@ echo "ok: a plaintext client is refused by the TLS server"
 protocol=(--N 256 --omega 0.01 --cycles 24)
 sweep=$(client submit --mu 0.5 --gamma0 0.01 "${protocol[@]}" --name cut-worker)
 start_worker "${ns_a}" worker-a
-wait_until 120 "worker-a to store 4 cycles" \
-  '[[ $(db_query "SELECT count(*) FROM cycles") -ge 4 ]]'
+wait_until 120 "worker-a to store 4 cycles" query_is "SELECT count(*) FROM cycles" -ge 4
 ip -n "${ns_a}" link set "${peer_link[${ns_a}]}" down
 cut_at=$(db_query "SELECT count(*) FROM cycles")
 echo "worker-a cut off after ${cut_at} stored cycles"
 start_worker "${ns_b}" worker-b
 wait_until 60 "worker-b to take the job over" \
-  '[[ $(db_query "SELECT lease_owner FROM jobs WHERE id = 1") == worker-b ]]'
+  query_is "SELECT lease_owner FROM jobs WHERE id = 1" == worker-b
 ip -n "${ns_a}" link set "${peer_link[${ns_a}]}" up
-wait_until 180 "the job to finish" '[[ $(db_query "SELECT state FROM jobs WHERE id = 1") == done ]]'
-wait_until 90 "worker-a's late report to be refused" 'grep -q "lease lost" "${work}/worker-a.log"'
+wait_until 180 "the job to finish" query_is "SELECT state FROM jobs WHERE id = 1" == "done"
+wait_until 90 "worker-a's late report to be refused" grep -q "lease lost" "${work}/worker-a.log"
 [[ $(db_query "SELECT count(*) FROM cycles WHERE job_id = 1") -eq 24 ]] ||
   fail "expected 24 cycle rows"
 [[ $(db_query "SELECT attempts FROM jobs WHERE id = 1") -eq 2 ]] ||
@@ -187,14 +197,13 @@ EOF
 echo "ok: worker-a's late report was refused; the job was finished by worker-b once, 24 rows"
 
 # 2. The server's link cut under a watching client and two reporting workers.
-second_sweep_done="SELECT count(*) FROM jobs WHERE id > 1 AND state = 'done'"
 sweep=$(client submit --mu 0.6,0.7 --gamma0 0.01 "${protocol[@]}" --name cut-server)
 client watch "${sweep}" >"${work}/watch.log" 2>&1 &
 watch_pid=$!
 wait_until 120 "both workers to report on the second sweep" \
-  '[[ $(db_query "SELECT count(DISTINCT job_id) FROM cycles WHERE job_id > 1") -ge 2 ]]'
+  query_is "SELECT count(DISTINCT job_id) FROM cycles WHERE job_id > 1" -ge 2
 ip -n "${ns_server}" link set br0 down
-wait_until 60 "the watch to notice the dead link" '! kill -0 "${watch_pid}"'
+wait_until 60 "the watch to notice the dead link" not_running "${watch_pid}"
 watch_status=0
 wait "${watch_pid}" || watch_status=$?
 [[ ${watch_status} -eq 4 ]] || fail "the watch ended with exit ${watch_status}, not 4 (unavailable)"
@@ -203,7 +212,7 @@ echo "ok: the watch ended with exit 4: $(grep -m1 'server unreachable' "${work}/
 sleep 2
 ip -n "${ns_server}" link set br0 up
 wait_until 240 "the second sweep to finish after the link came back" \
-  '[[ $(db_query "${second_sweep_done}") -eq 2 ]]'
+  query_is "SELECT count(*) FROM jobs WHERE id > 1 AND state = 'done'" -eq 2
 grep -q "retrying" "${work}/worker-a.log" "${work}/worker-b.log" ||
   fail "no worker backed off while the server was cut off"
 [[ $(db_query "SELECT count(*) FROM cycles WHERE job_id > 1") -eq 48 ]] ||
