@@ -1,5 +1,6 @@
 // The contact law alone and two-disk dynamics: restitution coefficients and their convergence
-// in dt, stick below and slip above mu F_el, the LAMMPS variant's reset, coincident centres,
+// in dt, stick below and slip above mu F_el (= mu kn |u_n|, whatever the normal dashpot) with
+// the spring frozen while sliding, the LAMMPS variant's reset, coincident centres,
 // and Newton's third law for forces and torques.
 #include <gtest/gtest.h>
 
@@ -118,6 +119,83 @@ TEST(StickSlip, DrivenContactCapsAtCoulomb) {
   }
   EXPECT_NEAR(largest, c.mu * c.kn * 0.01, 1e-15);
   EXPECT_GT(sliding_steps, 1000);
+}
+
+// The paper's law on a pair overlapping by `overlap` along x (n = (1, 0), t = (0, 1)) with
+// normal velocity vn (the normal dashpot is then -eta_n vn, so F_n != F_el) and tangential
+// velocity vt. Overlaps are powers of two, so u_n = r - d_ij and the caps are exact.
+ContactResult paper_contact(const ContactCoefficients& c, double overlap, double vn, double vt,
+                            double& ut) {
+  const double dx = 1.0 - overlap;
+  return evaluate_contact<true, ContactLaw::kPaper>(c, dx, 0.0, dx * dx, 1.0, vn, vt, 1.0, 1.0, 0.0,
+                                                    0.0, 1.0, 0.05, ut);
+}
+
+TEST(StickSlip, PaperCapIsMuTimesTheElasticForceWhateverTheNormalDashpot) {
+  // SPEC.md: the paper caps at mu F_el = mu kn |u_n|, not at mu |F_el + F_damp| as LAMMPS
+  // does. With v_n != 0 the two caps differ by mu eta_n |v_n|; each trial force below lies
+  // between them, so a law capping on the total normal force gets stick and slip backwards.
+  ContactCoefficients c;
+  c.mu = 0.5;
+  const double overlap = 1.0 / 128;
+  const double cap = c.mu * c.kn * overlap;
+  const double vt = 1e-4;
+  for (double vn : {-1.0 / 256, 1.0 / 256}) {  // approaching (F_n > F_el), separating (F_n < F_el)
+    SCOPED_TRACE(testing::Message() << "v_n " << vn);
+    const double total_cap = c.mu * std::fabs(c.kn * overlap - c.eta_n * vn);
+    ASSERT_GT(std::fabs(total_cap - cap), 1e-3);
+    const double between = 0.5 * (cap + total_cap);  // inside the band between the caps
+    // Trial force -(kt u_t + eta_t v_t) = -between (slides in the paper iff between > cap).
+    double ut = (between - c.eta_t * vt) / c.kt;
+    const double before = ut;
+    const ContactResult r = paper_contact(c, overlap, vn, vt, ut);
+    const double fn = c.kn * overlap - c.eta_n * vn;
+    EXPECT_EQ(r.fx, fn);  // the normal force itself does include the dashpot
+    if (between > cap) {
+      EXPECT_TRUE(r.sliding);
+      EXPECT_EQ(r.fy, -cap);  // exactly mu kn |u_n|, sign of the trial force
+      EXPECT_EQ(ut, before);  // frozen
+    } else {
+      EXPECT_FALSE(r.sliding);
+      EXPECT_DOUBLE_EQ(r.fy, -between);
+      EXPECT_DOUBLE_EQ(ut, before + vt * 0.05);
+    }
+    // Far above both caps, either sign: F_t = mu kn |u_n| sgn(F~) exactly.
+    for (double sign : {1.0, -1.0}) {
+      double far = sign * 10.0 * cap / c.kt;
+      const ContactResult slide = paper_contact(c, overlap, vn, -sign * vt, far);
+      EXPECT_TRUE(slide.sliding);
+      EXPECT_EQ(slide.fy, -sign * cap);
+      EXPECT_EQ(far, sign * 10.0 * cap / c.kt);
+    }
+  }
+}
+
+TEST(StickSlip, SpringStaysFrozenWhenTheNormalForceDrops) {
+  // A sticking contact near its cap starts to slide when the overlap (and with it mu F_el)
+  // halves while the pair separates. The paper freezes u_t: it is neither rescaled to the
+  // new cap (Cundall–Strack) nor reset (LAMMPS), so when the overlap is restored and the
+  // tangential motion stops, the contact sticks again with exactly the spring force it had.
+  ContactCoefficients c;
+  c.mu = 0.5;
+  const double overlap = 1.0 / 128;
+  double ut = 0.9 * c.mu * c.kn * overlap / c.kt;
+  const double loaded = ut;
+  const ContactResult squeezed = paper_contact(c, overlap, 0.0, 0.0, ut);
+  ASSERT_FALSE(squeezed.sliding);
+  EXPECT_EQ(squeezed.fy, -c.kt * loaded);
+  EXPECT_EQ(ut, loaded);
+  for (int k = 0; k < 3; ++k) {  // separating and still sliding tangentially
+    const double smaller = std::ldexp(overlap, -1 - k);
+    const ContactResult slide = paper_contact(c, smaller, 0.02, 1e-3, ut);
+    EXPECT_TRUE(slide.sliding) << k;
+    EXPECT_EQ(slide.fy, -c.mu * c.kn * smaller) << k;
+    EXPECT_EQ(ut, loaded) << k;
+  }
+  const ContactResult again = paper_contact(c, overlap, 0.0, 0.0, ut);
+  EXPECT_FALSE(again.sliding);
+  EXPECT_EQ(again.fy, -c.kt * loaded);
+  EXPECT_EQ(ut, loaded);
 }
 
 TEST(LammpsLaw, ResetsSpringWhenSlidingAndCapsSpringPlusDashpot) {
