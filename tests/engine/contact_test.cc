@@ -1,6 +1,7 @@
 // The contact law alone and two-disk dynamics: restitution coefficients and their convergence
 // in dt, stick below and slip above mu F_el (= mu kn |u_n|, whatever the normal dashpot) with
-// the spring frozen while sliding, the LAMMPS variant's reset, coincident centres,
+// the spring frozen while sliding, the spin term of v_t (rolling without slip loads no
+// spring), the LAMMPS variant's reset, coincident centres,
 // and Newton's third law for forces and torques.
 #include <gtest/gtest.h>
 
@@ -196,6 +197,59 @@ TEST(StickSlip, SpringStaysFrozenWhenTheNormalForceDrops) {
   EXPECT_FALSE(again.sliding);
   EXPECT_EQ(again.fy, -c.kt * loaded);
   EXPECT_EQ(ut, loaded);
+}
+
+// A d0 disk i and a d0/1.4 disk j overlapping by 1/128 along x (n = (1, 0), t = (0, 1)), with
+// relative velocity (0, dvy) and spins wi, wj, under either law.
+ContactResult spinning_contact(const ContactCoefficients& c, double dvy, double wi, double wj,
+                               double& ut) {
+  const double dj = 1.0 / 1.4;
+  const double dij = 0.5 * (1.0 + dj);
+  const double dx = dij - 1.0 / 128;
+  if (c.law == ContactLaw::kPaper) {
+    return evaluate_contact<true, ContactLaw::kPaper>(c, dx, 0.0, dx * dx, dij, 0.0, dvy, 1.0, dj,
+                                                      wi, wj, 1.0, 0.05, ut);
+  }
+  return evaluate_contact<true, ContactLaw::kLammps>(c, dx, 0.0, dx * dx, dij, 0.0, dvy, 1.0, dj,
+                                                     wi, wj, 1.0, 0.05, ut);
+}
+
+TEST(Rolling, WithoutSlipTheSpringHoldsAndSpinsAloneLoadIt) {
+  // SPEC.md: v_t = (v_i - v_j) . t - (d_i w_i + d_j w_j)/2. A pair rolling without slip
+  // ((v_i - v_j) . t equal to the spin term) has v_t = 0: u_t stays as it is and the
+  // tangential force is the spring's alone, -kt u_t. Spins with no relative motion shear the
+  // contact at v_t = -(d_i w_i + d_j w_j)/2; the spins differ and the disks differ in size, so
+  // a flipped sign, a lost spin term, or d_i and d_j swapped all change v_t.
+  const double dj = 1.0 / 1.4;
+  const double wi = 0.004, wj = 0.0028;
+  const double roll = 0.5 * (1.0 * wi + dj * wj);
+  for (ContactLaw law : {ContactLaw::kPaper, ContactLaw::kLammps}) {
+    SCOPED_TRACE(law == ContactLaw::kPaper ? "paper" : "lammps");
+    ContactCoefficients c;
+    c.mu = 0.5;
+    c.law = law;
+    // Rolling without slip, spring loaded to half the cap.
+    const double loaded = 0.5 * c.mu * c.kn / 128 / c.kt;
+    double ut = loaded;
+    const ContactResult rolling = spinning_contact(c, roll, wi, wj, ut);
+    EXPECT_FALSE(rolling.sliding);
+    EXPECT_EQ(ut, loaded);
+    EXPECT_NEAR(rolling.fy, -c.kt * loaded, 1e-18);
+    EXPECT_NEAR(rolling.tangential_dissipative, 0.0, 1e-18);
+    // Spinning in place: three sticking steps from a fresh contact.
+    const double vt = -roll;
+    ut = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      const double before = ut;
+      const ContactResult r = spinning_contact(c, 0.0, wi, wj, ut);
+      EXPECT_FALSE(r.sliding) << k;
+      EXPECT_NEAR(ut, before + vt * 0.05, 1e-18) << k;
+      // The paper's trial force uses u_t before the step's advance, LAMMPS's after it.
+      const double spring = law == ContactLaw::kPaper ? before : ut;
+      EXPECT_NEAR(r.fy, -(c.kt * spring + c.eta_t * vt), 1e-18) << k;
+      EXPECT_GT(r.fy, 0.0) << k;  // i's contact point slides along -t relative to j's
+    }
+  }
 }
 
 TEST(LammpsLaw, ResetsSpringWhenSlidingAndCapsSpringPlusDashpot) {
