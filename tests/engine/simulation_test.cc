@@ -15,6 +15,7 @@
 #include <string>
 
 #include "granrheo/engine/errors.h"
+#include "granrheo/engine/limits.h"
 
 namespace granrheo::engine {
 namespace {
@@ -360,6 +361,41 @@ TEST(HardCases, DtPastTheStabilityLimitFailsWithANamedReason) {
         << error.what();
     std::printf("measured failure at dt 0.5: %s\n", error.what());
   }
+}
+
+TEST(DtGuard, RefusesOverDampingStepsAndTheLargestAllowedStaysAccurate) {
+  // limits.h bounds dt so that the half-step dashpots do not over-damp a small disk in one
+  // step: 0.058 for the default coefficients, where explicit damping is still stable but G'
+  // comes out 11-12% low at dt = 0.075 and 45-70% low at 0.1 with no blow-up to warn. So dt =
+  // 0.07 must be refused, and G' at the largest allowed dt must stay within the error limits.h
+  // states below it (0.7% at dt = 0.0625) of G' at dt = 0.025. Measured on this packing (mu 0.5,
+  // gamma0 0.01, two cycles at omega 0.1): 2.4e-4 at dt = 0.058, 5.7% low at 0.075, G' < 0
+  // at 0.15.
+  Params params = small_job(0.5, 0.01);
+  params.omega = 0.1;
+  params.cycles = 2;
+  const double largest = limits::max_dt(params.kn, params.eta_n, params.eta_t);
+  double storage[2];
+  for (int k = 0; k < 2; ++k) {
+    params.dt = k == 0 ? largest : 0.025;
+    storage[k] = run(params, packing_for(0.5)).storage_modulus;
+  }
+  const double error = std::fabs(storage[0] - storage[1]) / storage[1];
+  std::printf("measured G' at the largest allowed dt %.4g: %.9g, at dt 0.025: %.9g (%.3g)\n",
+              largest, storage[0], storage[1], error);
+  EXPECT_LT(error, 7e-3);
+  params.dt = 0.07;
+  try {
+    Simulation simulation(params, packing_for(0.5));
+    ADD_FAILURE() << "dt = 0.07 accepted with the default coefficients";
+  } catch (const EngineError& error) {
+    EXPECT_EQ(error.code(), ErrorCode::kInvalidParams);
+    EXPECT_NE(std::string(error.what()).find("dt must be in [1e-05, 0.0579777]"), std::string::npos)
+        << error.what();
+  }
+  const std::vector<FieldError> errors = validate(params);
+  ASSERT_EQ(errors.size(), 1u);
+  EXPECT_EQ(errors[0].field, "dt");
 }
 
 TEST(Validation, BadParamsAndPackingsAreRefused) {
