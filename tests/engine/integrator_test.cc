@@ -1,10 +1,12 @@
 // The integrator on its own: without damping and friction the total energy is conserved with a
-// bounded drift that is second order in dt.
+// bounded drift that is second order in dt; Newton's and SLLOD's shear terms on free disks,
+// through the Lees–Edwards boundary.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <vector>
 
 #include "engine/src/dynamics.h"
 #include "engine/src/random.h"
@@ -102,6 +104,82 @@ TEST(NewtonsEquations, KeepTheLabVelocityOfFreeDisks) {
       EXPECT_EQ(dynamics.vy[slot], 0.0);
     }
   }
+}
+
+// SLLOD on free disks moving across the box: with no forces v_y is constant and
+// dv_x/dt = -gdot v_y, so v_x(t) = v_x0 - v_y (gamma(t) - gamma(0)); the sheared coordinate
+// s = x - gamma y obeys ds/dt = v_x - gamma v_y, so with gamma(0) = 0
+//   s(t) = s0 + v_x0 t - 2 v_y gamma0 (1 - cos omega t) / omega,  y(t) = y0 + v_y t.
+// The disks cross the y boundary (several times, up and down, at gamma != 0) and one crosses
+// the x boundary: the peculiar velocity is kept through a crossing, and the lab position the
+// state reports (packing()) is the Lees–Edwards image, x shifted by -k gamma L when y is
+// wrapped by -k L. Velocity Verlet's trapezoid sum of gdot is exact to (omega dt)^2 / 12.
+TEST(SllodTerm, FreeDisksCrossingTheShearedBoundaryFollowTheAnalyticPath) {
+  constexpr double kGamma0 = 0.1, kOmega = 0.1, kDt = 0.05, kLength = 20.0;
+  struct Disk {
+    double x, y, vx, vy;
+  };
+  const Disk disks[] = {{6.0, 17.0, 0.01, 0.5}, {11.0, 3.0, -0.02, -0.4}, {16.0, 10.0, 0.08, 0.1}};
+  Packing packing;
+  packing.box_length = kLength;
+  for (const Disk& disk : disks) {
+    packing.x.push_back(disk.x);
+    packing.y.push_back(disk.y);
+    packing.vx.push_back(disk.vx);
+    packing.vy.push_back(disk.vy);
+    packing.spin.push_back(0.0);
+    packing.diameter.push_back(1.0);
+  }
+  auto gamma_at = [](double t) { return kGamma0 * std::sin(kOmega * t); };
+  auto gdot_at = [](double t) { return kGamma0 * kOmega * std::cos(kOmega * t); };
+  Dynamics dynamics(packing, ContactCoefficients{}, kNeighbourSkin);
+  dynamics.initialize(0.0, gdot_at(0.0), kDt);
+  const int steps = static_cast<int>(std::lround(2.0 * std::acos(-1.0) / kOmega / kDt));
+  double worst_v = 0.0, worst_s = 0.0, worst_lab = 0.0;
+  int crossings = 0;
+  std::vector<double> previous_y(packing.y);
+  for (int k = 1; k <= steps; ++k) {
+    const double t = k * kDt;
+    const double gamma = gamma_at(t);
+    ASSERT_EQ(dynamics.step(kDt, gamma_at(t - 0.5 * kDt), gamma, gdot_at(t)).contacts, 0);
+    const Packing lab = dynamics.packing(gamma);
+    for (int id = 0; id < 3; ++id) {
+      const Disk& d = disks[id];
+      const int slot = dynamics.slot(id);
+      const double vx = d.vx - d.vy * gamma;
+      const double s =
+          d.x + d.vx * t - 2.0 * d.vy * kGamma0 * (1.0 - std::cos(kOmega * t)) / kOmega;
+      const double y = d.y + d.vy * t;
+      EXPECT_EQ(dynamics.vy[slot], d.vy);
+      worst_v = std::max(worst_v, std::fabs(dynamics.vx[slot] - vx));
+      worst_s = std::max(
+          worst_s, std::max(std::fabs(dynamics.s[slot] - s), std::fabs(dynamics.y[slot] - y)));
+      // The image in the box: y wrapped by -k L, lab x = s + gamma y shifted by -k gamma L.
+      const double wraps = std::floor(y / kLength);
+      double x_image = s + gamma * y - wraps * gamma * kLength;
+      x_image -= kLength * std::floor(x_image / kLength);
+      // At a crossing the state may sit on the other side of the boundary by round-off: then
+      // it is the neighbouring image, y by -/+ L and x by -/+ gamma L.
+      const double y_image = y - wraps * kLength;
+      const double other = std::round((lab.y[id] - y_image) / kLength);
+      const double dy = lab.y[id] - y_image - other * kLength;
+      const double dx = std::remainder(lab.x[id] - x_image - other * gamma * kLength, kLength);
+      worst_lab = std::max(worst_lab, std::max(std::fabs(dx), std::fabs(dy)));
+      EXPECT_EQ(lab.vx[id], dynamics.vx[slot]);  // peculiar, unchanged by the crossing
+      if (std::floor(previous_y[id] / kLength) != wraps) ++crossings;
+      previous_y[id] = y;
+    }
+  }
+  std::printf(
+      "measured SLLOD free-disk errors over a cycle: v_x %.3g, s and y %.3g, lab image %.3g; %d "
+      "boundary crossings\n",
+      worst_v, worst_s, worst_lab, crossings);
+  EXPECT_GE(crossings, 4);
+  // Measured: v_x 1.04e-7 (= v_y gamma0 (omega dt)^2 / 12 for the fastest disk), s and y
+  // 3.1e-6, the lab image the same.
+  EXPECT_LT(worst_v, 3e-7);
+  EXPECT_LT(worst_s, 1e-5);
+  EXPECT_LT(worst_lab, 1e-5);
 }
 
 }  // namespace
