@@ -12,6 +12,7 @@
 #include "compensated_sum.h"
 #include "dynamics.h"
 #include "granrheo/engine/errors.h"
+#include "observables.h"
 #include "preparation.h"
 #include "serialization.h"
 
@@ -116,9 +117,6 @@ constexpr int64_t kStopCheckInterval = 2048;
 // Steps between force evaluations with diagnostics (overlap check); cycle ends always have them
 // (the stored energy needs the spring energy).
 constexpr int64_t kDiagnosticsInterval = 16;
-// SPEC.md: D = (MSD(n_F) - MSD(n_I)) / (4 (n_F - n_I)) with n_I = 10, n_F = 100.
-constexpr int kDiffusionFirstCycle = 10;
-constexpr int kDiffusionLastCycle = 100;
 // SPEC.md "Reversible phase".
 constexpr double kReversibleDrOverGamma0 = 0.01;
 constexpr double kReversibleDiffusion = 1e-5;
@@ -278,19 +276,10 @@ void Simulation::State::finish_cycle(const std::function<void(const CycleObserva
   const double scale = params.omega / std::numbers::pi * dt / params.gamma0;
   c.storage_modulus = sigma_sin.value() * scale;
   c.loss_modulus = sigma_cos.value() * scale;
-  // Loop areas: close each loop with the straight segment back to its start, then sum |A_i|.
-  // dr: gamma(nT) = 0, so lab and sheared unwrapped coordinates coincide here.
-  double loop_sum = 0.0;
-  double dr_sum = 0.0;
-  for (int k = 0; k < n; ++k) {
-    const double x_end = dynamics.s[k] - dynamics.loop_s0[k];
-    const double y_end = dynamics.y[k] - dynamics.loop_y0[k];
-    loop_sum += std::fabs(dynamics.loop_area[k] - 0.5 * x_end * y_end);
-    dr_sum += std::sqrt(x_end * x_end + y_end * y_end);
-  }
-  c.loop_area_raw = loop_sum / n;
+  const detail::CycleDisplacements displacements = detail::cycle_displacements(dynamics);
+  c.loop_area_raw = displacements.loop_area;
   c.loop_area = c.loop_area_raw / (params.gamma0 * params.gamma0);
-  c.dr = dr_sum / n;
+  c.dr = displacements.dr;
   if (c.cycle == params.msd_reference_cycle) capture_msd_reference();
   if (!msd_reference_x.empty()) {
     double msd = 0.0;
@@ -358,15 +347,8 @@ void Simulation::State::update_result() {
   result.loop_area = last.loop_area;
   result.dr_over_gamma0 = last.dr / params.gamma0;
   // D needs MSD at n0 + 100 cycles; shorter runs report none (docs/engine.md).
-  const int n0 = params.msd_reference_cycle;
-  if (cycles_done >= n0 + kDiffusionLastCycle) {
-    const double msd_first = *result.cycles[n0 + kDiffusionFirstCycle - 1].msd;
-    const double msd_last = *result.cycles[n0 + kDiffusionLastCycle - 1].msd;
-    result.diffusion =
-        (msd_last - msd_first) / (4.0 * (kDiffusionLastCycle - kDiffusionFirstCycle));
-  }
-  result.reversible = result.dr_over_gamma0 < kReversibleDrOverGamma0 &&
-                      (!result.diffusion || *result.diffusion < kReversibleDiffusion);
+  result.diffusion = detail::diffusion_coefficient(result.cycles, params.msd_reference_cycle);
+  result.reversible = phase_verdict(result) != Verdict::kIrreversible;
   result.steps = static_cast<int64_t>(cycles_done) * steps_per_cycle;
   // Once per finished cycle (finish_cycle): a running sum, in the order a full re-sum would add.
   result.wall_seconds += last.wall_seconds;
@@ -380,6 +362,50 @@ void Simulation::State::update_result() {
                           trajectory_last[p].samples.end());
     result.trajectories.push_back(std::move(merged));
   }
+}
+
+namespace detail {
+
+CycleDisplacements cycle_displacements(const Dynamics& dynamics) {
+  const int n = dynamics.size();
+  double loop_sum = 0.0;
+  double dr_sum = 0.0;
+  for (int k = 0; k < n; ++k) {
+    const double x_end = dynamics.s[k] - dynamics.loop_s0[k];
+    const double y_end = dynamics.y[k] - dynamics.loop_y0[k];
+    loop_sum += std::fabs(dynamics.loop_area[k] - 0.5 * x_end * y_end);
+    dr_sum += std::sqrt(x_end * x_end + y_end * y_end);
+  }
+  return {loop_sum / n, dr_sum / n};
+}
+
+std::optional<double> diffusion_coefficient(const std::vector<CycleObservables>& cycles,
+                                            int msd_reference_cycle) {
+  const int n0 = msd_reference_cycle;
+  if (static_cast<int>(cycles.size()) < n0 + kDiffusionLastCycle) return std::nullopt;
+  const double msd_first = *cycles[n0 + kDiffusionFirstCycle - 1].msd;
+  const double msd_last = *cycles[n0 + kDiffusionLastCycle - 1].msd;
+  return (msd_last - msd_first) / (4.0 * (kDiffusionLastCycle - kDiffusionFirstCycle));
+}
+
+}  // namespace detail
+
+Verdict phase_verdict(const JobResult& result) {
+  if (!(result.dr_over_gamma0 < kReversibleDrOverGamma0)) return Verdict::kIrreversible;
+  if (!result.diffusion) return Verdict::kUnknown;
+  return *result.diffusion < kReversibleDiffusion ? Verdict::kReversible : Verdict::kIrreversible;
+}
+
+const char* to_string(Verdict verdict) {
+  switch (verdict) {
+    case Verdict::kReversible:
+      return "reversible";
+    case Verdict::kIrreversible:
+      return "irreversible";
+    case Verdict::kUnknown:
+      break;
+  }
+  return "unknown";
 }
 
 Simulation::Simulation() : state_(std::make_unique<State>()) {}
