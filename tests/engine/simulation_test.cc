@@ -105,7 +105,13 @@ TEST(EnergyBalance, ClosesAtFirstOrderInDt) {
       EXPECT_GT(last.work, 0.0);
       EXPECT_GT(last.dissipation_normal, 0.0);
       EXPECT_GT(last.dissipation_tangential, 0.0);
-      EXPECT_GE(last.dissipation_frozen, 0.0);
+      // Contacts open in both states, each throwing its frozen kt u_t^2 / 2 away.
+      EXPECT_GT(last.dissipation_frozen, 0.0);
+      if (mu == 0.1) {
+        // Measured: Coulomb sliding takes 0.67 of the work here, the frozen springs 1.2e-3.
+        EXPECT_GT(last.dissipation_sliding, 0.5 * last.work);
+        EXPECT_GT(last.dissipation_frozen, 3e-4 * last.work);
+      }
     }
     std::printf("measured energy-balance residual mu %g gamma0 %g: dt 0.05 %.3g, dt 0.025 %.3g\n",
                 mu, gamma0, residual[0], residual[1]);
@@ -114,8 +120,10 @@ TEST(EnergyBalance, ClosesAtFirstOrderInDt) {
       EXPECT_LT(std::fabs(residual[0]), 1e-2);
       EXPECT_GT(std::fabs(residual[0]) / std::fabs(residual[1]), 1.5);
     } else {
-      // Coulomb sliding dominates: the residual is tiny at any dt (measured 2e-4 .. 4e-4) and
-      // has no clean order; it must stay small.
+      // Coulomb sliding dominates: the residual is small at any dt (measured 2.4e-4 at dt 0.05,
+      // 4.2e-4 at 0.025) and has no clean order. SPEC.md's ~1e-5 is not what this scheme gives
+      // in such states: measured 1e-4 .. 1.6e-3 per cycle at N = 64 and 256, omega 0.05 .. 1e-4,
+      // gamma0 0.1 and 0.2, mu 0.1 and 0.01, so a larger system would not test it either.
       EXPECT_LT(std::fabs(residual[0]), 1e-3);
       EXPECT_LT(std::fabs(residual[1]), 1e-3);
     }
@@ -143,8 +151,8 @@ TEST(Convergence, ModuliAndLoopAreaConvergeInDt) {
   // 0.1176670 for dt = 0.05 .. 0.00625) and no clean order can be read from three points. The
   // scheme's first order is tested where it is clean (EnergyBalance above, restitution in
   // contact_test). What is asserted: halving dt from 0.05 brings each observable closer to
-  // the finest-dt value, and dt = 0.05 is within 5e-3 relative of it (measured: G' 5e-5,
-  // G'' 5e-4, A 1.3e-3).
+  // the finest-dt value, and dt = 0.05 is within about three times its measured error of it
+  // (measured: G' 5.3e-5, G'' 4.5e-4, A 1.3e-3).
   const Packing& packing = packing_for(0.1);
   const double steps[4] = {0.05, 0.025, 0.0125, 0.00625};
   std::array<std::array<double, 3>, 4> values;  // [dt][G', G'', A]
@@ -159,6 +167,7 @@ TEST(Convergence, ModuliAndLoopAreaConvergeInDt) {
   }
   const auto reordered = observables(run(params, reversed_in_memory(packing)));
   const char* names[3] = {"G'", "G''", "A"};
+  const double bounds[3] = {1.6e-4, 1.4e-3, 4e-3};
   for (int q = 0; q < 3; ++q) {
     const double reference = values[3][q];
     double error[3];
@@ -173,7 +182,7 @@ TEST(Convergence, ModuliAndLoopAreaConvergeInDt) {
     ASSERT_LT(100.0 * floor, error[0]) << names[q] << ": dt differences drown in round-off";
     EXPECT_LT(error[1], error[0]) << names[q];
     EXPECT_LT(error[2], error[0]) << names[q];
-    EXPECT_LT(error[0], 5e-3) << names[q];
+    EXPECT_LT(error[0], bounds[q]) << names[q];
   }
   EXPECT_GT(values[3][0], 0.0);
 }
