@@ -1,6 +1,7 @@
-// The contact law of SPEC.md "Contact forces" as ONE evaluator, used by the fast force loop
-// (dynamics.cc) and by the O(N^2) reference (reference_forces.cc), so that every path computes
-// a contact the same way (the HOOMD-blue pattern: the pair law lives in one place).
+// The contact law of SPEC.md "Contact forces" as ONE evaluator, used by every path of the
+// force loop (dynamics.cc; its AVX2 loop is tested bit-identical to it), so that the pair law
+// lives in one place (the HOOMD-blue pattern). The O(N^2) reference the loop is tested against
+// (reference_forces.cc) transcribes the laws again on its own, so a slip here shows there.
 //
 // REQUIRES of callers: the pair touches (r^2 < d_ij^2); r_ij = r_i - r_j is the minimum-image
 // separation; dv = v_i - v_j is the relative LAB velocity (peculiar difference plus

@@ -1,7 +1,8 @@
 // A small, readable O(N^2) force computation that follows SPEC.md literally (lab coordinates,
 // SPEC.md's minimum image: y to the nearest image, x shifted by k gamma L, then x to the
-// nearest image; histories in a map keyed by particle ids). It is the source of truth the fast
-// Verlet-list path (dynamics.cc) is tested against, field by field (the OpenMM pattern).
+// nearest image; histories in a map keyed by particle ids; both contact laws transcribed on
+// their own, not through contact_law.h). It is the source of truth the fast Verlet-list path
+// (dynamics.cc) is tested against, field by field (the OpenMM pattern).
 #pragma once
 
 #include <map>

@@ -18,9 +18,10 @@
 namespace granrheo::engine::detail {
 namespace {
 
-// Stated tolerance of fast vs reference: both evaluate each contact with the same evaluator,
-// so they differ only by the order of the force sums and by the minimum-image arithmetic
-// (unwrapped sheared coordinates vs wrapped lab ones): round-off on O(1) numbers.
+// Stated tolerance of fast vs reference: the reference transcribes the contact laws on its
+// own, so they differ by the order of the operations within a contact and of the force sums
+// and by the minimum-image arithmetic (unwrapped sheared coordinates vs wrapped lab ones):
+// round-off on O(1) numbers.
 constexpr double kTolerance = 1e-11;
 
 // The Dynamics state as SPEC.md's lab-frame system, with every listed pair's u_t.
