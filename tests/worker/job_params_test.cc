@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <stdexcept>
+#include <utility>
+#include <vector>
 
 namespace granrheo::worker {
 namespace {
@@ -199,16 +201,35 @@ TEST(JobParams, PackingKeyIgnoresTheShearButNotThePreparation) {
   other_shear.gamma0 = 0.3;
   other_shear.omega = 1e-2;
   other_shear.cycles = 99;
+  other_shear.msd_reference_cycle = 5;
+  other_shear.trajectory_particles = {1, 2};
+  other_shear.trajectory_samples_per_cycle = 7;
+  other_shear.early_stop.enabled = true;
   EXPECT_EQ(packing_key(base), packing_key(other_shear));
-  for (auto change : std::vector<void (*)(engine::Params*)>{
-           [](engine::Params* p) { p->mu = 0.1; }, [](engine::Params* p) { p->seed = 2; },
-           [](engine::Params* p) { p->n_particles = 100; },
-           [](engine::Params* p) { p->phi = 0.86; },
-           [](engine::Params* p) { p->preparation.phi_step = 2e-4; },
-           [](engine::Params* p) { p->contact_law = engine::ContactLaw::kLammps; }}) {
+  // Every field the preparation reads (prepare_packing: size, density, seed, the contact law
+  // and its coefficients, dt, the protocol), each changed alone, must change the key: a key
+  // without one of them would serve a packing prepared with another value.
+  const std::vector<std::pair<const char*, void (*)(engine::Params*)>> changes = {
+      {"n_particles", [](engine::Params* p) { p->n_particles = 100; }},
+      {"phi", [](engine::Params* p) { p->phi = 0.86; }},
+      {"seed", [](engine::Params* p) { p->seed = 2; }},
+      {"mu", [](engine::Params* p) { p->mu = 0.1; }},
+      {"kn", [](engine::Params* p) { p->kn = 2.0; }},
+      {"kt", [](engine::Params* p) { p->kt = 0.3; }},
+      {"eta_n", [](engine::Params* p) { p->eta_n = 0.5; }},
+      {"eta_t", [](engine::Params* p) { p->eta_t = 0.5; }},
+      {"contact_law", [](engine::Params* p) { p->contact_law = engine::ContactLaw::kLammps; }},
+      {"dt", [](engine::Params* p) { p->dt = 0.025; }},
+      {"phi_initial", [](engine::Params* p) { p->preparation.phi_initial = 0.7; }},
+      {"phi_step", [](engine::Params* p) { p->preparation.phi_step = 2e-4; }},
+      {"steps_per_compression",
+       [](engine::Params* p) { p->preparation.steps_per_compression = 21; }},
+      {"relax_max_steps", [](engine::Params* p) { p->preparation.relax_max_steps = 3'000'000; }},
+      {"relax_temperature", [](engine::Params* p) { p->preparation.relax_temperature = 2e-8; }}};
+  for (const auto& [field, change] : changes) {
     engine::Params changed = base;
     change(&changed);
-    EXPECT_NE(packing_key(base), packing_key(changed));
+    EXPECT_NE(packing_key(base), packing_key(changed)) << field;
   }
   // The preparation does not shear: the equations of the shear run share its packing.
   engine::Params newton = base;
