@@ -392,7 +392,12 @@ TEST_F(JobQueueTest, AFailedBeginLeavesNoBatchWaiting) {
   {
     sqlite::Database other(dir_.file("g.db"));
     other.execute("BEGIN IMMEDIATE");
-    EXPECT_ANY_THROW(queue_.submit(small_sweep({0.5}, {0.01}, 1)));
+    try {
+      queue_.submit(small_sweep({0.5}, {0.01}, 1));
+      ADD_FAILURE() << "submit succeeded while another connection held the write lock";
+    } catch (const sqlite::SqliteError& error) {
+      EXPECT_EQ(error.code() & 0xff, SQLITE_BUSY) << error.what();
+    }
     other.execute("ROLLBACK");
   }
   std::atomic<bool> done{false};
