@@ -15,6 +15,7 @@
 #include <string>
 
 #include "granrheo/engine/errors.h"
+#include "granrheo/engine/limits.h"
 
 namespace granrheo::engine {
 namespace {
@@ -104,7 +105,13 @@ TEST(EnergyBalance, ClosesAtFirstOrderInDt) {
       EXPECT_GT(last.work, 0.0);
       EXPECT_GT(last.dissipation_normal, 0.0);
       EXPECT_GT(last.dissipation_tangential, 0.0);
-      EXPECT_GE(last.dissipation_frozen, 0.0);
+      // Contacts open in both states, each throwing its frozen kt u_t^2 / 2 away.
+      EXPECT_GT(last.dissipation_frozen, 0.0);
+      if (mu == 0.1) {
+        // Measured: Coulomb sliding takes 0.67 of the work here, the frozen springs 1.2e-3.
+        EXPECT_GT(last.dissipation_sliding, 0.5 * last.work);
+        EXPECT_GT(last.dissipation_frozen, 3e-4 * last.work);
+      }
     }
     std::printf("measured energy-balance residual mu %g gamma0 %g: dt 0.05 %.3g, dt 0.025 %.3g\n",
                 mu, gamma0, residual[0], residual[1]);
@@ -113,8 +120,10 @@ TEST(EnergyBalance, ClosesAtFirstOrderInDt) {
       EXPECT_LT(std::fabs(residual[0]), 1e-2);
       EXPECT_GT(std::fabs(residual[0]) / std::fabs(residual[1]), 1.5);
     } else {
-      // Coulomb sliding dominates: the residual is tiny at any dt (measured 2e-4 .. 4e-4) and
-      // has no clean order; it must stay small.
+      // Coulomb sliding dominates: the residual is small at any dt (measured 2.4e-4 at dt 0.05,
+      // 4.2e-4 at 0.025) and has no clean order. SPEC.md's ~1e-5 is not what this scheme gives
+      // in such states: measured 1e-4 .. 1.6e-3 per cycle at N = 64 and 256, omega 0.05 .. 1e-4,
+      // gamma0 0.1 and 0.2, mu 0.1 and 0.01, so a larger system would not test it either.
       EXPECT_LT(std::fabs(residual[0]), 1e-3);
       EXPECT_LT(std::fabs(residual[1]), 1e-3);
     }
@@ -142,8 +151,8 @@ TEST(Convergence, ModuliAndLoopAreaConvergeInDt) {
   // 0.1176670 for dt = 0.05 .. 0.00625) and no clean order can be read from three points. The
   // scheme's first order is tested where it is clean (EnergyBalance above, restitution in
   // contact_test). What is asserted: halving dt from 0.05 brings each observable closer to
-  // the finest-dt value, and dt = 0.05 is within 5e-3 relative of it (measured: G' 5e-5,
-  // G'' 5e-4, A 1.3e-3).
+  // the finest-dt value, and dt = 0.05 is within about three times its measured error of it
+  // (measured: G' 5.3e-5, G'' 4.5e-4, A 1.3e-3).
   const Packing& packing = packing_for(0.1);
   const double steps[4] = {0.05, 0.025, 0.0125, 0.00625};
   std::array<std::array<double, 3>, 4> values;  // [dt][G', G'', A]
@@ -158,6 +167,7 @@ TEST(Convergence, ModuliAndLoopAreaConvergeInDt) {
   }
   const auto reordered = observables(run(params, reversed_in_memory(packing)));
   const char* names[3] = {"G'", "G''", "A"};
+  const double bounds[3] = {1.6e-4, 1.4e-3, 4e-3};
   for (int q = 0; q < 3; ++q) {
     const double reference = values[3][q];
     double error[3];
@@ -172,7 +182,7 @@ TEST(Convergence, ModuliAndLoopAreaConvergeInDt) {
     ASSERT_LT(100.0 * floor, error[0]) << names[q] << ": dt differences drown in round-off";
     EXPECT_LT(error[1], error[0]) << names[q];
     EXPECT_LT(error[2], error[0]) << names[q];
-    EXPECT_LT(error[0], 5e-3) << names[q];
+    EXPECT_LT(error[0], bounds[q]) << names[q];
   }
   EXPECT_GT(values[3][0], 0.0);
 }
@@ -380,6 +390,41 @@ TEST(HardCases, NonFiniteModuliFailTheJobInsteadOfBeingReported) {
   EXPECT_EQ(reported, 0) << "no cycle with a non-finite value reached the callback";
 }
 
+TEST(DtGuard, RefusesOverDampingStepsAndTheLargestAllowedStaysAccurate) {
+  // limits.h bounds dt so that the half-step dashpots do not over-damp a small disk in one
+  // step: 0.058 for the default coefficients, where explicit damping is still stable but G'
+  // comes out 11-12% low at dt = 0.075 and 45-70% low at 0.1 with no blow-up to warn. So dt =
+  // 0.07 must be refused, and G' at the largest allowed dt must stay within the error limits.h
+  // states below it (0.7% at dt = 0.0625) of G' at dt = 0.025. Measured on this packing (mu 0.5,
+  // gamma0 0.01, two cycles at omega 0.1): 2.4e-4 at dt = 0.058, 5.7% low at 0.075, G' < 0
+  // at 0.15.
+  Params params = small_job(0.5, 0.01);
+  params.omega = 0.1;
+  params.cycles = 2;
+  const double largest = limits::max_dt(params.kn, params.eta_n, params.eta_t);
+  double storage[2];
+  for (int k = 0; k < 2; ++k) {
+    params.dt = k == 0 ? largest : 0.025;
+    storage[k] = run(params, packing_for(0.5)).storage_modulus;
+  }
+  const double error = std::fabs(storage[0] - storage[1]) / storage[1];
+  std::printf("measured G' at the largest allowed dt %.4g: %.9g, at dt 0.025: %.9g (%.3g)\n",
+              largest, storage[0], storage[1], error);
+  EXPECT_LT(error, 7e-3);
+  params.dt = 0.07;
+  try {
+    Simulation simulation(params, packing_for(0.5));
+    ADD_FAILURE() << "dt = 0.07 accepted with the default coefficients";
+  } catch (const EngineError& error) {
+    EXPECT_EQ(error.code(), ErrorCode::kInvalidParams);
+    EXPECT_NE(std::string(error.what()).find("dt must be in [1e-05, 0.0579777]"), std::string::npos)
+        << error.what();
+  }
+  const std::vector<FieldError> errors = validate(params);
+  ASSERT_EQ(errors.size(), 1u);
+  EXPECT_EQ(errors[0].field, "dt");
+}
+
 TEST(Validation, BadParamsAndPackingsAreRefused) {
   Params params = small_job(0.5, 0.01);
   params.dt = 0.5;
@@ -415,8 +460,11 @@ TEST(Observables, MsdTrajectoriesAndVerdict) {
   EXPECT_EQ(*result.cycles[0].msd, 0.0);  // the reference cycle itself
   EXPECT_GT(*result.cycles[2].msd, 0.0);
   EXPECT_FALSE(result.diffusion.has_value());  // needs n0 + 100 cycles
-  // SPEC.md's verdict; with no D, dr / gamma0 decides.
-  EXPECT_EQ(result.reversible, result.dr_over_gamma0 < 0.01);
+  // Three cycles give no D, but dr / gamma0 (0.2 in these first cycles at omega 0.1) settles
+  // the phase without it (observables_test checks the verdict's thresholds and "unknown").
+  EXPECT_GT(result.dr_over_gamma0, 0.01);
+  EXPECT_EQ(phase_verdict(result), Verdict::kIrreversible);
+  EXPECT_FALSE(result.reversible);
   EXPECT_DOUBLE_EQ(result.dr_over_gamma0, result.cycles.back().dr / params.gamma0);
   ASSERT_EQ(result.trajectories.size(), 2u);
   EXPECT_EQ(result.trajectories[0].particle, 5);
