@@ -187,6 +187,35 @@ TEST(Convergence, ModuliAndLoopAreaConvergeInDt) {
   EXPECT_GT(values[3][0], 0.0);
 }
 
+TEST(Convergence, ModuliApproachTheQuasiStaticLimitAsOmegaFalls) {
+  // SPEC.md: omega convergence toward the quasi-static limit. In a sticking-dominated state
+  // (mu = 1, gamma0 = 0.01, the second of two cycles) G' settles as omega falls: its distance
+  // from G' at omega = 0.005 must shrink with every halving of omega. G'' is mostly the
+  // dashpots' viscous response, proportional to the rate, so it must fall with omega by more
+  // than 0.75 times the ratio of the rates. Measured: G' 0.147053, 0.148576, 0.148970, 0.149031 and
+  // G'' 0.0301, 0.0119, 0.00595, 0.00308 at omega 0.05, 0.02, 0.01, 0.005. docs/accuracy.md
+  // measures the same limit at N = 256 down to the paper's omega = 1e-4.
+  const double omegas[4] = {0.05, 0.02, 0.01, 0.005};
+  double storage[4], loss[4];
+  for (int k = 0; k < 4; ++k) {
+    Params params = small_job(1.0, 0.01);
+    params.omega = omegas[k];
+    params.cycles = 2;
+    const JobResult result = run(params, packing_for(1.0));
+    storage[k] = result.storage_modulus;
+    loss[k] = result.loss_modulus;
+    std::printf("measured omega %g: G' %.9g, G'' %.6g\n", omegas[k], storage[k], loss[k]);
+  }
+  for (int k = 1; k < 3; ++k) {
+    EXPECT_LT(std::fabs(storage[k] - storage[3]), std::fabs(storage[k - 1] - storage[3])) << k;
+  }
+  EXPECT_LT(std::fabs(storage[2] - storage[3]), 1e-3 * storage[3]);
+  for (int k = 1; k < 4; ++k) {
+    EXPECT_GT(loss[k - 1] / loss[k], 0.75 * omegas[k - 1] / omegas[k]) << k;
+    EXPECT_GT(loss[k], 0.0);
+  }
+}
+
 class CheckpointOf : public testing::TestWithParam<Equations> {};
 
 TEST_P(CheckpointOf, ResumeMidCycleIsBitIdentical) {
