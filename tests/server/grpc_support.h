@@ -4,6 +4,7 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <atomic>
 #include <memory>
 #include <string>
 
@@ -98,7 +99,8 @@ class TestClient {
   // `last` (early, when the job has more cycles), each report waiting for its ack; `acked`
   // (if given) counts the cycles acknowledged. Returns the stream's status.
   grpc::Status report_cycles(const v1::LeaseResponse& job, int first, int last,
-                             double storage_modulus, bool finish, int* acked = nullptr) {
+                             double storage_modulus, bool finish,
+                             std::atomic<int>* acked = nullptr) {
     auto context = context_with(kWorkerToken);
     auto stream = workers->Report(context.get());
     uint64_t sequence = 0;

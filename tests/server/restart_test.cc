@@ -126,12 +126,14 @@ TEST(ServerRestart, KillMinusNineLosesNoAcknowledgedRowAndTheSweepCompletes) {
   for (int w = 0; w < 2; ++w) {
     workers.emplace_back([&, w, port = server->port()] {
       testing::TestClient client(port);
-      int last = 0;
-      client.report_cycles(jobs[w], 1, kCycles, 1.0 + w, false, &last);
-      acked[w] = last;
+      client.report_cycles(jobs[w], 1, kCycles, 1.0 + w, false, &acked[w]);
     });
   }
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  // The kill comes once both streams have rows acknowledged (so that it lands mid-stream).
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while ((acked[0] < 20 || acked[1] < 20) && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
   server->kill_now();
   for (auto& worker : workers) worker.join();
   ASSERT_GT(acked[0] + acked[1], 0) << "nothing was acknowledged before the kill";

@@ -169,17 +169,22 @@ TEST_F(ServiceOverLoopback, WatchStreamsUntilTheSweepIsFinished) {
 TEST_F(ServiceOverLoopback, ShutdownEndsAWatchThatWouldNeverFinish) {
   const std::string sweep = submit(testing::small_sweep({0.1}, {0.01}, 1));
   grpc::Status watch_status;
+  std::atomic<int> updates{0};
   std::thread watcher([&] {
     auto context = context_with(kClientToken);
     v1::WatchRequest request;
     request.set_sweep_id(sweep);
     auto reader = sweeps_->Watch(context.get(), request);
     v1::SweepStatus update;
-    while (reader->Read(&update)) {
-    }
+    while (reader->Read(&update)) ++updates;
     watch_status = reader->Finish();
   });
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  // Shut down only once the watch is being served (its first status arrived).
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(15);
+  while (updates == 0 && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_GT(updates, 0) << "the watch never started";
   const auto begun = std::chrono::steady_clock::now();
   server_->shutdown();
   watcher.join();
