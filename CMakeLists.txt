@@ -47,11 +47,18 @@ function(granrheo_add_test name)
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main Threads::Threads)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
-  set(properties TIMEOUT ${T_TIMEOUT})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${T_TIMEOUT})
+  # Labels are set by a script that ctest runs after the discovered tests' own: passed through
+  # gtest_discover_tests' PROPERTIES, a list of two labels flattens into "LABELS a b", which
+  # keeps only the first label (and makes the second a property name).
   if(T_LABELS)
-    list(APPEND properties LABELS "${T_LABELS}")
+    set(labels_script "${CMAKE_CURRENT_BINARY_DIR}/${name}_labels.cmake")
+    file(WRITE "${labels_script}"
+         "if(${name}_TESTS)\n"
+         "  set_tests_properties(\${${name}_TESTS} PROPERTIES LABELS \"${T_LABELS}\")\n"
+         "endif()\n")
+    set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES "${labels_script}")
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ${properties})
 endfunction()
 
 #   granrheo_add_binary(NAME SOURCES a.cc LIBS lib1)
@@ -65,6 +72,7 @@ endfunction()
 include(GoogleTest)
 
 add_subdirectory(engine)
+add_subdirectory(common)
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(worker)

@@ -3,7 +3,7 @@
 # mode need the proto, server and worker libraries.
 add_library(granrheo_client_table table.cc)
 target_include_directories(granrheo_client_table PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(granrheo_client_table PUBLIC nlohmann_json::nlohmann_json)
+target_link_libraries(granrheo_client_table PUBLIC granrheo_common nlohmann_json::nlohmann_json)
 
 file(GLOB GRANRHEO_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 list(REMOVE_ITEM GRANRHEO_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/table.cc)

@@ -1,11 +1,11 @@
 // granrheo: the command line for people. Subcommands live in their own files; this file only
 // wires them into one CLI::App and turns failures into one-line messages and exit codes.
 #include <CLI/CLI.hpp>
-
 #include <cstdio>
 #include <exception>
 
 #include "client/commands.h"
+#include "common/text.h"
 
 int main(int argc, char** argv) {
   CLI::App app{
@@ -21,10 +21,11 @@ int main(int argc, char** argv) {
     // --help and --version end here with code 0; usage errors become exit code 2.
     return app.exit(error) == 0 ? granrheo::client::kExitOk : granrheo::client::kExitUsage;
   } catch (const granrheo::client::CommandError& error) {
-    std::fprintf(stderr, "granrheo: %s\n", error.what());
+    // Messages may carry a server's or a worker's text: escaped, one line.
+    std::fprintf(stderr, "granrheo: %s\n", granrheo::common::escape_text(error.what()).c_str());
     return error.exit_code();
   } catch (const std::exception& error) {
-    std::fprintf(stderr, "granrheo: %s\n", error.what());
+    std::fprintf(stderr, "granrheo: %s\n", granrheo::common::escape_text(error.what()).c_str());
     return granrheo::client::kExitFailed;
   }
   return granrheo::client::kExitOk;

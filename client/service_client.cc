@@ -2,12 +2,14 @@
 
 #include <CLI/CLI.hpp>
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 
 #include "client/commands.h"
+#include "common/token_file.h"
 #include "proto/message_limits.h"
 
 namespace granrheo::client {
@@ -17,13 +19,6 @@ constexpr auto kUnaryCallTimeout = std::chrono::seconds(30);
 constexpr const char* kDefaultServer = "127.0.0.1:50051";
 // Results of a big sweep and per-cycle series are larger than gRPC's 4 MiB default.
 
-std::string trim(const std::string& text) {
-  const auto first = text.find_first_not_of(" \t\r\n");
-  if (first == std::string::npos) return {};
-  const auto last = text.find_last_not_of(" \t\r\n");
-  return text.substr(first, last - first + 1);
-}
-
 std::string read_whole_file(const std::string& path, const std::string& flag) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw CommandError(kExitUsage, flag + ": cannot read " + path);
@@ -32,13 +27,28 @@ std::string read_whole_file(const std::string& path, const std::string& flag) {
   return text.str();
 }
 
-}  // namespace
-
-std::string read_token_file(const std::string& path, const std::string& flag) {
-  const std::string token = trim(read_whole_file(path, flag));
-  if (token.empty()) throw CommandError(kExitUsage, flag + ": " + path + " is empty");
-  return token;
+// The client token from `token_file` or, when that is empty, GRANRHEO_TOKEN, printing its
+// warnings on stderr; empty when neither gives one. Throws CommandError(kExitUsage) naming
+// the file or variable when the token is unusable.
+std::string load_client_token(const std::string& token_file) {
+  common::LoadedToken loaded;
+  try {
+    if (!token_file.empty()) {
+      loaded = common::load_token_file(token_file);
+    } else if (const char* from_environment = std::getenv("GRANRHEO_TOKEN")) {
+      loaded = common::token_from_environment("GRANRHEO_TOKEN", from_environment);
+    }
+  } catch (const common::TokenError& error) {
+    throw CommandError(kExitUsage,
+                       (token_file.empty() ? "" : "--token-file: ") + std::string(error.what()));
+  }
+  for (const std::string& warning : loaded.warnings) {
+    std::fprintf(stderr, "granrheo: warning: %s\n", warning.c_str());
+  }
+  return loaded.token;
 }
+
+}  // namespace
 
 void ConnectionFlags::add_to(CLI::App* command) {
   command->add_option(
@@ -71,11 +81,7 @@ ServiceConnection::ServiceConnection(const ConnectionFlags& flags) {
     const char* from_environment = std::getenv("GRANRHEO_SERVER");
     address = from_environment ? from_environment : kDefaultServer;
   }
-  if (!flags.token_file.empty()) {
-    token_ = read_token_file(flags.token_file, "--token-file");
-  } else if (const char* from_environment = std::getenv("GRANRHEO_TOKEN")) {
-    token_ = trim(from_environment);
-  }
+  token_ = load_client_token(flags.token_file);
   if (token_.empty()) {
     throw CommandError(kExitUsage, "no client token: give --token-file or set GRANRHEO_TOKEN");
   }

@@ -78,8 +78,5 @@ class ServiceConnection {
 // Calls throw_rpc_error unless `status` is OK.
 void check_rpc(const grpc::Status& status, const std::string& what);
 
-// Reads a token file (surrounding whitespace trimmed); throws CommandError(kExitUsage) naming
-// `flag` when it cannot be read or is empty.
-std::string read_token_file(const std::string& path, const std::string& flag);
 
 }  // namespace granrheo::client

@@ -11,6 +11,7 @@
 #include "client/commands.h"
 #include "client/progress_bar.h"
 #include "client/service_sweep.h"
+#include "common/text.h"
 
 namespace granrheo::client {
 namespace {
@@ -153,7 +154,7 @@ void add_status(CLI::App& app) {
               "status " + flags->sweep_id);
     write_table(status_table({&sweep}, readable), flags->format);
     for (const std::string& error : sweep.errors()) {
-      std::fprintf(stderr, "failed job: %s\n", error.c_str());
+      std::fprintf(stderr, "failed job: %s\n", common::escape_text(error).c_str());
     }
   });
 }
@@ -321,7 +322,7 @@ int watch_sweep(ServiceConnection& connection, grpc::ClientContext* context,
                status.jobs_done(), status.jobs_failed(), status.jobs_cancelled(),
                status.jobs_total());
   for (const std::string& error : status.errors()) {
-    std::fprintf(stderr, "failed job: %s\n", error.c_str());
+    std::fprintf(stderr, "failed job: %s\n", common::escape_text(error).c_str());
   }
   return status.jobs_done() == status.jobs_total() ? kExitOk : kExitFailed;
 }

@@ -1,12 +1,13 @@
 #include "client/table.h"
 
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <charconv>
 #include <cstdio>
+#include <nlohmann/json.hpp>
 #include <ostream>
 #include <stdexcept>
+
+#include "common/text.h"
 
 namespace granrheo::client {
 namespace {
@@ -23,7 +24,10 @@ bool looks_numeric(const std::string& text) {
   return parse_number(text, &value);
 }
 
-std::string csv_quote(const std::string& cell) {
+// RFC 4180 quoting of the escaped cell (common::escape_text: no control character reaches
+// the terminal or the file).
+std::string csv_quote(const std::string& text) {
+  const std::string cell = common::escape_text(text);
   if (cell.find_first_of(",\"\n\r") == std::string::npos) return cell;
   std::string quoted = "\"";
   for (char c : cell) {
@@ -44,15 +48,25 @@ void Table::add_row(std::vector<std::string> cells) {
 }
 
 void Table::write_text(std::ostream& out) const {
+  // Cells come from the server (a sweep's name, a worker's error): escaped, so that a stored
+  // control character cannot move the cursor or start a line; widths count characters.
+  std::vector<std::vector<std::string>> rows;
+  for (const auto& row : rows_) {
+    std::vector<std::string>& escaped = rows.emplace_back();
+    for (const std::string& cell : row) escaped.push_back(common::escape_text(cell));
+  }
+  const auto characters = [](const std::string& text) {
+    return common::utf8_length(text).value_or(text.size());
+  };
   std::vector<size_t> width(columns_.size());
   for (size_t c = 0; c < columns_.size(); ++c) {
-    width[c] = columns_[c].size();
-    for (const auto& row : rows_) width[c] = std::max(width[c], row[c].size());
+    width[c] = characters(columns_[c]);
+    for (const auto& row : rows) width[c] = std::max(width[c], characters(row[c]));
   }
   auto write_cells = [&](const std::vector<std::string>& cells, bool header) {
     for (size_t c = 0; c < cells.size(); ++c) {
       const std::string& cell = cells[c].empty() && !header ? std::string("-") : cells[c];
-      const size_t pad = width[c] - std::min(width[c], cell.size());
+      const size_t pad = width[c] - std::min(width[c], characters(cell));
       if (c > 0) out << "  ";
       if (!header && looks_numeric(cell)) {
         out << std::string(pad, ' ') << cell;
@@ -66,7 +80,7 @@ void Table::write_text(std::ostream& out) const {
   size_t total = 0;
   for (size_t c = 0; c < width.size(); ++c) total += width[c] + (c > 0 ? 2 : 0);
   out << std::string(total, '-') << '\n';
-  for (const auto& row : rows_) write_cells(row, false);
+  for (const auto& row : rows) write_cells(row, false);
 }
 
 void Table::write_csv(std::ostream& out) const {
@@ -96,7 +110,9 @@ void Table::write_json(std::ostream& out) const {
     }
     array.push_back(std::move(object));
   }
-  out << array.dump(2) << '\n';
+  // ASCII only (\uXXXX for the rest, exact for any JSON reader): no control character of a
+  // stored name reaches the terminal; bytes that are not UTF-8 become U+FFFD, not an abort.
+  out << array.dump(2, ' ', true, nlohmann::json::error_handler_t::replace) << '\n';
 }
 
 std::string format_exact(double value) {

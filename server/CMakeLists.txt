@@ -5,8 +5,10 @@ find_package(OpenSSL REQUIRED)
 
 add_library(granrheo_server_lib
   auth.cc
+  db_lock.cc
   log.cc
   job_queue.cc
+  request_errors.cc
   results.cc
   server.cc
   services.cc
@@ -16,7 +18,7 @@ add_library(granrheo_server_lib
 target_include_directories(granrheo_server_lib PUBLIC ${PROJECT_SOURCE_DIR}
                            PRIVATE ${PROJECT_SOURCE_DIR}/engine/include)
 target_link_libraries(granrheo_server_lib
-  PUBLIC granrheo_proto gRPC::grpc++ SQLite::SQLite3
+  PUBLIC granrheo_proto granrheo_common gRPC::grpc++ SQLite::SQLite3
   PRIVATE gRPC::grpc++_reflection spdlog::spdlog OpenSSL::Crypto)
 
 granrheo_add_binary(granrheo-server SOURCES main.cc LIBS granrheo_server_lib spdlog::spdlog CLI11::CLI11)

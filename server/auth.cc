@@ -4,20 +4,14 @@
 #include <openssl/evp.h>
 
 #include <cctype>
-#include <fstream>
-#include <sstream>
 #include <stdexcept>
+
+#include "common/text.h"
+#include "common/token_file.h"
 
 namespace granrheo::server {
 
 namespace {
-
-std::string_view trim(std::string_view text) {
-  const auto first = text.find_first_not_of(" \t\r\n");
-  if (first == std::string_view::npos) return {};
-  const auto last = text.find_last_not_of(" \t\r\n");
-  return text.substr(first, last - first + 1);
-}
 
 const char* role_name(Role role) { return role == Role::kClient ? "client" : "worker"; }
 
@@ -35,6 +29,13 @@ Authenticator::Digest Authenticator::digest(std::string_view token) {
 Authenticator::Authenticator(const std::string& client_token, const std::string& worker_token) {
   if (client_token.empty()) throw std::invalid_argument("the client token is empty");
   if (worker_token.empty()) throw std::invalid_argument("the worker token is empty");
+  // A token gRPC metadata cannot carry would make every client abort on its first call.
+  if (const std::string problem = common::token_problem(client_token); !problem.empty()) {
+    throw std::invalid_argument("the client token " + problem);
+  }
+  if (const std::string problem = common::token_problem(worker_token); !problem.empty()) {
+    throw std::invalid_argument("the worker token " + problem);
+  }
   if (client_token == worker_token) {
     throw std::invalid_argument("the client and worker tokens must differ (two roles)");
   }
@@ -59,7 +60,7 @@ grpc::Status Authenticator::check(const grpc::ServerContext& context, Role neede
   }
   // Comparing fixed-size digests with CRYPTO_memcmp takes the same time whatever the token,
   // so response times leak neither its content nor its length.
-  const Digest given = digest(trim(value.substr(kScheme.size())));
+  const Digest given = digest(common::trim_whitespace(value.substr(kScheme.size())));
   const bool is_client = CRYPTO_memcmp(given.data(), client_digest_.data(), given.size()) == 0;
   const bool is_worker = CRYPTO_memcmp(given.data(), worker_digest_.data(), given.size()) == 0;
   if (!is_client && !is_worker) {
@@ -72,16 +73,6 @@ grpc::Status Authenticator::check(const grpc::ServerContext& context, Role neede
                                                      role_name(role) + " token"};
   }
   return grpc::Status::OK;
-}
-
-std::string read_token_file(const std::string& path) {
-  std::ifstream file(path, std::ios::binary);
-  if (!file) throw std::runtime_error("cannot read token file " + path);
-  std::ostringstream content;
-  content << file.rdbuf();
-  const std::string token(trim(content.str()));
-  if (token.empty()) throw std::runtime_error("token file " + path + " holds no token");
-  return token;
 }
 
 }  // namespace granrheo::server

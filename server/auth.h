@@ -13,8 +13,9 @@ enum class Role { kClient, kWorker };
 
 class Authenticator {
  public:
-  // Throws std::invalid_argument when a token is empty or both roles share one token (then
-  // a client could act as a worker).
+  // Throws std::invalid_argument when a token is empty, holds a byte gRPC metadata cannot
+  // carry (common::token_problem), or both roles share one token (then a client could act as
+  // a worker).
   Authenticator(const std::string& client_token, const std::string& worker_token);
 
   // OK when the call's `authorization: Bearer <token>` metadata holds `needed`'s token;
@@ -28,9 +29,5 @@ class Authenticator {
   Digest client_digest_;
   Digest worker_digest_;
 };
-
-// Reads a token file: its content with surrounding whitespace (a trailing newline) removed.
-// Throws std::runtime_error naming the file when it is unreadable or holds no token.
-std::string read_token_file(const std::string& path);
 
 }  // namespace granrheo::server

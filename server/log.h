@@ -8,7 +8,8 @@
 namespace granrheo::server {
 
 // The "granrheo-server" logger, created on first use (thread-safe); a host program may
-// register its own logger of that name first to redirect it.
+// register its own logger of that name first to redirect it. Either way its messages are
+// written with control characters escaped (common::escape_text): one event, one line.
 spdlog::logger& server_log();
 
 }  // namespace granrheo::server

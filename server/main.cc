@@ -1,10 +1,12 @@
 // granrheo-server: flags, tokens from files, then one Server until SIGTERM or SIGINT.
+// Exit codes: 0 after a signal, 1 when it cannot serve (database, address, certificates), 2
+// for bad usage (a bad flag, an unusable token file).
 #include <CLI/CLI.hpp>
 #include <csignal>
 #include <cstdio>
 #include <exception>
 
-#include "server/auth.h"
+#include "common/token_file.h"
 #include "server/log.h"
 #include "server/server.h"
 
@@ -39,7 +41,32 @@ int main(int argc, char** argv) {
                  "leases of a job before an expiring one fails for good")
       ->capture_default_str()
       ->check(CLI::Range(1, 100));
-  CLI11_PARSE(app, argc, argv);
+  app.add_option("--max-threads", options.max_threads,
+                 "threads serving calls at most (each open stream holds one)")
+      ->capture_default_str()
+      ->check(CLI::Range(16, 100000));
+  app.add_option("--max-watch-streams", options.max_watch_streams,
+                 "Watch streams open at once at most (at most --max-threads / 2)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 50000));
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& error) {
+    return app.exit(error) == 0 ? 0 : 2;
+  }
+  try {
+    for (auto [path, token] : {std::pair{&client_token_file, &options.client_token},
+                               std::pair{&worker_token_file, &options.worker_token}}) {
+      granrheo::common::LoadedToken loaded = granrheo::common::load_token_file(*path);
+      for (const std::string& warning : loaded.warnings) {
+        granrheo::server::server_log().warn("{}", warning);
+      }
+      *token = std::move(loaded.token);
+    }
+  } catch (const granrheo::common::TokenError& error) {
+    granrheo::server::server_log().error("{}", error.what());
+    return 2;
+  }
 
   // Signals are taken by sigwait below, not by a handler, so shutdown runs on a normal
   // thread; every thread the server starts inherits this mask.
@@ -50,8 +77,6 @@ int main(int argc, char** argv) {
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   try {
-    options.client_token = granrheo::server::read_token_file(client_token_file);
-    options.worker_token = granrheo::server::read_token_file(worker_token_file);
     granrheo::server::Server server(options);
     server.start();
     // Scripts and tests read the bound port (useful with --listen 127.0.0.1:0) from here.

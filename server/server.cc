@@ -16,6 +16,7 @@
 #include "server/auth.h"
 #include "server/job_queue.h"
 #include "server/log.h"
+#include "server/request_errors.h"
 #include "server/services.h"
 
 namespace granrheo::server {
@@ -107,6 +108,15 @@ void Server::start() {
     throw std::runtime_error("max attempts must be in [1, 100], got " +
                              std::to_string(options.max_attempts));
   }
+  if (options.max_threads < 16 || options.max_threads > 100000) {
+    throw std::runtime_error("max threads must be in [16, 100000], got " +
+                             std::to_string(options.max_threads));
+  }
+  if (options.max_watch_streams < 1 || options.max_watch_streams > options.max_threads / 2) {
+    throw std::runtime_error("max watch streams must be in [1, max threads / 2 = " +
+                             std::to_string(options.max_threads / 2) + "], got " +
+                             std::to_string(options.max_watch_streams));
+  }
   const bool tls = !options.tls_cert_file.empty() || !options.tls_key_file.empty();
   if (tls && (options.tls_cert_file.empty() || options.tls_key_file.empty())) {
     throw std::runtime_error("TLS needs both a certificate and a key file");
@@ -132,7 +142,8 @@ void Server::start() {
   }
   impl_->queue = std::make_unique<JobQueue>(
       options.db_path, QueueOptions{options.lease_seconds, options.max_attempts});
-  impl_->sweep_service = std::make_unique<SweepServiceImpl>(*impl_->queue, *impl_->auth);
+  impl_->sweep_service =
+      std::make_unique<SweepServiceImpl>(*impl_->queue, *impl_->auth, options.max_watch_streams);
   impl_->worker_service = std::make_unique<WorkerServiceImpl>(*impl_->queue, *impl_->auth);
 
   grpc::EnableDefaultHealthCheckService(true);
@@ -141,6 +152,12 @@ void Server::start() {
   builder.AddListeningPort(options.listen_address, credentials, &impl_->port);
   builder.SetMaxReceiveMessageSize(kMaxMessageBytes);
   builder.SetMaxSendMessageSize(kMaxMessageBytes);
+  grpc::ResourceQuota quota("granrheo-server");
+  quota.SetMaxThreads(options.max_threads);
+  builder.SetResourceQuota(quota);
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(unparsed_request_interceptor_factory());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   builder.RegisterService(impl_->sweep_service.get());
   builder.RegisterService(impl_->worker_service.get());
   impl_->server = builder.BuildAndStart();

@@ -24,6 +24,12 @@ struct ServerOptions {
   // a worker's JobFailure fails it at once (the engine is deterministic). A Release does
   // not count.
   int max_attempts = 3;
+  // The sync server runs each call on a thread of its own, and a Watch or Report stream
+  // keeps its thread while open: at most max_threads threads in all (a call beyond them is
+  // refused with RESOURCE_EXHAUSTED by gRPC), of which Watch streams may hold at most
+  // max_watch_streams, so watchers can never starve workers and unary calls.
+  int max_threads = 1024;
+  int max_watch_streams = 256;
 };
 
 // True for addresses only this machine can reach: 127.x.y.z, ::1, localhost, unix: sockets.

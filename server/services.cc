@@ -3,6 +3,7 @@
 #include <cmath>
 #include <thread>
 
+#include "proto/request_parsing.h"
 #include "server/log.h"
 #include "server/validation.h"
 
@@ -107,6 +108,17 @@ grpc::Status SweepServiceImpl::Watch(grpc::ServerContext* context, const v1::Wat
   if (auto errors = check_sweep_request(*request, request->sweep_id()); !errors.empty()) {
     return invalid(errors);
   }
+  // Counted up first, so that racing streams can never pass the bound together.
+  if (watch_streams_.fetch_add(1) >= max_watch_streams_) {
+    watch_streams_.fetch_sub(1);
+    return {grpc::StatusCode::RESOURCE_EXHAUSTED,
+            "too many Watch streams open (at most " + std::to_string(max_watch_streams_) +
+                ", the server's --max-watch-streams): retry later or poll GetSweep"};
+  }
+  struct Release {
+    std::atomic<int>& count;
+    ~Release() { count.fetch_sub(1); }
+  } release{watch_streams_};
   constexpr auto kMinInterval = std::chrono::milliseconds(200);
   constexpr auto kMaxInterval = std::chrono::seconds(1);
   while (true) {
@@ -194,7 +206,16 @@ grpc::Status WorkerServiceImpl::Report(
     grpc::ServerContext* context, grpc::ServerReaderWriter<v1::ReportAck, v1::JobReport>* stream) {
   if (auto status = auth_.check(*context, Role::kWorker); !status.ok()) return status;
   v1::JobReport report;
-  while (stream->Read(&report)) {
+  while (true) {
+    take_unparsed_request();
+    if (!stream->Read(&report)) {
+      // Read() says only "no message": bad bytes or the end of the stream.
+      if (const char* type = take_unparsed_request()) {
+        return {grpc::StatusCode::INVALID_ARGUMENT,
+                std::string("report: the bytes received are not a valid ") + type + " message"};
+      }
+      break;
+    }
     if (const auto errors = validate_report(report); !errors.empty()) return invalid(errors);
     v1::ReportAck ack;
     const grpc::Status status = guarded("Report", [&] { ack = queue_.report(report); });

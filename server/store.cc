@@ -185,14 +185,57 @@ v1::JobState parse_job_state(const std::string& text) {
   throw std::runtime_error("unknown job state '" + text + "' in the database");
 }
 
-Store::Store(const std::string& path) : db_(path) {
-  // WAL: readers never block the writer, and a commit is one append to the log. FULL sync:
-  // a committed (and so acknowledged) row survives a power cut, not just a process kill.
-  db_.execute("PRAGMA journal_mode = WAL");
-  db_.execute("PRAGMA synchronous = FULL");
-  db_.execute("PRAGMA foreign_keys = ON");
-  db_.execute("PRAGMA busy_timeout = 5000");
+namespace {
+
+std::string damaged(const std::string& path, const std::string& finding) {
+  return "database " + path + " is damaged (" + finding +
+         "); the server does not start on it. Keep a copy of the file, then recover what is "
+         "readable into a new one: `sqlite3 " + path + " .recover | sqlite3 " + path +
+         ".recovered`, check it with `sqlite3 " + path +
+         ".recovered 'PRAGMA integrity_check'` and start with --db " + path + ".recovered";
+}
+
+}  // namespace
+
+Store::Store(const std::string& path) : lock_(path), db_(path) {
+  // SQLite opens a file it may not write read-only without a word; every write would fail.
+  if (sqlite3_db_readonly(db_.handle(), "main") == 1) {
+    throw std::runtime_error("database " + path +
+                             " is read-only (its permissions or its file system refuse "
+                             "writes); the server must write it");
+  }
+  try {
+    // WAL: readers never block the writer, and a commit is one append to the log. FULL
+    // sync: a committed (and so acknowledged) row survives a power cut, not just a kill.
+    db_.execute("PRAGMA journal_mode = WAL");
+    db_.execute("PRAGMA synchronous = FULL");
+    db_.execute("PRAGMA foreign_keys = ON");
+    db_.execute("PRAGMA busy_timeout = 5000");
+    check_integrity(path);
+  } catch (const sqlite::SqliteError& error) {
+    const int primary = error.code() & 0xff;
+    if (primary == SQLITE_CORRUPT || primary == SQLITE_NOTADB) throw std::runtime_error(damaged(path, error.what()));
+    throw;
+  }
   migrate();
+}
+
+// quick_check reads every page and checks its structure (not that indexes match their
+// tables, which integrity_check adds at many times the cost): bytes overwritten in the
+// middle of the file show here instead of as rows silently missing from a query.
+void Store::check_integrity(const std::string& path) {
+  std::string findings;
+  try {
+    sqlite::Statement check(db_, "PRAGMA quick_check(3)");
+    while (check.step()) {
+      const std::string line = check.column_text(0);
+      if (line == "ok") return;
+      findings += (findings.empty() ? "" : "; ") + line;
+    }
+  } catch (const sqlite::SqliteError& error) {
+    findings = error.what();  // a page so broken that the check itself stops on it
+  }
+  throw std::runtime_error(damaged(path, "PRAGMA quick_check: " + findings));
 }
 
 Store::~Store() = default;

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "granrheo.pb.h"
+#include "server/db_lock.h"
 #include "server/sqlite.h"
 
 namespace granrheo::server {
@@ -79,9 +80,11 @@ struct RecentCycles {
 
 class Store {
  public:
-  // Opens or creates the file and migrates its schema to kSchemaVersion. Throws
-  // sqlite::SqliteError, or std::runtime_error when the file's schema is newer than this
-  // server knows.
+  // Takes the file's DatabaseLock, opens or creates the file, checks it (PRAGMA
+  // quick_check) and migrates its schema to kSchemaVersion. Throws std::runtime_error with a
+  // reason a person can act on when another server holds the file, it is read-only, it is
+  // damaged (saying how to recover it) or its schema is newer than this server knows;
+  // sqlite::SqliteError for other SQLite failures.
   explicit Store(const std::string& path);
   ~Store();
   Store(const Store&) = delete;
@@ -159,7 +162,9 @@ class Store {
   Query query(const char* sql);
   void migrate();
   JobRow read_job(sqlite::Statement& row, int first_column);
+  void check_integrity(const std::string& path);
 
+  DatabaseLock lock_;  // before db_: no second server so much as opens the file
   sqlite::Database db_;
   std::map<const char*, std::unique_ptr<sqlite::Statement>> statements_;
 };

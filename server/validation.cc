@@ -11,6 +11,7 @@
 #include <set>
 #include <stdexcept>
 
+#include "common/text.h"
 #include "granrheo/engine/limits.h"
 #include "granrheo/engine/params.h"
 
@@ -119,12 +120,12 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
   check.real("protocol.eta_t", protocol.eta_t(), 0.0, true, limits::kMaxDamping, true);
   if (protocol.contact_law() != contact_law_name(engine::ContactLaw::kPaper) &&
       protocol.contact_law() != contact_law_name(engine::ContactLaw::kLammps)) {
-    check.fail("protocol.contact_law",
-               "must be \"paper\" or \"lammps\", got \"" + protocol.contact_law() + "\"");
+    check.fail("protocol.contact_law", "must be \"paper\" or \"lammps\", got \"" +
+                                           common::escape_text(protocol.contact_law()) + "\"");
   }
   if (protocol.has_equations() && protocol.equations() != "newton") {
-    check.fail("protocol.equations",
-               "must be \"sllod\" or \"newton\", got \"" + protocol.equations() + "\"");
+    check.fail("protocol.equations", "must be \"sllod\" or \"newton\", got \"" +
+                                         common::escape_text(protocol.equations()) + "\"");
   }
   check_preparation(given.preparation(), protocol.phi(), check);
   check.integer("protocol.msd_reference_cycle", protocol.msd_reference_cycle(), 0,
@@ -223,9 +224,10 @@ std::vector<FieldError> validate_submit(const v1::SubmitRequest& request) {
   }
   const v1::SweepSpec& spec = request.spec();
   Checker check(&errors, "spec.");
-  if (spec.name().size() > kMaxNameLength) {
-    check.fail("name", "at most " + number(int64_t(kMaxNameLength)) + " characters, got " +
-                           number(int64_t(spec.name().size())));
+  // Names reach logs and terminals: no control characters, and the cap counts characters.
+  if (const std::string problem = common::text_problem(spec.name(), kMaxNameLength);
+      !problem.empty()) {
+    check.fail("name", problem);
   }
   check_protocol(spec.protocol(), check);
   check_grid("mu", spec.mu(), 0.0, true, limits::kMaxMu, check);
@@ -277,11 +279,8 @@ void find_non_finite(const google::protobuf::Message& message, const std::string
 }  // namespace
 
 void check_id(const std::string& field, const std::string& id, std::vector<FieldError>* errors) {
-  if (id.empty()) {
-    errors->push_back({field, "is required"});
-  } else if (id.size() > kMaxIdLength) {
-    errors->push_back({field, "at most " + std::to_string(kMaxIdLength) + " characters, got " +
-                                  std::to_string(id.size())});
+  if (const std::string problem = common::id_problem(id); !problem.empty()) {
+    errors->push_back({field, problem});
   }
 }
 

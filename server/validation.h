@@ -15,8 +15,7 @@ namespace granrheo::server {
 inline constexpr int kMaxSamples = 1000;
 inline constexpr int kMaxGridValues = 1000;  // entries of the mu or of the gamma0 list
 inline constexpr int64_t kMaxJobsPerSweep = 10'000;
-inline constexpr size_t kMaxNameLength = 200;
-inline constexpr size_t kMaxIdLength = 128;  // sweep, job, lease and worker ids
+inline constexpr size_t kMaxNameLength = 200;  // characters (UTF-8 code points)
 
 // One refused field, spelt as in the API ("spec.gamma0[2]") with the allowed range.
 struct FieldError {
@@ -38,7 +37,8 @@ void find_unknown_fields(const google::protobuf::Message& message, const std::st
 // job must report a JobFailure, never store NaN), no unknown fields.
 std::vector<FieldError> validate_report(const v1::JobReport& report);
 
-// An id of a request (`field` names it): non-empty, at most kMaxIdLength characters.
+// An id of a request (`field` names it): common::id_problem's rule (1 to 128 characters of
+// A-Z a-z 0-9 . _ : @ -), so that an id can go into a log line or an error as it is.
 void check_id(const std::string& field, const std::string& id, std::vector<FieldError>* errors);
 
 // The message of an INVALID_ARGUMENT status: the first few errors, "; "-joined.

@@ -7,4 +7,4 @@ target_link_libraries(granrheo_worker_lib PUBLIC granrheo_engine granrheo_proto 
                       spdlog::spdlog PRIVATE Threads::Threads)
 
 granrheo_add_binary(granrheo-worker SOURCES main.cc
-                    LIBS granrheo_worker_lib CLI11::CLI11 spdlog::spdlog)
+                    LIBS granrheo_worker_lib granrheo_common CLI11::CLI11 spdlog::spdlog)

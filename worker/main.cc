@@ -7,33 +7,22 @@
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
-#include <fstream>
-#include <sstream>
 #include <string>
 #include <thread>
 
+#include "common/text.h"
+#include "common/token_file.h"
 #include "worker/worker.h"
 
 namespace {
 
-std::string trimmed_token(const std::string& text) {
-  const auto first = text.find_first_not_of(" \t\r\n");
-  if (first == std::string::npos) return {};
-  const auto last = text.find_last_not_of(" \t\r\n");
-  return text.substr(first, last - first + 1);
-}
-
 // The token comes from a file or the environment, never from the command line that `ps` shows.
-std::string load_token(const std::string& token_file) {
-  if (!token_file.empty()) {
-    std::ifstream in(token_file);
-    if (!in) throw std::runtime_error("--token-file: cannot read " + token_file);
-    std::ostringstream text;
-    text << in.rdbuf();
-    return trimmed_token(text.str());
-  }
+granrheo::common::LoadedToken load_token(const std::string& token_file) {
+  if (!token_file.empty()) return granrheo::common::load_token_file(token_file);
   for (const char* name : {"GRANRHEO_WORKER_TOKEN", "GRANRHEO_TOKEN"}) {
-    if (const char* value = std::getenv(name)) return trimmed_token(value);
+    if (const char* value = std::getenv(name)) {
+      return granrheo::common::token_from_environment(name, value);
+    }
   }
   return {};
 }
@@ -76,11 +65,19 @@ int main(int argc, char** argv) {
     return app.exit(error) == 0 ? 0 : 2;
   }
   spdlog::set_level(spdlog::level::from_str(log_level));
+  // The id reaches the server's log and its clients' errors: the server takes only safe ids.
+  if (const std::string problem = granrheo::common::id_problem(options.worker_id);
+      !options.worker_id.empty() && !problem.empty()) {
+    std::fprintf(stderr, "granrheo-worker: --worker-id: %s\n", problem.c_str());
+    return 2;
+  }
 
-  // A missing or unreadable token is bad usage (exit 2), like a bad flag.
+  // A missing, unreadable or malformed token is bad usage (exit 2), like a bad flag.
   try {
-    options.token = load_token(token_file);
-  } catch (const std::exception& error) {
+    granrheo::common::LoadedToken loaded = load_token(token_file);
+    for (const std::string& warning : loaded.warnings) spdlog::warn("{}", warning);
+    options.token = std::move(loaded.token);
+  } catch (const granrheo::common::TokenError& error) {
     std::fprintf(stderr, "granrheo-worker: %s\n", error.what());
     return 2;
   }

@@ -8,3 +8,7 @@ granrheo_add_test(server_restart_test SOURCES restart_test.cc LIBS granrheo_serv
 target_compile_definitions(server_restart_test PRIVATE
                            GRANRHEO_SERVER_BINARY="$<TARGET_FILE:granrheo-server>")
 add_dependencies(server_restart_test granrheo-server)
+# Hostile input and broken files (tokens, ids, names, bad bytes, damaged or shared databases,
+# too many streams): the fault-injection suite.
+granrheo_add_test(server_hardening_test SOURCES hardening_test.cc
+                  LIBS granrheo_server_lib granrheo_client_table LABELS server faults)

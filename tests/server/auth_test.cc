@@ -237,20 +237,5 @@ TEST(ServerStart, LoopbackAddresses) {
   EXPECT_FALSE(is_loopback_address("127.example.com:50051"));
 }
 
-TEST(Authenticator, TokenFilesAreTrimmedAndEmptyOnesRefused) {
-  testing::ScratchDir dir;
-  {
-    std::FILE* file = std::fopen(dir.file("t").c_str(), "w");
-    std::fputs("  secret\n", file);
-    std::fclose(file);
-    file = std::fopen(dir.file("empty").c_str(), "w");
-    std::fputs("\n", file);
-    std::fclose(file);
-  }
-  EXPECT_EQ(read_token_file(dir.file("t")), "secret");
-  EXPECT_THROW(read_token_file(dir.file("empty")), std::runtime_error);
-  EXPECT_THROW(read_token_file(dir.file("missing")), std::runtime_error);
-}
-
 }  // namespace
 }  // namespace granrheo::server
