@@ -19,6 +19,10 @@ if(TARGET granrheo-server AND TARGET granrheo-worker AND TARGET granrheo)
     # The tests run the binaries: build them first.
     add_dependencies(${test}_test granrheo-server granrheo-worker granrheo)
   endforeach()
+  # Hostile input and broken surroundings of the real programs: the fault-injection suite.
+  granrheo_add_test(hardening_e2e_test SOURCES hardening_e2e_test.cc
+                    LIBS granrheo_e2e_harness SQLite::SQLite3 LABELS e2e faults TIMEOUT 300)
+  add_dependencies(hardening_e2e_test granrheo-server granrheo-worker granrheo)
   # granrheo against LAMMPS on one packing (skips without lmp).
   granrheo_add_test(lammps_crosscheck_test SOURCES lammps_crosscheck_test.cc
                     LIBS granrheo_e2e_harness nlohmann_json::nlohmann_json

@@ -7,6 +7,7 @@
 #include <spawn.h>
 #include <sqlite3.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -179,6 +180,9 @@ void ServiceTest::SetUp() {
   worker_token_file_ = folder_ + "/worker.token";
   write_file(client_token_file_, "client-token-e2e-0123456789\n");
   write_file(worker_token_file_, "worker-token-e2e-9876543210\n");
+  // As docs/service.md asks (the programs warn about token files others may read).
+  chmod(client_token_file_.c_str(), 0600);
+  chmod(worker_token_file_.c_str(), 0600);
 }
 
 void ServiceTest::TearDown() {
