@@ -26,7 +26,7 @@ class UnparsedRequestInterceptor final : public grpc::experimental::Interceptor 
       methods->ModifySendStatus(
           {grpc::StatusCode::INVALID_ARGUMENT,
            std::string("request: the bytes received are not a valid request message of ") +
-               info_->method() + " (granrheo.proto)"});
+               info_->method()});
     }
     methods->Proceed();
   }
