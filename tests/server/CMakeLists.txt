@@ -10,3 +10,7 @@ target_compile_definitions(server_restart_test PRIVATE
 add_dependencies(server_restart_test granrheo-server)
 # What the server refuses so that a job's numbers are its own (label faults: the fault suite).
 granrheo_add_test(server_trust_test SOURCES trust_test.cc LIBS granrheo_server_lib LABELS server faults)
+# Hostile input and broken files (tokens, ids, names, bad bytes, damaged or shared databases,
+# too many streams): the fault-injection suite.
+granrheo_add_test(server_hardening_test SOURCES hardening_test.cc
+                  LIBS granrheo_server_lib granrheo_client_table LABELS server faults)
