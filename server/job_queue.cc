@@ -162,8 +162,9 @@ auto JobQueue::write(Apply&& apply) -> decltype(apply()) {
       sqlite3_exec(db.handle(), "ROLLBACK", nullptr, nullptr, nullptr);
     }
     if (!failure.empty()) {
-      failed_batch_ = batch;
-      failed_batch_error_ = failure;
+      // Kept until each of the batch's changes has read it: a member may wake only after
+      // later batches have failed too (a full disk fails them one after another).
+      failed_batches_[batch] = {batch_size_, failure};
     }
     batch_open_ = false;
     batch_size_ = 0;
@@ -173,9 +174,10 @@ auto JobQueue::write(Apply&& apply) -> decltype(apply()) {
   } else {
     committed_.wait(lock, [&] { return committed_batch_ >= batch; });
   }
-  if (failed_batch_ == batch) {
-    throw std::runtime_error("storage: the commit failed, nothing was stored: " +
-                             failed_batch_error_);
+  if (auto failed = failed_batches_.find(batch); failed != failed_batches_.end()) {
+    const std::string error = failed->second.error;
+    if (--failed->second.unread == 0) failed_batches_.erase(failed);
+    throw std::runtime_error("storage: the commit failed, nothing was stored: " + error);
   }
   lock.unlock();
   changed();

@@ -14,6 +14,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <stdexcept>
@@ -130,8 +131,12 @@ class JobQueue {
   int batch_size_ = 0;
   uint64_t batch_ = 0;            // the open (or last) batch
   uint64_t committed_batch_ = 0;  // the last batch whose COMMIT finished
-  uint64_t failed_batch_ = 0;     // the last batch whose COMMIT failed, and why
-  std::string failed_batch_error_;
+  // Batches whose COMMIT failed, with why and how many of their changes have yet to learn it.
+  struct FailedBatch {
+    int unread = 0;
+    std::string error;
+  };
+  std::map<uint64_t, FailedBatch> failed_batches_;
   std::condition_variable gathered_;
   std::condition_variable committed_;
   mutable std::mutex change_mutex_;
