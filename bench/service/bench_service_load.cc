@@ -4,25 +4,28 @@
 // of submit, status, lease and report calls, then counts the rows in the SQLite file to check
 // that no acknowledged row was lost. Bounded in jobs and in time.
 #include <grpcpp/grpcpp.h>
-#include <sqlite3.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
-#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
-#include <mutex>
 #include <thread>
 #include <vector>
 
+#include "bench/service/service_bench.h"
 #include "granrheo.grpc.pb.h"
 #include "server/server.h"
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
+using granrheo::bench::Clock;
+using granrheo::bench::context_with;
+using granrheo::bench::count_rows;
+using granrheo::bench::Latencies;
+using granrheo::bench::own_channel;
+using granrheo::bench::sweep_spec;
 constexpr const char* kClientToken = "bench-client-token";
 constexpr const char* kWorkerToken = "bench-worker-token";
 
@@ -39,47 +42,6 @@ struct Settings {
   double max_seconds = 300;
   std::string db_path;
 };
-
-// Latencies of one kind of call, in microseconds, merged from every thread.
-class Latencies {
- public:
-  void add(Clock::duration elapsed) {
-    std::lock_guard lock(mutex_);
-    micros_.push_back(std::chrono::duration<double, std::micro>(elapsed).count());
-  }
-  void print(const char* name, double wall_seconds) {
-    std::lock_guard lock(mutex_);
-    if (micros_.empty()) {
-      std::printf("%-8s %8s\n", name, "none");
-      return;
-    }
-    std::sort(micros_.begin(), micros_.end());
-    auto at = [&](double q) { return micros_[static_cast<size_t>(q * (micros_.size() - 1))]; };
-    std::printf("%-8s %8zu calls %9.0f /s   p50 %8.2f ms   p99 %8.2f ms   max %8.2f ms\n", name,
-                micros_.size(), micros_.size() / wall_seconds, at(0.5) / 1e3, at(0.99) / 1e3,
-                micros_.back() / 1e3);
-  }
-
- private:
-  std::mutex mutex_;
-  std::vector<double> micros_;
-};
-
-std::unique_ptr<grpc::ClientContext> context_with(const char* token) {
-  auto context = std::make_unique<grpc::ClientContext>();
-  context->AddMetadata("authorization", std::string("Bearer ") + token);
-  context->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
-  return context;
-}
-
-// A channel of its own (a distinct channel argument stops gRPC sharing one connection), as
-// separate worker processes would have.
-std::shared_ptr<grpc::Channel> own_channel(int port, int index) {
-  grpc::ChannelArguments arguments;
-  arguments.SetInt("granrheo.bench.channel", index);
-  return grpc::CreateCustomChannel("127.0.0.1:" + std::to_string(port),
-                                   grpc::InsecureChannelCredentials(), arguments);
-}
 
 struct Totals {
   std::atomic<int64_t> cycles_acked{0};
@@ -166,31 +128,6 @@ void run_worker(int port, int index, const Settings& settings, Totals& totals,
   }
 }
 
-granrheo::v1::SweepSpec sweep_spec(int mu_values, int gamma0_values, int samples, int cycles,
-                                   uint64_t base_seed) {
-  granrheo::v1::SweepSpec spec;
-  spec.set_name("load");
-  for (int i = 0; i < mu_values; ++i) spec.add_mu(0.01 * (i + 1));
-  for (int i = 0; i < gamma0_values; ++i) spec.add_gamma0(1e-4 * (i + 1));
-  spec.set_samples(samples);
-  spec.set_base_seed(base_seed);
-  spec.mutable_protocol()->set_cycles(cycles);
-  return spec;
-}
-
-int64_t count_rows(const std::string& db_path, const char* table) {
-  sqlite3* db = nullptr;
-  sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr);
-  sqlite3_stmt* statement = nullptr;
-  const std::string sql = std::string("SELECT count(*) FROM ") + table;
-  sqlite3_prepare_v2(db, sql.c_str(), -1, &statement, nullptr);
-  const int64_t rows =
-      sqlite3_step(statement) == SQLITE_ROW ? sqlite3_column_int64(statement, 0) : -1;
-  sqlite3_finalize(statement);
-  sqlite3_close(db);
-  return rows;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -230,8 +167,8 @@ int main(int argc, char** argv) {
   Latencies submit_latency, status_latency, lease_latency, report_latency;
   auto clients_stub = granrheo::v1::SweepService::NewStub(own_channel(port, -1));
   granrheo::v1::SubmitRequest main_request;
-  *main_request.mutable_spec() =
-      sweep_spec(settings.mu_values, settings.gamma0_values, settings.samples, settings.cycles, 1);
+  *main_request.mutable_spec() = sweep_spec("load", settings.mu_values, settings.gamma0_values,
+                                            settings.samples, settings.cycles, 1);
   granrheo::v1::SubmitResponse main_sweep;
   const auto started = Clock::now();
   if (!clients_stub->Submit(context_with(kClientToken).get(), main_request, &main_sweep).ok()) {
@@ -256,7 +193,7 @@ int main(int argc, char** argv) {
           granrheo::v1::SubmitRequest request;
           // Seeds of their own, so these are new jobs, not shared ones.
           *request.mutable_spec() =
-              sweep_spec(1, 2, 1, settings.cycles, 1'000'000 + 1000 * c + submitted);
+              sweep_spec("load", 1, 2, 1, settings.cycles, 1'000'000 + 1000 * c + submitted);
           granrheo::v1::SubmitResponse response;
           const auto begun = Clock::now();
           // Counted before the call returns, so workers never see "all done" too early.
