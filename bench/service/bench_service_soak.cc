@@ -12,8 +12,9 @@
 // not the job's) rows, duplicate computations (cycles computed again after a kill), the
 // faults, refused calls by status code and p50/p99 latency of lease and report. Exits 1 when a
 // row is lost or wrongly attributed, a checkpoint of another job is handed out, a report is
-// refused as contradicting what is stored, the file fails integrity_check, or not every job
-// is done by --max-seconds; 2 on bad flags or a setup failure.
+// refused as contradicting what is stored, the file fails integrity_check, not every job is
+// done by --max-seconds, or fewer server kills than --server-kills happened; 2 on bad flags
+// or a setup failure.
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -81,6 +82,12 @@ uint64_t mix(uint64_t x) {  // splitmix64's finaliser
   x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
   x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
   return x ^ (x >> 31);
+}
+
+int64_t unix_ms_now() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
 }
 
 double unit(uint64_t bits) { return static_cast<double>(bits >> 11) * 0x1.0p-53; }
@@ -200,14 +207,19 @@ class Ledger {
       furthest = cycle;
     }
   }
-  void acknowledged(int64_t job, int cycle, const std::string& params_hash) {
+  // A row was acknowledged at `unix_ms` (the system clock, as the server's stored_unix_ms).
+  void acknowledged(int64_t job, int cycle, const std::string& params_hash, int64_t unix_ms) {
     std::lock_guard lock(mutex_);
     ++acks_;
-    auto [entry, inserted] = acked_.emplace(std::make_pair(job, cycle), params_hash);
-    if (!inserted && entry->second != params_hash) ++conflicting_;
+    auto [entry, inserted] = acked_.emplace(std::make_pair(job, cycle), Ack{params_hash, unix_ms});
+    if (!inserted && entry->second.params_hash != params_hash) ++conflicting_;
   }
   // REQUIRES: every worker thread has ended.
-  const std::map<std::pair<int64_t, int>, std::string>& acked() const { return acked_; }
+  struct Ack {
+    std::string params_hash;  // of the lease the row was sent under
+    int64_t first_unix_ms;    // the first acknowledgement
+  };
+  const std::map<std::pair<int64_t, int>, Ack>& acked() const { return acked_; }
   int64_t acks() const { return acks_; }
   int64_t computations() const { return computations_; }
   int64_t duplicates() const { return duplicates_; }
@@ -215,7 +227,7 @@ class Ledger {
 
  private:
   std::mutex mutex_;
-  std::map<std::pair<int64_t, int>, std::string> acked_;  // (job, cycle) -> the lease's hash
+  std::map<std::pair<int64_t, int>, Ack> acked_;  // by (job, cycle)
   std::unordered_map<int64_t, int> furthest_computed_;
   int64_t acks_ = 0, computations_ = 0, duplicates_ = 0, conflicting_ = 0;
 };
@@ -254,10 +266,10 @@ class SimulatedWorker {
         settings_(shared.settings),
         index_(index),
         random_(mix(shared.settings.seed * 1'000'003 + index)) {
-    grpc::ChannelArguments arguments;  // reconnect soon after a server restart, as a worker does
+    // Reconnects soon after a server restart, with granrheo-worker's backoff.
+    grpc::ChannelArguments arguments;
     arguments.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
-    arguments.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
-    arguments.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
+    arguments.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 2000);
     stub_ = v1::WorkerService::NewStub(own_channel(shared.port, index, arguments));
   }
 
@@ -362,9 +374,17 @@ class SimulatedWorker {
         v1::ReportAck ack;
         const auto sent = Clock::now();
         if (!stream->Write(report) || !stream->Read(&ack)) break;
+        if (ack.sequence() != sequence) {
+          ++shared_.contradictions;
+          std::fprintf(stderr, "job %s: ack of sequence %llu for report %llu\n",
+                       lease.job_id().c_str(), static_cast<unsigned long long>(ack.sequence()),
+                       static_cast<unsigned long long>(sequence));
+          break;
+        }
         shared_.report_latency.add(Clock::now() - sent);
         if (report.has_cycle()) {
-          shared_.ledger.acknowledged(job, report.cycle().cycle(), lease.params_hash());
+          shared_.ledger.acknowledged(job, report.cycle().cycle(), lease.params_hash(),
+                                      unix_ms_now());
         }
         if (report.has_finished()) {
           ++shared_.summaries_acked;
@@ -624,8 +644,9 @@ void inject_faults(Shared& shared, ServerProcess& server, DiskFault* disk, Fault
 
 struct StoreCheck {
   int64_t stored = 0;
-  int64_t lost = 0;                // acknowledged, not stored
-  int64_t wrongly_attributed = 0;  // stored values that are not their job's
+  int64_t lost = 0;  // acknowledged, but not stored at the time of the acknowledgement
+  int64_t lost_then_recomputed = 0;  // of those: stored later, by another worker's lease
+  int64_t wrongly_attributed = 0;    // stored values that are not their job's
   int64_t results = 0;
   int64_t wrong_results = 0;  // summaries that are not their job's rows'
   std::map<std::string, int64_t> jobs_by_state;
@@ -636,10 +657,10 @@ StoreCheck check_store(const std::string& db_path, const Ledger& ledger) {
   namespace sqlite = granrheo::server::sqlite;
   StoreCheck check;
   sqlite::Database db(db_path);
-  std::set<std::pair<int64_t, int>> stored;
+  std::map<std::pair<int64_t, int>, int64_t> stored_unix_ms;
   sqlite::Statement rows(db,
                          "SELECT c.job_id, c.cycle, j.params_hash, c.storage_modulus, "
-                         "c.loss_modulus, c.loop_area, c.dr, c.steps "
+                         "c.loss_modulus, c.loop_area, c.dr, c.steps, c.stored_unix_ms "
                          "FROM cycles c LEFT JOIN jobs j ON j.id = c.job_id");
   while (rows.step()) {
     v1::CycleRow row;
@@ -656,13 +677,22 @@ StoreCheck check_store(const std::string& db_path, const Ledger& ledger) {
                      static_cast<long long>(rows.column_int64(0)), row.cycle());
       }
     }
-    stored.insert({rows.column_int64(0), row.cycle()});
+    stored_unix_ms[{rows.column_int64(0), row.cycle()}] = rows.column_int64(8);
     ++check.stored;
   }
-  for (const auto& [key, params_hash] : ledger.acked()) {
-    if (!stored.count(key) && check.lost++ < 5) {
-      std::fprintf(stderr, "job %lld cycle %d: acknowledged, not stored\n",
-                   static_cast<long long>(key.first), key.second);
+  // A row's stored_unix_ms is taken before the commit that precedes its acknowledgement, so
+  // an acknowledged row stored later than that was lost and computed again.
+  for (const auto& [key, ack] : ledger.acked()) {
+    const auto found = stored_unix_ms.find(key);
+    const bool missing = found == stored_unix_ms.end();
+    if (!missing && found->second <= ack.first_unix_ms) continue;
+    if (!missing) ++check.lost_then_recomputed;
+    if (check.lost++ < 5) {
+      const std::string stored =
+          missing ? "not stored" : "stored only at " + std::to_string(found->second);
+      std::fprintf(stderr, "job %lld cycle %d: acknowledged at %lld ms, %s\n",
+                   static_cast<long long>(key.first), key.second,
+                   static_cast<long long>(ack.first_unix_ms), stored.c_str());
     }
   }
   sqlite::Statement results(db,
@@ -856,10 +886,12 @@ int run(const Settings& settings) {
       static_cast<long long>(shared.foreign_checkpoints.load()),
       static_cast<long long>(shared.contradictions.load()));
   std::printf(
-      "rows: acknowledged %zu (%lld acks), stored %lld, lost %lld, wrongly attributed %lld; "
+      "rows: acknowledged %zu (%lld acks), stored %lld, lost %lld (%lld of them stored again by a "
+      "recomputation), wrongly attributed %lld; "
       "database %.1f MiB, integrity_check %s; server stopped %s\n",
       shared.ledger.acked().size(), static_cast<long long>(shared.ledger.acks()),
       static_cast<long long>(check.stored), static_cast<long long>(check.lost),
+      static_cast<long long>(check.lost_then_recomputed),
       static_cast<long long>(check.wrongly_attributed + shared.ledger.conflicting()),
       database_bytes / 1048576.0, check.integrity.c_str(),
       stopped_cleanly ? "cleanly" : "with an error");
@@ -874,6 +906,11 @@ int run(const Settings& settings) {
   if (shared.contradictions > 0) failures.push_back("reports refused as contradicting the store");
   if (check.integrity != "ok") failures.push_back("integrity_check failed");
   if (state_count("done") != jobs) failures.push_back("not every job done");
+  if (settings.server_kills > faults.server_kills) {
+    failures.push_back(std::to_string(faults.server_kills) + " of the " +
+                       std::to_string(settings.server_kills) +
+                       " server kills asked for happened before the sweep was done");
+  }
   if (failures.empty()) {
     std::printf("soak passed: 0 lost, 0 wrongly attributed, every job done\n");
     return 0;
@@ -931,7 +968,8 @@ int main(int argc, char** argv) {
                  "mean seconds between kill -9 of the server (0: never)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 3600.0));
-  app.add_option("--server-kills", settings.server_kills, "at most this many (-1: no limit)")
+  app.add_option("--server-kills", settings.server_kills,
+                 "this many kill -9, then no more; fewer by the end fails (-1: no limit)")
       ->capture_default_str()
       ->check(CLI::Range(-1, 100000));
   app.add_option("--worker-kill-every", settings.worker_kill_every,
