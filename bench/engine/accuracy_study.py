@@ -45,27 +45,49 @@ def run_name(dt, omega, contact="paper", equations="sllod"):
     return f"dt{dt:g}_omega{omega:g}_{contact}{suffix}.json"
 
 
+def prepare_packing(binary, packing, n, mu, seed):
+    """The engine's own preparation (SPEC.md) of N disks at phi 0.87 with friction mu, written
+    as a LAMMPS data file; skipped when the file exists. One cycle at omega = 0.1 is the
+    cheapest shear that makes `granrheo run` write it."""
+    if os.path.exists(packing):
+        return
+    print(f"preparing N = {n}, mu = {mu:g}, seed {seed} ...", flush=True)
+    subprocess.run(
+        [binary, "run", "--N", str(n), "--mu", repr(mu), "--gamma0", "0.01", "--omega", "0.1",
+         "--cycles", "1", "--seed", str(seed), "--write-packing", packing + ".tmp", "--quiet",
+         "--format", "json"],
+        check=True, capture_output=True)
+    os.replace(packing + ".tmp", packing)
+
+
+def store_json(command, path):
+    """Runs `command` (a granrheo run with --format json) and stores its stdout at `path`,
+    atomically, so that a study interrupted mid-run leaves no half-written result. Returns the
+    finished process (its returncode is the caller's to judge; nothing is stored on failure)."""
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode == 0:
+        with open(path + ".tmp", "w") as f:
+            f.write(done.stdout)
+        os.replace(path + ".tmp", path)
+    return done
+
+
 def granrheo(args, packing, dt, omega, cycles, contact="paper", equations="sllod"):
     path = os.path.join(args.workdir, "runs", run_name(dt, omega, contact, equations))
     if os.path.exists(path):
         return
     print(f"granrheo dt {dt:g} omega {omega:g} contact {contact} equations {equations} ...",
           flush=True)
-    done = subprocess.run(
+    done = store_json(
         [args.granrheo, "run", "--packing", packing, "--mu", str(MU), "--gamma0", str(GAMMA0),
          "--dt", repr(dt), "--omega", repr(omega), "--cycles", str(cycles), "--contact", contact,
-         "--equations", equations, "--format", "json", "--quiet"],
-        capture_output=True, text=True)
+         "--equations", equations, "--format", "json", "--quiet"], path)
     if done.returncode == 2 and "--dt" in done.stderr:
         # dt above limits::max_dt (dt = 0.1 since that limit exists): the table keeps the
         # rows an older build measured, if the workdir has them.
         print(f"  refused: {done.stderr.strip()}", flush=True)
         return
     done.check_returncode()
-    out = done.stdout
-    with open(path + ".tmp", "w") as f:
-        f.write(out)
-    os.replace(path + ".tmp", path)
 
 
 def lammps_name(sllod_start):
@@ -109,13 +131,7 @@ def command_run(args):
     os.makedirs(os.path.join(args.workdir, "runs"), exist_ok=True)
     os.environ["OMP_NUM_THREADS"] = "1"
     packing = os.path.join(args.workdir, f"packing_N{args.N}_mu{MU:g}.data")
-    if not os.path.exists(packing):
-        print(f"preparing N = {args.N} ...", flush=True)
-        subprocess.run(
-            [args.granrheo, "run", "--N", str(args.N), "--mu", str(MU), "--gamma0",
-             str(GAMMA0), "--omega", "0.1", "--cycles", "1", "--seed", "1",
-             "--write-packing", packing, "--quiet", "--format", "json"],
-            check=True, capture_output=True)
+    prepare_packing(args.granrheo, packing, args.N, MU, 1)
     # Every run with its cost in steps; the LAMMPS cross-check at its dt and omega.
     tasks = [(steps_per_cycle(omega, dt), granrheo, (args, packing, dt, omega, args.cycles))
              for omega in OMEGAS for dt in DTS]
@@ -299,16 +315,17 @@ def command_report(args):
             + ".")
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def study_main(doc, command_run, command_report, workdir, jobs, add_arguments=None):
+    """The command line every study shares: `run` (needs --granrheo) or `report`, a work
+    directory, --jobs; add_arguments(parser) adds a study's own options."""
+    parser = argparse.ArgumentParser(description=doc.split("\n")[0])
     parser.add_argument("command", choices=["run", "report"])
     parser.add_argument("--granrheo", help="the granrheo binary (for run)")
-    parser.add_argument("--lmp", default="lmp", help="the LAMMPS binary")
-    parser.add_argument("--N", type=int, default=256)
-    parser.add_argument("--cycles", type=int, default=10)
-    parser.add_argument("--jobs", type=int, default=1,
+    parser.add_argument("--jobs", type=int, default=jobs,
                         help="runs at a time (each single-threaded; one per core)")
-    parser.add_argument("--workdir", default="/tmp/granrheo-accuracy")
+    parser.add_argument("--workdir", default=workdir)
+    if add_arguments:
+        add_arguments(parser)
     args = parser.parse_args()
     if args.command == "run":
         if not args.granrheo:
@@ -316,6 +333,15 @@ def main():
         command_run(args)
     else:
         command_report(args)
+
+
+def main():
+    def add_arguments(parser):
+        parser.add_argument("--lmp", default="lmp", help="the LAMMPS binary")
+        parser.add_argument("--N", type=int, default=256)
+        parser.add_argument("--cycles", type=int, default=10)
+
+    study_main(__doc__, command_run, command_report, "/tmp/granrheo-accuracy", 1, add_arguments)
 
 
 if __name__ == "__main__":

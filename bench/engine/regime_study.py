@@ -1,0 +1,188 @@
+#!/usr/bin/env python3
+"""The protocol's errors in the paper's other regimes: G', G'' and A/(gamma0 d0)^2 against omega,
+the cycles each needs to become periodic, dt = 0.05 against 0.025, and the spread between
+independent packings (docs/accuracy.md, "Regimes"). A sibling of accuracy_study.py, whose helpers
+it uses.
+
+    bench/engine/regime_study.py run    --granrheo BIN [--N 1000] [--workdir D] [--jobs 2]
+                                        [--slowest 3e-4]
+    bench/engine/regime_study.py report [--workdir D] > tables.md
+
+`run` prepares a packing per (mu, seed) with the engine's protocol and shears it with
+`granrheo run --packing` for every run of the grid, cheapest first over --jobs processes, so that
+a complete table down to omega = 1e-3 exists before the slow runs end; omegas below --slowest are
+left out. Every run's JSON is kept in WORKDIR/runs and runs already there are skipped, so `run`
+resumes, and `report` prints what is there.
+"""
+import concurrent.futures
+import math
+import os
+import statistics
+
+import accuracy_study as common
+
+# (mu, gamma0): sliding-dominated, large-amplitude irreversible, and the smallest amplitude.
+REGIMES = [(0.1, 1e-2), (0.1, 4e-2), (0.01, 1e-2), (0.01, 4e-2), (1.0, 0.2), (0.1, 1e-4),
+           (1.0, 1e-4)]
+# Cycles per omega at dt = 0.05: more where they are cheap, to see the start-up transient.
+OMEGA_CYCLES = {1e-2: 30, 3e-3: 10, 1e-3: 6, 3e-4: 4, 1e-4: 3}
+# dt = 0.025 against 0.05, and independent packings (seeds), at one omega over the first
+# SHORT_CYCLES cycles; seed 1 at dt = 0.05 is the first SHORT_CYCLES of its omega run (the same
+# bits: a run is deterministic).
+SHORT_OMEGA, SHORT_CYCLES = 1e-2, 15
+SEEDS = [1, 2, 3, 4]
+DT = 0.05
+FINE_DT = 0.025
+
+
+def run_name(mu, gamma0, omega, dt, seed, cycles):
+    return f"mu{mu:g}_g{gamma0:g}_w{omega:g}_dt{dt:g}_s{seed}_c{cycles}.json"
+
+
+def packing_path(args, mu, seed):
+    return os.path.join(args.workdir, f"packing_N{args.N}_mu{mu:g}_seed{seed}.data")
+
+
+def grid(slowest):
+    """Every run as (mu, gamma0, omega, dt, seed, cycles)."""
+    runs = set()
+    for mu, gamma0 in REGIMES:
+        for omega, cycles in OMEGA_CYCLES.items():
+            if omega >= slowest * (1 - 1e-9):
+                runs.add((mu, gamma0, omega, DT, 1, cycles))
+        runs.add((mu, gamma0, SHORT_OMEGA, FINE_DT, 1, SHORT_CYCLES))
+        for seed in SEEDS[1:]:
+            runs.add((mu, gamma0, SHORT_OMEGA, DT, seed, SHORT_CYCLES))
+    return runs
+
+
+def shear(args, mu, gamma0, omega, dt, seed, cycles):
+    path = os.path.join(args.workdir, "runs", run_name(mu, gamma0, omega, dt, seed, cycles))
+    if os.path.exists(path):
+        return
+    print(f"granrheo mu {mu:g} gamma0 {gamma0:g} omega {omega:g} dt {dt:g} seed {seed} "
+          f"cycles {cycles} ...", flush=True)
+    common.store_json(
+        [args.granrheo, "run", "--packing", packing_path(args, mu, seed), "--mu", repr(mu),
+         "--gamma0", repr(gamma0), "--omega", repr(omega), "--dt", repr(dt), "--cycles",
+         str(cycles), "--format", "json", "--quiet"], path).check_returncode()
+
+
+def cost(run):
+    mu, gamma0, omega, dt, seed, cycles = run
+    return common.steps_per_cycle(omega, dt) * cycles
+
+
+def command_run(args):
+    os.makedirs(os.path.join(args.workdir, "runs"), exist_ok=True)
+    os.environ["OMP_NUM_THREADS"] = "1"
+    runs = sorted(grid(args.slowest), key=cost)
+    for mu, seed in sorted({(r[0], r[4]) for r in runs}):
+        common.prepare_packing(args.granrheo, packing_path(args, mu, seed), args.N, mu, seed)
+    print(f"{len(runs)} runs, {sum(map(cost, runs)) * args.N:.3g} particle-steps", flush=True)
+    with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        for future in [pool.submit(shear, args, *r) for r in runs]:
+            future.result()
+
+
+def cycles_to_periodic(run, key, target):
+    """The first cycle from which every cycle's value lies within target of the late-cycle mean
+    (common.late_mean); None when the last cycle itself is outside."""
+    mean = common.late_mean(run, key)
+    values = [c[key] for c in run["cycles"]]
+    first = None
+    for index in range(len(values) - 1, -1, -1):
+        if abs(values[index] - mean) > target * abs(mean):
+            break
+        first = index + 1
+    return first
+
+
+def command_report(args):
+    def load(mu, gamma0, omega, dt, seed, cycles):
+        return common.load(args, run_name(mu, gamma0, omega, dt, seed, cycles))
+
+    keys = common.QUANTITIES
+    n = None
+    for mu, gamma0 in REGIMES:
+        rows = [(omega, cycles, load(mu, gamma0, omega, DT, 1, cycles))
+                for omega, cycles in OMEGA_CYCLES.items()]
+        rows = [row for row in rows if row[2]]
+        if not rows:
+            print(f"## mu = {mu:g}, gamma0 = {gamma0:g}: not run yet\n")
+            continue
+        n = rows[0][2]["params"]["n_particles"]
+        print(f"## mu = {mu:g}, gamma0 = {gamma0:g} (N = {n}, phi 0.87, seed 1)\n")
+        print("Late-cycle means (last half of the cycles) and their sd over those cycles at dt = "
+              f"{DT}; change = against the next faster omega; periodic from = first cycle after "
+              "which every cycle is within the target (G' 1%, G'' 5%, A 5%) of the late mean "
+              "(- : not even the last).\n")
+        print("| omega | cycles | particle-steps | " + " | ".join(
+            f"{label} | sd | change | periodic from" for _, label in keys) + " | sliding fraction "
+            "| dr/g0 last |")
+        print("|---|---|---|" + "---|---|---|---|" * len(keys) + "---|---|")
+        previous = None
+        for omega, cycles, run in rows:
+            means = common.late_means(run)
+            half = run["cycles"][len(run["cycles"]) // 2:]
+            cells = [f"{omega:g}", str(cycles), f"{run['steps'] * n:.3g}"]
+            for key, _ in keys:
+                values = [c[key] for c in half]
+                sd = statistics.stdev(values) if len(values) > 1 else 0.0
+                periodic = cycles_to_periodic(run, key, common.TARGET[key])
+                cells += [f"{means[key]:.5g}", f"{sd:.2g}",
+                          common.pct(common.relative(means[key], previous[key])) if previous
+                          else "-", str(periodic) if periodic else "-"]
+            cells += [f"{statistics.mean(c['sliding_fraction'] for c in half):.3f}",
+                      f"{run['cycles'][-1]['dr'] / gamma0:.3g}"]
+            print("| " + " | ".join(cells) + " |")
+            previous = means
+        # The protocol's errors next to the spread between packings.
+        coarse = load(mu, gamma0, SHORT_OMEGA, DT, 1, OMEGA_CYCLES[SHORT_OMEGA])
+        coarse = dict(coarse, cycles=coarse["cycles"][:SHORT_CYCLES]) if coarse else None
+        fine = load(mu, gamma0, SHORT_OMEGA, FINE_DT, 1, SHORT_CYCLES)
+        samples = [coarse] + [load(mu, gamma0, SHORT_OMEGA, DT, seed, SHORT_CYCLES)
+                              for seed in SEEDS[1:]]
+        samples = [s for s in samples if s]
+        print(f"\nProtocol errors and the spread between packings (late means of the first "
+              f"{SHORT_CYCLES} cycles at omega {SHORT_OMEGA:g}; the omega row compares the two "
+              "slowest runs above):\n")
+        print("| error | " + " | ".join(label for _, label in keys) + " |")
+        print("|---|" + "---|" * len(keys))
+        if coarse and fine:
+            a, b = common.late_means(coarse), common.late_means(fine)
+            print("| dt 0.05 against 0.025 | " + " | ".join(
+                common.pct(common.relative(a[k], b[k])) for k, _ in keys) + " |")
+        if len(rows) >= 2:
+            a, b = common.late_means(rows[-2][2]), common.late_means(rows[-1][2])
+            print(f"| omega {rows[-2][0]:g} against {rows[-1][0]:g} | " + " | ".join(
+                common.pct(common.relative(a[k], b[k])) for k, _ in keys) + " |")
+        if len(samples) >= 2:
+            means = [common.late_means(s) for s in samples]
+            cells, cells_se = [], []
+            for key, _ in keys:
+                values = [m[key] for m in means]
+                centre = statistics.mean(values)
+                sd = statistics.stdev(values)
+                cells.append(f"{100 * sd / abs(centre):.2f}% (mean {centre:.4g})")
+                cells_se.append(f"{100 * sd / abs(centre) / math.sqrt(len(values)):.2f}%")
+            print(f"| sd between {len(samples)} packings | "
+                  + " | ".join(cells) + " |")
+            print("| standard error of their mean | " + " | ".join(cells_se) + " |")
+        print()
+    if n is None:
+        print("regime_study: no runs in " + args.workdir)
+
+
+def main():
+    def add_arguments(parser):
+        parser.add_argument("--N", type=int, default=1000)
+        parser.add_argument("--slowest", type=float, default=3e-4,
+                            help="the smallest omega to run (from 1e-2, 3e-3, 1e-3, 3e-4, 1e-4)")
+
+    common.study_main(__doc__, command_run, command_report, "/tmp/granrheo-regimes", 2,
+                      add_arguments)
+
+
+if __name__ == "__main__":
+    main()
