@@ -45,17 +45,17 @@ def run_name(dt, omega, contact="paper", equations="sllod"):
     return f"dt{dt:g}_omega{omega:g}_{contact}{suffix}.json"
 
 
-def prepare_packing(binary, packing, n, mu, seed):
-    """The engine's own preparation (SPEC.md) of N disks at phi 0.87 with friction mu, written
-    as a LAMMPS data file; skipped when the file exists. One cycle at omega = 0.1 is the
-    cheapest shear that makes `granrheo run` write it."""
+def prepare_packing(binary, packing, n, mu, seed, extra=()):
+    """The engine's own preparation (SPEC.md) of N disks at phi 0.87 with friction mu (and the
+    preparation options in `extra`), written as a LAMMPS data file; skipped when the file
+    exists. One cycle at omega = 0.1 is the cheapest shear that makes `granrheo run` write it."""
     if os.path.exists(packing):
         return
     print(f"preparing N = {n}, mu = {mu:g}, seed {seed} ...", flush=True)
     subprocess.run(
         [binary, "run", "--N", str(n), "--mu", repr(mu), "--gamma0", "0.01", "--omega", "0.1",
          "--cycles", "1", "--seed", str(seed), "--write-packing", packing + ".tmp", "--quiet",
-         "--format", "json"],
+         "--format", "json", *extra],
         check=True, capture_output=True)
     os.replace(packing + ".tmp", packing)
 

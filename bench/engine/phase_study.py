@@ -24,37 +24,60 @@ import numpy as np
 
 import accuracy_study as common
 
-# (N, seed, mu, gamma0, omega, cycles): mu = 1, gamma0 = 1e-3 is the point in question; the
-# others vary one thing each (omega, N, packing, gamma0 down to an almost unsheared control).
+# (N, seed, mu, gamma0, omega, cycles, relax): mu = 1, gamma0 = 1e-3 is the point in question;
+# the others vary one thing each (omega, N, packing, gamma0 down to an almost unsheared control,
+# and the preparation's final kinetic temperature `relax`, --prep-relax-temperature).
+RELAX = 1e-8  # the engine's default
 RUNS = [
-    (1000, 1, 1.0, 1e-3, 1e-2, 40),
-    (1000, 1, 1.0, 1e-3, 3e-3, 20),
-    (1000, 1, 1.0, 1e-3, 1e-3, 12),
-    (256, 1, 1.0, 1e-3, 1e-2, 40),
-    (256, 1, 1.0, 1e-3, 1e-3, 20),
-    (1000, 2, 1.0, 1e-3, 1e-2, 40),
-    (1000, 1, 1.0, 1e-2, 1e-2, 40),
-    (1000, 1, 1.0, 1e-4, 1e-2, 40),
-    (1000, 1, 1.0, 1e-6, 1e-2, 40),
+    (1000, 1, 1.0, 1e-3, 1e-2, 40, RELAX),
+    (1000, 1, 1.0, 1e-3, 3e-3, 20, RELAX),
+    (1000, 1, 1.0, 1e-3, 1e-3, 12, RELAX),
+    (256, 1, 1.0, 1e-3, 1e-2, 40, RELAX),
+    (256, 1, 1.0, 1e-3, 1e-3, 20, RELAX),
+    (1000, 2, 1.0, 1e-3, 1e-2, 40, RELAX),
+    (1000, 1, 1.0, 1e-2, 1e-2, 40, RELAX),
+    (1000, 1, 1.0, 1e-4, 1e-2, 40, RELAX),
+    (1000, 1, 1.0, 1e-6, 1e-2, 40, RELAX),
+    (256, 1, 1.0, 1e-3, 1e-2, 40, 1e-12),
+    (1000, 1, 1.0, 1e-3, 1e-2, 40, 1e-12),
+    # Where the paper sees finite dr (gamma0 >= 0.1 at mu = 1) or loops (mu = 0.1): what a
+    # robust measure of periodicity must still call not periodic.
+    (1000, 1, 1.0, 4e-2, 1e-2, 20, RELAX),
+    (1000, 1, 1.0, 0.1, 1e-2, 20, RELAX),
+    (1000, 1, 1.0, 0.2, 1e-2, 20, RELAX),
+    (1000, 1, 0.1, 1e-2, 1e-2, 20, RELAX),
+    (1000, 1, 0.1, 4e-2, 1e-2, 20, RELAX),
 ]
+# The preparation's step budget for the runs at a lower relax temperature.
+RELAX_MAX_STEPS = 50_000_000
 
 
-def run_label(n, seed, mu, gamma0, omega, cycles):
-    return f"N{n}_s{seed}_mu{mu:g}_g{gamma0:g}_w{omega:g}_c{cycles}"
+# Late-cycle means in the summary, each divided by gamma0.
+SUMMARY_KEYS = ("dr", "median", "rattler_part", "translation", "backbone_residual",
+                "dr_translation_removed", "robust_median", "robust_q90")
 
 
-def packing_path(args, n, mu, seed):
-    return os.path.join(args.workdir, f"packing_N{n}_mu{mu:g}_seed{seed}.data")
+def relax_suffix(relax):
+    return "" if relax == RELAX else f"_T{relax:g}"
 
 
-def shear(args, n, seed, mu, gamma0, omega, cycles):
-    label = run_label(n, seed, mu, gamma0, omega, cycles)
+def run_label(n, seed, mu, gamma0, omega, cycles, relax):
+    return f"N{n}_s{seed}_mu{mu:g}_g{gamma0:g}_w{omega:g}_c{cycles}{relax_suffix(relax)}"
+
+
+def packing_path(args, n, mu, seed, relax):
+    return os.path.join(args.workdir, f"packing_N{n}_mu{mu:g}_seed{seed}{relax_suffix(relax)}.data")
+
+
+def shear(args, n, seed, mu, gamma0, omega, cycles, relax):
+    label = run_label(n, seed, mu, gamma0, omega, cycles, relax)
     path = os.path.join(args.workdir, "runs", label + ".json")
     if os.path.exists(path):
         return
     print(f"granrheo {label} ...", flush=True)
     done = common.store_json(
-        [args.granrheo, "run", "--packing", packing_path(args, n, mu, seed), "--mu", repr(mu),
+        [args.granrheo, "run", "--packing", packing_path(args, n, mu, seed, relax), "--mu",
+         repr(mu),
          "--gamma0", repr(gamma0), "--omega", repr(omega), "--cycles", str(cycles),
          "--trajectory", os.path.join(args.workdir, "runs", label + ".xyz"),
          "--frames-per-cycle", "0", "--format", "json", "--quiet"], path)
@@ -64,8 +87,12 @@ def shear(args, n, seed, mu, gamma0, omega, cycles):
 def command_run(args):
     os.makedirs(os.path.join(args.workdir, "runs"), exist_ok=True)
     os.environ["OMP_NUM_THREADS"] = "1"
-    for n, seed, mu in sorted({(r[0], r[1], r[2]) for r in RUNS}):
-        common.prepare_packing(args.granrheo, packing_path(args, n, mu, seed), n, mu, seed)
+    for n, seed, mu, relax in sorted({(r[0], r[1], r[2], r[6]) for r in RUNS}):
+        extra = ([] if relax == RELAX else
+                 ["--prep-relax-temperature", repr(relax), "--prep-relax-max-steps",
+                  str(RELAX_MAX_STEPS)])
+        common.prepare_packing(args.granrheo, packing_path(args, n, mu, seed, relax), n, mu,
+                               seed, extra)
     runs = sorted(RUNS, key=lambda r: -r[0] * r[5] * common.steps_per_cycle(r[4], 0.05))
     with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
         for future in [pool.submit(shear, args, *r) for r in runs]:
@@ -118,28 +145,35 @@ def analyse(args, label):
         size = np.hypot(step[:, 0], step[:, 1])
         # The centre of mass's displacement (m_i proportional to d_i^2).
         drift = np.average(step, axis=0, weights=diameters ** 2)
-        relative = step - drift
-        size_relative = np.hypot(relative[:, 0], relative[:, 1])
         z = contact_numbers(positions[k], diameters, length)
+        rattler = z < 3
+        # The rigid translation of the particles with three contacts or more (their centre of
+        # mass), and what is left of their displacements without it.
+        translation = np.average(step[~rattler], axis=0, weights=diameters[~rattler] ** 2)
+        residual = np.hypot(*(step - translation).T)
+        # The same without contact numbers: the translation estimated by the componentwise
+        # median displacement, and quantiles of what is left.
+        robust = np.hypot(*(step - np.median(step, axis=0)).T)
         order = np.sort(size)[::-1]
         total = size.sum()
-        rattler = z < 3
         rows.append({
             "cycle": k + 1,
             "dr_engine": cycle["dr"],
             "dr": size.mean(),
-            "dr_no_drift": size_relative.mean(),
             "drift": float(np.hypot(*drift)),
             "median": float(np.median(size)),
             "top1": order[:max(1, len(order) // 100)].sum() / total,
             "top10": order[:max(1, len(order) // 10)].sum() / total,
             "rattlers": rattler.mean(),
-            "rattler_share": size[rattler].sum() / total,
-            "dr_backbone": size[~rattler].mean(),
+            "rattler_part": size[rattler].sum() / len(size),
+            "translation": float(np.hypot(*translation)),
+            "backbone_residual": residual[~rattler].mean(),
+            "dr_translation_removed": residual.mean(),
+            "robust_median": float(np.median(robust)),
+            "robust_q90": float(np.percentile(robust, 90)),
             "z_top1": z[np.argsort(size)[::-1][:max(1, len(size) // 100)]].mean(),
-            "z_top10": z[np.argsort(size)[::-1][:max(1, len(size) // 10)]].mean(),
-            "z_mean": z.mean(),
             "storage_modulus": cycle["storage_modulus"],
+            "loss_modulus": cycle["loss_modulus"],
             "kinetic_temperature": cycle["kinetic_temperature"],
         })
     return result, rows, unwrapped, steps, diameters, length
@@ -149,29 +183,29 @@ def command_report(args):
     summary = []
     curves = {}
     for r in RUNS:
-        n, seed, mu, gamma0, omega, cycles = r
+        n, seed, mu, gamma0, omega, cycles, relax = r
         label = run_label(*r)
         if not os.path.exists(os.path.join(args.workdir, "runs", label + ".json")):
             print(f"{label}: not run yet\n")
             continue
         result, rows, unwrapped, steps, diameters, length = analyse(args, label)
         print(f"N = {n}, seed {seed}, mu = {mu:g}, gamma0 = {gamma0:g}, omega = {omega:g}, "
-              f"{cycles} cycles: per cycle, displacements between cycle ends in d0, divided by "
+              f"prepared to T_K < {relax:g}, {cycles} cycles: per cycle, displacements between cycle ends in d0, divided by "
               "gamma0 where marked /g0.\n")
-        print("| cycle | dr/g0 engine | dr/g0 frames | dr/g0 no drift | drift/g0 | median/g0 "
-              "| top 1% share | top 10% share | z<3 fraction | z<3 share | dr/g0 of z>=3 | z of top 1% "
-              "| z of top 10% | z mean | G' | T_K |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+        print("| cycle | dr/g0 engine | dr/g0 frames | centre of mass/g0 | median/g0 "
+              "| top 1% share | z<3 fraction | z<3 part of dr/g0 | z of top 1% "
+              "| z>=3 translation/g0 | z>=3 rest/g0 | dr/g0 translation removed | G' | T_K |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
         shown = [row for row in rows if row["cycle"] <= 3 or row["cycle"] % 5 == 0
                  or row["cycle"] == len(rows)]
         for row in shown:
             print(f"| {row['cycle']} | {row['dr_engine'] / gamma0:.4g} | {row['dr'] / gamma0:.4g} "
-                  f"| {row['dr_no_drift'] / gamma0:.4g} | {row['drift'] / gamma0:.3g} "
-                  f"| {row['median'] / gamma0:.3g} | {row['top1']:.2f} | {row['top10']:.2f} "
-                  f"| {row['rattlers']:.3f} | {row['rattler_share']:.2f} "
-                  f"| {row['dr_backbone'] / gamma0:.3g} | {row['z_top1']:.2f} | {row['z_top10']:.2f} "
-                  f"| {row['z_mean']:.3f} | {row['storage_modulus']:.5g} "
-                  f"| {row['kinetic_temperature']:.2g} |")
+                  f"| {row['drift'] / gamma0:.2g} | {row['median'] / gamma0:.3g} "
+                  f"| {row['top1']:.2f} | {row['rattlers']:.3f} "
+                  f"| {row['rattler_part'] / gamma0:.3g} | {row['z_top1']:.1f} "
+                  f"| {row['translation'] / gamma0:.3g} | {row['backbone_residual'] / gamma0:.2g} "
+                  f"| {row['dr_translation_removed'] / gamma0:.3g} "
+                  f"| {row['storage_modulus']:.5g} | {row['kinetic_temperature']:.2g} |")
         # Do the late displacements accumulate? MSD from the frame at half the run against
         # the sum of the per-cycle squared displacements over the same cycles: equal for a
         # random walk (steps uncorrelated), far below it where the steps come and go.
@@ -191,21 +225,78 @@ def command_report(args):
               f"{np.hypot(*drift):.3g} d0.\n")
         late_rows = rows[half:]
         summary.append((r, [np.mean([x[key] for x in late_rows]) / gamma0
-                            for key in ("dr", "dr_no_drift", "median", "dr_backbone")]
-                        + [np.mean([x[key] for x in late_rows]) for key in ("top1", "top10")]
-                        + [msd / walk, ratio_backbone]))
-        curves[label] = (r, rows, steps[-1])
+                            for key in SUMMARY_KEYS] + [msd / walk, ratio_backbone,
+                                                        common.late_mean(result, "loop_area"),
+                                                        late_median(result, "loop_area")]))
+        curves[label] = (r, rows, steps[-1], result)
+    print("The early stop (simulation.cc: dr/gamma0 below DR, and G', G'' changing by less than "
+          f"{EARLY_MODULUS:g} G' from the cycle before, for {EARLY_CYCLES} cycles in a row) replayed "
+          "on each run's cycles with the engine's dr, and with the median displacement after "
+          "removing the median translation in its place: the cycle it would stop at (- : not "
+          "within the run).\n")
+    print("The last three columns: the robust stop at DR = 1e-3, its G', G'' against their means "
+          "over the last half of the whole run, its A/(g0 d0)^2 against the median over those "
+          "cycles (a few cycles carry spikes of A; see the summary).\n")
+    print("| N | seed | prepared to T_K < | mu | gamma0 | omega | cycles | "
+          + " | ".join(f"dr, DR {t:g} | robust, DR {t:g}" for t in EARLY_DR)
+          + " | err G' | err G'' | err A |")
+    print("|---|---|---|---|---|---|---|" + "---|---|" * len(EARLY_DR) + "---|---|---|")
+    for r, rows, result in curves_rows(curves):
+        cells = [str(v) if not isinstance(v, float) else f"{v:g}" for v in r]
+        cells = cells[:2] + [cells[6]] + cells[2:6]
+        for tolerance in EARLY_DR:
+            for key in ("dr", "robust_median"):
+                stop = early_stop_cycle(rows, key, r[3], tolerance)
+                cells.append(str(stop) if stop else "-")
+        stop = early_stop_cycle(rows, "robust_median", r[3], EARLY_DR[0])
+        late = common.late_means(result)
+        late["loop_area"] = late_median(result, "loop_area")
+        for key, _ in common.QUANTITIES:
+            cells.append(common.pct(common.relative(result["cycles"][stop - 1][key], late[key]))
+                         if stop else "-")
+        print("| " + " | ".join(cells) + " |")
+    print()
     print("Summary over the last half of each run's cycles:\n")
-    print("| N | seed | gamma0 | omega | cycles | dr/g0 | dr/g0 no drift | median/g0 "
-          "| dr/g0 of z>=3 | top 1% share | top 10% share | MSD / sum of squared steps | the same, "
-          "z>=3 |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for (n, seed, mu, gamma0, omega, cycles), values in summary:
-        print(f"| {n} | {seed} | {gamma0:g} | {omega:g} | {cycles} | "
-              + " | ".join(f"{v:.3g}" for v in values[:4]) + " | "
-              + " | ".join(f"{v:.2f}" for v in values[4:6]) + f" | {values[6]:.3g} | {values[7]:.3g} |")
+    print("| N | seed | prepared to T_K < | mu | gamma0 | omega | cycles | dr/g0 | median/g0 | z<3 part/g0 "
+          "| z>=3 translation/g0 | z>=3 rest/g0 | dr/g0 translation removed "
+          "| median/g0 median removed | 90% quantile/g0 median removed "
+          "| MSD / sum of squared steps | the same, z>=3 | A/(g0 d0)^2 mean | A/(g0 d0)^2 median |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for (n, seed, mu, gamma0, omega, cycles, relax), values in summary:
+        print(f"| {n} | {seed} | {relax:g} | {mu:g} | {gamma0:g} | {omega:g} | {cycles} | "
+              + " | ".join(f"{v:.3g}" for v in values) + " |")
     if args.figure and curves:
         figure(args.figure, curves)
+
+
+# The early stop's defaults (params.h EarlyStop), and the dr tolerances it is replayed with.
+EARLY_MODULUS, EARLY_CYCLES = 1e-3, 3
+EARLY_DR = (1e-3, 1e-2)
+
+
+def late_median(result, key):
+    """Median over the last half of a run's cycles (common.late_mean's cycles)."""
+    half = result["cycles"][len(result["cycles"]) // 2:]
+    return float(np.median([c[key] for c in half]))
+
+
+def curves_rows(curves):
+    return [(r, rows, result) for r, rows, _, result in curves.values()]
+
+
+def early_stop_cycle(rows, key, gamma0, tolerance):
+    """The cycle at which the engine's early-stop rule fires with rows[key] / gamma0 as its
+    displacement measure; None when it does not within the rows."""
+    streak = 0
+    for previous, row in zip(rows, rows[1:]):
+        g1 = abs(row["storage_modulus"])
+        periodic = (row[key] / gamma0 < tolerance
+                    and abs(row["storage_modulus"] - previous["storage_modulus"]) < EARLY_MODULUS * g1
+                    and abs(row["loss_modulus"] - previous["loss_modulus"]) < EARLY_MODULUS * g1)
+        streak = streak + 1 if periodic else 0
+        if streak >= EARLY_CYCLES:
+            return row["cycle"]
+    return None
 
 
 def figure(path, curves):
@@ -213,26 +304,31 @@ def figure(path, curves):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, (left, right) = plt.subplots(1, 2, figsize=(8, 3.4), dpi=90)
-    for (n, seed, mu, gamma0, omega, cycles), rows, last in curves.values():
-        if gamma0 != 1e-3:
+    for (n, seed, mu, gamma0, omega, cycles, relax), rows, last, _ in curves.values():
+        if gamma0 != 1e-3 or mu != 1.0:
             continue
-        label = f"N {n}, seed {seed}, omega {omega:g}"
+        label = f"N {n}, seed {seed}, omega {omega:g}" + (
+            "" if relax == RELAX else f", T_K < {relax:g}")
         line, = left.semilogy([x["cycle"] for x in rows], [x["dr"] / gamma0 for x in rows],
                               label=label)
-        left.semilogy([x["cycle"] for x in rows], [x["median"] / gamma0 for x in rows], ls=":",
-                      color=line.get_color())
+        left.semilogy([x["cycle"] for x in rows], [x["robust_median"] / gamma0 for x in rows],
+                      ls=":", color=line.get_color())
+        rank = np.arange(1, len(last) + 1) / len(last)
         size = np.sort(np.hypot(last[:, 0], last[:, 1]))[::-1] / gamma0
-        right.loglog(np.arange(1, len(size) + 1) / len(size), size, color=line.get_color(),
-                     label=label)
+        right.loglog(rank, size, color=line.get_color(), lw=1)
+        rest = np.sort(np.hypot(*(last - np.median(last, axis=0)).T))[::-1] / gamma0
+        right.loglog(rank, rest, color=line.get_color(), ls=":", lw=1)
     left.axhline(0.01, color="k", ls="--", lw=0.8)
     left.set_xlabel("cycle n")
-    left.set_ylabel("dr / gamma0 (d0): mean (solid), median (dotted)", fontsize=8)
-    left.set_title("mu = 1, gamma0 = 1e-3; dashed: the paper's threshold", fontsize=8)
+    left.set_ylabel("per cycle / gamma0 (d0)", fontsize=8)
+    left.set_title("mu = 1, gamma0 = 1e-3. solid: dr; dotted: median |dr_i - median|;\n"
+                   "dashed: the paper's threshold", fontsize=8)
     left.legend(fontsize=6)
     right.axhline(0.01, color="k", ls="--", lw=0.8)
     right.set_xlabel("rank / N (largest first)")
-    right.set_ylabel("|r_i(nT) - r_i((n-1)T)| / gamma0 (d0), last cycle", fontsize=8)
-    right.set_title("per-particle displacement over the last cycle", fontsize=8)
+    right.set_ylabel("displacement / gamma0 (d0)", fontsize=8)
+    right.set_title("last cycle, per particle. solid: |dr_i|;\n"
+                    "dotted: |dr_i - median translation|", fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
 
