@@ -177,6 +177,12 @@ def late_mean(run, key):
     return statistics.mean(c[key] for c in half)
 
 
+def late_median(run, key):
+    """Median over late_mean's cycles: blind to the single cycles in which a rattler's flight
+    makes A/(gamma0 d0)^2 spike (docs/accuracy.md, "The phase criterion")."""
+    return statistics.median(c[key] for c in run["cycles"][len(run["cycles"]) // 2:])
+
+
 def late_means(run):
     return {key: late_mean(run, key) for key, _ in QUANTITIES} if run else None
 

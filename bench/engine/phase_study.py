@@ -48,6 +48,15 @@ RUNS = [
     (1000, 1, 0.1, 1e-2, 1e-2, 20, RELAX),
     (1000, 1, 0.1, 4e-2, 1e-2, 20, RELAX),
 ]
+# Runs whose last cycle is one where A/(gamma0 d0)^2 spikes in the 40-cycle run of the same
+# packing and amplitude (cycle 16 at 1e-4, 24 at 1e-3): every particle's trajectory is sampled
+# over the last two cycles, so that A_i of the last cycle can be split between rattlers and the
+# network. Runs are deterministic, so the frames of the 40-cycle run give these runs' z.
+LOOP_RUNS = [
+    ((1000, 1, 1.0, 1e-4, 1e-2, 40, RELAX), 16),
+    ((1000, 1, 1.0, 1e-3, 1e-2, 40, RELAX), 24),
+]
+LOOP_SAMPLES = 200
 # The preparation's step budget for the runs at a lower relax temperature.
 RELAX_MAX_STEPS = 50_000_000
 
@@ -84,6 +93,23 @@ def shear(args, n, seed, mu, gamma0, omega, cycles, relax):
     done.check_returncode()
 
 
+def loop_label(run, cycles):
+    return run_label(*run[:5], cycles, run[6]) + "_loops"
+
+
+def shear_loops(args, run, cycles):
+    n, seed, mu, gamma0, omega, _, relax = run
+    path = os.path.join(args.workdir, "runs", loop_label(run, cycles) + ".json")
+    if os.path.exists(path):
+        return
+    print(f"granrheo {loop_label(run, cycles)} ...", flush=True)
+    common.store_json(
+        [args.granrheo, "run", "--packing", packing_path(args, n, mu, seed, relax), "--mu",
+         repr(mu), "--gamma0", repr(gamma0), "--omega", repr(omega), "--cycles", str(cycles),
+         "--trajectory-particles", ",".join(map(str, range(n))), "--trajectory-samples",
+         str(LOOP_SAMPLES), "--format", "json", "--quiet"], path).check_returncode()
+
+
 def command_run(args):
     os.makedirs(os.path.join(args.workdir, "runs"), exist_ok=True)
     os.environ["OMP_NUM_THREADS"] = "1"
@@ -95,7 +121,8 @@ def command_run(args):
                                seed, extra)
     runs = sorted(RUNS, key=lambda r: -r[0] * r[5] * common.steps_per_cycle(r[4], 0.05))
     with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        for future in [pool.submit(shear, args, *r) for r in runs]:
+        for future in ([pool.submit(shear, args, *r) for r in runs]
+                       + [pool.submit(shear_loops, args, *r) for r in LOOP_RUNS]):
             future.result()
 
 
@@ -179,6 +206,48 @@ def analyse(args, label):
     return result, rows, unwrapped, steps, diameters, length
 
 
+def loop_areas(trajectories, cycle_samples):
+    """A_i of every particle over the last sampled cycle (SPEC.md: trapezoid rule relative to
+    the cycle's start, closed by the straight segment back to it), indexed by particle id."""
+    areas = {}
+    for trajectory in trajectories:
+        x = np.array(trajectory["x"][-cycle_samples - 1:])
+        y = np.array(trajectory["y"][-cycle_samples - 1:])
+        x, y = x - x[0], y - y[0]
+        loop = np.sum(0.5 * (x[1:] + x[:-1]) * np.diff(y))
+        areas[trajectory["particle"]] = loop - 0.5 * x[-1] * y[-1]
+    return np.array([areas[k] for k in range(len(areas))])
+
+
+def report_loops(args):
+    print("Where A/(g0 d0)^2 comes from in a cycle where it spikes: A_i of every particle over "
+          f"the last cycle from its trajectory ({LOOP_SAMPLES} samples per cycle), split by the "
+          "contact number at the cycle's start.\n")
+    print("| mu | gamma0 | omega | cycle | A engine | A from trajectories | part of z<3 | part of "
+          "z>=3 | A of z>=3 alone (their mean) | largest single A_i share |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for run, cycles in LOOP_RUNS:
+        path = os.path.join(args.workdir, "runs", loop_label(run, cycles) + ".json")
+        frames_path = os.path.join(args.workdir, "runs", run_label(*run) + ".xyz")
+        if not (os.path.exists(path) and os.path.exists(frames_path)):
+            print(f"| {loop_label(run, cycles)}: not run yet |")
+            continue
+        with open(path) as f:
+            result = json.load(f)
+        gamma0 = run[3]
+        frames = read_frames(frames_path)
+        length, positions, diameters = frames[cycles - 1]
+        z = contact_numbers(positions, diameters, length)
+        size = np.abs(loop_areas(result["trajectories"], LOOP_SAMPLES)) / gamma0 ** 2
+        n = len(size)
+        rattler = z < 3
+        print(f"| {run[2]:g} | {gamma0:g} | {run[4]:g} | {cycles} "
+              f"| {result['cycles'][-1]['loop_area']:.4g} | {size.sum() / n:.4g} "
+              f"| {size[rattler].sum() / n:.4g} | {size[~rattler].sum() / n:.4g} "
+              f"| {size[~rattler].mean():.4g} | {size.max() / size.sum():.2f} |")
+    print()
+
+
 def command_report(args):
     summary = []
     curves = {}
@@ -227,7 +296,7 @@ def command_report(args):
         summary.append((r, [np.mean([x[key] for x in late_rows]) / gamma0
                             for key in SUMMARY_KEYS] + [msd / walk, ratio_backbone,
                                                         common.late_mean(result, "loop_area"),
-                                                        late_median(result, "loop_area")]))
+                                                        common.late_median(result, "loop_area")]))
         curves[label] = (r, rows, steps[-1], result)
     print("The early stop (simulation.cc: dr/gamma0 below DR, and G', G'' changing by less than "
           f"{EARLY_MODULUS:g} G' from the cycle before, for {EARLY_CYCLES} cycles in a row) replayed "
@@ -250,12 +319,13 @@ def command_report(args):
                 cells.append(str(stop) if stop else "-")
         stop = early_stop_cycle(rows, "robust_median", r[3], EARLY_DR[0])
         late = common.late_means(result)
-        late["loop_area"] = late_median(result, "loop_area")
+        late["loop_area"] = common.late_median(result, "loop_area")
         for key, _ in common.QUANTITIES:
             cells.append(common.pct(common.relative(result["cycles"][stop - 1][key], late[key]))
                          if stop else "-")
         print("| " + " | ".join(cells) + " |")
     print()
+    report_loops(args)
     print("Summary over the last half of each run's cycles:\n")
     print("| N | seed | prepared to T_K < | mu | gamma0 | omega | cycles | dr/g0 | median/g0 | z<3 part/g0 "
           "| z>=3 translation/g0 | z>=3 rest/g0 | dr/g0 translation removed "
@@ -272,12 +342,6 @@ def command_report(args):
 # The early stop's defaults (params.h EarlyStop), and the dr tolerances it is replayed with.
 EARLY_MODULUS, EARLY_CYCLES = 1e-3, 3
 EARLY_DR = (1e-3, 1e-2)
-
-
-def late_median(result, key):
-    """Median over the last half of a run's cycles (common.late_mean's cycles)."""
-    half = result["cycles"][len(result["cycles"]) // 2:]
-    return float(np.median([c[key] for c in half]))
 
 
 def curves_rows(curves):

@@ -86,9 +86,9 @@ def command_run(args):
 
 
 def cycles_to_periodic(run, key, target):
-    """The first cycle from which every cycle's value lies within target of the late-cycle mean
-    (common.late_mean); None when the last cycle itself is outside."""
-    mean = common.late_mean(run, key)
+    """The first cycle from which every cycle's value lies within target of the late-cycle
+    median (common.late_median); None when the last cycle itself is outside."""
+    mean = common.late_median(run, key)
     values = [c[key] for c in run["cycles"]]
     first = None
     for index in range(len(values) - 1, -1, -1):
@@ -115,12 +115,12 @@ def command_report(args):
         print(f"## mu = {mu:g}, gamma0 = {gamma0:g} (N = {n}, phi 0.87, seed 1)\n")
         print("Late-cycle means (last half of the cycles) and their sd over those cycles at dt = "
               f"{DT}; change = against the next faster omega; periodic from = first cycle after "
-              "which every cycle is within the target (G' 1%, G'' 5%, A 5%) of the late mean "
-              "(- : not even the last).\n")
+              "which every cycle is within the target (G' 1%, G'' 5%, A 5%) of the late median "
+              "(- : not even the last); A median: the late median of A.\n")
         print("| omega | cycles | particle-steps | " + " | ".join(
-            f"{label} | sd | change | periodic from" for _, label in keys) + " | sliding fraction "
-            "| dr/g0 last |")
-        print("|---|---|---|" + "---|---|---|---|" * len(keys) + "---|---|")
+            f"{label} | sd | change | periodic from" for _, label in keys) + " | A median "
+            "| sliding fraction | dr/g0 last |")
+        print("|---|---|---|" + "---|---|---|---|" * len(keys) + "---|---|---|")
         previous = None
         for omega, cycles, run in rows:
             means = common.late_means(run)
@@ -133,7 +133,8 @@ def command_report(args):
                 cells += [f"{means[key]:.5g}", f"{sd:.2g}",
                           common.pct(common.relative(means[key], previous[key])) if previous
                           else "-", str(periodic) if periodic else "-"]
-            cells += [f"{statistics.mean(c['sliding_fraction'] for c in half):.3f}",
+            cells += [f"{common.late_median(run, 'loop_area'):.4g}",
+                      f"{statistics.mean(c['sliding_fraction'] for c in half):.3f}",
                       f"{run['cycles'][-1]['dr'] / gamma0:.3g}"]
             print("| " + " | ".join(cells) + " |")
             previous = means
