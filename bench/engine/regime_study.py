@@ -98,46 +98,62 @@ def cycles_to_periodic(run, key, target):
     return first
 
 
+def typical(run):
+    """A run's late values: the means of G', G'' and the median of A/(gamma0 d0)^2 over the
+    last half of its cycles (A's mean follows single rattler spikes, docs/accuracy.md)."""
+    values = common.late_means(run)
+    values["loop_area"] = common.late_median(run, "loop_area")
+    return values
+
+
+def errors(a, b):
+    return {key: common.relative(a[key], b[key]) for key, _ in common.QUANTITIES}
+
+
 def command_report(args):
     def load(mu, gamma0, omega, dt, seed, cycles):
         return common.load(args, run_name(mu, gamma0, omega, dt, seed, cycles))
 
     keys = common.QUANTITIES
     n = None
+    overview = []
     for mu, gamma0 in REGIMES:
         rows = [(omega, cycles, load(mu, gamma0, omega, DT, 1, cycles))
                 for omega, cycles in OMEGA_CYCLES.items()]
         rows = [row for row in rows if row[2]]
         if not rows:
-            print(f"## mu = {mu:g}, gamma0 = {gamma0:g}: not run yet\n")
+            print(f"### mu = {mu:g}, gamma0 = {gamma0:g}: not run yet\n")
             continue
         n = rows[0][2]["params"]["n_particles"]
-        print(f"## mu = {mu:g}, gamma0 = {gamma0:g} (N = {n}, phi 0.87, seed 1)\n")
-        print("Late-cycle means (last half of the cycles) and their sd over those cycles at dt = "
-              f"{DT}; change = against the next faster omega; periodic from = first cycle after "
-              "which every cycle is within the target (G' 1%, G'' 5%, A 5%) of the late median "
-              "(- : not even the last); A median: the late median of A.\n")
-        print("| omega | cycles | particle-steps | " + " | ".join(
-            f"{label} | sd | change | periodic from" for _, label in keys) + " | A median "
-            "| sliding fraction | dr/g0 last |")
-        print("|---|---|---|" + "---|---|---|---|" * len(keys) + "---|---|---|")
+        print(f"### mu = {mu:g}, gamma0 = {gamma0:g} (N = {n}, phi 0.87, seed 1)\n")
+        print("Over the last half of each run's cycles at dt = "
+              f"{DT}: the means of G', G'' and their sd, the median of A/(g0 d0)^2 (and its "
+              "mean and sd); change = of these against the next faster omega; periodic from = "
+              "the first cycle after which every cycle is within the target (G' 1%, G'' 5%, A 5%)"
+              " of the late median (- : not even the last).\n")
+        print("| omega | cycles | particle-steps | G' | sd | change | periodic from | G'' | sd "
+              "| change | periodic from | A/(g0 d0)^2 median | mean | sd | change | periodic from "
+              "| sliding fraction | dr/g0 last |")
+        print("|---|---|---|" + "---|" * 15)
         previous = None
         for omega, cycles, run in rows:
-            means = common.late_means(run)
+            values = typical(run)
             half = run["cycles"][len(run["cycles"]) // 2:]
             cells = [f"{omega:g}", str(cycles), f"{run['steps'] * n:.3g}"]
             for key, _ in keys:
-                values = [c[key] for c in half]
-                sd = statistics.stdev(values) if len(values) > 1 else 0.0
+                series = [c[key] for c in half]
+                sd = statistics.stdev(series) if len(series) > 1 else 0.0
                 periodic = cycles_to_periodic(run, key, common.TARGET[key])
-                cells += [f"{means[key]:.5g}", f"{sd:.2g}",
-                          common.pct(common.relative(means[key], previous[key])) if previous
+                cells.append(f"{values[key]:.5g}")
+                if key == "loop_area":
+                    cells.append(f"{statistics.mean(series):.4g}")
+                cells += [f"{sd:.2g}",
+                          common.pct(common.relative(values[key], previous[key])) if previous
                           else "-", str(periodic) if periodic else "-"]
-            cells += [f"{common.late_median(run, 'loop_area'):.4g}",
-                      f"{statistics.mean(c['sliding_fraction'] for c in half):.3f}",
+            cells += [f"{statistics.mean(c['sliding_fraction'] for c in half):.3f}",
                       f"{run['cycles'][-1]['dr'] / gamma0:.3g}"]
             print("| " + " | ".join(cells) + " |")
-            previous = means
+            previous = values
         # The protocol's errors next to the spread between packings.
         coarse = load(mu, gamma0, SHORT_OMEGA, DT, 1, OMEGA_CYCLES[SHORT_OMEGA])
         coarse = dict(coarse, cycles=coarse["cycles"][:SHORT_CYCLES]) if coarse else None
@@ -145,34 +161,63 @@ def command_report(args):
         samples = [coarse] + [load(mu, gamma0, SHORT_OMEGA, DT, seed, SHORT_CYCLES)
                               for seed in SEEDS[1:]]
         samples = [s for s in samples if s]
-        print(f"\nProtocol errors and the spread between packings (late means of the first "
-              f"{SHORT_CYCLES} cycles at omega {SHORT_OMEGA:g}; the omega row compares the two "
-              "slowest runs above):\n")
+        print(f"\nProtocol errors and the spread between packings (late values as above, of the "
+              f"first {SHORT_CYCLES} cycles at omega {SHORT_OMEGA:g}; the omega row compares the "
+              "two slowest runs above):\n")
         print("| error | " + " | ".join(label for _, label in keys) + " |")
         print("|---|" + "---|" * len(keys))
+        entry = {"mu": mu, "gamma0": gamma0, "slowest": rows[-1][0],
+                 "values": typical(rows[-1][2]),
+                 "periodic": [cycles_to_periodic(rows[0][2], key, common.TARGET[key])
+                              for key, _ in keys]}
         if coarse and fine:
-            a, b = common.late_means(coarse), common.late_means(fine)
+            entry["dt"] = errors(typical(coarse), typical(fine))
             print("| dt 0.05 against 0.025 | " + " | ".join(
-                common.pct(common.relative(a[k], b[k])) for k, _ in keys) + " |")
+                common.pct(entry["dt"][k]) for k, _ in keys) + " |")
         if len(rows) >= 2:
-            a, b = common.late_means(rows[-2][2]), common.late_means(rows[-1][2])
+            entry["omega"] = errors(typical(rows[-2][2]), typical(rows[-1][2]))
+            entry["omegas"] = (rows[-2][0], rows[-1][0])
             print(f"| omega {rows[-2][0]:g} against {rows[-1][0]:g} | " + " | ".join(
-                common.pct(common.relative(a[k], b[k])) for k, _ in keys) + " |")
+                common.pct(entry["omega"][k]) for k, _ in keys) + " |")
         if len(samples) >= 2:
-            means = [common.late_means(s) for s in samples]
+            spread = [typical(s) for s in samples]
             cells, cells_se = [], []
+            entry["spread"] = {}
             for key, _ in keys:
-                values = [m[key] for m in means]
+                values = [m[key] for m in spread]
                 centre = statistics.mean(values)
-                sd = statistics.stdev(values)
-                cells.append(f"{100 * sd / abs(centre):.2f}% (mean {centre:.4g})")
-                cells_se.append(f"{100 * sd / abs(centre) / math.sqrt(len(values)):.2f}%")
-            print(f"| sd between {len(samples)} packings | "
-                  + " | ".join(cells) + " |")
+                sd = statistics.stdev(values) / abs(centre)
+                entry["spread"][key] = sd
+                cells.append(f"{100 * sd:.2f}% (mean {centre:.4g})")
+                cells_se.append(f"{100 * sd / math.sqrt(len(values)):.2f}%")
+            print(f"| sd between {len(samples)} packings | " + " | ".join(cells) + " |")
             print("| standard error of their mean | " + " | ".join(cells_se) + " |")
         print()
+        overview.append(entry)
     if n is None:
         print("regime_study: no runs in " + args.workdir)
+        return
+    print("### Overview\n")
+    print("Per regime: the late values at the slowest omega run; the errors of the protocol (dt: "
+          "0.05 against 0.025; omega: the two slowest runs) next to the sd between packings, "
+          "each as G' / G'' / A; periodic from: at omega = 1e-2 (30 cycles), G' / G'' / A.\n")
+    print("| mu | gamma0 | slowest omega | G' | G'' | A/(g0 d0)^2 | dt error | omega change "
+          "| sd between packings | periodic from |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+
+    def triple(entry, name):
+        if name not in entry:
+            return "-"
+        return " / ".join(common.pct(entry[name][k]).lstrip("+") if name == "spread"
+                          else common.pct(entry[name][k]) for k, _ in keys)
+
+    for e in overview:
+        v = e["values"]
+        omega = (f" ({e['omegas'][0]:g} vs {e['omegas'][1]:g})" if "omegas" in e else "")
+        print(f"| {e['mu']:g} | {e['gamma0']:g} | {e['slowest']:g} | {v['storage_modulus']:.4g} "
+              f"| {v['loss_modulus']:.3g} | {v['loop_area']:.3g} | {triple(e, 'dt')} "
+              f"| {triple(e, 'omega')}{omega} | {triple(e, 'spread')} | "
+              + " / ".join(str(p) if p else "-" for p in e["periodic"]) + " |")
 
 
 def main():
