@@ -177,6 +177,26 @@ def late_mean(run, key):
     return statistics.mean(c[key] for c in half)
 
 
+# The early stop's defaults (params.h EarlyStop) that early_stop_cycle replays.
+EARLY_MODULUS, EARLY_CYCLES = 1e-3, 3
+
+
+def early_stop_cycle(rows, key, gamma0, tolerance):
+    """The cycle at which the engine's early-stop rule (simulation.cc) fires with rows[key] /
+    gamma0 as its displacement measure; None when it does not within the rows (per-cycle dicts
+    with cycle, storage_modulus, loss_modulus and key)."""
+    streak = 0
+    for previous, row in zip(rows, rows[1:]):
+        g1 = abs(row["storage_modulus"])
+        periodic = (row[key] / gamma0 < tolerance
+                    and abs(row["storage_modulus"] - previous["storage_modulus"]) < EARLY_MODULUS * g1
+                    and abs(row["loss_modulus"] - previous["loss_modulus"]) < EARLY_MODULUS * g1)
+        streak = streak + 1 if periodic else 0
+        if streak >= EARLY_CYCLES:
+            return row["cycle"]
+    return None
+
+
 def late_median(run, key):
     """Median over late_mean's cycles: blind to the single cycles in which a rattler's flight
     makes A/(gamma0 d0)^2 spike (docs/accuracy.md, "The phase criterion")."""

@@ -299,7 +299,7 @@ def command_report(args):
                                                         common.late_median(result, "loop_area")]))
         curves[label] = (r, rows, steps[-1], result)
     print("The early stop (simulation.cc: dr/gamma0 below DR, and G', G'' changing by less than "
-          f"{EARLY_MODULUS:g} G' from the cycle before, for {EARLY_CYCLES} cycles in a row) replayed "
+          f"{common.EARLY_MODULUS:g} G' from the cycle before, for {common.EARLY_CYCLES} cycles in a row) replayed "
           "on each run's cycles with the engine's dr, and with the median displacement after "
           "removing the median translation in its place: the cycle it would stop at (- : not "
           "within the run).\n")
@@ -315,9 +315,9 @@ def command_report(args):
         cells = cells[:2] + [cells[6]] + cells[2:6]
         for tolerance in EARLY_DR:
             for key in ("dr", "robust_median"):
-                stop = early_stop_cycle(rows, key, r[3], tolerance)
+                stop = common.early_stop_cycle(rows, key, r[3], tolerance)
                 cells.append(str(stop) if stop else "-")
-        stop = early_stop_cycle(rows, "robust_median", r[3], EARLY_DR[0])
+        stop = common.early_stop_cycle(rows, "robust_median", r[3], EARLY_DR[0])
         late = common.late_means(result)
         late["loop_area"] = common.late_median(result, "loop_area")
         for key, _ in common.QUANTITIES:
@@ -339,28 +339,12 @@ def command_report(args):
         figure(args.figure, curves)
 
 
-# The early stop's defaults (params.h EarlyStop), and the dr tolerances it is replayed with.
-EARLY_MODULUS, EARLY_CYCLES = 1e-3, 3
+# The dr tolerances the early stop is replayed with.
 EARLY_DR = (1e-3, 1e-2)
 
 
 def curves_rows(curves):
     return [(r, rows, result) for r, rows, _, result in curves.values()]
-
-
-def early_stop_cycle(rows, key, gamma0, tolerance):
-    """The cycle at which the engine's early-stop rule fires with rows[key] / gamma0 as its
-    displacement measure; None when it does not within the rows."""
-    streak = 0
-    for previous, row in zip(rows, rows[1:]):
-        g1 = abs(row["storage_modulus"])
-        periodic = (row[key] / gamma0 < tolerance
-                    and abs(row["storage_modulus"] - previous["storage_modulus"]) < EARLY_MODULUS * g1
-                    and abs(row["loss_modulus"] - previous["loss_modulus"]) < EARLY_MODULUS * g1)
-        streak = streak + 1 if periodic else 0
-        if streak >= EARLY_CYCLES:
-            return row["cycle"]
-    return None
 
 
 def figure(path, curves):

@@ -130,11 +130,13 @@ def command_report(args):
               f"{DT}: the means of G', G'' and their sd, the median of A/(g0 d0)^2 (and its "
               "mean and sd); change = of these against the next faster omega; periodic from = "
               "the first cycle after which every cycle is within the target (G' 1%, G'' 5%, A 5%)"
-              " of the late median (- : not even the last).\n")
+              " of the late median (- : not even the last); early stop: the cycle at which the "
+              "engine's early stop (its defaults, dr/g0 below 1e-3, or 1e-2) would end the run "
+              "(- : not within it).\n")
         print("| omega | cycles | particle-steps | G' | sd | change | periodic from | G'' | sd "
               "| change | periodic from | A/(g0 d0)^2 median | mean | sd | change | periodic from "
-              "| sliding fraction | dr/g0 last |")
-        print("|---|---|---|" + "---|" * 15)
+              "| sliding fraction | dr/g0 last | early stop 1e-3 | early stop 1e-2 |")
+        print("|---|---|---|" + "---|" * 17)
         previous = None
         for omega, cycles, run in rows:
             values = typical(run)
@@ -152,6 +154,9 @@ def command_report(args):
                           else "-", str(periodic) if periodic else "-"]
             cells += [f"{statistics.mean(c['sliding_fraction'] for c in half):.3f}",
                       f"{run['cycles'][-1]['dr'] / gamma0:.3g}"]
+            for tolerance in (1e-3, 1e-2):
+                stop = common.early_stop_cycle(run["cycles"], "dr", gamma0, tolerance)
+                cells.append(str(stop) if stop else "-")
             print("| " + " | ".join(cells) + " |")
             previous = values
         # The protocol's errors next to the spread between packings.
