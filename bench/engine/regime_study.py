@@ -25,7 +25,7 @@ import accuracy_study as common
 REGIMES = [(0.1, 1e-2), (0.1, 4e-2), (0.01, 1e-2), (0.01, 4e-2), (1.0, 0.2), (0.1, 1e-4),
            (1.0, 1e-4)]
 # Cycles per omega at dt = 0.05: more where they are cheap, to see the start-up transient.
-OMEGA_CYCLES = {1e-2: 30, 3e-3: 10, 1e-3: 6, 3e-4: 4, 1e-4: 3}
+OMEGA_CYCLES = {1e-2: 30, 3e-3: 10, 1e-3: 6, 3e-4: 4, 1e-4: 2}
 # dt = 0.025 against 0.05, and independent packings (seeds), at one omega over the first
 # SHORT_CYCLES cycles; seed 1 at dt = 0.05 is the first SHORT_CYCLES of its omega run (the same
 # bits: a run is deterministic).
@@ -43,10 +43,10 @@ def packing_path(args, mu, seed):
     return os.path.join(args.workdir, f"packing_N{args.N}_mu{mu:g}_seed{seed}.data")
 
 
-def grid(slowest):
+def grid(slowest, regimes=REGIMES):
     """Every run as (mu, gamma0, omega, dt, seed, cycles)."""
     runs = set()
-    for mu, gamma0 in REGIMES:
+    for mu, gamma0 in regimes:
         for omega, cycles in OMEGA_CYCLES.items():
             if omega >= slowest * (1 - 1e-9):
                 runs.add((mu, gamma0, omega, DT, 1, cycles))
@@ -76,7 +76,8 @@ def cost(run):
 def command_run(args):
     os.makedirs(os.path.join(args.workdir, "runs"), exist_ok=True)
     os.environ["OMP_NUM_THREADS"] = "1"
-    runs = sorted(grid(args.slowest), key=cost)
+    regimes = [tuple(map(float, r.split(":"))) for r in args.regime] or REGIMES
+    runs = sorted(grid(args.slowest, regimes), key=cost)
     for mu, seed in sorted({(r[0], r[4]) for r in runs}):
         common.prepare_packing(args.granrheo, packing_path(args, mu, seed), args.N, mu, seed)
     print(f"{len(runs)} runs, {sum(map(cost, runs)) * args.N:.3g} particle-steps", flush=True)
@@ -230,6 +231,8 @@ def main():
         parser.add_argument("--N", type=int, default=1000)
         parser.add_argument("--slowest", type=float, default=3e-4,
                             help="the smallest omega to run (from 1e-2, 3e-3, 1e-3, 3e-4, 1e-4)")
+        parser.add_argument("--regime", action="append", default=[], metavar="MU:GAMMA0",
+                            help="run only these regimes (repeatable; default: all)")
 
     common.study_main(__doc__, command_run, command_report, "/tmp/granrheo-regimes", 2,
                       add_arguments)
