@@ -31,6 +31,8 @@ OMEGA_CYCLES = {1e-2: 30, 3e-3: 10, 1e-3: 6, 3e-4: 4, 1e-4: 2}
 # bits: a run is deterministic).
 SHORT_OMEGA, SHORT_CYCLES = 1e-2, 15
 SEEDS = [1, 2, 3, 4]
+# The regimes still in their start-up transient after 30 cycles at omega = 1e-2: run longer there.
+LONG_REGIMES, LONG_CYCLES = [(0.1, 1e-2), (0.1, 4e-2)], 100
 DT = 0.05
 FINE_DT = 0.025
 
@@ -53,6 +55,8 @@ def grid(slowest, regimes=REGIMES):
         runs.add((mu, gamma0, SHORT_OMEGA, FINE_DT, 1, SHORT_CYCLES))
         for seed in SEEDS[1:]:
             runs.add((mu, gamma0, SHORT_OMEGA, DT, seed, SHORT_CYCLES))
+        if (mu, gamma0) in LONG_REGIMES:
+            runs.add((mu, gamma0, SHORT_OMEGA, DT, 1, LONG_CYCLES))
     return runs
 
 
@@ -203,6 +207,27 @@ def command_report(args):
     if n is None:
         print("regime_study: no runs in " + args.workdir)
         return
+    print(f"### {LONG_CYCLES} cycles at omega = {SHORT_OMEGA:g}\n")
+    print("Where 30 cycles did not reach the periodic state: the late values (last half of the "
+          f"{LONG_CYCLES} cycles, as above) and the first cycle from which every cycle is "
+          "within the target of the late median.\n")
+    print("| mu | gamma0 | G' | periodic from | G'' | periodic from | A/(g0 d0)^2 | periodic from "
+          "| G' at cycles 10, 30, 50, 70, 100 |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for mu, gamma0 in LONG_REGIMES:
+        run = load(mu, gamma0, SHORT_OMEGA, DT, 1, LONG_CYCLES)
+        if not run:
+            print(f"| {mu:g} | {gamma0:g} | (not run yet) |||||||")
+            continue
+        values = typical(run)
+        cells = [f"{mu:g}", f"{gamma0:g}"]
+        for key, _ in keys:
+            periodic = cycles_to_periodic(run, key, common.TARGET[key])
+            cells += [f"{values[key]:.5g}", str(periodic) if periodic else "-"]
+        cells.append(", ".join(f"{run['cycles'][k - 1]['storage_modulus']:.4g}"
+                               for k in (10, 30, 50, 70, 100)))
+        print("| " + " | ".join(cells) + " |")
+    print()
     print("### Overview\n")
     print("Per regime: the late values at the slowest omega run; the errors of the protocol (dt: "
           "0.05 against 0.025; omega: the two slowest runs) next to the sd between packings, "
