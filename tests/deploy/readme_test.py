@@ -84,8 +84,11 @@ with tempfile.TemporaryDirectory(prefix="granrheo-readme-") as folder:
     (work / "build").symlink_to(build_dir)
     (work / "home").mkdir()
     script = ["set -euo pipefail",
-              # Stop what the blocks left running in the background, by PID.
-              "trap 'status=$?; for pid in $(jobs -p); do kill $pid 2>/dev/null; done; wait; exit $status' EXIT"]
+              # Stop what the blocks left running in the background, by PID. A job that ended
+              # by itself between `jobs -p` and `kill` makes kill fail: `|| true`, or errexit
+              # would end the trap with status 1 after every command had passed.
+              "trap 'status=$?; for pid in $(jobs -p); do kill $pid 2>/dev/null || true; done; "
+              "wait; exit $status' EXIT"]
     ordered = [b for b in blocks if b[0] == "setup"] + [b for b in blocks if b[0] is None]
     for _, line, text in ordered:
         script.append(f"echo {shlex.quote(f'+++ README.md:{line}')}")
