@@ -39,3 +39,6 @@ read -r -a protocol_flags <<<"${GRANRHEO_LOCAL_FLAGS:---N 1000 --omega 1e-3 --cy
 echo
 echo "setup: done. The sweep is stored in $(pwd -P)/granrheo.db; read it again with"
 echo "  ${build_dir}/client/granrheo status --db granrheo.db"
+echo "This was a smoke test: 3 cycles are a start-up transient, so its A and phase mean nothing"
+echo "yet. Numbers that do need the periodic state (docs/accuracy.md, \"Regimes\"), e.g.:"
+echo "  ${build_dir}/client/granrheo local --mu 0.1,1 --gamma0 1e-3,1e-2 --omega 1e-2 --cycles 80"
