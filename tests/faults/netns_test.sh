@@ -54,7 +54,12 @@ cleanup() {
   local status=$?
   for pid in "${children[@]}"; do kill -9 "${pid}" 2>/dev/null || true; done
   for pid in "${children[@]}"; do wait "${pid}" 2>/dev/null || true; done
-  for ns in "${made_namespaces[@]}"; do ip netns del "${ns}" 2>/dev/null || true; done
+  # Whatever still runs inside a namespace (a namespace outlives `ip netns del` while a
+  # process is in it), then the namespaces.
+  for ns in "${made_namespaces[@]}"; do
+    ip netns pids "${ns}" 2>/dev/null | xargs -r kill -9 2>/dev/null || true
+    ip netns del "${ns}" 2>/dev/null || true
+  done
   if ((status != 0 && status != 77)); then
     for log in "${work}"/*.log; do
       [[ -f "${log}" ]] || continue
@@ -106,9 +111,11 @@ client() {
   in_ns "${ns_client}" "${client_bin}" "$@" --server "${address}" \
     --token-file "${work}/client.token" --tls-ca "${work}/cert.pem"
 }
+# Background programs start through `ip netns exec` itself, not a shell function: it execs the
+# program in place, so $! is the program's pid and the cleanup's kill reaches it.
 start_worker() {
   local ns=$1 name=$2
-  in_ns "${ns}" "${worker_bin}" --server "${address}" --token-file "${work}/worker.token" \
+  ip netns exec "${ns}" "${worker_bin}" --server "${address}" --token-file "${work}/worker.token" \
     --tls-ca "${work}/cert.pem" --jobs 1 --checkpoint-every 1 --worker-id "${name}" \
     >"${work}/${name}.log" 2>&1 &
   children+=($!)
@@ -144,7 +151,7 @@ if in_ns "${ns_server}" "${server_bin}" --db "${work}/refused.db" --listen "${ad
 fi
 echo "ok: a plaintext server on ${address} refuses to start"
 
-in_ns "${ns_server}" "${server_bin}" --db "${work}/granrheo.db" --listen "${address}" \
+ip netns exec "${ns_server}" "${server_bin}" --db "${work}/granrheo.db" --listen "${address}" \
   --client-token-file "${work}/client.token" --worker-token-file "${work}/worker.token" \
   --tls-cert "${work}/cert.pem" --tls-key "${work}/key.pem" --lease-seconds 3 \
   >"${work}/server.log" 2>&1 &
