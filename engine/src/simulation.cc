@@ -12,6 +12,7 @@
 #include "compensated_sum.h"
 #include "dynamics.h"
 #include "granrheo/engine/errors.h"
+#include "granrheo/engine/limits.h"
 #include "observables.h"
 #include "preparation.h"
 #include "serialization.h"
@@ -224,7 +225,8 @@ void Simulation::State::start(const Packing& packing) {
                                                   std::to_string(params.n_particles));
   }
   const double period = 2.0 * std::numbers::pi / params.omega;
-  steps_per_cycle = static_cast<int64_t>(std::ceil(period / params.dt));
+  // The same operations as limits::steps_per_cycle, so the bound checked is the count run.
+  steps_per_cycle = static_cast<int64_t>(limits::steps_per_cycle(params.omega, params.dt));
   dt = period / static_cast<double>(steps_per_cycle);
   dynamics =
       detail::Dynamics(packing, detail::ContactCoefficients::from(params), detail::kShearSkin);

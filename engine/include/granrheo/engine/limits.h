@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <numbers>
 #include <string>
 #include <vector>
 
@@ -76,12 +77,12 @@ inline constexpr int kMaxCycles = 100'000;
 //
 // Steps of one cycle: the engine runs ceil(T / dt) steps of T / ceil(T / dt), T = 2 pi / omega.
 inline double steps_per_cycle(double omega, double dt) {
-  return std::ceil(2.0 * 3.14159265358979323846 / omega / dt);
+  return std::ceil(2.0 * std::numbers::pi / omega / dt);
 }
 // 1e10 steps per cycle: omega >= 1.3e-8 at dt = 0.05.
 inline constexpr double kMaxStepsPerCycle = 1e10;
 // The smallest omega whose cycle fits kMaxStepsPerCycle steps of dt.
-inline double min_omega(double dt) { return 2.0 * 3.14159265358979323846 / dt / kMaxStepsPerCycle; }
+inline double min_omega(double dt) { return 2.0 * std::numbers::pi / dt / kMaxStepsPerCycle; }
 // Compression steps of the preparation: one compression per phi_step from phi_initial up to
 // phi, each followed by steps_per_compression steps (a compression with none still costs a
 // rescale, counted as one).
