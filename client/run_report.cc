@@ -145,6 +145,7 @@ nlohmann::json result_to_json(const engine::Params& params, const engine::JobRes
       {"loop_area", result.loop_area},
       {"diffusion", optional_number(result.diffusion)},
       {"reversible", result.reversible},
+      {"phase", engine::to_string(engine::phase_verdict(result))},
       {"dr_over_gamma0", result.dr_over_gamma0},
       {"early_stopped", result.early_stopped},
       {"cycles_saved", result.cycles_saved},
@@ -185,9 +186,12 @@ void write_result_text(std::ostream& out, const engine::Params& params,
   line("dr/gamma0 (last cycle)", format_readable(result.dr_over_gamma0) + " d0");
   line("D", result.diffusion ? format_readable(*result.diffusion) + " d0^2 per cycle"
                              : std::string("- (needs MSD up to 100 cycles past --msd-reference)"));
-  line("phase", result.reversible
-                    ? std::string("reversible (dr/gamma0 < 0.01 d0 and D < 1e-5 or unavailable)")
-                    : std::string("irreversible"));
+  const engine::Verdict verdict = engine::phase_verdict(result);
+  line("phase", std::string(engine::to_string(verdict)) +
+                    (verdict == engine::Verdict::kUnknown
+                         ? " (D needs --cycles >= --msd-reference + 100; dr alone cannot tell a "
+                           "periodic state from a transient)"
+                         : " (reversible: dr/gamma0 < 0.01 d0 and D < 1e-5)"));
   if (result.early_stopped) {
     line("early stop",
          "periodic state reached; " + std::to_string(result.cycles_saved) + " cycles not run");

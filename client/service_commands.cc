@@ -198,9 +198,8 @@ void add_results(CLI::App& app) {
   });
 }
 
-void add_cycles(CLI::App& app) {
-  auto flags = std::make_shared<CommonFlags>();
-  CLI::App* command = app.add_subcommand("cycles", "per-cycle observables of one job of a sweep");
+// The sweep and the grid point of one of its jobs, and the connection (cycles, trajectories).
+void add_job_options(CLI::App* command, CommonFlags* flags) {
   command->add_option("sweep", flags->sweep_id, "sweep id")->required();
   command->add_option("--mu", flags->mu, "the job's mu")->required();
   command->add_option("--gamma0", flags->gamma0, "the job's gamma0")->required();
@@ -208,18 +207,69 @@ void add_cycles(CLI::App& app) {
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   flags->connection.add_to(command);
+}
+
+// The request naming the job that add_job_options selected (CyclesRequest, TrajectoriesRequest).
+template <class Request>
+Request job_request(const CommonFlags& flags) {
+  Request request;
+  request.set_sweep_id(flags.sweep_id);
+  request.set_mu(flags.mu);
+  request.set_gamma0(flags.gamma0);
+  request.set_sample(flags.sample);
+  return request;
+}
+
+void add_cycles(CLI::App& app) {
+  auto flags = std::make_shared<CommonFlags>();
+  CLI::App* command = app.add_subcommand("cycles", "per-cycle observables of one job of a sweep");
+  add_job_options(command, flags.get());
   add_format_option(command, &flags->format);
   command->callback([flags] {
-    v1::CyclesRequest request;
-    request.set_sweep_id(flags->sweep_id);
-    request.set_mu(flags->mu);
-    request.set_gamma0(flags->gamma0);
-    request.set_sample(flags->sample);
+    const auto request = job_request<v1::CyclesRequest>(*flags);
     ServiceConnection connection(flags->connection);
     v1::CyclesResponse response;
     check_rpc(connection.stub().Cycles(connection.unary_context().get(), request, &response),
               "cycles " + flags->sweep_id);
     write_table(cycles_table(response, flags->format == OutputFormat::kTable), flags->format);
+  });
+}
+
+// One row per sample of a traced particle: its non-affine trajectory x~ = x - gamma y, y~ = y
+// (unwrapped, d0) at time t (t0), over the job's last two cycles.
+Table trajectories_table(const v1::TrajectoriesResponse& response, bool readable) {
+  Table table({"particle", "t", "x", "y"});
+  for (const v1::Trajectory& trajectory : response.trajectories()) {
+    for (const v1::TrajectorySample& sample : trajectory.samples()) {
+      table.add_row({std::to_string(trajectory.particle()), format_number(sample.t(), readable),
+                     format_number(sample.x(), readable), format_number(sample.y(), readable)});
+    }
+  }
+  return table;
+}
+
+void add_trajectories(CLI::App& app) {
+  auto flags = std::make_shared<CommonFlags>();
+  CLI::App* command = app.add_subcommand(
+      "trajectories",
+      "non-affine trajectories x~, y~ (d0) against t (t0) of the particles a job traced "
+      "(submit --trajectory-particles) over its last two cycles: one row per sample");
+  add_job_options(command, flags.get());
+  add_format_option(command, &flags->format);
+  command->callback([flags] {
+    const auto request = job_request<v1::TrajectoriesRequest>(*flags);
+    ServiceConnection connection(flags->connection);
+    v1::TrajectoriesResponse response;
+    check_rpc(
+        connection.stub().Trajectories(connection.unary_context().get(), request, &response),
+        "trajectories " + flags->sweep_id);
+    if (response.trajectories_size() == 0) {
+      std::fprintf(stderr,
+                   "the job traced no particle (submit --trajectory-particles) or has not "
+                   "finished\n");
+    }
+    write_table(trajectories_table(response, flags->format == OutputFormat::kTable),
+                flags->format);
   });
 }
 
@@ -265,21 +315,65 @@ void write_table(const Table& table, OutputFormat format) {
   std::cout.flush();
 }
 
+namespace {
+
+// "mean ± se" with the standard error to two significant digits; the mean alone with one
+// sample; "" with none.
+std::string estimate_text(const v1::Estimate* estimate, int samples) {
+  if (!estimate) return "";
+  std::string text = format_readable(estimate->mean(), 5);
+  if (samples > 1) text += " ± " + format_readable(estimate->standard_error(), 2);
+  return text;
+}
+
+// What a reader needs first, in under 100 columns: the grid point, the samples, the three
+// observables with their standard errors, the phase. `failed` only when a sample failed.
+Table readable_results_table(const v1::ResultsResponse& results) {
+  bool any_failed = false;
+  for (const v1::ResultRow& row : results.rows()) any_failed |= row.failed_samples() > 0;
+  std::vector<std::string> columns{"mu", "gamma0", "n", "G' (kn)", "G'' (kn)", "A/(g0 d0)^2",
+                                   "phase"};
+  if (any_failed) columns.push_back("failed");
+  Table table(columns);
+  for (const v1::ResultRow& row : results.rows()) {
+    const bool has_samples = row.samples() > 0;
+    std::vector<std::string> cells{format_readable(row.mu()), format_readable(row.gamma0()),
+                                   std::to_string(row.samples()),
+                                   estimate_text(has_samples ? &row.storage_modulus() : nullptr,
+                                                 row.samples()),
+                                   estimate_text(has_samples ? &row.loss_modulus() : nullptr,
+                                                 row.samples()),
+                                   estimate_text(has_samples ? &row.loop_area() : nullptr,
+                                                 row.samples()),
+                                   row.phase()};
+    if (any_failed) cells.push_back(std::to_string(row.failed_samples()));
+    table.add_row(std::move(cells));
+  }
+  return table;
+}
+
+}  // namespace
+
 Table results_table(const v1::ResultsResponse& results, bool readable) {
+  if (readable) return readable_results_table(results);
   Table table({"mu", "gamma0", "samples", "storage_modulus", "storage_modulus_se", "loss_modulus",
                "loss_modulus_se", "loop_area", "loop_area_se", "storage_ratio", "storage_ratio_se",
-               "diffusion", "diffusion_se", "reversible", "reversible_samples", "failed_samples"});
+               "diffusion", "diffusion_se", "phase", "reversible", "reversible_samples",
+               "irreversible_samples", "unknown_samples", "failed_samples"});
   for (const v1::ResultRow& row : results.rows()) {
     std::vector<std::string> cells{format_exact(row.mu()), format_exact(row.gamma0()),
                                    std::to_string(row.samples())};
     const bool has_samples = row.samples() > 0;
-    add_estimate(&cells, has_samples ? &row.storage_modulus() : nullptr, readable);
-    add_estimate(&cells, has_samples ? &row.loss_modulus() : nullptr, readable);
-    add_estimate(&cells, has_samples ? &row.loop_area() : nullptr, readable);
-    add_estimate(&cells, row.has_storage_ratio() ? &row.storage_ratio() : nullptr, readable);
-    add_estimate(&cells, row.has_diffusion() ? &row.diffusion() : nullptr, readable);
+    add_estimate(&cells, has_samples ? &row.storage_modulus() : nullptr, false);
+    add_estimate(&cells, has_samples ? &row.loss_modulus() : nullptr, false);
+    add_estimate(&cells, has_samples ? &row.loop_area() : nullptr, false);
+    add_estimate(&cells, row.has_storage_ratio() ? &row.storage_ratio() : nullptr, false);
+    add_estimate(&cells, row.has_diffusion() ? &row.diffusion() : nullptr, false);
+    cells.push_back(row.phase());
     cells.push_back(has_samples ? (row.reversible() ? "1" : "0") : "");
     cells.push_back(std::to_string(row.reversible_samples()));
+    cells.push_back(std::to_string(row.irreversible_samples()));
+    cells.push_back(std::to_string(row.unknown_samples()));
     cells.push_back(std::to_string(row.failed_samples()));
     table.add_row(std::move(cells));
   }
@@ -333,6 +427,7 @@ void add_service_commands(CLI::App& app) {
   add_watch(app);
   add_results(app);
   add_cycles(app);
+  add_trajectories(app);
   add_cancel(app);
   add_local_command(app);
 }

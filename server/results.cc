@@ -4,6 +4,8 @@
 #include <map>
 #include <utility>
 
+#include "granrheo/engine/phase.h"
+
 namespace granrheo::server {
 
 namespace {
@@ -57,7 +59,7 @@ std::vector<v1::ResultRow> aggregate_results(const v1::SweepSpec& spec,
       row.set_mu(spec.mu(m));
       row.set_gamma0(spec.gamma0(g));
       std::vector<double> storage, loss, area, ratio, diffusion;
-      int reversible = 0, failed = 0;
+      int reversible = 0, irreversible = 0, unknown = 0, failed = 0;
       for (const SampleOutcome* outcome : points[{m, g}]) {
         if (outcome->state == v1::FAILED) ++failed;
         if (outcome->state != v1::DONE || !outcome->summary) continue;
@@ -66,7 +68,19 @@ std::vector<v1::ResultRow> aggregate_results(const v1::SweepSpec& spec,
         loss.push_back(summary.loss_modulus());
         area.push_back(summary.loop_area());
         if (summary.has_diffusion()) diffusion.push_back(summary.diffusion());
-        if (summary.reversible()) ++reversible;
+        const std::optional<double> d =
+            summary.has_diffusion() ? std::optional<double>(summary.diffusion()) : std::nullopt;
+        switch (engine::classify_phase(summary.dr_over_gamma0(), d)) {
+          case engine::Verdict::kReversible:
+            ++reversible;
+            break;
+          case engine::Verdict::kIrreversible:
+            ++irreversible;
+            break;
+          case engine::Verdict::kUnknown:
+            ++unknown;
+            break;
+        }
         const auto linear = linear_modulus.find({m, outcome->sample});
         if (linear != linear_modulus.end() && linear->second != 0) {
           ratio.push_back(summary.storage_modulus() / linear->second);
@@ -75,7 +89,16 @@ std::vector<v1::ResultRow> aggregate_results(const v1::SweepSpec& spec,
       row.set_samples(static_cast<int>(storage.size()));
       row.set_failed_samples(failed);
       row.set_reversible_samples(reversible);
-      row.set_reversible(!storage.empty() && reversible == static_cast<int>(storage.size()));
+      row.set_irreversible_samples(irreversible);
+      row.set_unknown_samples(unknown);
+      const int finished = static_cast<int>(storage.size());
+      row.set_reversible(finished > 0 && reversible == finished);
+      if (finished > 0) {
+        row.set_phase(reversible == finished     ? "reversible"
+                      : irreversible == finished ? "irreversible"
+                      : unknown == finished      ? "unknown"
+                                                 : "mixed");
+      }
       if (!storage.empty()) {
         *row.mutable_storage_modulus() = estimate(storage);
         *row.mutable_loss_modulus() = estimate(loss);

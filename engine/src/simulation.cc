@@ -118,9 +118,6 @@ constexpr int64_t kStopCheckInterval = 2048;
 // Steps between force evaluations with diagnostics (overlap check); cycle ends always have them
 // (the stored energy needs the spring energy).
 constexpr int64_t kDiagnosticsInterval = 16;
-// SPEC.md "Reversible phase".
-constexpr double kReversibleDrOverGamma0 = 0.01;
-constexpr double kReversibleDiffusion = 1e-5;
 
 uint64_t fnv1a(std::string_view bytes) {
   uint64_t hash = 1469598103934665603ULL;
@@ -362,7 +359,7 @@ void Simulation::State::update_result() {
   result.dr_over_gamma0 = last.dr / params.gamma0;
   // D needs MSD at n0 + 100 cycles; shorter runs report none (docs/engine.md).
   result.diffusion = detail::diffusion_coefficient(result.cycles, params.msd_reference_cycle);
-  result.reversible = phase_verdict(result) != Verdict::kIrreversible;
+  result.reversible = phase_verdict(result) == Verdict::kReversible;
   result.steps = static_cast<int64_t>(cycles_done) * steps_per_cycle;
   // Once per finished cycle (finish_cycle): a running sum, in the order a full re-sum would add.
   result.wall_seconds += last.wall_seconds;
@@ -405,21 +402,7 @@ std::optional<double> diffusion_coefficient(const std::vector<CycleObservables>&
 }  // namespace detail
 
 Verdict phase_verdict(const JobResult& result) {
-  if (!(result.dr_over_gamma0 < kReversibleDrOverGamma0)) return Verdict::kIrreversible;
-  if (!result.diffusion) return Verdict::kUnknown;
-  return *result.diffusion < kReversibleDiffusion ? Verdict::kReversible : Verdict::kIrreversible;
-}
-
-const char* to_string(Verdict verdict) {
-  switch (verdict) {
-    case Verdict::kReversible:
-      return "reversible";
-    case Verdict::kIrreversible:
-      return "irreversible";
-    case Verdict::kUnknown:
-      break;
-  }
-  return "unknown";
+  return classify_phase(result.dr_over_gamma0, result.diffusion);
 }
 
 Simulation::Simulation() : state_(std::make_unique<State>()) {}

@@ -150,6 +150,9 @@ TEST_F(RunCommand, JsonHasTheKeysOfIssueTwo) {
     EXPECT_TRUE(result.contains(key)) << key;
   }
   EXPECT_EQ(result["params"]["n_particles"], 64);
+  // Two cycles give no D: the phase is a value, "unknown", and not reversible or irreversible.
+  EXPECT_EQ(result["phase"], "unknown");
+  EXPECT_EQ(result["reversible"], false);
   EXPECT_EQ(result["params"]["mu"], 0.5);
   EXPECT_EQ(result["params"]["contact_law"], "paper");
   ASSERT_EQ(result["cycles"].size(), 2u);

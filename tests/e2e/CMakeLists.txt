@@ -31,3 +31,11 @@ if(TARGET granrheo-server AND TARGET granrheo-worker AND TARGET granrheo)
     GRANRHEO_SHEAR_LMP="${PROJECT_SOURCE_DIR}/bench/engine/shear.lmp")
   add_dependencies(lammps_crosscheck_test granrheo)
 endif()
+
+# The paper-reproduction driver (bench/reproduction) on its tiny preset through `granrheo local`.
+if(TARGET granrheo)
+  add_test(NAME reproduction.tiny
+           COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/e2e/reproduction_tiny_test.py
+                   ${PROJECT_SOURCE_DIR} $<TARGET_FILE:granrheo>)
+  set_tests_properties(reproduction.tiny PROPERTIES LABELS "e2e;reproduction" TIMEOUT 600)
+endif()

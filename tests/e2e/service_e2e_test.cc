@@ -278,5 +278,50 @@ TEST_F(ServiceEndToEnd, WorkersAndTheCliReachATlsServerWithItsCertificate) {
   EXPECT_EQ(plaintext.exit_code, 4) << plaintext.err;
 }
 
+TEST_F(ServiceEndToEnd, TrajectoriesAndThePhaseOfAShortRunReachTheCli) {
+  start_server();
+  start_worker("traj");
+  const std::vector<std::string> traced{"--trajectory-particles", "0,3",
+                                        "--trajectory-samples", "10"};
+  const std::string sweep = submit(concat(
+      concat({"--mu", "0.5", "--gamma0", "0.01,0.2", "--cycles", "2"}, kFastProtocol), traced));
+  watch_to_the_end(sweep);
+
+  // The stored trajectories are `granrheo run`'s, sample for sample: 2 particles x 2 cycles x
+  // 10 samples, one row each.
+  const CommandResult fetched =
+      cli({"trajectories", sweep, "--mu", "0.5", "--gamma0", "0.01", "--format", "json"});
+  ASSERT_EQ(fetched.exit_code, 0) << fetched.err;
+  const json rows = json::parse(fetched.out);
+  ASSERT_EQ(rows.size(), 40u);
+  const json local =
+      json::parse(run_locally(0.5, 0.01, 1, concat(concat(kFastProtocol, {"--cycles", "2"}), traced)));
+  ASSERT_EQ(local["trajectories"].size(), 2u);
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const json& trajectory = local["trajectories"][i / 20];
+    EXPECT_EQ(rows[i]["particle"], trajectory["particle"]);
+    EXPECT_EQ(rows[i]["t"].get<double>(), trajectory["t"][i % 20].get<double>()) << i;
+    EXPECT_EQ(rows[i]["x"].get<double>(), trajectory["x"][i % 20].get<double>()) << i;
+    EXPECT_EQ(rows[i]["y"].get<double>(), trajectory["y"][i % 20].get<double>()) << i;
+  }
+
+  // Two cycles give no D: the phase is "unknown" at both amplitudes, not "irreversible" for the
+  // start-up transient's large dr, in the JSON and in the table.
+  for (const json& row : results_json(sweep)) {
+    EXPECT_EQ(row["phase"], "unknown") << row.dump();
+    EXPECT_EQ(row["unknown_samples"], 1);
+    EXPECT_EQ(row["reversible"], 0);
+  }
+  const CommandResult table = cli({"results", sweep});
+  ASSERT_EQ(table.exit_code, 0) << table.err;
+  std::istringstream lines(table.out);
+  int data_lines = 0;
+  for (std::string line; std::getline(lines, line);) {
+    EXPECT_LE(line.size(), 100u) << "the default table fits 100 columns: " << line;
+    if (line.find("unknown") != std::string::npos) ++data_lines;
+  }
+  EXPECT_EQ(data_lines, 2) << table.out;
+}
+
 }  // namespace
 }  // namespace granrheo::e2e

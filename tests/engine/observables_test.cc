@@ -155,7 +155,8 @@ TEST(Displacements, FreeDisksThroughBothWrapsGiveTheAnalyticDrAndLoopArea) {
     }
     std::printf("measured free-disk dr %.12g (exact %.12g), loop area %.12g (exact %.12g)\n",
                 result.cycles.back().dr, step, result.cycles.back().loop_area_raw, area);
-    EXPECT_EQ(phase_verdict(result), Verdict::kIrreversible);
+    // Four cycles give no D: however large dr is, the phase is unknown, not irreversible.
+    EXPECT_EQ(phase_verdict(result), Verdict::kUnknown);
     EXPECT_FALSE(result.reversible);
   }
 }
@@ -195,8 +196,9 @@ TEST(Verdict, ThresholdsAndTheUnknownCase) {
   result.dr_over_gamma0 = 0.01;
   result.diffusion = 0.0;
   EXPECT_EQ(phase_verdict(result), Verdict::kIrreversible);
+  result.dr_over_gamma0 = 0.5;  // a start-up transient's dr, without D
   result.diffusion.reset();
-  EXPECT_EQ(phase_verdict(result), Verdict::kIrreversible);  // dr alone settles this one
+  EXPECT_EQ(phase_verdict(result), Verdict::kUnknown);  // a large dr alone settles nothing
   EXPECT_STREQ(to_string(Verdict::kUnknown), "unknown");
   EXPECT_STREQ(to_string(Verdict::kReversible), "reversible");
   EXPECT_STREQ(to_string(Verdict::kIrreversible), "irreversible");
@@ -221,7 +223,7 @@ TEST(Verdict, SlowFreeDisksAroundTheDiffusionThreshold) {
       if (cycles == n0 + 99) {
         EXPECT_FALSE(result.diffusion.has_value());
         EXPECT_EQ(phase_verdict(result), Verdict::kUnknown);
-        EXPECT_TRUE(result.reversible);
+        EXPECT_FALSE(result.reversible);  // reversible only when the verdict is
       } else {
         ASSERT_TRUE(result.diffusion.has_value());
         EXPECT_NEAR(*result.diffusion, d, 1e-6 * d);

@@ -509,10 +509,10 @@ TEST(Observables, MsdTrajectoriesAndVerdict) {
   EXPECT_EQ(*result.cycles[0].msd, 0.0);  // the reference cycle itself
   EXPECT_GT(*result.cycles[2].msd, 0.0);
   EXPECT_FALSE(result.diffusion.has_value());  // needs n0 + 100 cycles
-  // Three cycles give no D, but dr / gamma0 (0.2 in these first cycles at omega 0.1) settles
-  // the phase without it (observables_test checks the verdict's thresholds and "unknown").
+  // Three cycles give no D, and dr / gamma0 (0.2 in these first cycles at omega 0.1) is the
+  // start-up transient's: the phase is unknown (observables_test checks the thresholds).
   EXPECT_GT(result.dr_over_gamma0, 0.01);
-  EXPECT_EQ(phase_verdict(result), Verdict::kIrreversible);
+  EXPECT_EQ(phase_verdict(result), Verdict::kUnknown);
   EXPECT_FALSE(result.reversible);
   EXPECT_DOUBLE_EQ(result.dr_over_gamma0, result.cycles.back().dr / params.gamma0);
   ASSERT_EQ(result.trajectories.size(), 2u);

@@ -77,18 +77,56 @@ TEST(Results, RatioSkipsSamplesWhoseLinearJobIsNotDone) {
   EXPECT_DOUBLE_EQ(rows[1].storage_ratio().mean(), 0.5) << "sample 1 has no G'_0";
 }
 
-TEST(Results, ReversibleOnlyWhenEverySampleIsAndDiffusionAveragesThoseThatHaveIt) {
-  const auto spec = testing::small_sweep({0.5}, {0.04}, 3);
-  auto a = done(0.5, 0.04, 0, 1.0, 0, true);
-  auto b = done(0.5, 0.04, 1, 1.0, 0, false);
+TEST(Results, PhasePerSampleFromDrAndDiffusionAndUnknownWithoutD) {
+  // Three samples: dr/gamma0 and D both below SPEC.md's thresholds (reversible); D above
+  // (irreversible); a large dr but no D, as after a few cycles of start-up (unknown). The
+  // summaries' own `reversible` flags are ignored: the verdict comes from dr and D.
+  const auto spec = testing::small_sweep({0.5}, {0.04, 0.1}, 3);
+  auto a = done(0.5, 0.04, 0, 1.0, 0, false);
+  auto b = done(0.5, 0.04, 1, 1.0, 0, true);
   auto c = done(0.5, 0.04, 2, 1.0, 0, true);
+  a.summary->set_dr_over_gamma0(0.005);
   a.summary->set_diffusion(1e-6);
-  b.summary->set_diffusion(3e-6);
-  const auto rows = aggregate_results(spec, {a, b, c});
-  EXPECT_EQ(rows[0].reversible_samples(), 2);
+  b.summary->set_dr_over_gamma0(0.005);
+  b.summary->set_diffusion(3e-5);
+  c.summary->set_dr_over_gamma0(0.5);
+  auto d = done(0.5, 0.1, 0, 1.0, 0, false);
+  d.summary->set_dr_over_gamma0(0.001);
+  d.summary->set_diffusion(1e-7);
+  auto e = d;
+  e.sample = 1;
+  const auto rows = aggregate_results(spec, {a, b, c, d, e});
+  EXPECT_EQ(rows[0].reversible_samples(), 1);
+  EXPECT_EQ(rows[0].irreversible_samples(), 1);
+  EXPECT_EQ(rows[0].unknown_samples(), 1);
+  EXPECT_EQ(rows[0].phase(), "mixed");
   EXPECT_FALSE(rows[0].reversible());
   ASSERT_TRUE(rows[0].has_diffusion());
-  EXPECT_DOUBLE_EQ(rows[0].diffusion().mean(), 2e-6);
+  EXPECT_DOUBLE_EQ(rows[0].diffusion().mean(), 1.55e-5);  // over the samples that have D
+  EXPECT_EQ(rows[1].phase(), "reversible");
+  EXPECT_TRUE(rows[1].reversible());
+  EXPECT_EQ(rows[1].reversible_samples(), 2);
+}
+
+TEST(Results, PhaseOfARowWhereEverySampleAgrees) {
+  const auto spec = testing::small_sweep({0.5}, {0.04, 0.1, 0.2}, 2);
+  std::vector<SampleOutcome> outcomes;
+  for (int sample = 0; sample < 2; ++sample) {
+    auto unknown = done(0.5, 0.04, sample, 1.0);  // no D: a large dr settles nothing
+    unknown.summary->set_dr_over_gamma0(0.3);
+    auto irreversible = done(0.5, 0.1, sample, 1.0);
+    irreversible.summary->set_dr_over_gamma0(0.3);
+    irreversible.summary->set_diffusion(1e-3);
+    outcomes.push_back(unknown);
+    outcomes.push_back(irreversible);
+  }
+  const auto rows = aggregate_results(spec, outcomes);
+  EXPECT_EQ(rows[0].phase(), "unknown");
+  EXPECT_EQ(rows[0].unknown_samples(), 2);
+  EXPECT_EQ(rows[1].phase(), "irreversible");
+  EXPECT_EQ(rows[1].irreversible_samples(), 2);
+  EXPECT_EQ(rows[2].phase(), "") << "no finished sample: no verdict";
+  EXPECT_FALSE(rows[2].reversible());
 }
 
 }  // namespace

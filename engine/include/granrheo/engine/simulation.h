@@ -18,6 +18,7 @@
 
 #include "granrheo/engine/packing.h"
 #include "granrheo/engine/params.h"
+#include "granrheo/engine/phase.h"
 
 namespace granrheo::engine {
 
@@ -65,7 +66,7 @@ struct JobResult {
   double loop_area = 0.0;
   std::optional<double> diffusion;  // D in d0^2 per cycle, when the run is long enough
   double dr_over_gamma0 = 0.0;      // last cycle's dr / gamma0
-  bool reversible = false;          // phase_verdict(*this) != kIrreversible
+  bool reversible = false;          // phase_verdict(*this) == kReversible
   bool early_stopped = false;
   int cycles_saved = 0;  // cycles not run thanks to the early stop
   int64_t steps = 0;
@@ -75,12 +76,8 @@ struct JobResult {
   std::vector<Trajectory> trajectories;
 };
 
-// SPEC.md's phase: reversible when dr/gamma0 in the last cycle < 0.01 d0 and D < 1e-5.
-// kUnknown: dr/gamma0 < 0.01 but the run is too short for D (fewer than n0 + 100 cycles).
-// JobResult::reversible counts kUnknown as reversible (dr alone decides without D).
-enum class Verdict { kReversible, kIrreversible, kUnknown };
+// classify_phase(dr_over_gamma0, diffusion) of the result (phase.h).
 Verdict phase_verdict(const JobResult& result);
-const char* to_string(Verdict verdict);  // "reversible", "irreversible", "unknown"
 
 enum class RunStatus {
   kFinished,  // all cycles done (or early stop)
