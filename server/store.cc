@@ -107,6 +107,10 @@ CREATE TABLE results (
 ALTER TABLE jobs ADD COLUMN lease_reported INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE jobs ADD COLUMN unreported_leases INTEGER NOT NULL DEFAULT 0;
 )sql",
+    // 3: the robust per-cycle displacement (median of |dr_i - m|), NULL for older rows.
+    R"sql(
+ALTER TABLE cycles ADD COLUMN dr_robust REAL;
+)sql",
 };
 
 std::string to_json(const google::protobuf::Message& message) {

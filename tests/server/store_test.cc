@@ -78,6 +78,31 @@ TEST(Store, RefusesAFileFromANewerSchema) {
   }
 }
 
+TEST(Store, AVersion2FileGainsDrRobustAndItsOldRowsReadWithoutIt) {
+  ScratchDir dir;
+  int64_t job = 0;
+  {
+    Store store(dir.file("g.db"));
+    job = store.insert_job(sample_job("h1"), sample_params());
+    store.insert_cycle(job, testing::cycle_row(1, 2.0), 10);
+  }
+  {  // Back to version 2 as an older server left it: no dr_robust column.
+    sqlite::Database db(dir.file("g.db"));
+    db.execute("ALTER TABLE cycles DROP COLUMN dr_robust; PRAGMA user_version = 2");
+  }
+  Store store(dir.file("g.db"));
+  EXPECT_EQ(store.schema_version(), 3);
+  const auto old_rows = store.cycles(job);
+  ASSERT_EQ(old_rows.size(), 1u);
+  EXPECT_EQ(old_rows[0].storage_modulus(), 2.0);
+  EXPECT_FALSE(old_rows[0].has_dr_robust()) << "a row from before the column has no value";
+  v1::CycleRow row = testing::cycle_row(2, 3.0);
+  row.set_dr_robust(1.25e-5);
+  store.insert_cycle(job, row, 11);
+  ASSERT_TRUE(store.cycle(job, 2)->has_dr_robust());
+  EXPECT_EQ(store.cycle(job, 2)->dr_robust(), 1.25e-5);
+}
+
 TEST(Store, ACycleRowIsStoredOnceAndReadBackByCycle) {
   ScratchDir dir;
   Store store(dir.file("g.db"));
