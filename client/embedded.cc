@@ -2,7 +2,6 @@
 // and a SQLite file in the working folder, all in this process. `granrheo local` wires them
 // together; --db on the other subcommands reuses the in-process server alone. The only place
 // where the CLI, the server and the worker meet (STYLE.md).
-#include <signal.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
@@ -13,6 +12,7 @@
 #include <thread>
 
 #include "client/commands.h"
+#include "client/interrupts.h"
 #include "client/service_client.h"
 #include "client/service_commands.h"
 #include "client/service_sweep.h"
@@ -33,47 +33,6 @@ std::string random_token() {
   }
   return token;
 }
-
-// Blocks SIGINT, SIGTERM and SIGUSR1 in this thread and in every thread started after it, so
-// that only InterruptWatcher's sigwait sees them. REQUIRES: called before the server and the
-// workers start their threads (a thread that has them unblocked would die of them).
-sigset_t block_interrupt_signals() {
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  sigaddset(&signals, SIGUSR1);  // sent by ~InterruptWatcher to end its thread
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
-  return signals;
-}
-
-// Turns SIGINT / SIGTERM into a clean stop of `granrheo local`: the workers checkpoint and hand
-// their jobs back to the queue in the file, so a later run resumes them.
-class InterruptWatcher {
- public:
-  InterruptWatcher(sigset_t signals, worker::Worker* workers, grpc::ClientContext* watch_context)
-      : signals_(signals) {
-    thread_ = std::thread([this, workers, watch_context] {
-      int signal_number = 0;
-      sigwait(&signals_, &signal_number);
-      if (signal_number == SIGUSR1) return;
-      interrupted_ = true;
-      std::fprintf(stderr, "\ninterrupted: checkpointing running jobs into the database\n");
-      workers->stop();
-      watch_context->TryCancel();
-    });
-  }
-  ~InterruptWatcher() {
-    pthread_kill(thread_.native_handle(), SIGUSR1);
-    thread_.join();
-  }
-  bool interrupted() const { return interrupted_; }
-
- private:
-  sigset_t signals_;
-  std::atomic<bool> interrupted_{false};
-  std::thread thread_;
-};
 
 }  // namespace
 
@@ -134,7 +93,13 @@ void add_local_command(CLI::App& app) {
     int exit_code = kExitOk;
     std::string sweep_id;
     {
-      InterruptWatcher interrupts(interrupt_signals, &worker_pool, watch_context.get());
+      // Ctrl-C: the workers checkpoint and hand their jobs back to the queue in the file, so
+      // a later run resumes them.
+      InterruptWatcher interrupts(interrupt_signals, [&worker_pool, &watch_context] {
+        std::fprintf(stderr, "\ninterrupted: checkpointing running jobs into the database\n");
+        worker_pool.stop();
+        watch_context->TryCancel();
+      });
       // A worker that cannot go on (its token refused) ends the watch rather than the process.
       std::string worker_error;
       std::thread workers_thread([&] {

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "client/commands.h"
+#include "client/interrupts.h"
 #include "client/progress_bar.h"
 #include "client/protocol_options.h"
 #include "client/run_report.h"
@@ -134,8 +135,14 @@ void write_packing(const std::string& path, const engine::Packing& packing) {
   }
 }
 
-engine::JobResult shear(const RunOptions& options, const engine::Params& params,
-                        const engine::Packing& packing, bool show_progress) {
+// What the shear gave: the whole job, or the cycles finished before Ctrl-C / SIGTERM.
+struct ShearOutcome {
+  engine::JobResult result;
+  bool interrupted = false;
+};
+
+ShearOutcome shear(const RunOptions& options, const engine::Params& params,
+                   const engine::Packing& packing, bool show_progress) {
   const double period = 2.0 * std::numbers::pi / params.omega;
   const double steps_per_cycle = std::ceil(period / params.dt);
   const double total_steps = steps_per_cycle * params.cycles;
@@ -167,13 +174,24 @@ engine::JobResult shear(const RunOptions& options, const engine::Params& params,
     frames->write_frame(simulation.packing(), time, params.gamma0 * std::sin(params.omega * time),
                         simulation.cycles_done() + 1);
   };
+  // Ctrl-C or SIGTERM stops the shear at the engine's next look at its stop flag (a partial
+  // cycle is dropped); the cycles finished by then are still printed. Before the shear there
+  // is nothing to keep, so the signals' default action (the process ends) stays until here;
+  // `granrheo run` has no other thread, so blocking them now covers the whole process.
+  InterruptWatcher interrupts(block_interrupt_signals(),
+                              [&simulation] { simulation.request_stop(); });
+  engine::RunStatus status;
   try {
-    simulation.run(on_cycle, on_progress);
+    status = simulation.run(on_cycle, on_progress);
   } catch (const EngineError& error) {
     throw command_error("job failed", error);
   }
+  if (status == engine::RunStatus::kStopped) {
+    bar.finish();
+    return {simulation.result(), true};
+  }
   bar.complete();
-  return simulation.result();
+  return {simulation.result(), false};
 }
 
 void run_command(const RunOptions& options, const CLI::App& command) {
@@ -186,16 +204,27 @@ void run_command(const RunOptions& options, const CLI::App& command) {
   if (!have_packing) packing = prepare(params, show_progress);
   if (!options.write_packing_path.empty()) write_packing(options.write_packing_path, packing);
 
-  const engine::JobResult result = shear(options, params, packing, show_progress);
+  const auto [result, interrupted] = shear(options, params, packing, show_progress);
+  // An interrupted run prints the same output over the cycles it finished, marked as such in
+  // JSON ("interrupted": true) and in the table; a CSV holds only the finished rows, and the
+  // exit code and the message on stderr say it is incomplete.
+  const std::string interruption = "interrupted after " + std::to_string(result.cycles.size()) +
+                                   " of " + std::to_string(params.cycles) + " cycles";
   if (options.format == "json") {
-    std::cout << result_to_json(params, result).dump(2) << '\n';
+    nlohmann::json json = result_to_json(params, result);
+    json["interrupted"] = interrupted;
+    std::cout << json.dump(2) << '\n';
   } else if (options.format == "csv") {
     write_result_csv(std::cout, result);
   } else {
     write_result_text(std::cout, params, result);
+    if (interrupted) std::cout << interruption << ": the summary is of the finished cycles\n";
   }
   std::cout.flush();
   if (!std::cout) throw CommandError(kExitFailed, "writing the results to stdout failed");
+  if (interrupted) {
+    throw CommandError(kExitFailed, interruption + "; stdout holds the finished cycles");
+  }
 }
 
 }  // namespace

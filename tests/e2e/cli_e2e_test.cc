@@ -1,8 +1,12 @@
 // The granrheo CLI as scripts meet it: exit codes, one-line reasons naming the field, the
-// embedded one-machine mode, and --db reads of its file with no server running.
+// embedded one-machine mode, --db reads of its file with no server running, and Ctrl-C during
+// `granrheo run`.
 #include <gtest/gtest.h>
+#include <signal.h>
 
+#include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "tests/e2e/harness.h"
 
@@ -115,6 +119,86 @@ TEST(Cli, LocalThenStatusAndResultsReadTheSameFile) {
   const CommandResult csv =
       granrheo({"results", sweep_id, "--db", "granrheo.db", "--format", "csv"}, {}, folder);
   EXPECT_EQ(csv.out, local.out);
+  run_command({"/bin/rm", "-rf", folder});
+}
+
+std::string file_text(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// Extended XYZ frames of 64 disks in `path` (each frame: count, comment, 64 rows).
+int frames_in(const std::string& path) {
+  const std::string text = file_text(path);
+  return static_cast<int>(std::count(text.begin(), text.end(), '\n') / (64 + 2));
+}
+
+// Ctrl-C in the middle of a long `granrheo run` prints the cycles finished so far in the format
+// asked for, marked as interrupted, and exits 5 with a message; the rows printed are exactly
+// the cycles whose end frame was written (t = 0 plus one frame per finished cycle).
+TEST(Cli, InterruptedRunPrintsTheFinishedCyclesAndExits5) {
+  char folder_template[] = "/tmp/granrheo-interrupt-XXXXXX";
+  ASSERT_NE(mkdtemp(folder_template), nullptr);
+  const std::string folder = folder_template;
+  for (const std::string format : {"csv", "json"}) {
+    SCOPED_TRACE(format);
+    const std::string frames = folder + "/" + format + ".xyz";
+    const std::string out = folder + "/" + format + ".out", err = folder + "/" + format + ".err";
+    // sh execs granrheo (same pid, so the signal reaches it) with stderr in its own file.
+    Process run({"/bin/sh",
+                 "-c",
+                 "exec \"$0\" \"$@\" 2>" + err,
+                 GRANRHEO_CLI_BINARY,
+                 "run",
+                 "--N",
+                 "64",
+                 "--mu",
+                 "0.5",
+                 "--gamma0",
+                 "0.01",
+                 "--omega",
+                 "0.1",
+                 "--cycles",
+                 "100000",
+                 "--format",
+                 format,
+                 "--trajectory",
+                 frames,
+                 "--frames-per-cycle",
+                 "0"},
+                out);
+    ASSERT_TRUE(wait_until([&] { return frames_in(frames) >= 2; }, std::chrono::seconds(120)))
+        << file_text(err);
+    run.signal(SIGINT);
+    EXPECT_EQ(run.wait(std::chrono::seconds(60)), 5) << file_text(err);
+    const int finished = frames_in(frames) - 1;
+    ASSERT_GE(finished, 1);
+    ASSERT_LT(finished, 100000);
+    const std::string stdout_text = file_text(out), stderr_text = file_text(err);
+    EXPECT_NE(stderr_text.find("interrupted after " + std::to_string(finished) + " of 100000"),
+              std::string::npos)
+        << stderr_text;
+    if (format == "csv") {
+      std::istringstream lines(stdout_text);
+      std::string line;
+      std::getline(lines, line);
+      EXPECT_EQ(line.rfind("cycle,storage_modulus,", 0), 0u) << stdout_text;
+      int rows = 0;
+      while (std::getline(lines, line)) {
+        ++rows;
+        EXPECT_EQ(line.rfind(std::to_string(rows) + ",", 0), 0u) << line;
+      }
+      EXPECT_EQ(rows, finished) << stdout_text;
+    } else {
+      const json result = json::parse(stdout_text);
+      EXPECT_EQ(result["interrupted"], true);
+      ASSERT_EQ(result["cycles"].size(), static_cast<size_t>(finished));
+      EXPECT_EQ(result["cycles"][finished - 1]["cycle"], finished);
+      EXPECT_EQ(result["storage_modulus"], result["cycles"][finished - 1]["storage_modulus"]);
+    }
+  }
   run_command({"/bin/rm", "-rf", folder});
 }
 
