@@ -1,11 +1,91 @@
 // granrheo: the command line for people. Subcommands live in their own files; this file only
 // wires them into one CLI::App and turns failures into one-line messages and exit codes.
 #include <CLI/CLI.hpp>
+#include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <exception>
+#include <string>
+#include <vector>
 
 #include "client/commands.h"
 #include "common/text.h"
+
+namespace {
+
+// Edits (insert, delete, substitute, swap two neighbours) that turn `a` into `b`.
+size_t edit_distance(const std::string& a, const std::string& b) {
+  std::vector<std::vector<size_t>> d(a.size() + 1, std::vector<size_t>(b.size() + 1));
+  for (size_t i = 0; i <= a.size(); ++i) d[i][0] = i;
+  for (size_t j = 0; j <= b.size(); ++j) d[0][j] = j;
+  for (size_t i = 1; i <= a.size(); ++i) {
+    for (size_t j = 1; j <= b.size(); ++j) {
+      d[i][j] = std::min(
+          {d[i - 1][j] + 1, d[i][j - 1] + 1, d[i - 1][j - 1] + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      if (i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1]) {
+        d[i][j] = std::min(d[i][j], d[i - 2][j - 2] + 1);
+      }
+    }
+  }
+  return d[a.size()][b.size()];
+}
+
+// "; did you mean 'X'?" for the known name nearest to `typed`, when one is near enough to be
+// a typo (a third of its letters wrong at most), else "".
+std::string did_you_mean(const std::string& typed, const std::vector<std::string>& known) {
+  const std::string* best = nullptr;
+  size_t best_distance = std::max<size_t>(1, typed.size() / 3) + 1;
+  for (const std::string& name : known) {
+    const size_t distance = edit_distance(typed, name);
+    if (distance < best_distance) {
+      best = &name;
+      best_distance = distance;
+    }
+  }
+  return best ? "; did you mean '" + *best + "'?" : "";
+}
+
+// The first name on the command line that the CLI does not know: a subcommand, or an option
+// of the subcommand given, with the nearest known name. Empty when every name is known (the
+// failure is of another kind, which CLI11's message explains). CLI11 alone reports such a typo
+// as a symptom ("A subcommand is required", "--gamma0 is required", "The following arguments
+// were not expected: 0.01 --gama0"), so this is looked for first.
+std::string unknown_name(const CLI::App& app, int argc, char** argv) {
+  if (argc < 2) return "";
+  const std::string command_name = argv[1];
+  if (command_name.empty() || command_name[0] == '-') return "";
+  const CLI::App* command = nullptr;
+  std::vector<std::string> commands;
+  for (const CLI::App* subcommand : app.get_subcommands({})) {
+    commands.push_back(subcommand->get_name());
+    if (subcommand->check_name(command_name)) command = subcommand;
+  }
+  if (command == nullptr) {
+    return "unknown command '" + command_name + "'" + did_you_mean(command_name, commands) +
+           " (granrheo --help lists the commands)";
+  }
+  std::vector<std::string> options;
+  for (const CLI::Option* option : command->get_options()) {
+    for (const std::string& name : option->get_lnames()) options.push_back("--" + name);
+    for (const std::string& name : option->get_snames()) options.push_back("-" + name);
+  }
+  for (int i = 2; i < argc; ++i) {
+    const std::string argument = argv[i];
+    if (argument == "--") break;
+    // Options, not values: negative numbers (-1, -1e-3) are values.
+    const bool is_option =
+        argument.size() > 1 && argument[0] == '-' &&
+        !(std::isdigit(static_cast<unsigned char>(argument[1])) || argument[1] == '.');
+    if (!is_option) continue;
+    const std::string name = argument.substr(0, argument.find('='));
+    if (command->get_option_no_throw(name) != nullptr) continue;
+    return "unknown option " + name + " of '" + command_name + "'" + did_you_mean(name, options) +
+           " (granrheo " + command_name + " --help lists the options)";
+  }
+  return "";
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{
@@ -19,7 +99,14 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& error) {
     // --help and --version end here with code 0; usage errors become exit code 2.
-    return app.exit(error) == 0 ? granrheo::client::kExitOk : granrheo::client::kExitUsage;
+    if (error.get_exit_code() == static_cast<int>(CLI::ExitCodes::Success)) return app.exit(error);
+    const std::string unknown = unknown_name(app, argc, argv);
+    if (unknown.empty()) {
+      app.exit(error);
+    } else {
+      std::fprintf(stderr, "granrheo: %s\n", granrheo::common::escape_text(unknown).c_str());
+    }
+    return granrheo::client::kExitUsage;
   } catch (const granrheo::client::CommandError& error) {
     // Messages may carry a server's or a worker's text: escaped, one line.
     std::fprintf(stderr, "granrheo: %s\n", granrheo::common::escape_text(error.what()).c_str());

@@ -1,4 +1,5 @@
-// The granrheo CLI as scripts meet it: exit codes, one-line reasons naming the field, the
+// The granrheo CLI as scripts meet it: exit codes, one-line reasons naming the field, typos
+// answered with the nearest known name, the
 // embedded one-machine mode, --db reads of its file with no server running, and Ctrl-C during
 // `granrheo run`.
 #include <gtest/gtest.h>
@@ -67,6 +68,39 @@ TEST(Cli, AnUnreachableServerExits4) {
     EXPECT_EQ(result.exit_code, 4) << command[0] << ": " << result.err;
     EXPECT_NE(result.err.find("unreachable"), std::string::npos) << result.err;
   }
+}
+
+// A mistyped subcommand or option is named, with the nearest known name, whatever CLI11 would
+// have complained of instead (a missing subcommand, a missing required option, a stray value).
+TEST(Cli, TyposAreAnsweredWithTheNearestName) {
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases{
+      {{"stauts"}, "unknown command 'stauts'; did you mean 'status'?"},
+      {{"resluts", "abc"}, "unknown command 'resluts'; did you mean 'results'?"},
+      {{"frobnicate"}, "unknown command 'frobnicate' (granrheo --help lists the commands)"},
+      {{"run", "--gama0", "0.01"}, "unknown option --gama0 of 'run'; did you mean '--gamma0'?"},
+      {{"submit", "--mu", "0.1", "--gama0", "0.01"},
+       "unknown option --gama0 of 'submit'; did you mean '--gamma0'?"},
+      {{"run", "--mu=-1", "--cylces=3"},
+       "unknown option --cylces of 'run'; did you mean '--cycles'?"},
+      {{"status", "--sever", "127.0.0.1:1"},
+       "unknown option --sever of 'status'; did you mean '--server'?"},
+      {{"run", "--colour"}, "unknown option --colour of 'run' (granrheo run --help lists"},
+  };
+  for (const auto& [arguments, message] : cases) {
+    SCOPED_TRACE(arguments[0] + " " + (arguments.size() > 1 ? arguments[1] : ""));
+    const CommandResult result = granrheo(arguments, {{"GRANRHEO_TOKEN", "x"}});
+    EXPECT_EQ(result.exit_code, 2) << result.err;
+    EXPECT_NE(result.err.find(message), std::string::npos) << result.err;
+    EXPECT_EQ(std::count(result.err.begin(), result.err.end(), '\n'), 1) << result.err;
+  }
+  // Negative numbers are values, not options; a known name with a bad value keeps CLI11's
+  // message, which names the option.
+  const CommandResult negative = granrheo({"run", "--mu", "-1", "--N", "1"});
+  EXPECT_EQ(negative.exit_code, 2);
+  EXPECT_EQ(negative.err.find("unknown"), std::string::npos) << negative.err;
+  const CommandResult bad_value = granrheo({"run", "--format", "xml"});
+  EXPECT_EQ(bad_value.exit_code, 2);
+  EXPECT_NE(bad_value.err.find("--format"), std::string::npos) << bad_value.err;
 }
 
 TEST(Cli, NoTokenIsAUsageError) {
