@@ -38,9 +38,13 @@ class EmbeddedServer {
   std::unique_ptr<server::Server> server_;
 };
 
+// Empty when `address` is host:port with a port in [1, 65535] (or a gRPC target with a scheme,
+// unix:PATH or dns:///host:port), else why not, naming the address and the form it needs.
+std::string server_address_problem(const std::string& address);
+
 struct ConnectionFlags {
   std::string server;      // host:port; default GRANRHEO_SERVER, else 127.0.0.1:50051
-  std::string token_file;  // default GRANRHEO_TOKEN
+  std::string token_file;  // a path; default: the token itself from GRANRHEO_TOKEN
   std::string tls_ca;      // PEM of the server's CA; empty: plaintext
   std::string db;          // non-empty: serve this SQLite file in-process instead of --server
 
@@ -74,9 +78,11 @@ class ServiceConnection {
 
 // Throws CommandError for a failed call: INVALID_ARGUMENT -> kExitUsage, UNAVAILABLE or
 // DEADLINE_EXCEEDED -> kExitUnavailable, anything else -> kExitServer. `what` names the call.
+// For a server named by --server or GRANRHEO_SERVER, the message says the likely fix: a server
+// not running (connection refused), a TLS mismatch either way, a token refused (naming the
+// file or variable it came from).
 [[noreturn]] void throw_rpc_error(const grpc::Status& status, const std::string& what);
 // Calls throw_rpc_error unless `status` is OK.
 void check_rpc(const grpc::Status& status, const std::string& what);
-
 
 }  // namespace granrheo::client

@@ -41,7 +41,9 @@ int main(int argc, char** argv) {
                  "server address host:port (or GRANRHEO_SERVER)")
       ->capture_default_str();
   app.add_option("--token-file", token_file,
-                 "file holding the worker token (or GRANRHEO_WORKER_TOKEN / GRANRHEO_TOKEN)");
+                 "path of a file holding the worker token (default: the token itself from "
+                 "the environment variable GRANRHEO_WORKER_TOKEN, else GRANRHEO_TOKEN; "
+                 "neither holds a path)");
   app.add_option("--jobs", options.jobs, "jobs run at once (0: the number of cores)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();

@@ -1,5 +1,5 @@
 // The granrheo CLI as scripts meet it: exit codes, one-line reasons naming the field, typos
-// answered with the nearest known name, the
+// answered with the nearest known name, connection mistakes answered with their likely fix, the
 // embedded one-machine mode, --db reads of its file with no server running, and Ctrl-C during
 // `granrheo run`.
 #include <gtest/gtest.h>
@@ -234,6 +234,103 @@ TEST(Cli, InterruptedRunPrintsTheFinishedCyclesAndExits5) {
     }
   }
   run_command({"/bin/rm", "-rf", folder});
+}
+
+// Connection mistakes against a real server process: each message names the likely fix.
+class CliConnection : public ServiceTest {
+ protected:
+  // `granrheo status --server ADDRESS ARGS...` with only the environment given.
+  CommandResult status(const std::string& address, std::vector<std::string> arguments,
+                       const std::map<std::string, std::string>& environment = {}) const {
+    arguments.insert(arguments.begin(), {"status", "--server", address});
+    return granrheo(arguments, environment);
+  }
+  static int lines(const std::string& text) {
+    return static_cast<int>(std::count(text.begin(), text.end(), '\n'));
+  }
+};
+
+TEST_F(CliConnection, AnAddressWithoutAPortIsRefusedNamingTheField) {
+  const CommandResult flag = status("127.0.0.1", {}, {{"GRANRHEO_TOKEN", "x"}});
+  EXPECT_EQ(flag.exit_code, 2) << flag.err;
+  EXPECT_NE(flag.err.find("--server: '127.0.0.1' has no port (host:port"), std::string::npos)
+      << flag.err;
+  const CommandResult port = status("127.0.0.1:70000", {}, {{"GRANRHEO_TOKEN", "x"}});
+  EXPECT_EQ(port.exit_code, 2) << port.err;
+  EXPECT_NE(port.err.find("--server: the port of '127.0.0.1:70000' must be a number in [1, 65535]"),
+            std::string::npos)
+      << port.err;
+  const CommandResult variable =
+      granrheo({"status"}, {{"GRANRHEO_TOKEN", "x"}, {"GRANRHEO_SERVER", "localhost"}});
+  EXPECT_EQ(variable.exit_code, 2) << variable.err;
+  EXPECT_NE(variable.err.find("GRANRHEO_SERVER: 'localhost' has no port"), std::string::npos)
+      << variable.err;
+}
+
+TEST_F(CliConnection, NoServerListeningAsksWhetherItRuns) {
+  const std::string address = "127.0.0.1:" + std::to_string(free_loopback_port());
+  const CommandResult result = status(address, {"--token-file", client_token_file_});
+  EXPECT_EQ(result.exit_code, 4) << result.err;
+  EXPECT_NE(result.err.find("is the server running at " + address + "?"), std::string::npos)
+      << result.err;
+}
+
+TEST_F(CliConnection, PlaintextAgainstATlsServerAsksForTheCa) {
+  if (!use_tls()) GTEST_SKIP() << "openssl cannot make a certificate here";
+  start_server();
+  const CommandResult result = status(server_address(), {"--token-file", client_token_file_});
+  EXPECT_EQ(result.exit_code, 4) << result.err;
+  EXPECT_NE(result.err.find("closed the connection: if the server serves TLS"), std::string::npos)
+      << result.err;
+  EXPECT_NE(result.err.find("give --tls-ca"), std::string::npos) << result.err;
+  // The same command with the CA works.
+  const CommandResult fixed = status(
+      server_address(), {"--token-file", client_token_file_, "--tls-ca", client_tls_flags_.back()});
+  EXPECT_EQ(fixed.exit_code, 0) << fixed.err;
+}
+
+TEST_F(CliConnection, TlsAgainstAPlaintextServerSaysToLeaveTheCaOut) {
+  if (!use_tls()) GTEST_SKIP() << "openssl cannot make a certificate here";
+  const std::string ca = client_tls_flags_.back();
+  server_tls_flags_.clear();  // the server serves plaintext
+  start_server();
+  const CommandResult result =
+      status(server_address(), {"--token-file", client_token_file_, "--tls-ca", ca});
+  EXPECT_EQ(result.exit_code, 4) << result.err;
+  EXPECT_NE(result.err.find(server_address() + " does not speak TLS: leave --tls-ca out"),
+            std::string::npos)
+      << result.err;
+  // One line: gRPC's own log line of the failed handshake does not reach the terminal.
+  EXPECT_EQ(lines(result.err), 1) << result.err;
+}
+
+TEST_F(CliConnection, ARefusedTokenNamesWhereItCameFrom) {
+  start_server();
+  const CommandResult worker_token = status(server_address(), {"--token-file", worker_token_file_});
+  EXPECT_EQ(worker_token.exit_code, 3) << worker_token.err;
+  EXPECT_NE(worker_token.err.find("refused the token from --token-file " + worker_token_file_),
+            std::string::npos)
+      << worker_token.err;
+  EXPECT_NE(worker_token.err.find("give the client token"), std::string::npos) << worker_token.err;
+
+  const CommandResult wrong =
+      status(server_address(), {}, {{"GRANRHEO_TOKEN", "not-the-client-token-0123456789"}});
+  EXPECT_EQ(wrong.exit_code, 3) << wrong.err;
+  EXPECT_NE(wrong.err.find("refused the token from GRANRHEO_TOKEN (invalid token)"),
+            std::string::npos)
+      << wrong.err;
+  EXPECT_NE(wrong.err.find("GRANRHEO_TOKEN holds the token itself"), std::string::npos)
+      << wrong.err;
+
+  // A path in GRANRHEO_TOKEN is sent as the token; the message says to use --token-file.
+  const CommandResult path = status(server_address(), {}, {{"GRANRHEO_TOKEN", client_token_file_}});
+  EXPECT_EQ(path.exit_code, 3) << path.err;
+  EXPECT_NE(path.err.find("its value is the path of a file: give --token-file with that path"),
+            std::string::npos)
+      << path.err;
+
+  const CommandResult right = status(server_address(), {"--token-file", client_token_file_});
+  EXPECT_EQ(right.exit_code, 0) << right.err;
 }
 
 }  // namespace
