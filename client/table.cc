@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <cstdint>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <ostream>
@@ -14,6 +15,15 @@ namespace {
 
 bool parse_number(const std::string& text, double* value) {
   if (text.empty()) return false;
+  const char* end = text.data() + text.size();
+  auto [ptr, ec] = std::from_chars(text.data(), end, *value);
+  return ec == std::errc() && ptr == end;
+}
+
+// Whole numbers as JSON integers ("cycle": 1, not 1.0): an optional '-' and digits that fit
+// in 64 bits. "-0" stays a double (it is how format_exact writes -0.0).
+bool parse_integer(const std::string& text, int64_t* value) {
+  if (text.empty() || text == "-0") return false;
   const char* end = text.data() + text.size();
   auto [ptr, ec] = std::from_chars(text.data(), end, *value);
   return ec == std::errc() && ptr == end;
@@ -97,9 +107,12 @@ void Table::write_json(std::ostream& out) const {
   for (const auto& row : rows_) {
     nlohmann::json object = nlohmann::json::object();
     for (size_t c = 0; c < row.size(); ++c) {
+      int64_t integer;
       double number;
       if (row[c].empty()) {
         object[columns_[c]] = nullptr;
+      } else if (parse_integer(row[c], &integer)) {
+        object[columns_[c]] = integer;
       } else if (parse_number(row[c], &number)) {
         object[columns_[c]] = number;
       } else if (row[c] == "true" || row[c] == "false") {

@@ -17,7 +17,8 @@ class Table {
 
   void write_text(std::ostream& out) const;
   void write_csv(std::ostream& out) const;
-  // Cells that parse fully as numbers are written as JSON numbers, others as strings.
+  // Cells that parse fully as numbers are written as JSON numbers (whole numbers as integers:
+  // "cycle": 1, not 1.0), "true" / "false" as booleans, empty cells as null, others as strings.
   void write_json(std::ostream& out) const;
 
   const std::vector<std::string>& columns() const { return columns_; }
@@ -28,7 +29,8 @@ class Table {
   std::vector<std::vector<std::string>> rows_;
 };
 
-// Shortest round-trippable text of a double ("%.17g" trimmed), for CSV/JSON.
+// The shortest text that reads back as the same double (std::to_chars: 0.1, not
+// 0.10000000000000001), for CSV/JSON.
 std::string format_exact(double value);
 // A readable fixed number of significant digits, for text tables.
 std::string format_readable(double value, int significant = 5);

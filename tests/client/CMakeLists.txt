@@ -4,3 +4,5 @@ if(TARGET granrheo)
   target_compile_definitions(run_command_test PRIVATE GRANRHEO_CLI="$<TARGET_FILE:granrheo>")
   add_dependencies(run_command_test granrheo)
 endif()
+# The tables' CSV and JSON on their own.
+granrheo_add_test(client_table_test SOURCES table_test.cc LIBS granrheo_client_table)
