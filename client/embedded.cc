@@ -2,6 +2,7 @@
 // and a SQLite file in the working folder, all in this process. `granrheo local` wires them
 // together; --db on the other subcommands reuses the in-process server alone. The only place
 // where the CLI, the server and the worker meet (STYLE.md).
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
@@ -39,7 +40,9 @@ std::string random_token() {
 EmbeddedServer::EmbeddedServer(const std::string& db_path)
     : client_token_(random_token()), worker_token_(random_token()) {
   // The in-process server's (and workers') routine logs would tear the progress bar and the
-  // table apart; warnings and errors still show.
+  // table apart; warnings and errors still show, on stderr (spdlog's default logger, which the
+  // workers use, would write them into the table on stdout).
+  if (!spdlog::get("granrheo")) spdlog::set_default_logger(spdlog::stderr_color_mt("granrheo"));
   spdlog::set_level(spdlog::level::warn);
   server::ServerOptions options;
   options.db_path = db_path;

@@ -10,6 +10,7 @@
 
 #include "client/commands.h"
 #include "common/text.h"
+#include "common/version.h"
 
 namespace {
 
@@ -92,7 +93,7 @@ int main(int argc, char** argv) {
       "granrheo: storage and loss moduli G', G'' and loop area A of frictional granular "
       "packings under oscillatory shear"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", "granrheo 0.1.0");
+  app.set_version_flag("--version", std::string("granrheo ") + granrheo::common::version());
   granrheo::client::add_run_command(app);
   granrheo::client::add_service_commands(app);
   try {

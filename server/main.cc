@@ -7,6 +7,7 @@
 #include <exception>
 
 #include "common/token_file.h"
+#include "common/version.h"
 #include "server/log.h"
 #include "server/server.h"
 
@@ -16,6 +17,7 @@ int main(int argc, char** argv) {
   std::string client_token_file, worker_token_file;
 
   CLI::App app{"granrheo-server: the sweep service's gRPC API, job queue and SQLite store"};
+  app.set_version_flag("--version", std::string("granrheo-server ") + granrheo::common::version());
   app.add_option("--db", options.db_path, "SQLite file (created and migrated if needed)")
       ->capture_default_str();
   app.add_option("--listen", options.listen_address,

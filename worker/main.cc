@@ -1,6 +1,7 @@
 // granrheo-worker: leases jobs from a granrheo-server and runs them (SERVICE.md "Job life").
 // SIGTERM or SIGINT: running jobs checkpoint, hand their leases back, and the worker exits 0.
 #include <signal.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
@@ -12,6 +13,7 @@
 
 #include "common/text.h"
 #include "common/token_file.h"
+#include "common/version.h"
 #include "worker/worker.h"
 
 namespace {
@@ -33,6 +35,7 @@ int main(int argc, char** argv) {
   CLI::App app{
       "granrheo-worker: leases granrheo jobs from a server, runs them and streams every "
       "finished cycle back"};
+  app.set_version_flag("--version", std::string("granrheo-worker ") + granrheo::common::version());
   granrheo::worker::WorkerOptions options;
   if (const char* server = std::getenv("GRANRHEO_SERVER")) options.server_address = server;
   std::string token_file;
@@ -66,6 +69,8 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& error) {
     return app.exit(error) == 0 ? 0 : 2;
   }
+  // Logs go to stderr, as the server's do; spdlog's default logger would write to stdout.
+  spdlog::set_default_logger(spdlog::stderr_color_mt("granrheo-worker"));
   spdlog::set_level(spdlog::level::from_str(log_level));
   // The id reaches the server's log and its clients' errors: the server takes only safe ids.
   if (const std::string problem = granrheo::common::id_problem(options.worker_id);
@@ -103,6 +108,8 @@ int main(int argc, char** argv) {
       spdlog::info("signal {}: checkpointing running jobs and handing them back", signal_number);
       worker.stop();
     }).detach();
+    spdlog::info("granrheo-worker {} leasing from {}", granrheo::common::version(),
+                 options.server_address);
     worker.run();
   } catch (const std::exception& error) {
     std::fprintf(stderr, "granrheo-worker: %s\n", error.what());

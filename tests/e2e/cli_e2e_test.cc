@@ -1,10 +1,11 @@
 // The granrheo CLI as scripts meet it: exit codes, one-line reasons naming the field, typos
 // answered with the nearest known name, connection mistakes answered with their likely fix, the
-// embedded one-machine mode, --db reads of its file with no server running, and Ctrl-C during
-// `granrheo run`.
+// embedded one-machine mode, --db reads of its file with no server running, Ctrl-C during
+// `granrheo run`, and what all three programs share (--version, logs on stderr).
 #include <gtest/gtest.h>
 #include <signal.h>
 
+#include <cctype>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -331,6 +332,40 @@ TEST_F(CliConnection, ARefusedTokenNamesWhereItCameFrom) {
 
   const CommandResult right = status(server_address(), {"--token-file", client_token_file_});
   EXPECT_EQ(right.exit_code, 0) << right.err;
+}
+
+// --version of the three programs: exit 0 and one line "<program> <version>", the same version.
+TEST(Programs, VersionIsTheSameOnAllThree) {
+  const CommandResult cli = granrheo({"--version"});
+  ASSERT_EQ(cli.exit_code, 0) << cli.err;
+  ASSERT_EQ(cli.out.rfind("granrheo ", 0), 0u) << cli.out;
+  const std::string version = cli.out.substr(std::string("granrheo ").size());
+  EXPECT_TRUE(version.size() > 1 && std::isdigit(static_cast<unsigned char>(version[0])) &&
+              version.back() == '\n')
+      << cli.out;
+  for (const auto& [program, binary] :
+       {std::pair<std::string, std::string>{"granrheo-server", GRANRHEO_SERVER_BINARY},
+        {"granrheo-worker", GRANRHEO_WORKER_BINARY}}) {
+    const CommandResult result = run_command({binary, "--version"});
+    EXPECT_EQ(result.exit_code, 0) << program << ": " << result.err;
+    EXPECT_EQ(result.out, program + " " + version);
+  }
+}
+
+// The worker logs on stderr (stdout stays empty), starting with its version and server.
+TEST(Programs, TheWorkerLogsOnStderr) {
+  const std::string address = "127.0.0.1:" + std::to_string(free_loopback_port());
+  // No server there: the worker logs its failed leases until it is killed after 3 s.
+  const CommandResult result = run_command(
+      {GRANRHEO_WORKER_BINARY, "--server", address, "--worker-id", "w1"},
+      {{"GRANRHEO_WORKER_TOKEN", "worker-token-e2e-0123456789"}}, "", std::chrono::seconds(3));
+  EXPECT_EQ(result.out, "");
+  const std::string version = granrheo({"--version"}).out.substr(std::string("granrheo ").size());
+  EXPECT_NE(result.err.find("granrheo-worker " + version.substr(0, version.size() - 1) +
+                            " leasing from " + address),
+            std::string::npos)
+      << result.err;
+  EXPECT_NE(result.err.find("lease failed"), std::string::npos) << result.err;
 }
 
 }  // namespace
