@@ -3,8 +3,9 @@
 // clean table or JSON document for scripts.
 //
 // On a terminal the bar is redrawn in place at most ten times a second; when stderr is a file
-// or a pipe (a batch job's log) it writes one plain line every few seconds instead, so logs
-// stay readable. Header-only; not thread-safe (one thread calls update()).
+// or a pipe (a batch job's log) it writes one plain line every few seconds at most, and only
+// when the work done or the detail changed, so a log of a long wait stays short. Header-only; not
+// thread-safe (one thread calls update()).
 //
 // Usage:
 //   ProgressBar bar("shear", total_steps, "steps");
@@ -49,8 +50,17 @@ class ProgressBar {
     const auto now = Clock::now();
     const double since_draw = seconds(last_draw_, now);
     if (since_draw < (terminal_ ? kTerminalInterval : kLogInterval)) return;
+    // A log line that repeats the last one (only the rate and ETA moved) says nothing new.
+    if (!terminal_ && drawn_ && done_ == drawn_done_ && detail_ == drawn_detail_) return;
     last_draw_ = now;
     draw(now, false);
+  }
+
+  // Writes `text` as a line of its own on stderr; on a terminal the bar is drawn again under
+  // it at the next update.
+  void note(const std::string& text) {
+    std::fprintf(stderr, "%s%s\n", terminal_ && drawn_ ? "\r\033[K" : "", text.c_str());
+    std::fflush(stderr);
   }
 
   // Marks all the work done and draws the final line (for a task that ran to its end).
@@ -106,6 +116,9 @@ class ProgressBar {
   }
 
   void draw(Clock::time_point now, bool final_line) {
+    drawn_ = true;
+    drawn_done_ = done_;
+    drawn_detail_ = detail_;
     const double fraction = done_ / total_;
     const double elapsed = seconds(start_, now);
     const double rate = elapsed > 0.0 ? done_ / elapsed : 0.0;
@@ -141,6 +154,10 @@ class ProgressBar {
   bool finished_ = false;
   double done_ = 0.0;
   std::string detail_;
+  // What the last line showed.
+  bool drawn_ = false;
+  double drawn_done_ = 0.0;
+  std::string drawn_detail_;
   Clock::time_point start_;
   Clock::time_point last_draw_;
 };

@@ -3,6 +3,7 @@
 #include "client/service_commands.h"
 
 #include <CLI/CLI.hpp>
+#include <chrono>
 #include <cstdio>
 #include <iostream>
 #include <map>
@@ -106,6 +107,8 @@ struct CommonFlags {
   // `cycles` only: which job of the sweep.
   double mu = 0.0, gamma0 = 0.0;
   int sample = 0;
+  // `watch` only: how long jobs may wait unleased before it says that no worker takes them.
+  double idle_warning_seconds = 60.0;
 };
 
 void add_submit(CLI::App& app) {
@@ -164,11 +167,17 @@ void add_watch(CLI::App& app) {
   CLI::App* command = app.add_subcommand(
       "watch", "show a sweep's progress until it ends (exit 0: all done, 5: a job failed)");
   command->add_option("sweep", flags->sweep_id, "sweep id")->required();
+  command
+      ->add_option("--idle-warning-seconds", flags->idle_warning_seconds,
+                   "say so when jobs have waited this long with none leased (no worker)")
+      ->check(CLI::Range(1.0, 86400.0))
+      ->capture_default_str();
   flags->connection.add_to(command);
   command->callback([flags] {
     ServiceConnection connection(flags->connection);
     const auto context = connection.stream_context();
-    const int exit_code = watch_sweep(connection, context.get(), flags->sweep_id);
+    const int exit_code =
+        watch_sweep(connection, context.get(), flags->sweep_id, flags->idle_warning_seconds);
     if (exit_code != kExitOk) {
       throw CommandError(exit_code,
                          "sweep " + flags->sweep_id + " ended with failed or cancelled jobs");
@@ -287,15 +296,31 @@ Table results_table(const v1::ResultsResponse& results, bool readable) {
 }
 
 int watch_sweep(ServiceConnection& connection, grpc::ClientContext* context,
-                const std::string& sweep_id) {
+                const std::string& sweep_id, double idle_warning_seconds) {
   v1::WatchRequest request;
   request.set_sweep_id(sweep_id);
   auto stream = connection.stub().Watch(context, request);
   std::unique_ptr<ProgressBar> bar;
   v1::SweepStatus status;
   bool finished = false;
+  // Since when jobs have waited with none leased (the server sends a status every second at
+  // least, so the wait is measured even when nothing changes).
+  auto idle_since = std::chrono::steady_clock::now();
+  bool idle_said = false;
   while (stream->Read(&status)) {
     if (!bar) bar = std::make_unique<ProgressBar>("sweep", status.cycles_total(), "cycles");
+    const auto now = std::chrono::steady_clock::now();
+    if (status.jobs_leased() > 0 || status.jobs_queued() == 0) {
+      idle_since = now;
+      idle_said = false;
+    } else if (!idle_said &&
+               std::chrono::duration<double>(now - idle_since).count() >= idle_warning_seconds) {
+      bar->note("no worker has leased a job of sweep " + sweep_id + " for " +
+                ProgressBar::format_duration(idle_warning_seconds) + " (" +
+                std::to_string(status.jobs_queued()) +
+                " queued): is a granrheo-worker running against this server?");
+      idle_said = true;
+    }
     bar->update(
         static_cast<double>(status.cycles_done()),
         std::to_string(status.jobs_done()) + "/" + std::to_string(status.jobs_total()) +

@@ -29,9 +29,11 @@ Table results_table(const v1::ResultsResponse& results, bool readable);
 // Follows the sweep through the server's Watch stream with a progress bar on stderr until it
 // ends. Returns kExitOk when every job is done, kExitFailed when a job failed or was
 // cancelled; throws CommandError when the stream breaks before the end. `context` comes from
-// connection.stream_context() (cancelling it from another thread ends the wait).
+// connection.stream_context() (cancelling it from another thread ends the wait). When jobs
+// wait and none has been leased for `idle_warning_seconds`, says once on stderr that no
+// worker is taking them (again after a job is leased and the wait starts over).
 int watch_sweep(ServiceConnection& connection, grpc::ClientContext* context,
-                const std::string& sweep_id);
+                const std::string& sweep_id, double idle_warning_seconds = 60.0);
 
 // `granrheo local` (embedded.cc).
 void add_local_command(CLI::App& app);

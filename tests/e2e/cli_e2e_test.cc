@@ -9,6 +9,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <thread>
 
 #include "tests/e2e/harness.h"
 
@@ -332,6 +333,41 @@ TEST_F(CliConnection, ARefusedTokenNamesWhereItCameFrom) {
 
   const CommandResult right = status(server_address(), {"--token-file", client_token_file_});
   EXPECT_EQ(right.exit_code, 0) << right.err;
+}
+
+// `watch` in a log (stderr not a terminal): while nothing changes it writes no line after the
+// first, it says once that no worker leases the queued jobs, and once a worker comes the
+// progress lines and the end follow.
+TEST_F(CliConnection, WatchInALogWritesLinesOnChangeAndSaysWhenNoWorkerLeases) {
+  start_server();
+  const CommandResult submitted = cli({"submit", "--mu", "0.1,1", "--gamma0", "0.01", "--N", "64",
+                                       "--omega", "0.1", "--cycles", "2"});
+  ASSERT_EQ(submitted.exit_code, 0) << submitted.err;
+  const std::string sweep = submitted.out.substr(0, submitted.out.find('\n'));
+  Process watch({GRANRHEO_CLI_BINARY, "watch", sweep, "--idle-warning-seconds", "2", "--server",
+                 server_address(), "--token-file", client_token_file_},
+                folder_ + "/watch.log");
+  const std::string idle = "no worker has leased a job of sweep " + sweep + " for 2s (2 queued)";
+  ASSERT_TRUE(wait_until([&] { return watch.output().find(idle) != std::string::npos; },
+                         std::chrono::seconds(30)))
+      << watch.output();
+  // Twelve seconds unchanged: the log-mode bar (a line every 5 s at most) would have written
+  // two lines or more had it repeated itself.
+  std::this_thread::sleep_for(std::chrono::seconds(12));
+  const auto progress_lines = [&] {
+    const std::string log = watch.output();
+    int count = 0;
+    for (size_t at = log.find("sweep "); at != std::string::npos; at = log.find("sweep ", at + 1)) {
+      count += log.compare(at, 11, "sweep   0.0") == 0 ? 1 : 0;
+    }
+    return count;
+  };
+  EXPECT_LE(progress_lines(), 1) << watch.output();
+  start_worker("w1");
+  EXPECT_EQ(watch.wait(std::chrono::seconds(120)), 0) << watch.output();
+  const std::string log = watch.output();
+  EXPECT_EQ(log.find(idle), log.rfind(idle)) << "said more than once:\n" << log;
+  EXPECT_NE(log.find("2 done, 0 failed, 0 cancelled of 2 jobs"), std::string::npos) << log;
 }
 
 // --version of the three programs: exit 0 and one line "<program> <version>", the same version.
