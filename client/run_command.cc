@@ -3,7 +3,9 @@
 // progress bar on stderr. Bad input exits 2 naming the flag and its allowed range; a job that
 // fails (blow-up, preparation that does not relax) exits 5 with the engine's named reason.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -20,6 +22,7 @@
 #include "client/table.h"
 #include "client/xyz_writer.h"
 #include "granrheo/engine/errors.h"
+#include "granrheo/engine/limits.h"
 #include "granrheo/engine/packing.h"
 #include "granrheo/engine/params.h"
 #include "granrheo/engine/simulation.h"
@@ -144,7 +147,7 @@ struct ShearOutcome {
 ShearOutcome shear(const RunOptions& options, const engine::Params& params,
                    const engine::Packing& packing, bool show_progress) {
   const double period = 2.0 * std::numbers::pi / params.omega;
-  const double steps_per_cycle = std::ceil(period / params.dt);
+  const double steps_per_cycle = engine::limits::steps_per_cycle(params.omega, params.dt);
   const double total_steps = steps_per_cycle * params.cycles;
   std::unique_ptr<XyzWriter> frames;
   if (!options.trajectory_path.empty()) {
@@ -158,6 +161,7 @@ ShearOutcome shear(const RunOptions& options, const engine::Params& params,
   // Strain, so a frame is never labelled with a phase it was not taken at.
   const double frames_total = double(options.frames_per_cycle) * params.cycles;
   double next_frame = 1.0;
+  int64_t frames_inside_cycles = 0;
   auto on_cycle = [&](const engine::CycleObservables& cycle) {
     // Stroboscopic frame: gamma(nT) = 0.
     if (frames) frames->write_frame(simulation.packing(), cycle.cycle * period, 0.0, cycle.cycle);
@@ -173,6 +177,7 @@ ShearOutcome shear(const RunOptions& options, const engine::Params& params,
     const double time = fraction * params.cycles * period;
     frames->write_frame(simulation.packing(), time, params.gamma0 * std::sin(params.omega * time),
                         simulation.cycles_done() + 1);
+    ++frames_inside_cycles;
   };
   // Ctrl-C or SIGTERM stops the shear at the engine's next look at its stop flag (a partial
   // cycle is dropped); the cycles finished by then are still printed. Before the shear there
@@ -188,10 +193,23 @@ ShearOutcome shear(const RunOptions& options, const engine::Params& params,
   }
   if (status == engine::RunStatus::kStopped) {
     bar.finish();
-    return {simulation.result(), true};
+  } else {
+    bar.complete();
   }
-  bar.complete();
-  return {simulation.result(), false};
+  // Frames inside a cycle can only be taken when the engine reports progress, every few
+  // thousand steps: say how many of those asked for the file holds rather than leave it short.
+  const int64_t finished_cycles = static_cast<int64_t>(simulation.result().cycles.size());
+  const int64_t frames_asked =
+      std::max(options.frames_per_cycle - 1, 0) * finished_cycles;  // the last is the cycle end
+  if (frames && frames_inside_cycles < frames_asked) {
+    std::fprintf(stderr,
+                 "granrheo: warning: --trajectory holds %lld of the %lld frames inside cycles "
+                 "that --frames-per-cycle %d asks for: they are taken at the engine's progress "
+                 "reports, which come every few thousand steps, and a cycle here has %.0f steps\n",
+                 static_cast<long long>(frames_inside_cycles), static_cast<long long>(frames_asked),
+                 options.frames_per_cycle, steps_per_cycle);
+  }
+  return {simulation.result(), status == engine::RunStatus::kStopped};
 }
 
 void run_command(const RunOptions& options, const CLI::App& command) {
@@ -258,9 +276,11 @@ void add_run_command(CLI::App& app) {
                       "(LAMMPS read_data reads it)");
   command->add_option("--trajectory", options->trajectory_path,
                       "Write extended XYZ frames (OVITO) of the whole packing: at t = 0, at "
-                      "every cycle end, and --frames-per-cycle times per cycle");
+                      "every cycle end, and inside the cycles as --frames-per-cycle asks");
   option("--frames-per-cycle", options->frames_per_cycle,
-         "Frames per cycle in --trajectory (0: cycle ends only)")
+         "Frames per cycle in --trajectory, the cycle end included (0 or 1: cycle ends only); "
+         "frames inside a cycle are taken at the engine's progress reports, every few thousand "
+         "steps, so a short cycle holds fewer (a warning says how many were written)")
       ->check(CLI::Range(0, 10000));
   option("--format", options->format,
          "Output on stdout: 'table' (for people), 'json' (one object, full "

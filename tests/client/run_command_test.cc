@@ -1,7 +1,7 @@
 // `granrheo run` as a subprocess: bad input exits 2 naming the flag, a blow-up exits 5 naming
 // the reason, --format json has the keys issue 2 lists, a packing written with --write-packing
 // and read back with --packing gives bit-identical results, and --trajectory writes extended
-// XYZ frames.
+// XYZ frames, saying so when it holds fewer inside the cycles than --frames-per-cycle asks.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
@@ -246,6 +246,44 @@ TEST_F(RunCommand, TrajectoryIsExtendedXyz) {
   EXPECT_EQ(stroboscopic, 3);
   EXPECT_GT(frames, stroboscopic) << "no frame inside a cycle";
   EXPECT_LE(frames, 9);
+}
+
+// Frames of a --trajectory file: its particle-count lines (64 disks a frame).
+int count_frames(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  int frames = 0;
+  while (std::getline(in, line)) frames += line == "64" ? 1 : 0;
+  return frames;
+}
+
+TEST_F(RunCommand, FramesInsideCyclesAreWrittenOrTheShortfallIsReported) {
+  // omega 0.01: 12566 steps a cycle, progress reports every 2048 steps, so the three frames
+  // inside the cycle that --frames-per-cycle 4 asks for are all written (t = 0 and the cycle
+  // end make five), and nothing is reported.
+  const std::string long_cycle = path("long.xyz").string();
+  const Outcome enough =
+      run({"--N", "64", "--mu", "0.5", "--gamma0", "0.01", "--omega", "0.01", "--cycles", "1",
+           "--quiet", "--trajectory", long_cycle, "--frames-per-cycle", "4"});
+  ASSERT_EQ(enough.exit_code, 0) << enough.err;
+  EXPECT_EQ(count_frames(long_cycle), 5);
+  EXPECT_EQ(enough.err.find("warning"), std::string::npos) << enough.err;
+
+  // omega 0.1: 1257 steps a cycle, fewer than one report a cycle: of the 2 x 15 frames asked
+  // for inside the cycles the file holds what the reports allow, and stderr says how many.
+  const std::string short_cycle = path("short.xyz").string();
+  const Outcome short_of_reports =
+      run(small_job({"--trajectory", short_cycle, "--frames-per-cycle", "16"}));
+  ASSERT_EQ(short_of_reports.exit_code, 0) << short_of_reports.err;
+  const int inside = count_frames(short_cycle) - 3;
+  EXPECT_LT(inside, 30);
+  EXPECT_NE(short_of_reports.err.find("warning: --trajectory holds " + std::to_string(inside) +
+                                      " of the 30 frames inside cycles that --frames-per-cycle "
+                                      "16 asks for"),
+            std::string::npos)
+      << short_of_reports.err;
+  EXPECT_NE(short_of_reports.err.find("a cycle here has 1257 steps"), std::string::npos)
+      << short_of_reports.err;
 }
 
 }  // namespace
