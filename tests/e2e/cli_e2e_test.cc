@@ -306,6 +306,25 @@ TEST_F(CliConnection, TlsAgainstAPlaintextServerSaysToLeaveTheCaOut) {
   EXPECT_EQ(lines(result.err), 1) << result.err;
 }
 
+TEST_F(CliConnection, ACaThatDidNotSignTheServerIsNamed) {
+  if (!use_tls()) GTEST_SKIP() << "openssl cannot make a certificate here";
+  start_server();
+  const std::string other = folder_ + "/other.crt";
+  ASSERT_EQ(
+      run_command({"/usr/bin/openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days",
+                   "1", "-subj", "/CN=other", "-keyout", folder_ + "/other.key", "-out", other})
+          .exit_code,
+      0);
+  const CommandResult result =
+      status(server_address(), {"--token-file", client_token_file_, "--tls-ca", other});
+  EXPECT_EQ(result.exit_code, 4) << result.err;
+  EXPECT_NE(result.err.find("the certificate of " + server_address() +
+                            " is not signed by the CA in --tls-ca"),
+            std::string::npos)
+      << result.err;
+  EXPECT_EQ(lines(result.err), 1) << result.err;
+}
+
 TEST_F(CliConnection, ARefusedTokenNamesWhereItCameFrom) {
   start_server();
   const CommandResult worker_token = status(server_address(), {"--token-file", worker_token_file_});
