@@ -3,7 +3,9 @@
 // progress bar on stderr. Bad input exits 2 naming the flag and its allowed range; a job that
 // fails (blow-up, preparation that does not relax) exits 5 with the engine's named reason.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -13,12 +15,14 @@
 #include <vector>
 
 #include "client/commands.h"
+#include "client/interrupts.h"
 #include "client/progress_bar.h"
 #include "client/protocol_options.h"
 #include "client/run_report.h"
 #include "client/table.h"
 #include "client/xyz_writer.h"
 #include "granrheo/engine/errors.h"
+#include "granrheo/engine/limits.h"
 #include "granrheo/engine/packing.h"
 #include "granrheo/engine/params.h"
 #include "granrheo/engine/simulation.h"
@@ -134,10 +138,16 @@ void write_packing(const std::string& path, const engine::Packing& packing) {
   }
 }
 
-engine::JobResult shear(const RunOptions& options, const engine::Params& params,
-                        const engine::Packing& packing, bool show_progress) {
+// What the shear gave: the whole job, or the cycles finished before Ctrl-C / SIGTERM.
+struct ShearOutcome {
+  engine::JobResult result;
+  bool interrupted = false;
+};
+
+ShearOutcome shear(const RunOptions& options, const engine::Params& params,
+                   const engine::Packing& packing, bool show_progress) {
   const double period = 2.0 * std::numbers::pi / params.omega;
-  const double steps_per_cycle = std::ceil(period / params.dt);
+  const double steps_per_cycle = engine::limits::steps_per_cycle(params.omega, params.dt);
   const double total_steps = steps_per_cycle * params.cycles;
   std::unique_ptr<XyzWriter> frames;
   if (!options.trajectory_path.empty()) {
@@ -151,6 +161,7 @@ engine::JobResult shear(const RunOptions& options, const engine::Params& params,
   // Strain, so a frame is never labelled with a phase it was not taken at.
   const double frames_total = double(options.frames_per_cycle) * params.cycles;
   double next_frame = 1.0;
+  int64_t frames_inside_cycles = 0;
   auto on_cycle = [&](const engine::CycleObservables& cycle) {
     // Stroboscopic frame: gamma(nT) = 0.
     if (frames) frames->write_frame(simulation.packing(), cycle.cycle * period, 0.0, cycle.cycle);
@@ -166,14 +177,39 @@ engine::JobResult shear(const RunOptions& options, const engine::Params& params,
     const double time = fraction * params.cycles * period;
     frames->write_frame(simulation.packing(), time, params.gamma0 * std::sin(params.omega * time),
                         simulation.cycles_done() + 1);
+    ++frames_inside_cycles;
   };
+  // Ctrl-C or SIGTERM stops the shear at the engine's next look at its stop flag (a partial
+  // cycle is dropped); the cycles finished by then are still printed. Before the shear there
+  // is nothing to keep, so the signals' default action (the process ends) stays until here;
+  // `granrheo run` has no other thread, so blocking them now covers the whole process.
+  InterruptWatcher interrupts(block_interrupt_signals(),
+                              [&simulation] { simulation.request_stop(); });
+  engine::RunStatus status;
   try {
-    simulation.run(on_cycle, on_progress);
+    status = simulation.run(on_cycle, on_progress);
   } catch (const EngineError& error) {
     throw command_error("job failed", error);
   }
-  bar.complete();
-  return simulation.result();
+  if (status == engine::RunStatus::kStopped) {
+    bar.finish();
+  } else {
+    bar.complete();
+  }
+  // Frames inside a cycle can only be taken when the engine reports progress, every few
+  // thousand steps: say how many of those asked for the file holds rather than leave it short.
+  const int64_t finished_cycles = static_cast<int64_t>(simulation.result().cycles.size());
+  const int64_t frames_asked =
+      std::max(options.frames_per_cycle - 1, 0) * finished_cycles;  // the last is the cycle end
+  if (frames && frames_inside_cycles < frames_asked) {
+    std::fprintf(stderr,
+                 "granrheo: warning: --trajectory holds %lld of the %lld frames inside cycles "
+                 "that --frames-per-cycle %d asks for: they are taken at the engine's progress "
+                 "reports, which come every few thousand steps, and a cycle here has %.0f steps\n",
+                 static_cast<long long>(frames_inside_cycles), static_cast<long long>(frames_asked),
+                 options.frames_per_cycle, steps_per_cycle);
+  }
+  return {simulation.result(), status == engine::RunStatus::kStopped};
 }
 
 void run_command(const RunOptions& options, const CLI::App& command) {
@@ -186,16 +222,27 @@ void run_command(const RunOptions& options, const CLI::App& command) {
   if (!have_packing) packing = prepare(params, show_progress);
   if (!options.write_packing_path.empty()) write_packing(options.write_packing_path, packing);
 
-  const engine::JobResult result = shear(options, params, packing, show_progress);
+  const auto [result, interrupted] = shear(options, params, packing, show_progress);
+  // An interrupted run prints the same output over the cycles it finished, marked as such in
+  // JSON ("interrupted": true) and in the table; a CSV holds only the finished rows, and the
+  // exit code and the message on stderr say it is incomplete.
+  const std::string interruption = "interrupted after " + std::to_string(result.cycles.size()) +
+                                   " of " + std::to_string(params.cycles) + " cycles";
   if (options.format == "json") {
-    std::cout << result_to_json(params, result).dump(2) << '\n';
+    nlohmann::json json = result_to_json(params, result);
+    json["interrupted"] = interrupted;
+    std::cout << json.dump(2) << '\n';
   } else if (options.format == "csv") {
     write_result_csv(std::cout, result);
   } else {
     write_result_text(std::cout, params, result);
+    if (interrupted) std::cout << interruption << ": the summary is of the finished cycles\n";
   }
   std::cout.flush();
   if (!std::cout) throw CommandError(kExitFailed, "writing the results to stdout failed");
+  if (interrupted) {
+    throw CommandError(kExitFailed, interruption + "; stdout holds the finished cycles");
+  }
 }
 
 }  // namespace
@@ -229,9 +276,11 @@ void add_run_command(CLI::App& app) {
                       "(LAMMPS read_data reads it)");
   command->add_option("--trajectory", options->trajectory_path,
                       "Write extended XYZ frames (OVITO) of the whole packing: at t = 0, at "
-                      "every cycle end, and --frames-per-cycle times per cycle");
+                      "every cycle end, and inside the cycles as --frames-per-cycle asks");
   option("--frames-per-cycle", options->frames_per_cycle,
-         "Frames per cycle in --trajectory (0: cycle ends only)")
+         "Frames per cycle in --trajectory, the cycle end included (0 or 1: cycle ends only); "
+         "frames inside a cycle are taken at the engine's progress reports, every few thousand "
+         "steps, so a short cycle holds fewer (a warning says how many were written)")
       ->check(CLI::Range(0, 10000));
   option("--format", options->format,
          "Output on stdout: 'table' (for people), 'json' (one object, full "

@@ -1,6 +1,7 @@
 // granrheo-worker: leases jobs from a granrheo-server and runs them (SERVICE.md "Job life").
 // SIGTERM or SIGINT: running jobs checkpoint, hand their leases back, and the worker exits 0.
 #include <signal.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
@@ -12,6 +13,7 @@
 
 #include "common/text.h"
 #include "common/token_file.h"
+#include "common/version.h"
 #include "worker/worker.h"
 
 namespace {
@@ -33,6 +35,7 @@ int main(int argc, char** argv) {
   CLI::App app{
       "granrheo-worker: leases granrheo jobs from a server, runs them and streams every "
       "finished cycle back"};
+  app.set_version_flag("--version", std::string("granrheo-worker ") + granrheo::common::version());
   granrheo::worker::WorkerOptions options;
   if (const char* server = std::getenv("GRANRHEO_SERVER")) options.server_address = server;
   std::string token_file;
@@ -41,7 +44,9 @@ int main(int argc, char** argv) {
                  "server address host:port (or GRANRHEO_SERVER)")
       ->capture_default_str();
   app.add_option("--token-file", token_file,
-                 "file holding the worker token (or GRANRHEO_WORKER_TOKEN / GRANRHEO_TOKEN)");
+                 "path of a file holding the worker token (default: the token itself from "
+                 "the environment variable GRANRHEO_WORKER_TOKEN, else GRANRHEO_TOKEN; "
+                 "neither holds a path)");
   app.add_option("--jobs", options.jobs, "jobs run at once (0: the number of cores)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
@@ -64,6 +69,8 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& error) {
     return app.exit(error) == 0 ? 0 : 2;
   }
+  // Logs go to stderr, as the server's do; spdlog's default logger would write to stdout.
+  spdlog::set_default_logger(spdlog::stderr_color_mt("granrheo-worker"));
   spdlog::set_level(spdlog::level::from_str(log_level));
   // The id reaches the server's log and its clients' errors: the server takes only safe ids.
   if (const std::string problem = granrheo::common::id_problem(options.worker_id);
@@ -101,6 +108,8 @@ int main(int argc, char** argv) {
       spdlog::info("signal {}: checkpointing running jobs and handing them back", signal_number);
       worker.stop();
     }).detach();
+    spdlog::info("granrheo-worker {} leasing from {}", granrheo::common::version(),
+                 options.server_address);
     worker.run();
   } catch (const std::exception& error) {
     std::fprintf(stderr, "granrheo-worker: %s\n", error.what());

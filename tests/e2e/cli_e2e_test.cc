@@ -1,8 +1,15 @@
-// The granrheo CLI as scripts meet it: exit codes, one-line reasons naming the field, the
-// embedded one-machine mode, and --db reads of its file with no server running.
+// The granrheo CLI as scripts meet it: exit codes, one-line reasons naming the field, typos
+// answered with the nearest known name, connection mistakes answered with their likely fix, the
+// embedded one-machine mode, --db reads of its file with no server running, Ctrl-C during
+// `granrheo run`, and what all three programs share (--version, logs on stderr).
 #include <gtest/gtest.h>
+#include <signal.h>
 
+#include <cctype>
+#include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
+#include <thread>
 
 #include "tests/e2e/harness.h"
 
@@ -65,6 +72,39 @@ TEST(Cli, AnUnreachableServerExits4) {
   }
 }
 
+// A mistyped subcommand or option is named, with the nearest known name, whatever CLI11 would
+// have complained of instead (a missing subcommand, a missing required option, a stray value).
+TEST(Cli, TyposAreAnsweredWithTheNearestName) {
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases{
+      {{"stauts"}, "unknown command 'stauts'; did you mean 'status'?"},
+      {{"resluts", "abc"}, "unknown command 'resluts'; did you mean 'results'?"},
+      {{"frobnicate"}, "unknown command 'frobnicate' (granrheo --help lists the commands)"},
+      {{"run", "--gama0", "0.01"}, "unknown option --gama0 of 'run'; did you mean '--gamma0'?"},
+      {{"submit", "--mu", "0.1", "--gama0", "0.01"},
+       "unknown option --gama0 of 'submit'; did you mean '--gamma0'?"},
+      {{"run", "--mu=-1", "--cylces=3"},
+       "unknown option --cylces of 'run'; did you mean '--cycles'?"},
+      {{"status", "--sever", "127.0.0.1:1"},
+       "unknown option --sever of 'status'; did you mean '--server'?"},
+      {{"run", "--colour"}, "unknown option --colour of 'run' (granrheo run --help lists"},
+  };
+  for (const auto& [arguments, message] : cases) {
+    SCOPED_TRACE(arguments[0] + " " + (arguments.size() > 1 ? arguments[1] : ""));
+    const CommandResult result = granrheo(arguments, {{"GRANRHEO_TOKEN", "x"}});
+    EXPECT_EQ(result.exit_code, 2) << result.err;
+    EXPECT_NE(result.err.find(message), std::string::npos) << result.err;
+    EXPECT_EQ(std::count(result.err.begin(), result.err.end(), '\n'), 1) << result.err;
+  }
+  // Negative numbers are values, not options; a known name with a bad value keeps CLI11's
+  // message, which names the option.
+  const CommandResult negative = granrheo({"run", "--mu", "-1", "--N", "1"});
+  EXPECT_EQ(negative.exit_code, 2);
+  EXPECT_EQ(negative.err.find("unknown"), std::string::npos) << negative.err;
+  const CommandResult bad_value = granrheo({"run", "--format", "xml"});
+  EXPECT_EQ(bad_value.exit_code, 2);
+  EXPECT_NE(bad_value.err.find("--format"), std::string::npos) << bad_value.err;
+}
+
 TEST(Cli, NoTokenIsAUsageError) {
   const CommandResult result =
       granrheo({"status", "--server", "127.0.0.1:1"}, {{"GRANRHEO_TOKEN", ""}});
@@ -116,6 +156,271 @@ TEST(Cli, LocalThenStatusAndResultsReadTheSameFile) {
       granrheo({"results", sweep_id, "--db", "granrheo.db", "--format", "csv"}, {}, folder);
   EXPECT_EQ(csv.out, local.out);
   run_command({"/bin/rm", "-rf", folder});
+}
+
+std::string file_text(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// Extended XYZ frames of 64 disks in `path` (each frame: count, comment, 64 rows).
+int frames_in(const std::string& path) {
+  const std::string text = file_text(path);
+  return static_cast<int>(std::count(text.begin(), text.end(), '\n') / (64 + 2));
+}
+
+// Ctrl-C in the middle of a long `granrheo run` prints the cycles finished so far in the format
+// asked for, marked as interrupted, and exits 5 with a message; the rows printed are exactly
+// the cycles whose end frame was written (t = 0 plus one frame per finished cycle).
+TEST(Cli, InterruptedRunPrintsTheFinishedCyclesAndExits5) {
+  char folder_template[] = "/tmp/granrheo-interrupt-XXXXXX";
+  ASSERT_NE(mkdtemp(folder_template), nullptr);
+  const std::string folder = folder_template;
+  for (const std::string format : {"csv", "json"}) {
+    SCOPED_TRACE(format);
+    const std::string frames = folder + "/" + format + ".xyz";
+    const std::string out = folder + "/" + format + ".out", err = folder + "/" + format + ".err";
+    // sh execs granrheo (same pid, so the signal reaches it) with stderr in its own file.
+    Process run({"/bin/sh",
+                 "-c",
+                 "exec \"$0\" \"$@\" 2>" + err,
+                 GRANRHEO_CLI_BINARY,
+                 "run",
+                 "--N",
+                 "64",
+                 "--mu",
+                 "0.5",
+                 "--gamma0",
+                 "0.01",
+                 "--omega",
+                 "0.1",
+                 "--cycles",
+                 "100000",
+                 "--format",
+                 format,
+                 "--trajectory",
+                 frames,
+                 "--frames-per-cycle",
+                 "0"},
+                out);
+    ASSERT_TRUE(wait_until([&] { return frames_in(frames) >= 2; }, std::chrono::seconds(120)))
+        << file_text(err);
+    run.signal(SIGINT);
+    EXPECT_EQ(run.wait(std::chrono::seconds(60)), 5) << file_text(err);
+    const int finished = frames_in(frames) - 1;
+    ASSERT_GE(finished, 1);
+    ASSERT_LT(finished, 100000);
+    const std::string stdout_text = file_text(out), stderr_text = file_text(err);
+    EXPECT_NE(stderr_text.find("interrupted after " + std::to_string(finished) + " of 100000"),
+              std::string::npos)
+        << stderr_text;
+    if (format == "csv") {
+      std::istringstream lines(stdout_text);
+      std::string line;
+      std::getline(lines, line);
+      EXPECT_EQ(line.rfind("cycle,storage_modulus,", 0), 0u) << stdout_text;
+      int rows = 0;
+      while (std::getline(lines, line)) {
+        ++rows;
+        EXPECT_EQ(line.rfind(std::to_string(rows) + ",", 0), 0u) << line;
+      }
+      EXPECT_EQ(rows, finished) << stdout_text;
+    } else {
+      const json result = json::parse(stdout_text);
+      EXPECT_EQ(result["interrupted"], true);
+      ASSERT_EQ(result["cycles"].size(), static_cast<size_t>(finished));
+      EXPECT_EQ(result["cycles"][finished - 1]["cycle"], finished);
+      EXPECT_EQ(result["storage_modulus"], result["cycles"][finished - 1]["storage_modulus"]);
+    }
+  }
+  run_command({"/bin/rm", "-rf", folder});
+}
+
+// Connection mistakes against a real server process: each message names the likely fix.
+class CliConnection : public ServiceTest {
+ protected:
+  // `granrheo status --server ADDRESS ARGS...` with only the environment given.
+  CommandResult status(const std::string& address, std::vector<std::string> arguments,
+                       const std::map<std::string, std::string>& environment = {}) const {
+    arguments.insert(arguments.begin(), {"status", "--server", address});
+    return granrheo(arguments, environment);
+  }
+  static int lines(const std::string& text) {
+    return static_cast<int>(std::count(text.begin(), text.end(), '\n'));
+  }
+};
+
+TEST_F(CliConnection, AnAddressWithoutAPortIsRefusedNamingTheField) {
+  const CommandResult flag = status("127.0.0.1", {}, {{"GRANRHEO_TOKEN", "x"}});
+  EXPECT_EQ(flag.exit_code, 2) << flag.err;
+  EXPECT_NE(flag.err.find("--server: '127.0.0.1' has no port (host:port"), std::string::npos)
+      << flag.err;
+  const CommandResult port = status("127.0.0.1:70000", {}, {{"GRANRHEO_TOKEN", "x"}});
+  EXPECT_EQ(port.exit_code, 2) << port.err;
+  EXPECT_NE(port.err.find("--server: the port of '127.0.0.1:70000' must be a number in [1, 65535]"),
+            std::string::npos)
+      << port.err;
+  const CommandResult variable =
+      granrheo({"status"}, {{"GRANRHEO_TOKEN", "x"}, {"GRANRHEO_SERVER", "localhost"}});
+  EXPECT_EQ(variable.exit_code, 2) << variable.err;
+  EXPECT_NE(variable.err.find("GRANRHEO_SERVER: 'localhost' has no port"), std::string::npos)
+      << variable.err;
+}
+
+TEST_F(CliConnection, NoServerListeningAsksWhetherItRuns) {
+  const std::string address = "127.0.0.1:" + std::to_string(free_loopback_port());
+  const CommandResult result = status(address, {"--token-file", client_token_file_});
+  EXPECT_EQ(result.exit_code, 4) << result.err;
+  EXPECT_NE(result.err.find("is the server running at " + address + "?"), std::string::npos)
+      << result.err;
+}
+
+TEST_F(CliConnection, PlaintextAgainstATlsServerAsksForTheCa) {
+  if (!use_tls()) GTEST_SKIP() << "openssl cannot make a certificate here";
+  start_server();
+  const CommandResult result = status(server_address(), {"--token-file", client_token_file_});
+  EXPECT_EQ(result.exit_code, 4) << result.err;
+  EXPECT_NE(result.err.find("closed the connection: if the server serves TLS"), std::string::npos)
+      << result.err;
+  EXPECT_NE(result.err.find("give --tls-ca"), std::string::npos) << result.err;
+  // The same command with the CA works.
+  const CommandResult fixed = status(
+      server_address(), {"--token-file", client_token_file_, "--tls-ca", client_tls_flags_.back()});
+  EXPECT_EQ(fixed.exit_code, 0) << fixed.err;
+}
+
+TEST_F(CliConnection, TlsAgainstAPlaintextServerSaysToLeaveTheCaOut) {
+  if (!use_tls()) GTEST_SKIP() << "openssl cannot make a certificate here";
+  const std::string ca = client_tls_flags_.back();
+  server_tls_flags_.clear();  // the server serves plaintext
+  start_server();
+  const CommandResult result =
+      status(server_address(), {"--token-file", client_token_file_, "--tls-ca", ca});
+  EXPECT_EQ(result.exit_code, 4) << result.err;
+  EXPECT_NE(result.err.find(server_address() + " does not speak TLS: leave --tls-ca out"),
+            std::string::npos)
+      << result.err;
+  // One line: gRPC's own log line of the failed handshake does not reach the terminal.
+  EXPECT_EQ(lines(result.err), 1) << result.err;
+}
+
+TEST_F(CliConnection, ACaThatDidNotSignTheServerIsNamed) {
+  if (!use_tls()) GTEST_SKIP() << "openssl cannot make a certificate here";
+  start_server();
+  const std::string other = folder_ + "/other.crt";
+  ASSERT_EQ(
+      run_command({"/usr/bin/openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days",
+                   "1", "-subj", "/CN=other", "-keyout", folder_ + "/other.key", "-out", other})
+          .exit_code,
+      0);
+  const CommandResult result =
+      status(server_address(), {"--token-file", client_token_file_, "--tls-ca", other});
+  EXPECT_EQ(result.exit_code, 4) << result.err;
+  EXPECT_NE(result.err.find("the certificate of " + server_address() +
+                            " is not signed by the CA in --tls-ca"),
+            std::string::npos)
+      << result.err;
+  EXPECT_EQ(lines(result.err), 1) << result.err;
+}
+
+TEST_F(CliConnection, ARefusedTokenNamesWhereItCameFrom) {
+  start_server();
+  const CommandResult worker_token = status(server_address(), {"--token-file", worker_token_file_});
+  EXPECT_EQ(worker_token.exit_code, 3) << worker_token.err;
+  EXPECT_NE(worker_token.err.find("refused the token from --token-file " + worker_token_file_),
+            std::string::npos)
+      << worker_token.err;
+  EXPECT_NE(worker_token.err.find("give the client token"), std::string::npos) << worker_token.err;
+
+  const CommandResult wrong =
+      status(server_address(), {}, {{"GRANRHEO_TOKEN", "not-the-client-token-0123456789"}});
+  EXPECT_EQ(wrong.exit_code, 3) << wrong.err;
+  EXPECT_NE(wrong.err.find("refused the token from GRANRHEO_TOKEN (invalid token)"),
+            std::string::npos)
+      << wrong.err;
+  EXPECT_NE(wrong.err.find("GRANRHEO_TOKEN holds the token itself"), std::string::npos)
+      << wrong.err;
+
+  // A path in GRANRHEO_TOKEN is sent as the token; the message says to use --token-file.
+  const CommandResult path = status(server_address(), {}, {{"GRANRHEO_TOKEN", client_token_file_}});
+  EXPECT_EQ(path.exit_code, 3) << path.err;
+  EXPECT_NE(path.err.find("its value is the path of a file: give --token-file with that path"),
+            std::string::npos)
+      << path.err;
+
+  const CommandResult right = status(server_address(), {"--token-file", client_token_file_});
+  EXPECT_EQ(right.exit_code, 0) << right.err;
+}
+
+// `watch` in a log (stderr not a terminal): while nothing changes it writes no line after the
+// first, it says once that no worker leases the queued jobs, and once a worker comes the
+// progress lines and the end follow.
+TEST_F(CliConnection, WatchInALogWritesLinesOnChangeAndSaysWhenNoWorkerLeases) {
+  start_server();
+  const CommandResult submitted = cli({"submit", "--mu", "0.1,1", "--gamma0", "0.01", "--N", "64",
+                                       "--omega", "0.1", "--cycles", "2"});
+  ASSERT_EQ(submitted.exit_code, 0) << submitted.err;
+  const std::string sweep = submitted.out.substr(0, submitted.out.find('\n'));
+  Process watch({GRANRHEO_CLI_BINARY, "watch", sweep, "--idle-warning-seconds", "2", "--server",
+                 server_address(), "--token-file", client_token_file_},
+                folder_ + "/watch.log");
+  const std::string idle = "no worker has leased a job of sweep " + sweep + " for 2s (2 queued)";
+  ASSERT_TRUE(wait_until([&] { return watch.output().find(idle) != std::string::npos; },
+                         std::chrono::seconds(30)))
+      << watch.output();
+  // Twelve seconds unchanged: the log-mode bar (a line every 5 s at most) would have written
+  // two lines or more had it repeated itself.
+  std::this_thread::sleep_for(std::chrono::seconds(12));
+  const auto progress_lines = [&] {
+    const std::string log = watch.output();
+    int count = 0;
+    for (size_t at = log.find("sweep "); at != std::string::npos; at = log.find("sweep ", at + 1)) {
+      count += log.compare(at, 11, "sweep   0.0") == 0 ? 1 : 0;
+    }
+    return count;
+  };
+  EXPECT_LE(progress_lines(), 1) << watch.output();
+  start_worker("w1");
+  EXPECT_EQ(watch.wait(std::chrono::seconds(120)), 0) << watch.output();
+  const std::string log = watch.output();
+  EXPECT_EQ(log.find(idle), log.rfind(idle)) << "said more than once:\n" << log;
+  EXPECT_NE(log.find("2 done, 0 failed, 0 cancelled of 2 jobs"), std::string::npos) << log;
+}
+
+// --version of the three programs: exit 0 and one line "<program> <version>", the same version.
+TEST(Programs, VersionIsTheSameOnAllThree) {
+  const CommandResult cli = granrheo({"--version"});
+  ASSERT_EQ(cli.exit_code, 0) << cli.err;
+  ASSERT_EQ(cli.out.rfind("granrheo ", 0), 0u) << cli.out;
+  const std::string version = cli.out.substr(std::string("granrheo ").size());
+  EXPECT_TRUE(version.size() > 1 && std::isdigit(static_cast<unsigned char>(version[0])) &&
+              version.back() == '\n')
+      << cli.out;
+  for (const auto& [program, binary] :
+       {std::pair<std::string, std::string>{"granrheo-server", GRANRHEO_SERVER_BINARY},
+        {"granrheo-worker", GRANRHEO_WORKER_BINARY}}) {
+    const CommandResult result = run_command({binary, "--version"});
+    EXPECT_EQ(result.exit_code, 0) << program << ": " << result.err;
+    EXPECT_EQ(result.out, program + " " + version);
+  }
+}
+
+// The worker logs on stderr (stdout stays empty), starting with its version and server.
+TEST(Programs, TheWorkerLogsOnStderr) {
+  const std::string address = "127.0.0.1:" + std::to_string(free_loopback_port());
+  // No server there: the worker logs its failed leases until it is killed after 3 s.
+  const CommandResult result = run_command(
+      {GRANRHEO_WORKER_BINARY, "--server", address, "--worker-id", "w1"},
+      {{"GRANRHEO_WORKER_TOKEN", "worker-token-e2e-0123456789"}}, "", std::chrono::seconds(3));
+  EXPECT_EQ(result.out, "");
+  const std::string version = granrheo({"--version"}).out.substr(std::string("granrheo ").size());
+  EXPECT_NE(result.err.find("granrheo-worker " + version.substr(0, version.size() - 1) +
+                            " leasing from " + address),
+            std::string::npos)
+      << result.err;
+  EXPECT_NE(result.err.find("lease failed"), std::string::npos) << result.err;
 }
 
 }  // namespace
