@@ -45,11 +45,16 @@ void add_protocol_options(CLI::App* command, engine::Params* params, NamedChoice
   option("--trajectory-samples", p.trajectory_samples_per_cycle,
          "Samples per cycle of those trajectories");
   command->add_flag("--early-stop", p.early_stop.enabled,
-                    "End the job early once it is periodic: dr/gamma0 and the cycle-to-cycle "
-                    "change of G', G'' below the tolerances for --early-stop-cycles cycles");
-  option("--early-stop-dr", p.early_stop.dr_tolerance, "dr/gamma0 tolerance (d0)");
+                    "End the job early once it is periodic: the robust displacement "
+                    "dr_robust/gamma0 and the cycle-to-cycle change of G', G'' and A below the "
+                    "tolerances for --early-stop-cycles cycles");
+  option("--early-stop-dr", p.early_stop.dr_tolerance,
+         "dr_robust/gamma0 tolerance (d0): dr_robust is the median displacement per cycle with "
+         "the rigid translation removed, which the few rattlers do not dominate");
   option("--early-stop-modulus", p.early_stop.modulus_tolerance,
          "Relative tolerance on the cycle-to-cycle change of G' and G''");
+  option("--early-stop-area", p.early_stop.area_tolerance,
+         "Relative tolerance on the cycle-to-cycle change of A/(gamma0 d0)^2");
   option("--early-stop-cycles", p.early_stop.consecutive_cycles,
          "Cycles in a row that must meet the tolerances");
   option("--prep-phi-initial", p.preparation.phi_initial,
@@ -94,6 +99,7 @@ std::string flag_for_field(const std::string& field) {
       {"preparation.relax_temperature", "--prep-relax-temperature"},
       {"early_stop.dr_tolerance", "--early-stop-dr"},
       {"early_stop.modulus_tolerance", "--early-stop-modulus"},
+      {"early_stop.area_tolerance", "--early-stop-area"},
       {"early_stop.consecutive_cycles", "--early-stop-cycles"},
   };
   const auto found = flags.find(field);

@@ -31,6 +31,7 @@ const std::vector<CycleColumn>& cycle_columns() {
       {"loop_area", "A/(g0 d0)^2", false, [](const CycleObservables& c) { return c.loop_area; }},
       {"loop_area_raw", "", false, [](const CycleObservables& c) { return c.loop_area_raw; }},
       {"dr", "dr", false, [](const CycleObservables& c) { return c.dr; }},
+      {"dr_robust", "", false, [](const CycleObservables& c) { return c.dr_robust; }},
       {"msd", "MSD", false, [](const CycleObservables& c) { return c.msd; }},
       {"work", "work", false, [](const CycleObservables& c) { return c.work; }},
       {"dissipation", "dissipated", false, [](const CycleObservables& c) { return c.dissipation; }},
@@ -106,6 +107,7 @@ nlohmann::json params_to_json(const engine::Params& params) {
        {{"enabled", early.enabled},
         {"dr_tolerance", early.dr_tolerance},
         {"modulus_tolerance", early.modulus_tolerance},
+        {"area_tolerance", early.area_tolerance},
         {"consecutive_cycles", early.consecutive_cycles}}},
   };
 }

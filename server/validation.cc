@@ -185,6 +185,10 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
     check.real("protocol.early_stop.modulus_tolerance", early_stop.modulus_tolerance(), 0.0, false,
                1.0, true);
   }
+  if (early_stop.has_area_tolerance()) {
+    check.real("protocol.early_stop.area_tolerance", early_stop.area_tolerance(), 0.0, false, 1.0,
+               true);
+  }
   if (early_stop.has_consecutive_cycles()) {
     check.integer("protocol.early_stop.consecutive_cycles", early_stop.consecutive_cycles(), 1,
                   protocol.cycles());
@@ -398,6 +402,10 @@ v1::Protocol canonical_protocol(const v1::Protocol& given) {
   stop->set_consecutive_cycles(stop_given && s.has_consecutive_cycles()
                                    ? s.consecutive_cycles()
                                    : defaults.early_stop.consecutive_cycles);
+  if (stop_given) {
+    stop->set_area_tolerance(s.has_area_tolerance() ? s.area_tolerance()
+                                                    : defaults.early_stop.area_tolerance);
+  }
   return protocol;
 }
 

@@ -53,6 +53,9 @@ void apply_protocol(const v1::Protocol& protocol, engine::Params* params) {
     if (early_stop.has_modulus_tolerance()) {
       params->early_stop.modulus_tolerance = early_stop.modulus_tolerance();
     }
+    if (early_stop.has_area_tolerance()) {
+      params->early_stop.area_tolerance = early_stop.area_tolerance();
+    }
     if (early_stop.has_consecutive_cycles()) {
       params->early_stop.consecutive_cycles = early_stop.consecutive_cycles();
     }
@@ -88,6 +91,8 @@ v1::Protocol to_protocol(const engine::Params& params) {
   early_stop.set_enabled(params.early_stop.enabled);
   early_stop.set_dr_tolerance(params.early_stop.dr_tolerance);
   early_stop.set_modulus_tolerance(params.early_stop.modulus_tolerance);
+  // Set only for an early stop that is on, as the canonical form has it (server/validation.cc).
+  if (params.early_stop.enabled) early_stop.set_area_tolerance(params.early_stop.area_tolerance);
   early_stop.set_consecutive_cycles(params.early_stop.consecutive_cycles);
   return protocol;
 }
@@ -109,6 +114,7 @@ v1::CycleRow to_cycle_row(const engine::CycleObservables& cycle) {
   row.set_loop_area(cycle.loop_area);
   row.set_loop_area_raw(cycle.loop_area_raw);
   row.set_dr(cycle.dr);
+  row.set_dr_robust(cycle.dr_robust);
   if (cycle.msd) row.set_msd(*cycle.msd);
   row.set_work(cycle.work);
   row.set_dissipation(cycle.dissipation);

@@ -18,7 +18,12 @@ inline constexpr int kDiffusionLastCycle = 100;
 struct CycleDisplacements {
   double loop_area = 0.0;  // sum_i |A_i| / N, in d0^2
   double dr = 0.0;         // sum_i |r_i(end) - r_i(start)| / N
+  double dr_robust = 0.0;  // median_i |dr_i - m|, m the componentwise median of the dr_i
 };
+
+// The median of the values (the mean of the two middle ones for an even count).
+// REQUIRES: values not empty.
+double median(std::vector<double> values);
 
 // At a cycle's end, from the unwrapped coordinates relative to each particle's cycle start
 // (Dynamics::loop_s0, loop_y0) and the trapezoid sums (Dynamics::loop_area): each loop closed

@@ -124,6 +124,7 @@ std::vector<FieldError> validate(const Params& params) {
   const EarlyStop& stop = params.early_stop;
   check.positive("early_stop.dr_tolerance", stop.dr_tolerance);
   check.positive("early_stop.modulus_tolerance", stop.modulus_tolerance);
+  check.positive("early_stop.area_tolerance", stop.area_tolerance);
   check.integer("early_stop.consecutive_cycles", stop.consecutive_cycles, 1, limits::kMaxCycles);
   return check.take();
 }

@@ -33,6 +33,7 @@ void visit_fields(Archive& a, EarlyStop& e) {
   a(e.enabled);
   a(e.dr_tolerance);
   a(e.modulus_tolerance);
+  a(e.area_tolerance);
   a(e.consecutive_cycles);
 }
 template <class Archive>
@@ -65,6 +66,7 @@ void visit_fields(Archive& a, CycleObservables& c) {
   a(c.loop_area);
   a(c.loop_area_raw);
   a(c.dr);
+  a(c.dr_robust);
   a(c.msd);
   a(c.work);
   a(c.dissipation);
@@ -112,7 +114,8 @@ void visit_fields(Archive& a, JobResult& r) {
 namespace {
 
 constexpr char kCheckpointMagic[8] = {'G', 'R', 'R', 'H', 'E', 'O', 'C', 'K'};
-constexpr uint32_t kCheckpointVersion = 2;  // 2: Params gained `equations`
+// 2: Params gained `equations`; 3: CycleObservables `dr_robust`, EarlyStop `area_tolerance`.
+constexpr uint32_t kCheckpointVersion = 3;
 // Steps between looks at request_stop() and calls of on_progress.
 constexpr int64_t kStopCheckInterval = 2048;
 // Steps between force evaluations with diagnostics (overlap check); cycle ends always have them
@@ -279,6 +282,7 @@ void Simulation::State::finish_cycle(const std::function<void(const CycleObserva
   c.loop_area_raw = displacements.loop_area;
   c.loop_area = c.loop_area_raw / (params.gamma0 * params.gamma0);
   c.dr = displacements.dr;
+  c.dr_robust = displacements.dr_robust;
   if (c.cycle == params.msd_reference_cycle) capture_msd_reference();
   if (!msd_reference_x.empty()) {
     double msd = 0.0;
@@ -311,6 +315,7 @@ void Simulation::State::finish_cycle(const std::function<void(const CycleObserva
   for (const auto& [name, value] :
        {std::pair{"storage_modulus", c.storage_modulus}, std::pair{"loss_modulus", c.loss_modulus},
         std::pair{"loop_area", c.loop_area}, std::pair{"dr", c.dr},
+        std::pair{"dr_robust", c.dr_robust},
         std::pair{"pressure", c.pressure}}) {
     if (!std::isfinite(value)) {
       char buffer[160];
@@ -333,9 +338,11 @@ void Simulation::State::finish_cycle(const std::function<void(const CycleObserva
     const double g1 = std::fabs(c.storage_modulus);
     const double tolerance = params.early_stop.modulus_tolerance;
     const bool periodic =
-        c.dr / params.gamma0 < params.early_stop.dr_tolerance &&
+        c.dr_robust / params.gamma0 < params.early_stop.dr_tolerance &&
         std::fabs(c.storage_modulus - previous.storage_modulus) < tolerance * g1 &&
-        std::fabs(c.loss_modulus - previous.loss_modulus) < tolerance * std::max(g1, 1e-300);
+        std::fabs(c.loss_modulus - previous.loss_modulus) < tolerance * std::max(g1, 1e-300) &&
+        std::fabs(c.loop_area - previous.loop_area) <
+            params.early_stop.area_tolerance * std::fabs(c.loop_area);
     early_stop_streak = periodic ? early_stop_streak + 1 : 0;
     if (early_stop_streak >= params.early_stop.consecutive_cycles && cycles_done < params.cycles) {
       result.early_stopped = true;
@@ -377,17 +384,33 @@ void Simulation::State::update_result() {
 
 namespace detail {
 
+double median(std::vector<double> values) {
+  const std::size_t n = values.size();
+  const auto middle = values.begin() + static_cast<std::ptrdiff_t>(n / 2);
+  std::nth_element(values.begin(), middle, values.end());
+  if (n % 2 == 1) return *middle;
+  // Even n: the mean of the two middle values; the lower one is the largest of the lower half.
+  return 0.5 * (*middle + *std::max_element(values.begin(), middle));
+}
+
 CycleDisplacements cycle_displacements(const Dynamics& dynamics) {
   const int n = dynamics.size();
   double loop_sum = 0.0;
   double dr_sum = 0.0;
+  std::vector<double> dx(n), dy(n);
   for (int k = 0; k < n; ++k) {
     const double x_end = dynamics.s[k] - dynamics.loop_s0[k];
     const double y_end = dynamics.y[k] - dynamics.loop_y0[k];
     loop_sum += std::fabs(dynamics.loop_area[k] - 0.5 * x_end * y_end);
     dr_sum += std::sqrt(x_end * x_end + y_end * y_end);
+    dx[k] = x_end;
+    dy[k] = y_end;
   }
-  return {loop_sum / n, dr_sum / n};
+  // Each value is a function of the set of displacements, not of the slot order.
+  const double mx = median(dx), my = median(dy);
+  std::vector<double> rest(n);
+  for (int k = 0; k < n; ++k) rest[k] = std::hypot(dx[k] - mx, dy[k] - my);
+  return {loop_sum / n, dr_sum / n, median(std::move(rest))};
 }
 
 std::optional<double> diffusion_coefficient(const std::vector<CycleObservables>& cycles,

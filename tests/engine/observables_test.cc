@@ -113,6 +113,55 @@ TEST(LoopArea, OpenLoopsAreClosedByTheStraightSegmentWhateverTheOrigin) {
   }
 }
 
+TEST(Displacements, RobustDrRemovesTheTranslationAndIgnoresAFewOutliers) {
+  // Disks on straight paths with given displacements over the cycle. dr_robust is the median of
+  // |d_i - m|, m the componentwise median of the d_i.
+  constexpr int kM = 200;
+  auto straight = [](double x, double y, double dx, double dy) {
+    std::vector<std::array<double, 2>> path;
+    for (int k = 0; k <= kM; ++k) path.push_back({x + dx * k / kM, y + dy * k / kM});
+    return path;
+  };
+  // Odd count: four disks translate together by (0.3, -0.2), one (a rattler) flies by (2, 1).
+  // m = (0.3, -0.2), so |d_i - m| is 0 for four of five: dr_robust = 0, while the mean dr is
+  // the rattler's share plus the translation.
+  {
+    std::vector<std::vector<std::array<double, 2>>> paths;
+    std::vector<std::array<double, 4>> disks;
+    for (int i = 0; i < 5; ++i) {
+      const double dx = i == 4 ? 2.0 : 0.3, dy = i == 4 ? 1.0 : -0.2;
+      paths.push_back(straight(2.0 + 3.5 * i, 3.0 + 3.0 * i, dx, dy));
+      disks.push_back({paths.back()[0][0], paths.back()[0][1], 0.0, 0.0});
+    }
+    detail::Dynamics dynamics(free_disks(disks), detail::ContactCoefficients{},
+                              detail::kNeighbourSkin);
+    follow(dynamics, paths, 0.05);
+    const detail::CycleDisplacements result = detail::cycle_displacements(dynamics);
+    EXPECT_NEAR(result.dr, (4.0 * std::hypot(0.3, 0.2) + std::hypot(2.0, 1.0)) / 5.0, 1e-12);
+    EXPECT_NEAR(result.dr_robust, 0.0, 1e-12);
+  }
+  // Even count: displacements (0, 0), (0, 0), (1, 0), (3, 0): m = (0.5, 0), |d_i - m| = 0.5,
+  // 0.5, 0.5, 2.5, whose median is 0.5 (the mean of the two middle values).
+  {
+    std::vector<std::vector<std::array<double, 2>>> paths;
+    std::vector<std::array<double, 4>> disks;
+    const double shifts[] = {0.0, 0.0, 1.0, 3.0};
+    for (int i = 0; i < 4; ++i) {
+      paths.push_back(straight(3.0 + 4.0 * i, 5.0 + 3.0 * i, shifts[i], 0.0));
+      disks.push_back({paths.back()[0][0], paths.back()[0][1], 0.0, 0.0});
+    }
+    detail::Dynamics dynamics(free_disks(disks), detail::ContactCoefficients{},
+                              detail::kNeighbourSkin);
+    follow(dynamics, paths, 0.05);
+    const detail::CycleDisplacements result = detail::cycle_displacements(dynamics);
+    EXPECT_NEAR(result.dr, 1.0, 1e-12);
+    EXPECT_NEAR(result.dr_robust, 0.5, 1e-12);
+  }
+  EXPECT_EQ(detail::median({5.0}), 5.0);
+  EXPECT_EQ(detail::median({4.0, 1.0, 3.0, 2.0}), 2.5);
+  EXPECT_EQ(detail::median({4.0, 1.0, 3.0}), 3.0);
+}
+
 // Free disks under SLLOD over whole cycles (integrator_test checks their path step by step):
 // per cycle each moves by (v_x0 T, v_y T), and its loop (x~ = s against y) encloses
 // A_i = -2 v_y^2 gamma0 T / omega once closed (without the closing segment it would be off by

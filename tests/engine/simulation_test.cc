@@ -546,6 +546,61 @@ TEST(EarlyStop, EndsAPeriodicRunAndCountsTheSavedCycles) {
   EXPECT_EQ(result.cycles_saved, 30 - static_cast<int>(result.cycles.size()));
 }
 
+// The cycle (1-based) at which the early stop's rule (params.h EarlyStop), replayed on a run's
+// own cycles, first holds `consecutive_cycles` times in a row; 0 if never. `mean_dr` replays
+// the rule with the mean dr in place of dr_robust.
+int replay_early_stop(const std::vector<CycleObservables>& cycles, const Params& params,
+                      bool mean_dr) {
+  const EarlyStop& stop = params.early_stop;
+  int streak = 0;
+  for (std::size_t i = 1; i < cycles.size(); ++i) {
+    const CycleObservables& c = cycles[i];
+    const CycleObservables& p = cycles[i - 1];
+    const double g1 = std::fabs(c.storage_modulus);
+    const bool periodic =
+        (mean_dr ? c.dr : c.dr_robust) / params.gamma0 < stop.dr_tolerance &&
+        std::fabs(c.storage_modulus - p.storage_modulus) < stop.modulus_tolerance * g1 &&
+        std::fabs(c.loss_modulus - p.loss_modulus) < stop.modulus_tolerance * g1 &&
+        std::fabs(c.loop_area - p.loop_area) < stop.area_tolerance * std::fabs(c.loop_area);
+    streak = periodic ? streak + 1 : 0;
+    if (streak >= stop.consecutive_cycles) return static_cast<int>(i) + 1;
+  }
+  return 0;
+}
+
+TEST(EarlyStop, StopsWhereTheRobustDisplacementRuleFirstHolds) {
+  // A small-amplitude state whose mean dr stays above the robust one (rattlers, recoil): the
+  // stop follows dr_robust and A, and a rule on the mean dr would stop elsewhere (or never).
+  Params params = small_job(1.0, 1e-3);
+  params.omega = 0.1;
+  params.cycles = 30;
+  params.early_stop.modulus_tolerance = 0.02;
+  params.early_stop.area_tolerance = 0.2;
+  params.early_stop.consecutive_cycles = 2;
+  const JobResult full = run(params, packing_for(1.0));
+  std::vector<double> robust, mean;
+  for (const CycleObservables& c : full.cycles) {
+    robust.push_back(c.dr_robust / params.gamma0);
+    mean.push_back(c.dr / params.gamma0);
+  }
+  std::sort(robust.begin(), robust.end());
+  std::sort(mean.begin(), mean.end());
+  // A tolerance between the two measures' typical values.
+  params.early_stop.dr_tolerance = std::sqrt(robust[robust.size() / 2] * mean[mean.size() / 2]);
+  const int expected = replay_early_stop(full.cycles, params, false);
+  ASSERT_GT(expected, 0) << "the robust rule never holds: choose another state";
+  ASSERT_NE(replay_early_stop(full.cycles, params, true), expected)
+      << "the mean-dr rule stops at the same cycle: the test could not tell them apart";
+  params.early_stop.enabled = true;
+  const JobResult stopped = run(params, packing_for(1.0));
+  EXPECT_TRUE(stopped.early_stopped);
+  ASSERT_EQ(static_cast<int>(stopped.cycles.size()), expected);
+  EXPECT_EQ(stopped.cycles_saved, 30 - expected);
+  EXPECT_EQ(stopped.cycles.back().storage_modulus, full.cycles[expected - 1].storage_modulus);
+  std::printf("robust early stop at cycle %d of 30 (dr_tolerance %.3g)\n", expected,
+              params.early_stop.dr_tolerance);
+}
+
 TEST(Stop, RequestBeforeRunStopsAtOnceAndResumes) {
   Params params = small_job(0.5, 0.01);
   params.omega = 0.2;

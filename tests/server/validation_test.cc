@@ -138,6 +138,47 @@ TEST(CanonicalHash, AnyParameterThatMattersChangesTheHash) {
   EXPECT_NE(canonical_hash(job_of(other)), hash);
 }
 
+TEST(CanonicalHash, AJobWithoutAnEarlyStopKeepsTheHashItHadBeforeAreaTolerance) {
+  // mu 0.01, gamma0 1e-4, seed 1 of `submit --N 1000 --omega 1e-2 --cycles 40 --msd-reference 10
+  // --trajectory-particles 0,100,200,300,400`, hashed by the server before
+  // early_stop.area_tolerance existed: stored results stay shared.
+  v1::SweepSpec spec;
+  spec.add_mu(0.01);
+  spec.add_gamma0(1e-4);
+  spec.set_samples(1);
+  v1::Protocol& protocol = *spec.mutable_protocol();
+  protocol.set_n_particles(1000);
+  protocol.set_omega(1e-2);
+  protocol.set_cycles(40);
+  protocol.set_msd_reference_cycle(10);
+  for (int particle : {0, 100, 200, 300, 400}) protocol.add_trajectory_particles(particle);
+  EXPECT_EQ(canonical_hash(job_of(spec)),
+            "c8c808926ae165840dd9fea8937e688790038b250551edb262a4aa02231693a8");
+  EXPECT_FALSE(job_of(spec).protocol().early_stop().has_area_tolerance());
+  protocol.mutable_early_stop()->set_area_tolerance(0.2);  // the stop is off: no matter
+  EXPECT_EQ(canonical_hash(job_of(spec)),
+            "c8c808926ae165840dd9fea8937e688790038b250551edb262a4aa02231693a8");
+}
+
+TEST(CanonicalHash, AnEarlyStopCarriesItsAreaTolerance) {
+  v1::SweepSpec on = testing::small_sweep({0.5}, {0.01}, 1);
+  on.mutable_protocol()->mutable_early_stop()->set_enabled(true);
+  const v1::JobParams job = job_of(on);
+  EXPECT_EQ(job.protocol().early_stop().area_tolerance(), 0.05);  // the default, spelt out
+  v1::SweepSpec explicit_default = on;
+  explicit_default.mutable_protocol()->mutable_early_stop()->set_area_tolerance(0.05);
+  EXPECT_EQ(canonical_hash(job_of(explicit_default)), canonical_hash(job));
+  v1::SweepSpec other = on;
+  other.mutable_protocol()->mutable_early_stop()->set_area_tolerance(0.1);
+  EXPECT_NE(canonical_hash(job_of(other)), canonical_hash(job));
+  other.mutable_protocol()->mutable_early_stop()->set_area_tolerance(0.0);
+  v1::SubmitRequest request;
+  *request.mutable_spec() = other;
+  EXPECT_NE(describe(validate_submit(request)).find("spec.protocol.early_stop.area_tolerance"),
+            std::string::npos)
+      << "area_tolerance must be > 0: " << describe(validate_submit(request));
+}
+
 TEST(CanonicalHash, NegativeZeroFrictionIsZeroFriction) {
   EXPECT_EQ(canonical_hash(job_of(testing::small_sweep({-0.0}, {0.01}, 1))),
             canonical_hash(job_of(testing::small_sweep({0.0}, {0.01}, 1))));

@@ -39,13 +39,18 @@ struct PreparationParams {
   bool operator==(const PreparationParams&) const = default;
 };
 
-// Optional early stop at a periodic state: after a cycle where dr/gamma0 < dr_tolerance and
-// |G'_n - G'_{n-1}| / |G'_n| and |G''_n - G''_{n-1}| / max(|G'_n|, tiny) are below
-// modulus_tolerance, for `consecutive_cycles` cycles in a row, the job ends early.
+// Optional early stop at a periodic state: after a cycle where the robust displacement
+// dr_robust/gamma0 < dr_tolerance (the mean dr is dominated by a few rattlers at small
+// amplitudes and never settles there), |G'_n - G'_{n-1}| / |G'_n| and
+// |G''_n - G''_{n-1}| / max(|G'_n|, tiny) are below modulus_tolerance, and
+// |A_n - A_{n-1}| / |A_n| is below area_tolerance (a rattler's flight makes A spike in single
+// cycles, and a job reports its last cycle's A), for `consecutive_cycles` cycles in a row, the
+// job ends early.
 struct EarlyStop {
   bool enabled = false;
   double dr_tolerance = 1e-3;
   double modulus_tolerance = 1e-3;
+  double area_tolerance = 0.05;
   int consecutive_cycles = 3;
   bool operator==(const EarlyStop&) const = default;
 };

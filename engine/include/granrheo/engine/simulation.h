@@ -30,6 +30,9 @@ struct CycleObservables {
   double loop_area = 0.0;               // A_n / (gamma0 d0)^2
   double loop_area_raw = 0.0;           // A_n = sum_i |A_i| / N, in d0^2
   double dr = 0.0;                      // sum_i |r_i(nT) - r_i((n-1)T)| / N
+  // median_i |dr_i - m|, dr_i = r_i(nT) - r_i((n-1)T), m = (median dx_i, median dy_i): dr with
+  // the rigid translation removed and the few rattlers ignored (docs/accuracy.md).
+  double dr_robust = 0.0;
   std::optional<double> msd;            // MSD relative to the reference cycle, once past it
   double work = 0.0;                    // L^2 int sigma dgamma over the cycle
   double dissipation = 0.0;             // sum of the four channels below
