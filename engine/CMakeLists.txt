@@ -4,6 +4,9 @@ file(GLOB GRANRHEO_ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/
 add_library(granrheo_engine STATIC ${GRANRHEO_ENGINE_SOURCES})
 target_include_directories(granrheo_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                            PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+# Eigen (header only) for the linear response's sparse solve; public because the tests use
+# the stiffness terms (engine/src/linear_response.h) directly.
+target_link_libraries(granrheo_engine PUBLIC Eigen3::Eigen)
 # The AVX2 force loop (dynamics.cc) is compiled for x86-64 only and chosen at run time; it is
 # bit-identical to the scalar loop, so every worker computes the same numbers either way.
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")

@@ -1,0 +1,70 @@
+// The quasi-static linear response of a packing (SPEC.md "Observables": G'_0 = lim G' as
+// gamma0 -> 0) from its stiffness matrix, without shearing: in that limit no contact slides,
+// and G'_0 is the elastic response of the contact network,
+//   G'_0 = dsigma/dgamma = sigma_gamma + sigma_q . K^-1 F_gamma,
+// with K = -dQ/dq the stiffness matrix of the generalised forces Q in (x_i, y_i, theta_i),
+// F_gamma = dQ/dgamma the forces an affine shear step puts on the particles, sigma_gamma the
+// affine change of SPEC.md's shear stress and sigma_q its change with the particles'
+// coordinates. For a conservative law this is (1/L^2)(d^2E/dgamma^2 - Xi^T H^-1 Xi); the
+// paper's tangential spring is not (u_t advances along the current t_ij), so K is not
+// symmetric where contacts carry tangential force. docs/engine.md "Linear response" derives
+// every term.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "granrheo/engine/packing.h"
+#include "granrheo/engine/params.h"
+
+namespace granrheo::engine {
+
+struct LinearResponseOptions {
+  // A packing whose largest residual force (or torque over the half diameter) exceeds
+  // force_tolerance (kn d0) is relaxed first (FIRE on the engine's own damped dynamics, with
+  // the job's contact law and mu); with relax = false it is refused (kBadPacking).
+  bool relax = true;
+  double force_tolerance = 1e-10;
+  int64_t max_relax_steps = 2'000'000;
+  // Return the non-affine displacement field per unit strain.
+  bool want_displacements = false;
+};
+
+struct RelaxationReport {
+  bool ran = false;
+  double residual_before = 0.0;  // max over particles of |F_i| and |T_i| / (d_i/2), kn d0
+  double residual_after = 0.0;
+  double max_displacement = 0.0;  // largest distance a particle moved, d0
+  int64_t steps = 0;
+  double wall_seconds = 0.0;
+};
+
+struct LinearResponse {
+  double storage_modulus = 0.0;           // G'_0, units of kn
+  double affine_modulus = 0.0;            // sigma_gamma: every particle follows the affine shear
+  double nonaffine_correction = 0.0;      // sigma_q . K^-1 F_gamma (< 0)
+  double pressure = 0.0;                  // contact pressure of the packing, kn / d0
+  int64_t contacts = 0;                   // contacts in the stiffness matrix (rattlers' removed)
+  int64_t contacts_at_coulomb_limit = 0;  // |kt u_t| >= mu F_el, treated as sticking
+  int rattlers = 0;                       // particles removed (fewer contacts than rigidity needs)
+  int removed_translations = 2;           // global translations pinned
+  int degrees_of_freedom = 0;             // size of the solved system
+  bool symmetric = true;                  // false when contacts carry tangential force
+  double solver_residual = 0.0;           // |K dq - F_gamma| / |F_gamma|
+  double wall_seconds = 0.0;              // assembling and solving (relaxation not included)
+  RelaxationReport relaxation;
+  // want_displacements: the non-affine displacement per unit strain (d0, radians), by id;
+  // zero for rattlers.
+  std::vector<double> dx, dy, dtheta;
+};
+
+// REQUIRES: validate(params) is empty, params.contact_law == kPaper (the only law whose
+// sticking stiffness is modelled), packing.size() == params.n_particles. Uses params' kn,
+// kt, mu and, for the relaxation, eta_n, eta_t and dt. Throws EngineError: kInvalidParams
+// for the above, kBadPacking for a packing off equilibrium with relax = false, kDiverged
+// when the relaxation does not reach force_tolerance within max_relax_steps or the
+// stiffness matrix is singular.
+LinearResponse linear_response(const Params& params, const Packing& packing,
+                               const LinearResponseOptions& options = {});
+
+}  // namespace granrheo::engine
