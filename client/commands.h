@@ -34,6 +34,9 @@ class CommandError : public std::runtime_error {
 
 // `granrheo run`: one job locally, no server (client/run_command.cc).
 void add_run_command(CLI::App& app);
+// `granrheo linear-response`: G'_0 of one packing from its stiffness matrix
+// (client/linear_response_command.cc).
+void add_linear_response_command(CLI::App& app);
 // `granrheo submit|status|watch|results|cycles|cancel|local` (client/service_commands.cc,
 // client/embedded.cc).
 void add_service_commands(CLI::App& app);

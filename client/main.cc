@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", "granrheo 0.1.0");
   granrheo::client::add_run_command(app);
+  granrheo::client::add_linear_response_command(app);
   granrheo::client::add_service_commands(app);
   try {
     app.parse(argc, argv);

@@ -186,24 +186,26 @@ double max_residual(const Eigen::VectorXd& forces, const std::vector<double>& di
 struct Relaxed {
   Packing packing;
   std::vector<StaticContact> contacts;
+  std::vector<double> moved;  // distance each particle moved (unwrapped), by id
 };
 
-// FIRE (Bitzek et al., PRL 97, 170201 (2006)) on the engine's own dynamics with the job's kn,
-// kt, mu and contact law, the dashpots off: FIRE's velocity mixing is the damping, so the soft
-// modes that the dashpots overdamp do not slow the descent. u_t follows the paper's rule along
-// the path (the end state is one equilibrium of the history-dependent law, not a minimum of a
-// potential).
+// FIRE (Bitzek et al., PRL 97, 170201 (2006)) on the engine's own damped dynamics with the
+// job's contact law, mu and dashpots: FIRE's velocity mixing speeds up the soft modes. The
+// tangential dashpot must stay: with eta_t = 0 a sliding contact's force mu F_el sgn(-kt u_t)
+// follows the frozen spring, not the slip, and spins disks up (kinetic energy grew to ~10 on
+// a 1000-disk packing). The step grows at most to the job's dt, the engine's stability limit
+// for the dashpots (limits.h); FIRE's usual growth to several dt made the descent oscillate.
+// u_t follows the paper's rule along the path (the end state is one equilibrium of the
+// history-dependent law, not a minimum of a potential).
 Relaxed relax_fire(const Params& params, const Packing& start, double tolerance, int64_t max_steps,
                    RelaxationReport* report) {
-  ContactCoefficients c = ContactCoefficients::from(params);
-  c.eta_n = 0.0;
-  c.eta_t = 0.0;
+  const ContactCoefficients c = ContactCoefficients::from(params);
   Packing rest = start;
   std::fill(rest.vx.begin(), rest.vx.end(), 0.0);
   std::fill(rest.vy.begin(), rest.vy.end(), 0.0);
   std::fill(rest.spin.begin(), rest.spin.end(), 0.0);
   Dynamics dynamics(rest, c, kNeighbourSkin);
-  const double dt_max = 4.0 * params.dt;
+  const double dt_max = params.dt;
   double dt = params.dt;
   double alpha = 0.1;
   int positive_steps = 0;
@@ -275,13 +277,11 @@ Relaxed relax_fire(const Params& params, const Packing& start, double tolerance,
     }
   }
   report->steps = steps;
-  double moved = 0.0;
+  Relaxed out;
   for (int p = 0; p < n; ++p) {
     const int k = dynamics.slot(p);
-    moved = std::max(moved, std::hypot(dynamics.s[k] - start.x[p], dynamics.y[k] - start.y[p]));
+    out.moved.push_back(std::hypot(dynamics.s[k] - start.x[p], dynamics.y[k] - start.y[p]));
   }
-  report->max_displacement = moved;
-  Relaxed out;
   out.packing = dynamics.packing(0.0);
   out.contacts = find_contacts(out.packing);
   for (StaticContact& k : out.contacts) k.ut = dynamics.tangential_displacement(k.i, k.j);
@@ -322,6 +322,7 @@ LinearResponse linear_response(const Params& params, const Packing& packing,
   out.relaxation.residual_before = max_residual(
       stiffness_terms(c, state.box_length, state.diameter, contacts).forces, state.diameter, per);
   out.relaxation.residual_after = out.relaxation.residual_before;
+  std::vector<double> moved(n, 0.0);
   if (out.relaxation.residual_before > options.force_tolerance) {
     if (!options.relax) {
       char buffer[300];
@@ -340,6 +341,7 @@ LinearResponse linear_response(const Params& params, const Packing& packing,
     out.relaxation.ran = true;
     state = std::move(relaxed.packing);
     contacts = std::move(relaxed.contacts);
+    moved = std::move(relaxed.moved);
   }
 
   const auto start = std::chrono::steady_clock::now();
@@ -383,6 +385,10 @@ LinearResponse linear_response(const Params& params, const Packing& packing,
     if (!rattler[k.i] && !rattler[k.j]) network.push_back(k);
   }
   out.rattlers = static_cast<int>(std::count(rattler.begin(), rattler.end(), 1));
+  for (int p = 0; p < n; ++p) {
+    if (!rattler[p])
+      out.relaxation.max_displacement = std::max(out.relaxation.max_displacement, moved[p]);
+  }
   out.contacts = static_cast<int64_t>(network.size());
   if (network.empty()) {
     throw EngineError(ErrorCode::kBadPacking,
@@ -438,6 +444,7 @@ LinearResponse linear_response(const Params& params, const Packing& packing,
                       "the stiffness matrix is singular (G'_0 is not finite)");
   }
   if (options.want_displacements) {
+    out.state = state;
     const Eigen::VectorXd full = select.transpose() * dq;
     out.dx.assign(n, 0.0);
     out.dy.assign(n, 0.0);

@@ -1,7 +1,9 @@
 // `granrheo run` as a subprocess: bad input exits 2 naming the flag, a blow-up exits 5 naming
 // the reason, --format json has the keys issue 2 lists, a packing written with --write-packing
 // and read back with --packing gives bit-identical results, and --trajectory writes extended
-// XYZ frames.
+// XYZ frames. `granrheo linear-response` shares --packing and the preparation with it: the
+// same packing prepared or read back gives the same G'_0, a packing read back is relaxed (or,
+// with --no-relax, refused naming the reason), and --format json has the documented keys.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
@@ -41,8 +43,11 @@ class RunCommand : public ::testing::Test {
   void TearDown() override { fs::remove_all(dir_); }
 
   // Runs `granrheo run ARGS...`; arguments must not need shell quoting.
-  Outcome run(const std::vector<std::string>& args) {
-    std::string command = std::string(GRANRHEO_CLI) + " run";
+  Outcome run(const std::vector<std::string>& args) { return invoke("run", args); }
+
+  // Runs `granrheo SUBCOMMAND ARGS...`.
+  Outcome invoke(const std::string& subcommand, const std::vector<std::string>& args) {
+    std::string command = std::string(GRANRHEO_CLI) + " " + subcommand;
     for (const std::string& arg : args) command += " " + arg;
     command += " >" + (dir_ / "stdout").string() + " 2>" + (dir_ / "stderr").string();
     const int status = std::system(command.c_str());
@@ -246,6 +251,41 @@ TEST_F(RunCommand, TrajectoryIsExtendedXyz) {
   EXPECT_EQ(stroboscopic, 3);
   EXPECT_GT(frames, stroboscopic) << "no frame inside a cycle";
   EXPECT_LE(frames, 9);
+}
+
+TEST_F(RunCommand, LinearResponseOfPreparedAndReadBackPackingAgree) {
+  const std::vector<std::string> job = {"--N", "64", "--mu", "0.5", "--seed", "3", "--quiet"};
+  std::vector<std::string> write =
+      small_job({"--seed", "3", "--write-packing", path("p.data").string()});
+  ASSERT_EQ(run(write).exit_code, 0);
+  std::vector<std::string> prepared = job;
+  prepared.insert(prepared.end(), {"--format", "json"});
+  const Outcome from_preparation = invoke("linear-response", prepared);
+  ASSERT_EQ(from_preparation.exit_code, 0) << from_preparation.err;
+  const Outcome from_file = invoke("linear-response", {"--packing", path("p.data").string(), "--mu",
+                                                       "0.5", "--quiet", "--format", "json"});
+  ASSERT_EQ(from_file.exit_code, 0) << from_file.err;
+  const auto a = nlohmann::json::parse(from_preparation.out);
+  const auto b = nlohmann::json::parse(from_file.out);
+  for (const char* key : {"storage_modulus", "affine_modulus", "nonaffine_correction", "pressure",
+                          "contacts", "contacts_at_coulomb_limit", "rattlers", "degrees_of_freedom",
+                          "symmetric", "solver_residual", "wall_seconds", "relaxation"}) {
+    EXPECT_TRUE(a.contains(key)) << key;
+  }
+  EXPECT_EQ(a["storage_modulus"].get<double>(), b["storage_modulus"].get<double>());
+  EXPECT_GT(a["storage_modulus"].get<double>(), 0.0);
+  EXPECT_TRUE(a["relaxation"]["ran"].get<bool>());
+  EXPECT_LT(a["relaxation"]["residual_after"].get<double>(), 1e-10);
+  EXPECT_GT(a["relaxation"]["residual_before"].get<double>(), 1e-6);
+
+  const Outcome refused = invoke("linear-response", {"--packing", path("p.data").string(), "--mu",
+                                                     "0.5", "--quiet", "--no-relax"});
+  EXPECT_EQ(refused.exit_code, 2);
+  EXPECT_NE(refused.err.find("not at mechanical equilibrium"), std::string::npos) << refused.err;
+  const Outcome wrong_n =
+      invoke("linear-response", {"--packing", path("p.data").string(), "--N", "65", "--quiet"});
+  EXPECT_EQ(wrong_n.exit_code, 2);
+  EXPECT_NE(wrong_n.err.find("--N"), std::string::npos) << wrong_n.err;
 }
 
 }  // namespace

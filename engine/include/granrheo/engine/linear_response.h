@@ -22,7 +22,8 @@ namespace granrheo::engine {
 struct LinearResponseOptions {
   // A packing whose largest residual force (or torque over the half diameter) exceeds
   // force_tolerance (kn d0) is relaxed first (FIRE on the engine's own damped dynamics, with
-  // the job's contact law and mu); with relax = false it is refused (kBadPacking).
+  // the job's contact law, mu and dashpots, steps up to the job's dt); with relax = false it
+  // is refused (kBadPacking).
   bool relax = true;
   double force_tolerance = 1e-10;
   int64_t max_relax_steps = 2'000'000;
@@ -34,7 +35,7 @@ struct RelaxationReport {
   bool ran = false;
   double residual_before = 0.0;  // max over particles of |F_i| and |T_i| / (d_i/2), kn d0
   double residual_after = 0.0;
-  double max_displacement = 0.0;  // largest distance a particle moved, d0
+  double max_displacement = 0.0;  // largest distance a non-rattler moved, d0
   int64_t steps = 0;
   double wall_seconds = 0.0;
 };
@@ -53,17 +54,20 @@ struct LinearResponse {
   double solver_residual = 0.0;           // |K dq - F_gamma| / |F_gamma|
   double wall_seconds = 0.0;              // assembling and solving (relaxation not included)
   RelaxationReport relaxation;
-  // want_displacements: the non-affine displacement per unit strain (d0, radians), by id;
-  // zero for rattlers.
+  // want_displacements: the state analysed (relaxed when relaxation ran) and its non-affine
+  // displacement per unit strain (d0, radians) by id, relative to the pinned particle; zero
+  // for rattlers.
+  Packing state;
   std::vector<double> dx, dy, dtheta;
 };
 
 // REQUIRES: validate(params) is empty, params.contact_law == kPaper (the only law whose
 // sticking stiffness is modelled), packing.size() == params.n_particles. Uses params' kn,
-// kt, mu and, for the relaxation, eta_n, eta_t and dt. Throws EngineError: kInvalidParams
-// for the above, kBadPacking for a packing off equilibrium with relax = false, kDiverged
-// when the relaxation does not reach force_tolerance within max_relax_steps or the
-// stiffness matrix is singular.
+// kt, mu and, for the relaxation, eta_n, eta_t and dt. Throws EngineError: kInvalidParams for the
+// above; kBadPacking for a packing off equilibrium with relax = false, for coincident centres, and
+// for a singular stiffness matrix (a floppy mode the rattler removal left);
+// kPreparationFailed when the relaxation does not reach force_tolerance within
+// max_relax_steps; kDiverged when it blows up.
 LinearResponse linear_response(const Params& params, const Packing& packing,
                                const LinearResponseOptions& options = {});
 
