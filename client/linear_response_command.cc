@@ -27,6 +27,7 @@ struct LinearResponseCommandOptions {
   NamedChoices choices;
   engine::LinearResponseOptions engine_options;
   bool no_relax = false;
+  std::string relax_method = "fire";
   std::string packing_path;
   std::string displacements_path;
   std::string format = "table";
@@ -34,7 +35,7 @@ struct LinearResponseCommandOptions {
 };
 
 nlohmann::json to_json(const engine::Params& params, const std::string& packing_path,
-                       const engine::LinearResponse& r) {
+                       const std::string& method, const engine::LinearResponse& r) {
   nlohmann::json out;
   out["n_particles"] = params.n_particles;
   out["phi"] = params.phi;
@@ -59,7 +60,7 @@ nlohmann::json to_json(const engine::Params& params, const std::string& packing_
   out["solver_residual"] = r.solver_residual;
   out["wall_seconds"] = r.wall_seconds;
   out["relaxation"] = {{"ran", r.relaxation.ran},
-                       {"method", "FIRE"},
+                       {"method", method},
                        {"residual_before", r.relaxation.residual_before},
                        {"residual_after", r.relaxation.residual_after},
                        {"max_displacement", r.relaxation.max_displacement},
@@ -68,7 +69,7 @@ nlohmann::json to_json(const engine::Params& params, const std::string& packing_
   return out;
 }
 
-void write_table(std::ostream& out, const engine::LinearResponse& r) {
+void write_table(std::ostream& out, const std::string& method, const engine::LinearResponse& r) {
   Table table({"quantity", "value", "meaning"});
   auto row = [&](const std::string& name, const std::string& value, const std::string& meaning) {
     table.add_row({name, value, meaning});
@@ -87,7 +88,7 @@ void write_table(std::ostream& out, const engine::LinearResponse& r) {
   row("symmetric", r.symmetric ? "yes" : "no", "K symmetric (no tangential prestress)");
   row("solver_residual", format_readable(r.solver_residual, 3), "|K dq - F_gamma| / |F_gamma|");
   row("wall_seconds", format_readable(r.wall_seconds, 3), "assembly and solve");
-  row("relaxed", r.relaxation.ran ? "yes (FIRE)" : "no", "");
+  row("relaxed", r.relaxation.ran ? "yes (" + method + ")" : "no", "");
   row("residual_before", format_readable(r.relaxation.residual_before, 3),
       "largest |F|, |T|/(d/2) as given (kn d0)");
   row("residual_after", format_readable(r.relaxation.residual_after, 3), "after relaxation");
@@ -111,6 +112,8 @@ void linear_response_command(const LinearResponseCommandOptions& options, const 
   if (!have_packing) packing = prepare(params, !options.quiet);
   engine::LinearResponseOptions engine_options = options.engine_options;
   engine_options.relax = !options.no_relax;
+  engine_options.relaxation = options.relax_method == "fire" ? engine::RelaxationMethod::kFire
+                                                             : engine::RelaxationMethod::kDampedMd;
   engine_options.want_displacements = !options.displacements_path.empty();
   engine::LinearResponse response;
   try {
@@ -129,9 +132,10 @@ void linear_response_command(const LinearResponseCommandOptions& options, const 
     writer.write_frame(field, 0.0, 0.0, 0);
   }
   if (options.format == "json") {
-    std::cout << to_json(params, options.packing_path, response).dump(2) << '\n';
+    std::cout << to_json(params, options.packing_path, options.relax_method, response).dump(2)
+              << '\n';
   } else {
-    write_table(std::cout, response);
+    write_table(std::cout, options.relax_method, response);
   }
   std::cout.flush();
   if (!std::cout) throw CommandError(kExitFailed, "writing the results to stdout failed");
@@ -161,6 +165,13 @@ void add_linear_response_command(CLI::App& app) {
                    "Use this packing instead of preparing one: a LAMMPS data file "
                    "(atom_style sphere, 2D, square box); it fixes N and phi")
       ->check(CLI::ExistingFile);
+  command
+      ->add_option("--relax-method", options->relax_method,
+                   "How a packing off equilibrium is relaxed: 'fire' (FIRE on the damped "
+                   "dynamics, fast) or 'damped-md' (the engine's damped dynamics from the "
+                   "packing's velocities, the path a shear run starts on)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"fire", "damped-md"}));
   command->add_flag("--no-relax", options->no_relax,
                     "Refuse a packing off mechanical equilibrium instead of relaxing it");
   option("--force-tolerance", options->engine_options.force_tolerance,

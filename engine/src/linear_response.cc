@@ -197,13 +197,20 @@ struct Relaxed {
 // for the dashpots (limits.h); FIRE's usual growth to several dt made the descent oscillate.
 // u_t follows the paper's rule along the path (the end state is one equilibrium of the
 // history-dependent law, not a minimum of a potential).
-Relaxed relax_fire(const Params& params, const Packing& start, double tolerance, int64_t max_steps,
-                   RelaxationReport* report) {
+// RelaxationMethod::kDampedMd skips the mixing: the engine's damped dynamics from the
+// packing's own velocities, the path the shear run's first steps take.
+Relaxed relax(const Params& params, const Packing& start, const LinearResponseOptions& options,
+              RelaxationReport* report) {
   const ContactCoefficients c = ContactCoefficients::from(params);
+  const double tolerance = options.force_tolerance;
+  const int64_t max_steps = options.max_relax_steps;
+  const bool fire = options.relaxation == RelaxationMethod::kFire;
   Packing rest = start;
-  std::fill(rest.vx.begin(), rest.vx.end(), 0.0);
-  std::fill(rest.vy.begin(), rest.vy.end(), 0.0);
-  std::fill(rest.spin.begin(), rest.spin.end(), 0.0);
+  if (fire) {
+    std::fill(rest.vx.begin(), rest.vx.end(), 0.0);
+    std::fill(rest.vy.begin(), rest.vy.end(), 0.0);
+    std::fill(rest.spin.begin(), rest.spin.end(), 0.0);
+  }
   Dynamics dynamics(rest, c, kNeighbourSkin);
   const double dt_max = params.dt;
   double dt = params.dt;
@@ -236,14 +243,16 @@ Relaxed relax_fire(const Params& params, const Packing& start, double tolerance,
     if (steps >= max_steps) {
       char buffer[240];
       std::snprintf(buffer, sizeof buffer,
-                    "linear response: FIRE relaxation did not bring the residual force below %g "
+                    "linear response: the %s relaxation did not bring the residual force below %g "
                     "kn d0 within %lld steps (reached %.3g)",
-                    tolerance, static_cast<long long>(max_steps), residual());
+                    fire ? "FIRE" : "damped-MD", tolerance, static_cast<long long>(max_steps),
+                    residual());
       throw EngineError(ErrorCode::kPreparationFailed, buffer);
     }
     dynamics.step(dt, 0.0, 0.0, 0.0, /*diagnostics=*/false);
     ++steps;
     check_divergence(dynamics, steps, "linear response relaxation", false);
+    if (!fire) continue;
     double power = 0.0, v2 = 0.0, f2 = 0.0;
     for (int k = 0; k < n; ++k) {
       power += dynamics.fx[k] * dynamics.vx[k] + dynamics.fy[k] * dynamics.vy[k];
@@ -334,8 +343,7 @@ LinearResponse linear_response(const Params& params, const Packing& packing,
       throw EngineError(ErrorCode::kBadPacking, buffer);
     }
     const auto start = std::chrono::steady_clock::now();
-    Relaxed relaxed = relax_fire(params, state, options.force_tolerance, options.max_relax_steps,
-                                 &out.relaxation);
+    Relaxed relaxed = relax(params, state, options, &out.relaxation);
     out.relaxation.wall_seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     out.relaxation.ran = true;

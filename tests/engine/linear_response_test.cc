@@ -328,6 +328,14 @@ TEST(LinearResponseRelaxation, OffBalancePackingIsRelaxedOrRefused) {
   EXPECT_GT(response.storage_modulus, 0.0);
   EXPECT_LT(response.nonaffine_correction, 0.0);
   EXPECT_LT(response.solver_residual, 1e-10);
+  // The plain damped dynamics reaches the tolerance too, on a path of its own: another
+  // equilibrium of the history-dependent law, with a modulus near FIRE's.
+  LinearResponseOptions damped;
+  damped.relaxation = RelaxationMethod::kDampedMd;
+  const LinearResponse slow = linear_response(params, packing, damped);
+  EXPECT_LT(slow.relaxation.residual_after, damped.force_tolerance);
+  EXPECT_TRUE(slow.relaxation.ran);
+  EXPECT_NEAR(slow.storage_modulus, response.storage_modulus, 0.1 * response.storage_modulus);
 }
 
 }  // namespace

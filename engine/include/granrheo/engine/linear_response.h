@@ -19,12 +19,17 @@
 
 namespace granrheo::engine {
 
+// How a packing off balance is relaxed: FIRE (fast), or the engine's plain damped dynamics
+// from the packing's own velocities (the path a shear run's first steps take; slower).
+enum class RelaxationMethod { kFire, kDampedMd };
+
 struct LinearResponseOptions {
   // A packing whose largest residual force (or torque over the half diameter) exceeds
   // force_tolerance (kn d0) is relaxed first (FIRE on the engine's own damped dynamics, with
   // the job's contact law, mu and dashpots, steps up to the job's dt); with relax = false it
   // is refused (kBadPacking).
   bool relax = true;
+  RelaxationMethod relaxation = RelaxationMethod::kFire;
   double force_tolerance = 1e-10;
   int64_t max_relax_steps = 2'000'000;
   // Return the non-affine displacement field per unit strain.
