@@ -7,7 +7,8 @@
 `run` performs, on engine-prepared packings (N = 1000, phi = 0.87):
   - MD comparison, seed 1, mu in {0, 0.1, 1}: `granrheo linear-response` (relaxed with FIRE and
     with --relax-method damped-md) and `granrheo run` at
-    gamma0 in {1e-4, 1e-5}, omega 1e-2 (4 cycles), 1e-3 (3 cycles), 3e-4 and 1e-4 (2 cycles);
+    gamma0 in {1e-4, 1e-5}, omega 1e-2 (4 cycles), 1e-3 (3 cycles), 3e-4 and 1e-4 (2 cycles),
+    and gamma0 = 1e-6 at omega 1e-2 (4 cycles);
   - Fig. 8: `granrheo linear-response` on seeds 1..16 for mu in {0.01, 0.1, 0.2, 0.3, 0.5, 1.0},
     and `granrheo run` at gamma0 = 1e-4, omega = 1e-3 (3 cycles) on seeds 1 and 2.
 Every command runs under nice -n 19.
@@ -23,6 +24,7 @@ COMPARISON_MU = ["0", "0.1", "1"]
 COMPARISON_RUNS = [  # (gamma0, omega, cycles)
     ("1e-4", "1e-2", 4), ("1e-4", "1e-3", 3), ("1e-4", "3e-4", 2), ("1e-4", "1e-4", 2),
     ("1e-5", "1e-2", 4), ("1e-5", "1e-3", 3), ("1e-5", "3e-4", 2), ("1e-5", "1e-4", 2),
+    ("1e-6", "1e-2", 4),
 ]
 FIG8_MU = ["0.01", "0.1", "0.2", "0.3", "0.5", "1.0"]
 FIG8_SEEDS = range(1, 17)
@@ -79,22 +81,26 @@ def mean_se(values):
 
 def report(outdir, png):
     print("### MD G' (last cycle) against the linear response, seed 1\n")
-    print("| mu | gamma0 | omega | cycles | MD G' | G'_0 FIRE | gap to FIRE | G'_0 damped MD "
-          "| gap to damped MD | MD wall s |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| mu | gamma0 | omega | cycles | MD G' | MD G'' | MD sliding contacts | G'_0 FIRE "
+          "| gap to FIRE | G'_0 damped MD | gap to damped MD | MD wall s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for mu in COMPARISON_MU:
         lr = load(f"{outdir}/lr_mu{mu}.json")
         lr_damped = load(f"{outdir}/lr_damped_mu{mu}.json")
-        if lr is None or lr_damped is None:
+        if lr is None:
             continue
         g0 = lr["storage_modulus"]
-        g0d = lr_damped["storage_modulus"]
+        g0d = lr_damped["storage_modulus"] if lr_damped is not None else float("nan")
         for gamma0, omega, cycles in sorted(COMPARISON_RUNS, key=lambda r: (r[0], -float(r[1]))):
             md = load(f"{outdir}/md_mu{mu}_g{gamma0}_w{omega}.json")
             if md is None:
                 continue
             g = md["storage_modulus"]
-            print(f"| {mu} | {gamma0} | {omega} | {cycles} | {g:.6f} | {g0:.6f} | "
+            last = md["cycles"][-1]
+            # contacts is the mean contact number per particle: z N / 2 contacts.
+            sliding = last["sliding_fraction"] * last["contacts"] * md["params"]["n_particles"] / 2
+            print(f"| {mu} | {gamma0} | {omega} | {cycles} | {g:.6f} | {md['loss_modulus']:.2e} | "
+                  f"{sliding:.1f} | {g0:.6f} | "
                   f"{(g - g0) / g0:+.2e} | {g0d:.6f} | {(g - g0d) / g0d:+.2e} | "
                   f"{md['wall_seconds']:.1f} |")
     print("\n### The linear response of those packings\n")

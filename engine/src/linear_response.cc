@@ -457,9 +457,17 @@ LinearResponse linear_response(const Params& params, const Packing& packing,
     out.dx.assign(n, 0.0);
     out.dy.assign(n, 0.0);
     out.dtheta.assign(n, 0.0);
+    // The translation is arbitrary (one particle pinned): remove the network's mean.
+    double mean_x = 0.0, mean_y = 0.0;
     for (int p = 0; p < n; ++p) {
-      out.dx[p] = full[per * p];
-      out.dy[p] = full[per * p + 1];
+      if (rattler[p]) continue;
+      mean_x += full[per * p] / (n - out.rattlers);
+      mean_y += full[per * p + 1] / (n - out.rattlers);
+    }
+    for (int p = 0; p < n; ++p) {
+      if (rattler[p]) continue;
+      out.dx[p] = full[per * p] - mean_x;
+      out.dy[p] = full[per * p + 1] - mean_y;
       if (per == 3) out.dtheta[p] = full[per * p + 2];
     }
   }

@@ -3,7 +3,8 @@
 // and read back with --packing gives bit-identical results, and --trajectory writes extended
 // XYZ frames. `granrheo linear-response` shares --packing and the preparation with it: the
 // same packing prepared or read back gives the same G'_0, a packing read back is relaxed (or,
-// with --no-relax, refused naming the reason), and --format json has the documented keys.
+// with --no-relax, refused naming the reason), --format json has the documented keys, and
+// --displacements writes one extended XYZ frame.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
@@ -259,7 +260,8 @@ TEST_F(RunCommand, LinearResponseOfPreparedAndReadBackPackingAgree) {
       small_job({"--seed", "3", "--write-packing", path("p.data").string()});
   ASSERT_EQ(run(write).exit_code, 0);
   std::vector<std::string> prepared = job;
-  prepared.insert(prepared.end(), {"--format", "json"});
+  prepared.insert(prepared.end(),
+                  {"--format", "json", "--displacements", path("field.xyz").string()});
   const Outcome from_preparation = invoke("linear-response", prepared);
   ASSERT_EQ(from_preparation.exit_code, 0) << from_preparation.err;
   const Outcome from_file = invoke("linear-response", {"--packing", path("p.data").string(), "--mu",
@@ -277,6 +279,12 @@ TEST_F(RunCommand, LinearResponseOfPreparedAndReadBackPackingAgree) {
   EXPECT_TRUE(a["relaxation"]["ran"].get<bool>());
   EXPECT_LT(a["relaxation"]["residual_after"].get<double>(), 1e-10);
   EXPECT_GT(a["relaxation"]["residual_before"].get<double>(), 1e-6);
+  // The displacement field: one extended XYZ frame, a row per disk.
+  std::istringstream field(read_file(path("field.xyz")));
+  std::string line;
+  int lines = 0;
+  while (std::getline(field, line)) ++lines;
+  EXPECT_EQ(lines, 64 + 2);
 
   const Outcome refused = invoke("linear-response", {"--packing", path("p.data").string(), "--mu",
                                                      "0.5", "--quiet", "--no-relax"});

@@ -60,8 +60,8 @@ struct LinearResponse {
   double wall_seconds = 0.0;              // assembling and solving (relaxation not included)
   RelaxationReport relaxation;
   // want_displacements: the state analysed (relaxed when relaxation ran) and its non-affine
-  // displacement per unit strain (d0, radians) by id, relative to the pinned particle; zero
-  // for rattlers.
+  // displacement per unit strain (d0, radians) by id, the network's mean translation
+  // removed; zero for rattlers.
   Packing state;
   std::vector<double> dx, dy, dtheta;
 };
