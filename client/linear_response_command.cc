@@ -1,7 +1,8 @@
 // `granrheo linear-response`: G'_0 of one packing from its stiffness matrix, without shearing
 // (granrheo/engine/linear_response.h). The packing is prepared from the job's parameters or
 // read from a file (client/packing_source.h, the same code as `granrheo run`); one off
-// mechanical equilibrium is relaxed first (FIRE with the job's law and mu), or refused with
+// mechanical equilibrium is relaxed first (damped MD or FIRE with the job's law and mu), or refused
+// with
 // --no-relax. Bad input exits 2 naming the flag; a relaxation that does not converge exits 5.
 #include <CLI/CLI.hpp>
 #include <iostream>
@@ -27,7 +28,7 @@ struct LinearResponseCommandOptions {
   NamedChoices choices;
   engine::LinearResponseOptions engine_options;
   bool no_relax = false;
-  std::string relax_method = "fire";
+  std::string relax_method = "damped-md";
   std::string packing_path;
   std::string displacements_path;
   std::string format = "table";
@@ -52,7 +53,7 @@ nlohmann::json to_json(const engine::Params& params, const std::string& packing_
   out["nonaffine_correction"] = r.nonaffine_correction;
   out["pressure"] = r.pressure;
   out["contacts"] = r.contacts;
-  out["contacts_at_coulomb_limit"] = r.contacts_at_coulomb_limit;
+  out["sliding_contacts"] = r.sliding_contacts;
   out["rattlers"] = r.rattlers;
   out["removed_translations"] = r.removed_translations;
   out["degrees_of_freedom"] = r.degrees_of_freedom;
@@ -80,8 +81,8 @@ void write_table(std::ostream& out, const std::string& method, const engine::Lin
       "relaxation of the non-affine displacements");
   row("pressure", format_readable(r.pressure, 7), "contact pressure (kn/d0)");
   row("contacts", std::to_string(r.contacts), "in the stiffness matrix");
-  row("contacts_at_coulomb_limit", std::to_string(r.contacts_at_coulomb_limit),
-      "|kt u_t| = mu F_el, taken as sticking");
+  row("sliding_contacts", std::to_string(r.sliding_contacts),
+      "at the Coulomb limit: F_t = mu F_el, u_t frozen");
   row("rattlers", std::to_string(r.rattlers), "particles removed");
   row("removed_translations", std::to_string(r.removed_translations), "global zero modes");
   row("degrees_of_freedom", std::to_string(r.degrees_of_freedom), "size of the solved system");
@@ -149,10 +150,11 @@ void add_linear_response_command(CLI::App& app) {
   CLI::App* command = app.add_subcommand(
       "linear-response",
       "G'_0 = lim G' (gamma0 -> 0) of one packing from its stiffness matrix, without "
-      "shearing: every contact sticking, the non-affine relaxation solved exactly (sparse LU). "
+      "shearing: contacts sticking (or, at the Coulomb limit, sliding with the paper's frozen "
+      "spring), the non-affine relaxation solved exactly (sparse LU). "
       "Prepares a packing like `granrheo run` (or reads one); a packing off mechanical "
-      "equilibrium (a file carries no tangential histories) is relaxed first with FIRE under "
-      "the job's contact law and mu. The shear-protocol flags (--omega, --cycles, ...) are "
+      "equilibrium (a file carries no tangential histories) is relaxed first under the job's "
+      "contact law and mu. The shear-protocol flags (--omega, --cycles, ...) are "
       "accepted and ignored.");
   auto option = [command](const std::string& name, auto& variable, const std::string& help) {
     return command->add_option(name, variable, help)->capture_default_str();
@@ -167,9 +169,10 @@ void add_linear_response_command(CLI::App& app) {
       ->check(CLI::ExistingFile);
   command
       ->add_option("--relax-method", options->relax_method,
-                   "How a packing off equilibrium is relaxed: 'fire' (FIRE on the damped "
-                   "dynamics, fast) or 'damped-md' (the engine's damped dynamics from the "
-                   "packing's velocities, the path a shear run starts on)")
+                   "How a packing off equilibrium is relaxed: 'damped-md' (the engine's damped "
+                   "dynamics from the packing's velocities, the path `granrheo run` takes, so "
+                   "G'_0 is the limit of its G') or 'fire' (FIRE on the same dynamics: several "
+                   "times faster, another equilibrium)")
       ->capture_default_str()
       ->check(CLI::IsMember({"fire", "damped-md"}));
   command->add_flag("--no-relax", options->no_relax,

@@ -5,8 +5,8 @@
   linear_response_study.py report OUTDIR [PNG]      # markdown tables on stdout, the figure
 
 `run` performs, on engine-prepared packings (N = 1000, phi = 0.87):
-  - MD comparison, seed 1, mu in {0, 0.1, 1}: `granrheo linear-response` (relaxed with FIRE and
-    with --relax-method damped-md) and `granrheo run` at
+  - MD comparison, seed 1, mu in {0, 0.1, 1}: `granrheo linear-response` (relaxed with the
+    default damped MD, and with --relax-method fire) and `granrheo run` at
     gamma0 in {1e-4, 1e-5}, omega 1e-2 (4 cycles), 1e-3 (3 cycles), 3e-4 and 1e-4 (2 cycles),
     and gamma0 = 1e-6 at omega 1e-2 (4 cycles);
   - Fig. 8: `granrheo linear-response` on seeds 1..16 for mu in {0.01, 0.1, 0.2, 0.3, 0.5, 1.0},
@@ -46,8 +46,8 @@ def run(binary, outdir):
     for mu in COMPARISON_MU:
         job = PACKING + ["--mu", mu, "--seed", "1"]
         run_json([binary, "linear-response"] + job, f"{outdir}/lr_mu{mu}.json")
-        run_json([binary, "linear-response"] + job + ["--relax-method", "damped-md"],
-                 f"{outdir}/lr_damped_mu{mu}.json")
+        run_json([binary, "linear-response"] + job + ["--relax-method", "fire"],
+                 f"{outdir}/lr_fire_mu{mu}.json")
         for gamma0, omega, cycles in COMPARISON_RUNS:
             run_json([binary, "run"] + job + ["--gamma0", gamma0, "--omega", omega, "--cycles",
                                               str(cycles)],
@@ -81,16 +81,16 @@ def mean_se(values):
 
 def report(outdir, png):
     print("### MD G' (last cycle) against the linear response, seed 1\n")
-    print("| mu | gamma0 | omega | cycles | MD G' | MD G'' | MD sliding contacts | G'_0 FIRE "
-          "| gap to FIRE | G'_0 damped MD | gap to damped MD | MD wall s |")
+    print("| mu | gamma0 | omega | cycles | MD G' | MD G'' | MD sliding contacts "
+          "| G'_0 (damped MD) | gap | G'_0 (FIRE) | gap to FIRE | MD wall s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for mu in COMPARISON_MU:
         lr = load(f"{outdir}/lr_mu{mu}.json")
-        lr_damped = load(f"{outdir}/lr_damped_mu{mu}.json")
+        lr_fire = load(f"{outdir}/lr_fire_mu{mu}.json")
         if lr is None:
             continue
         g0 = lr["storage_modulus"]
-        g0d = lr_damped["storage_modulus"] if lr_damped is not None else float("nan")
+        g0f = lr_fire["storage_modulus"] if lr_fire is not None else float("nan")
         for gamma0, omega, cycles in sorted(COMPARISON_RUNS, key=lambda r: (r[0], -float(r[1]))):
             md = load(f"{outdir}/md_mu{mu}_g{gamma0}_w{omega}.json")
             if md is None:
@@ -99,27 +99,26 @@ def report(outdir, png):
             last = md["cycles"][-1]
             # contacts is the mean contact number per particle: z N / 2 contacts.
             sliding = last["sliding_fraction"] * last["contacts"] * md["params"]["n_particles"] / 2
-            print(f"| {mu} | {gamma0} | {omega} | {cycles} | {g:.6f} | {md['loss_modulus']:.2e} | "
-                  f"{sliding:.1f} | {g0:.6f} | "
-                  f"{(g - g0) / g0:+.2e} | {g0d:.6f} | {(g - g0d) / g0d:+.2e} | "
-                  f"{md['wall_seconds']:.1f} |")
+            print(f"| {mu} | {gamma0} | {omega} | {cycles} | {g:.7f} | {md['loss_modulus']:.2e} | "
+                  f"{sliding:.1f} | {g0:.7f} | {(g - g0) / g0:+.1e} | {g0f:.7f} | "
+                  f"{(g - g0f) / g0f:+.1e} | {md['wall_seconds']:.1f} |")
     print("\n### The linear response of those packings\n")
-    print("| mu | relaxation | G'_0 | affine | correction | contacts | at Coulomb limit | rattlers "
+    print("| mu | relaxation | G'_0 | affine | correction | contacts | sliding | rattlers "
           "| residual before | after | max move d0 | relax steps | relax s | solve s "
           "| solver residual |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for mu, name in [(mu, name) for mu in COMPARISON_MU for name in ("lr", "lr_damped")]:
+    for mu, name in [(mu, name) for mu in COMPARISON_MU for name in ("lr", "lr_fire")]:
         r = load(f"{outdir}/{name}_mu{mu}.json")
         if r is None:
             continue
         x = r["relaxation"]
         print(f"| {mu} | {x['method']} | {r['storage_modulus']:.6f} | {r['affine_modulus']:.6f} | "
               f"{r['nonaffine_correction']:.6f} | {r['contacts']} | "
-              f"{r['contacts_at_coulomb_limit']} | {r['rattlers']} | {x['residual_before']:.2e} | "
+              f"{r['sliding_contacts']} | {r['rattlers']} | {x['residual_before']:.2e} | "
               f"{x['residual_after']:.2e} | {x['max_displacement']:.2e} | {x['steps']} | "
               f"{x['wall_seconds']:.2f} | {r['wall_seconds']:.3f} | {r['solver_residual']:.1e} |")
     print("\n### Fig. 8: G'_0 against mu, 16 packings per mu\n")
-    print("| mu | packings | G'_0 mean | standard error | affine mean | at Coulomb limit (mean) "
+    print("| mu | packings | G'_0 mean | standard error | affine mean | sliding contacts (mean) "
           "| solve s (mean) | relax s (mean) | MD G' (gamma0 1e-4, omega 1e-3), seeds 1, 2 "
           "| linear response, seeds 1, 2 | MD wall s (mean) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
@@ -131,7 +130,7 @@ def report(outdir, png):
             continue
         mean, se = mean_se([r["storage_modulus"] for r in results])
         affine = sum(r["affine_modulus"] for r in results) / len(results)
-        limit = sum(r["contacts_at_coulomb_limit"] for r in results) / len(results)
+        limit = sum(r["sliding_contacts"] for r in results) / len(results)
         solve = sum(r["wall_seconds"] for r in results) / len(results)
         relax = sum(r["relaxation"]["wall_seconds"] for r in results) / len(results)
         md = [load(f"{outdir}/fig8md/md_mu{mu}_s{s}.json") for s in FIG8_MD_SEEDS]

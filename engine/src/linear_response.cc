@@ -95,29 +95,43 @@ StiffnessTerms stiffness_terms(const ContactCoefficients& c, double box_length,
     const double tx = -ny, ty = nx;
     const double di = diameters[k.i], dj = diameters[k.j];
     const double fn = -c.kn * (r - 0.5 * (di + dj));  // F_el > 0
-    const double ft = frictional ? -c.kt * k.ut : 0.0;
+    // The paper's rule at rest (no dashpot): the contact sticks while |kt u_t| < mu F_el and
+    // then F_t = -kt u_t, u_t advancing by du_t = A . ds, A = (t, -d_i/2, -d_j/2); otherwise
+    // it slides with F_t = mu F_el sgn(-kt u_t) and u_t frozen, so F_t follows F_el alone.
+    const double trial = frictional ? -c.kt * k.ut : 0.0;
+    const double cap = c.mu * fn;
+    const bool sliding = frictional && !(std::fabs(trial) < cap);
+    const double ft = sliding ? (trial >= 0.0 ? cap : -cap) : trial;
+    const double arm[2] = {0.5 * di, 0.5 * dj};
+    const double A[4] = {tx, ty, -arm[0], -arm[1]};
+    double dft[4] = {};  // dF_t/ds
+    if (sliding) {
+      const double slope = ft / fn;  // +-mu; dF_el/dr = -kn n^T
+      dft[0] = -slope * c.kn * nx;
+      dft[1] = -slope * c.kn * ny;
+    } else if (frictional) {
+      for (int b = 0; b < 4; ++b) dft[b] = -c.kt * A[b];
+    }
+    out.sliding_contacts += sliding ? 1 : 0;
     // The contact's generalised force g = (f_x, f_y[, T_i, T_j]) (force on i, torques) and
     // its Jacobian J = dg/ds (docs/engine.md): f = F_n n + F_t t with dn/dr = t t^T / r,
-    // dt/dr = -n t^T / r, dF_n/dr = -kn n^T and du_t = A . ds, A = (t, -d_i/2, -d_j/2).
-    double g[4] = {fn * nx + ft * tx, fn * ny + ft * ty, -0.5 * di * ft, -0.5 * dj * ft};
+    // dt/dr = -n t^T / r, dF_n/dr = -kn n^T; T_i = -(d_i/2) F_t, T_j = -(d_j/2) F_t.
+    double g[4] = {fn * nx + ft * tx, fn * ny + ft * ty, -arm[0] * ft, -arm[1] * ft};
     double jac[4][4] = {};
     const double n_[2] = {nx, ny}, t_[2] = {tx, ty};
     for (int a = 0; a < 2; ++a) {
       for (int b = 0; b < 2; ++b) {
         jac[a][b] = -c.kn * n_[a] * n_[b] + (fn / r) * t_[a] * t_[b];
-        if (frictional) jac[a][b] += -c.kt * t_[a] * t_[b] - (ft / r) * n_[a] * t_[b];
+        if (frictional) jac[a][b] += t_[a] * dft[b] - (ft / r) * n_[a] * t_[b];
       }
     }
     if (frictional) {
-      const double arm[2] = {0.5 * di, 0.5 * dj};
-      const double A[4] = {tx, ty, -arm[0], -arm[1]};
       for (int a = 0; a < 2; ++a) {
-        jac[a][2] = -c.kt * t_[a] * A[2];
-        jac[a][3] = -c.kt * t_[a] * A[3];
+        jac[a][2] = t_[a] * dft[2];
+        jac[a][3] = t_[a] * dft[3];
       }
-      // T_i = -(d_i/2) F_t = (d_i/2) kt u_t.
       for (int side = 0; side < 2; ++side) {
-        for (int b = 0; b < 4; ++b) jac[2 + side][b] = arm[side] * c.kt * A[b];
+        for (int b = 0; b < 4; ++b) jac[2 + side][b] = -arm[side] * dft[b];
       }
     }
     // s = P q: r_ij from +x_i - x_j, theta_i, theta_j. Q += P^T g, K -= P^T J P.
@@ -353,20 +367,6 @@ LinearResponse linear_response(const Params& params, const Packing& packing,
   }
 
   const auto start = std::chrono::steady_clock::now();
-  // A contact the relaxation left at the Coulomb limit (the paper's rule freezes u_t while
-  // sliding, so |kt u_t| may exceed mu F_el) is taken as sticking at the force the engine
-  // applies: u_t clamped to the cap.
-  if (c.frictional()) {
-    for (StaticContact& k : contacts) {
-      const double r = std::hypot(k.dx, k.dy);
-      const double cap = c.mu * c.kn * (0.5 * (state.diameter[k.i] + state.diameter[k.j]) - r);
-      if (c.kt * std::fabs(k.ut) >= cap) {
-        k.ut = std::copysign(cap / c.kt, k.ut);
-        ++out.contacts_at_coulomb_limit;
-      }
-    }
-  }
-
   // Rattlers: particles with fewer contacts than rigidity needs (3 without friction; 2 with
   // it, where each contact fixes the contact point in both directions), removed with their
   // contacts until none is left.
@@ -404,11 +404,13 @@ LinearResponse linear_response(const Params& params, const Packing& packing,
   }
   const StiffnessTerms terms = stiffness_terms(c, state.box_length, state.diameter, network);
   out.pressure = terms.pressure;
+  out.sliding_contacts = terms.sliding_contacts;
   out.affine_modulus = terms.stress_gamma;
   if (out.relaxation.ran) {
     out.relaxation.residual_after = max_residual(terms.forces, state.diameter, per, &rattler);
   }
   for (const StaticContact& k : network) out.symmetric = out.symmetric && k.ut == 0.0;
+  out.symmetric = out.symmetric && out.sliding_contacts == 0;
 
   // Keep the non-rattlers' dofs but the translation of the first of them (the global
   // translations are zero modes; every row of K sums to zero over a translation, so pinning

@@ -1,6 +1,6 @@
 // The pieces of the linear response (granrheo/engine/linear_response.h) that the tests check
 // one by one: the contacts of a static packing, and the stiffness terms of the paper's
-// contact law with every contact sticking. docs/engine.md "Linear response" derives them.
+// contact law at rest. docs/engine.md "Linear response" derives them.
 #pragma once
 
 #include <Eigen/SparseCore>
@@ -29,8 +29,9 @@ std::vector<StaticContact> find_contacts(const Packing& packing);
 inline int dofs_per_particle(const ContactCoefficients& c) { return c.frictional() ? 3 : 2; }
 
 // The derivatives of the generalised forces Q (forces and torques) and of SPEC.md's shear
-// stress sigma with every contact sticking, u_t advancing by the relative tangential
-// displacement of the contact point (the paper's rule):
+// stress sigma under the paper's rule at rest: a contact with |kt u_t| < mu F_el sticks, u_t
+// advancing by the relative tangential displacement of the contact point; one at or past the
+// Coulomb limit slides, F_t = mu F_el sgn(-kt u_t) with u_t frozen:
 //   stiffness       K = -dQ/dq (not symmetric where contacts carry tangential force)
 //   force_gamma     dQ/dgamma (affine shear x_i += gamma y_i, Lees-Edwards offset with it)
 //   stress_q        dsigma/dq
@@ -44,6 +45,7 @@ struct StiffnessTerms {
   Eigen::VectorXd forces;
   double stress = 0.0;
   double pressure = 0.0;
+  int64_t sliding_contacts = 0;
 };
 
 // REQUIRES: every contact's |r_ij| > 0 and < d_ij; coefficients.law == kPaper.

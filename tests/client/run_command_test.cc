@@ -270,7 +270,7 @@ TEST_F(RunCommand, LinearResponseOfPreparedAndReadBackPackingAgree) {
   const auto a = nlohmann::json::parse(from_preparation.out);
   const auto b = nlohmann::json::parse(from_file.out);
   for (const char* key : {"storage_modulus", "affine_modulus", "nonaffine_correction", "pressure",
-                          "contacts", "contacts_at_coulomb_limit", "rattlers", "degrees_of_freedom",
+                          "contacts", "sliding_contacts", "rattlers", "degrees_of_freedom",
                           "symmetric", "solver_residual", "wall_seconds", "relaxation"}) {
     EXPECT_TRUE(a.contains(key)) << key;
   }

@@ -24,7 +24,8 @@ namespace {
 
 // A random overlapping packing of n bidisperse disks at packing fraction phi, with no pair
 // within `margin` of touching or closer than half a contact distance (so the contact set is
-// the same at q +- h), and random sticking histories |kt u_t| < mu F_el / 2.
+// the same at q +- h), and random histories: sticking ones (|kt u_t| < mu F_el / 2) and
+// sliding ones past the Coulomb limit.
 ReferenceSystem random_system(int n, double phi, const ContactCoefficients& c, uint64_t seed) {
   std::mt19937_64 generator(seed);
   const std::vector<double> diameters = bidisperse_diameters(n);
@@ -55,9 +56,13 @@ ReferenceSystem random_system(int n, double phi, const ContactCoefficients& c, u
           break;
         }
         if (r < dij && c.frictional()) {
+          // One contact in four past the Coulomb limit (sliding, kt |u_t| in (1.2, 2) cap),
+          // the others sticking (kt |u_t| < cap / 2): both stay so at q +- h.
           const double cap = c.mu * c.kn * (dij - r);
+          const double u = uniform_unit(generator) - 0.5;
+          const bool slide = uniform_unit(generator) < 0.25;
           system.tangential_displacement[{i, j}] =
-              (uniform_unit(generator) - 0.5) * cap / c.kt;  // |kt u_t| < cap / 2
+              (slide ? std::copysign(1.2 + 1.6 * std::fabs(u), u) : u) * cap / c.kt;
         }
       }
     }
@@ -133,6 +138,10 @@ void expect_terms_match_finite_differences(const ContactCoefficients& c, uint64_
     if (found != system.tangential_displacement.end()) k.ut = found->second;
   }
   const StiffnessTerms terms = stiffness_terms(c, system.box_length, system.diameter, contacts);
+  if (c.frictional()) {
+    EXPECT_GT(terms.sliding_contacts, 0);
+    EXPECT_LT(terms.sliding_contacts, static_cast<int64_t>(contacts.size()) / 2);
+  }
   const Eigen::MatrixXd stiffness(terms.stiffness);
   const int per = dofs_per_particle(c);
   // The state itself: the assembled elastic forces and stress are the reference's at rest.
@@ -302,7 +311,7 @@ TEST(LinearResponseCrystal, TriangularLatticeWithoutFriction) { expect_crystal_m
 TEST(LinearResponseCrystal, TriangularLatticeWithTangentialSprings) { expect_crystal_modulus(0.5); }
 
 // A prepared packing read back without its tangential histories is off balance: refused
-// without relaxation, relaxed (FIRE) below the tolerance with it, and the modulus is finite
+// without relaxation, relaxed below the tolerance with it, and the modulus is finite
 // and positive with the affine part above it.
 TEST(LinearResponseRelaxation, OffBalancePackingIsRelaxedOrRefused) {
   Params params;
@@ -328,12 +337,12 @@ TEST(LinearResponseRelaxation, OffBalancePackingIsRelaxedOrRefused) {
   EXPECT_GT(response.storage_modulus, 0.0);
   EXPECT_LT(response.nonaffine_correction, 0.0);
   EXPECT_LT(response.solver_residual, 1e-10);
-  // The plain damped dynamics reaches the tolerance too, on a path of its own: another
-  // equilibrium of the history-dependent law, with a modulus near FIRE's.
-  LinearResponseOptions damped;
-  damped.relaxation = RelaxationMethod::kDampedMd;
-  const LinearResponse slow = linear_response(params, packing, damped);
-  EXPECT_LT(slow.relaxation.residual_after, damped.force_tolerance);
+  // FIRE reaches the tolerance too, on a path of its own: another equilibrium of the
+  // history-dependent law, with a modulus near the damped dynamics'.
+  LinearResponseOptions fire;
+  fire.relaxation = RelaxationMethod::kFire;
+  const LinearResponse slow = linear_response(params, packing, fire);
+  EXPECT_LT(slow.relaxation.residual_after, fire.force_tolerance);
   EXPECT_TRUE(slow.relaxation.ran);
   EXPECT_NEAR(slow.storage_modulus, response.storage_modulus, 0.1 * response.storage_modulus);
 }
