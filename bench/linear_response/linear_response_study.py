@@ -119,7 +119,7 @@ def report(outdir, png):
               f"{x['wall_seconds']:.2f} | {r['wall_seconds']:.3f} | {r['solver_residual']:.1e} |")
     print("\n### Fig. 8: G'_0 against mu, 16 packings per mu\n")
     print("| mu | packings | G'_0 mean | standard error | affine mean | sliding contacts (mean) "
-          "| solve s (mean) | relax s (mean) | MD G' (gamma0 1e-4, omega 1e-3), seeds 1, 2 "
+          "| solve s (mean) | relax s (mean) | MD G' (gamma0 1e-4, omega 1e-3; gap), seeds 1, 2 "
           "| linear response, seeds 1, 2 | MD wall s (mean) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
@@ -135,12 +135,15 @@ def report(outdir, png):
         relax = sum(r["relaxation"]["wall_seconds"] for r in results) / len(results)
         md = [load(f"{outdir}/fig8md/md_mu{mu}_s{s}.json") for s in FIG8_MD_SEEDS]
         lr = [load(f"{outdir}/fig8/lr_mu{mu}_s{s}.json") for s in FIG8_MD_SEEDS]
-        md_text = ", ".join(f"{m['storage_modulus']:.5f}" for m in md if m is not None)
+        md_text = ", ".join(
+            f"{m['storage_modulus']:.5f} ({(m['storage_modulus'] - l['storage_modulus']) / l['storage_modulus']:+.1e})"
+            for m, l in zip(md, lr) if m is not None and l is not None)
         lr_text = ", ".join(f"{m['storage_modulus']:.5f}" for m in lr if m is not None)
         md_wall = [m["wall_seconds"] for m in md if m is not None]
         md_wall_text = f"{sum(md_wall) / len(md_wall):.1f}" if md_wall else ""
         md_values = [m["storage_modulus"] for m in md if m is not None]
-        rows.append((float(mu), mean, se, md_values))
+        lr_values = [m["storage_modulus"] for m, d in zip(lr, md) if m is not None and d is not None]
+        rows.append((float(mu), mean, se, md_values, lr_values))
         print(f"| {mu} | {len(results)} | {mean:.5f} | {se:.5f} | {affine:.5f} | {limit:.1f} | "
               f"{solve:.3f} | {relax:.2f} | {md_text} | {lr_text} | {md_wall_text} |")
     if png and rows:
@@ -153,8 +156,10 @@ def report(outdir, png):
         md_x = [r[0] for r in rows for _ in r[3]]
         md_y = [v for r in rows for v in r[3]]
         if md_y:
+            ax.plot([r[0] for r in rows for _ in r[4]], [v for r in rows for v in r[4]], "o",
+                    mfc="none", color="C0", ms=7, label="linear response, seeds 1, 2")
             ax.plot(md_x, md_y, "x", color="C3",
-                    label=r"MD $G'$, $\gamma_0=10^{-4}$, $\omega=10^{-3}$")
+                    label=r"MD $G'$ ($\gamma_0=10^{-4}$, $\omega=10^{-3}$), seeds 1, 2")
         ax.set_xscale("log")
         ax.set_xlabel(r"$\mu$")
         ax.set_ylabel(r"$G'_0$ ($k_n$)")
