@@ -18,6 +18,7 @@
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/linear_response.h"
 #include "granrheo/engine/packing.h"
+#include "granrheo/engine/simulation.h"
 
 namespace granrheo::engine::detail {
 namespace {
@@ -345,6 +346,30 @@ TEST(LinearResponseRelaxation, OffBalancePackingIsRelaxedOrRefused) {
   EXPECT_LT(slow.relaxation.residual_after, fire.force_tolerance);
   EXPECT_TRUE(slow.relaxation.ran);
   EXPECT_NEAR(slow.storage_modulus, response.storage_modulus, 0.1 * response.storage_modulus);
+}
+
+// G'_0 is the small-amplitude, slow limit of the engine's own shear run: MD on the same
+// prepared packing (2 cycles, last cycle's G') against the linear response relaxed on the
+// damped dynamics (the path the run itself takes). On this 64-disk packing the gap falls as
+// omega^2 at mu = 0 (-3e-4 at omega 1e-3, -3e-5 at 3e-4, -3e-6 at 1e-4); at mu = 0.5 a
+// contact near the Coulomb limit crosses it from gamma0 = 1e-6 on (gap -4e-4), while at
+// gamma0 = 1e-7 the gap is 2e-6, with the 4 contacts sliding in MD that the linear response
+// finds at the limit. Hence gamma0 = 1e-7, omega = 3e-4, and 1e-4 allowed.
+TEST(LinearResponseAgainstMd, SlowSmallAmplitudeShearRunApproachesIt) {
+  for (const double mu : {0.0, 0.5}) {
+    Params params;
+    params.n_particles = 64;
+    params.mu = mu;
+    params.seed = 5;
+    params.gamma0 = 1e-7;
+    params.omega = 3e-4;
+    params.cycles = 2;
+    const Packing packing = prepare_packing(params);
+    const LinearResponse response = linear_response(params, packing);
+    const JobResult md = run_job(params, &packing);
+    EXPECT_NEAR(md.storage_modulus, response.storage_modulus, 1e-4 * response.storage_modulus)
+        << "mu " << mu;
+  }
 }
 
 }  // namespace
