@@ -95,6 +95,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("granrheo ") + granrheo::common::version());
   granrheo::client::add_run_command(app);
+  granrheo::client::add_linear_response_command(app);
   granrheo::client::add_service_commands(app);
   try {
     app.parse(argc, argv);

@@ -2,6 +2,10 @@
 // the reason, --format json has the keys issue 2 lists, a packing written with --write-packing
 // and read back with --packing gives bit-identical results, and --trajectory writes extended
 // XYZ frames, saying so when it holds fewer inside the cycles than --frames-per-cycle asks.
+// `granrheo linear-response` shares --packing and the preparation with it: the
+// same packing prepared or read back gives the same G'_0, a packing read back is relaxed (or,
+// with --no-relax, refused naming the reason), --format json has the documented keys, and
+// --displacements writes one extended XYZ frame.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
@@ -41,8 +45,11 @@ class RunCommand : public ::testing::Test {
   void TearDown() override { fs::remove_all(dir_); }
 
   // Runs `granrheo run ARGS...`; arguments must not need shell quoting.
-  Outcome run(const std::vector<std::string>& args) {
-    std::string command = std::string(GRANRHEO_CLI) + " run";
+  Outcome run(const std::vector<std::string>& args) { return invoke("run", args); }
+
+  // Runs `granrheo SUBCOMMAND ARGS...`.
+  Outcome invoke(const std::string& subcommand, const std::vector<std::string>& args) {
+    std::string command = std::string(GRANRHEO_CLI) + " " + subcommand;
     for (const std::string& arg : args) command += " " + arg;
     command += " >" + (dir_ / "stdout").string() + " 2>" + (dir_ / "stderr").string();
     const int status = std::system(command.c_str());
@@ -287,6 +294,48 @@ TEST_F(RunCommand, FramesInsideCyclesAreWrittenOrTheShortfallIsReported) {
       << short_of_reports.err;
   EXPECT_NE(short_of_reports.err.find("a cycle here has 1257 steps"), std::string::npos)
       << short_of_reports.err;
+}
+
+TEST_F(RunCommand, LinearResponseOfPreparedAndReadBackPackingAgree) {
+  const std::vector<std::string> job = {"--N", "64", "--mu", "0.5", "--seed", "3", "--quiet"};
+  std::vector<std::string> write =
+      small_job({"--seed", "3", "--write-packing", path("p.data").string()});
+  ASSERT_EQ(run(write).exit_code, 0);
+  std::vector<std::string> prepared = job;
+  prepared.insert(prepared.end(),
+                  {"--format", "json", "--displacements", path("field.xyz").string()});
+  const Outcome from_preparation = invoke("linear-response", prepared);
+  ASSERT_EQ(from_preparation.exit_code, 0) << from_preparation.err;
+  const Outcome from_file = invoke("linear-response", {"--packing", path("p.data").string(), "--mu",
+                                                       "0.5", "--quiet", "--format", "json"});
+  ASSERT_EQ(from_file.exit_code, 0) << from_file.err;
+  const auto a = nlohmann::json::parse(from_preparation.out);
+  const auto b = nlohmann::json::parse(from_file.out);
+  for (const char* key : {"storage_modulus", "affine_modulus", "nonaffine_correction", "pressure",
+                          "contacts", "sliding_contacts", "rattlers", "degrees_of_freedom",
+                          "symmetric", "solver_residual", "wall_seconds", "relaxation"}) {
+    EXPECT_TRUE(a.contains(key)) << key;
+  }
+  EXPECT_EQ(a["storage_modulus"].get<double>(), b["storage_modulus"].get<double>());
+  EXPECT_GT(a["storage_modulus"].get<double>(), 0.0);
+  EXPECT_TRUE(a["relaxation"]["ran"].get<bool>());
+  EXPECT_LT(a["relaxation"]["residual_after"].get<double>(), 1e-10);
+  EXPECT_GT(a["relaxation"]["residual_before"].get<double>(), 1e-6);
+  // The displacement field: one extended XYZ frame, a row per disk.
+  std::istringstream field(read_file(path("field.xyz")));
+  std::string line;
+  int lines = 0;
+  while (std::getline(field, line)) ++lines;
+  EXPECT_EQ(lines, 64 + 2);
+
+  const Outcome refused = invoke("linear-response", {"--packing", path("p.data").string(), "--mu",
+                                                     "0.5", "--quiet", "--no-relax"});
+  EXPECT_EQ(refused.exit_code, 2);
+  EXPECT_NE(refused.err.find("not at mechanical equilibrium"), std::string::npos) << refused.err;
+  const Outcome wrong_n =
+      invoke("linear-response", {"--packing", path("p.data").string(), "--N", "65", "--quiet"});
+  EXPECT_EQ(wrong_n.exit_code, 2);
+  EXPECT_NE(wrong_n.err.find("--N"), std::string::npos) << wrong_n.err;
 }
 
 }  // namespace
