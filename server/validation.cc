@@ -402,9 +402,13 @@ v1::Protocol canonical_protocol(const v1::Protocol& given) {
   stop->set_consecutive_cycles(stop_given && s.has_consecutive_cycles()
                                    ? s.consecutive_cycles()
                                    : defaults.early_stop.consecutive_cycles);
+  // area_tolerance is spelt out only for an early stop that is on: jobs without one keep the
+  // hashes they had before the field existed, whatever a client sent in it.
   if (stop_given) {
     stop->set_area_tolerance(s.has_area_tolerance() ? s.area_tolerance()
                                                     : defaults.early_stop.area_tolerance);
+  } else {
+    stop->clear_area_tolerance();
   }
   return protocol;
 }
