@@ -72,6 +72,9 @@ ShearOutcome shear(const RunOptions& options, const engine::Params& params,
     frames->write_frame(packing, 0.0, 0.0, 0);
   }
   engine::Simulation simulation(params, packing);
+  // A progress report every step when frames inside the cycles are asked for, so that each
+  // is taken at the first step at or after its time (a report costs far less than a step).
+  if (frames && options.frames_per_cycle > 1) simulation.set_progress_interval(1);
   ProgressBar bar("shear", total_steps, "steps", show_progress);
   // Frame k of the run (k = 1 .. cycles * frames_per_cycle) is due at fraction k / total; it is
   // written at the first progress report at or after that, with the report's own Time and
@@ -113,16 +116,16 @@ ShearOutcome shear(const RunOptions& options, const engine::Params& params,
   } else {
     bar.complete();
   }
-  // Frames inside a cycle can only be taken when the engine reports progress, every few
-  // thousand steps: say how many of those asked for the file holds rather than leave it short.
+  // A cycle has fewer steps than the frames asked for inside it: say how many the file holds
+  // rather than leave it short.
   const int64_t finished_cycles = static_cast<int64_t>(simulation.result().cycles.size());
   const int64_t frames_asked =
       std::max(options.frames_per_cycle - 1, 0) * finished_cycles;  // the last is the cycle end
   if (frames && frames_inside_cycles < frames_asked) {
     std::fprintf(stderr,
                  "granrheo: warning: --trajectory holds %lld of the %lld frames inside cycles "
-                 "that --frames-per-cycle %d asks for: they are taken at the engine's progress "
-                 "reports, which come every few thousand steps, and a cycle here has %.0f steps\n",
+                 "that --frames-per-cycle %d asks for: a frame is taken at a step, and a cycle "
+                 "here has %.0f steps\n",
                  static_cast<long long>(frames_inside_cycles), static_cast<long long>(frames_asked),
                  options.frames_per_cycle, steps_per_cycle);
   }

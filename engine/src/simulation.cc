@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <numbers>
+#include <stdexcept>
 #include <string>
 
 #include "compensated_sum.h"
@@ -116,7 +117,7 @@ namespace {
 constexpr char kCheckpointMagic[8] = {'G', 'R', 'R', 'H', 'E', 'O', 'C', 'K'};
 // 2: Params gained `equations`; 3: CycleObservables `dr_robust`, EarlyStop `area_tolerance`.
 constexpr uint32_t kCheckpointVersion = 3;
-// Steps between looks at request_stop() and calls of on_progress.
+// Steps between looks at request_stop() and calls of on_progress, unless set_progress_interval.
 constexpr int64_t kStopCheckInterval = 2048;
 // Steps between force evaluations with diagnostics (overlap check); cycle ends always have them
 // (the stored energy needs the spring energy).
@@ -157,6 +158,7 @@ struct Simulation::State {
   std::vector<Trajectory> trajectory_now, trajectory_last, trajectory_before_last;
   JobResult result;
   std::atomic<bool> stop_requested{false};
+  int64_t progress_interval = kStopCheckInterval;  // set_progress_interval; not checkpointed
 
   template <class Archive>
   void visit(Archive& a) {
@@ -498,7 +500,7 @@ RunStatus Simulation::run(const std::function<void(const CycleObservables&)>& on
       add_wall_time();
       st.finish_cycle(on_cycle);
     }
-    if (++since_check == kStopCheckInterval) {
+    if (++since_check >= st.progress_interval) {
       since_check = 0;
       if (on_progress) {
         on_progress((static_cast<double>(st.cycles_done) * st.steps_per_cycle + st.step_in_cycle) /
@@ -511,6 +513,14 @@ RunStatus Simulation::run(const std::function<void(const CycleObservables&)>& on
 }
 
 void Simulation::request_stop() { state_->stop_requested.store(true); }
+
+void Simulation::set_progress_interval(int64_t steps) {
+  if (steps < 1) {
+    throw std::invalid_argument("progress interval must be >= 1 step, got " +
+                                std::to_string(steps));
+  }
+  state_->progress_interval = steps;
+}
 
 std::string Simulation::checkpoint() const {
   detail::Writer body;

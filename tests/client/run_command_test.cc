@@ -267,33 +267,21 @@ int count_frames(const std::string& path) {
   return frames;
 }
 
-TEST_F(RunCommand, FramesInsideCyclesAreWrittenOrTheShortfallIsReported) {
-  // omega 0.01: 12566 steps a cycle, progress reports every 2048 steps, so the three frames
-  // inside the cycle that --frames-per-cycle 4 asks for are all written (t = 0 and the cycle
-  // end make five), and nothing is reported.
-  const std::string long_cycle = path("long.xyz").string();
-  const Outcome enough =
-      run({"--N", "64", "--mu", "0.5", "--gamma0", "0.01", "--omega", "0.01", "--cycles", "1",
-           "--quiet", "--trajectory", long_cycle, "--frames-per-cycle", "4"});
-  ASSERT_EQ(enough.exit_code, 0) << enough.err;
-  EXPECT_EQ(count_frames(long_cycle), 5);
-  EXPECT_EQ(enough.err.find("warning"), std::string::npos) << enough.err;
-
-  // omega 0.1: 1257 steps a cycle, fewer than one report a cycle: of the 2 x 15 frames asked
-  // for inside the cycles the file holds what the reports allow, and stderr says how many.
-  const std::string short_cycle = path("short.xyz").string();
-  const Outcome short_of_reports =
-      run(small_job({"--trajectory", short_cycle, "--frames-per-cycle", "16"}));
-  ASSERT_EQ(short_of_reports.exit_code, 0) << short_of_reports.err;
-  const int inside = count_frames(short_cycle) - 3;
-  EXPECT_LT(inside, 30);
-  EXPECT_NE(short_of_reports.err.find("warning: --trajectory holds " + std::to_string(inside) +
-                                      " of the 30 frames inside cycles that --frames-per-cycle "
-                                      "16 asks for"),
-            std::string::npos)
-      << short_of_reports.err;
-  EXPECT_NE(short_of_reports.err.find("a cycle here has 1257 steps"), std::string::npos)
-      << short_of_reports.err;
+TEST_F(RunCommand, FramesPerCycleIsHonoured) {
+  // --trajectory writes t = 0, then per cycle the frames inside it and its end: 1 + C x F frames
+  // for --frames-per-cycle F over C cycles, at omega 0.01 (12566 steps a cycle) as at 0.1 (1257).
+  for (const char* omega : {"0.01", "0.1"}) {
+    for (int per_cycle : {2, 4, 10, 16}) {
+      SCOPED_TRACE(testing::Message() << "omega " << omega << ", " << per_cycle << " per cycle");
+      const std::string file = path("frames.xyz").string();
+      const Outcome outcome =
+          run({"--N", "64", "--mu", "0.5", "--gamma0", "0.01", "--omega", omega, "--cycles", "2",
+               "--quiet", "--trajectory", file, "--frames-per-cycle", std::to_string(per_cycle)});
+      ASSERT_EQ(outcome.exit_code, 0) << outcome.err;
+      EXPECT_EQ(count_frames(file), 1 + 2 * per_cycle);
+      EXPECT_EQ(outcome.err.find("warning"), std::string::npos) << outcome.err;
+    }
+  }
 }
 
 TEST_F(RunCommand, LinearResponseOfPreparedAndReadBackPackingAgree) {

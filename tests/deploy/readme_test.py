@@ -12,7 +12,7 @@ marked on the line before it:
   <!-- readme-test: slurm -->  run by the test deploy.slurm on a real Slurm, which reads it
                                from README.md itself.
 The setup blocks and then the unmarked blocks run in order in one bash (set -euo pipefail), in
-a fresh temporary folder laid out like the source tree (build/, scripts/, deploy/ linked in),
+a fresh temporary folder laid out like the source tree (build/, scripts/, deploy/, bench/ linked in),
 with HOME there too; background processes the blocks start are stopped at the end.
 
 Usage: readme_test.py SOURCE_DIR BUILD_DIR
@@ -79,7 +79,7 @@ if errors:
 
 with tempfile.TemporaryDirectory(prefix="granrheo-readme-") as folder:
     work = pathlib.Path(folder)
-    for name in ("scripts", "deploy"):
+    for name in ("scripts", "deploy", "bench"):
         (work / name).symlink_to(source_dir / name)
     (work / "build").symlink_to(build_dir)
     (work / "home").mkdir()

@@ -103,11 +103,17 @@ class Simulation {
   Simulation& operator=(const Simulation&) = delete;
 
   // Runs until all cycles are done, the early stop fires, or request_stop() is seen (checked
-  // every few thousand steps, so a stop can land mid-cycle; the checkpoint keeps the
-  // partial cycle's accumulators). on_cycle is called after every finished cycle, on_progress
-  // now and then with the fraction of the job done. Throws EngineError(kDiverged) on blow-up.
+  // every progress interval, so a stop can land mid-cycle; the checkpoint keeps the partial
+  // cycle's accumulators). on_cycle is called after every finished cycle, on_progress every
+  // progress interval with the fraction of the job done. Throws EngineError(kDiverged) on
+  // blow-up.
   RunStatus run(const std::function<void(const CycleObservables&)>& on_cycle = {},
                 const std::function<void(double fraction)>& on_progress = {});
+
+  // Steps between calls of on_progress and looks at request_stop() (default 2048). Not part of
+  // the job: it changes no result and is not kept in a checkpoint. Throws
+  // std::invalid_argument unless steps >= 1.
+  void set_progress_interval(int64_t steps);
 
   // Thread-safe; may be called from a signal-watching thread.
   void request_stop();
