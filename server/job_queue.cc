@@ -202,35 +202,44 @@ SubmitOutcome JobQueue::submit_locked(const v1::SweepSpec& spec) {
 
   SubmitOutcome outcome{sweep.id, 0, 0};
   v1::JobParams params;
-  *params.mutable_protocol() = canonical_protocol(spec.protocol());
-  for (double mu : spec.mu()) {
-    for (double gamma0 : spec.gamma0()) {
-      for (int sample = 0; sample < spec.samples(); ++sample) {
-        params.set_mu(mu + 0.0);  // -0.0 and 0.0 are one job
-        params.set_gamma0(gamma0);
-        params.set_seed(sample_seed(spec, sample));
-        const std::string hash = canonical_hash(params);
-        if (auto existing = store_.find_job_by_hash(hash)) {
-          ++outcome.jobs_shared;
-          store_.link_sweep_job(sweep.id, existing->id, mu, gamma0, sample);
-          if (existing->state == v1::FAILED || existing->state == v1::CANCELLED) {
-            existing->state = v1::QUEUED;
-            existing->attempts = 0;
-            clear_lease(*existing);
+  // omega and phi outermost: a sweep that lists neither expands as it always did.
+  for (double omega : sweep_omegas(spec)) {
+    for (double phi : sweep_phis(spec)) {
+      v1::Protocol protocol = spec.protocol();
+      protocol.set_omega(omega);
+      protocol.set_phi(phi);
+      *params.mutable_protocol() = canonical_protocol(protocol);
+      for (double mu : spec.mu()) {
+        for (double gamma0 : spec.gamma0()) {
+          for (int sample = 0; sample < spec.samples(); ++sample) {
+            params.set_mu(mu + 0.0);  // -0.0 and 0.0 are one job
+            params.set_gamma0(gamma0);
+            params.set_seed(sample_seed(spec, sample));
+            const std::string hash = canonical_hash(params);
+            if (auto existing = store_.find_job_by_hash(hash)) {
+              ++outcome.jobs_shared;
+              store_.link_sweep_job(sweep.id, existing->id, {omega, phi, mu, gamma0}, sample);
+              if (existing->state == v1::FAILED || existing->state == v1::CANCELLED) {
+                existing->state = v1::QUEUED;
+                existing->attempts = 0;
+                clear_lease(*existing);
+              }
+              // The rank of the most urgent live sweep holding it, this one included.
+              existing->priority = store_.live_priority(existing->id).value_or(spec.priority());
+              store_.update_job(*existing, now);
+            } else {
+              JobRow job;
+              job.params_hash = hash;
+              job.cycles_total = params.protocol().cycles();
+              job.priority = spec.priority();
+              job.state = v1::QUEUED;
+              job.created_unix_ms = now;
+              store_.link_sweep_job(sweep.id, store_.insert_job(job, params),
+                                    {omega, phi, mu, gamma0}, sample);
+            }
+            ++outcome.jobs;
           }
-          // The rank of the most urgent live sweep holding it, this one included.
-          existing->priority = store_.live_priority(existing->id).value_or(spec.priority());
-          store_.update_job(*existing, now);
-        } else {
-          JobRow job;
-          job.params_hash = hash;
-          job.cycles_total = params.protocol().cycles();
-          job.priority = spec.priority();
-          job.state = v1::QUEUED;
-          job.created_unix_ms = now;
-          store_.link_sweep_job(sweep.id, store_.insert_job(job, params), mu, gamma0, sample);
         }
-        ++outcome.jobs;
       }
     }
   }
@@ -333,7 +342,8 @@ v1::ResultsResponse JobQueue::results(const std::string& sweep_id) {
   if (!sweep) throw QueueError(QueueError::Code::kNotFound, "no sweep '" + sweep_id + "'");
   std::vector<SampleOutcome> outcomes;
   for (const SweepJob& entry : store_.sweep_jobs(sweep_id)) {
-    SampleOutcome outcome{entry.mu, entry.gamma0, entry.sample, entry.job.state, std::nullopt};
+    SampleOutcome outcome{entry.mu,     entry.gamma0, entry.sample, entry.job.state,
+                          std::nullopt, entry.omega,  entry.phi};
     if (entry.job.state == v1::DONE) outcome.summary = store_.result(entry.job.id);
     outcomes.push_back(std::move(outcome));
   }
@@ -346,25 +356,50 @@ v1::ResultsResponse JobQueue::results(const std::string& sweep_id) {
   return response;
 }
 
-SweepJob JobQueue::find_sweep_job_locked(const std::string& sweep_id, double mu, double gamma0,
-                                         int sample) {
-  if (!store_.find_sweep(sweep_id)) {
-    throw QueueError(QueueError::Code::kNotFound, "no sweep '" + sweep_id + "'");
+template <typename Request>
+SweepJob JobQueue::find_sweep_job_locked(const Request& request) {
+  const auto sweep = store_.find_sweep(request.sweep_id());
+  if (!sweep) {
+    throw QueueError(QueueError::Code::kNotFound, "no sweep '" + request.sweep_id() + "'");
   }
-  auto entry = store_.find_sweep_job(sweep_id, mu, gamma0, sample);
-  if (!entry) {
-    char what[128];
-    std::snprintf(what, sizeof what, "sweep has no job at mu=%g gamma0=%g sample=%d", mu, gamma0,
-                  sample);
-    throw QueueError(QueueError::Code::kNotFound, what);
+  const auto given = [](bool has, double value) {
+    return has ? std::optional<double>(value) : std::nullopt;
+  };
+  const std::vector<SweepJob> entries = store_.find_sweep_jobs(
+      request.sweep_id(), request.mu(), request.gamma0(), request.sample(),
+      given(request.has_omega(), request.omega()), given(request.has_phi(), request.phi()));
+  const auto g = [](double value) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%g", value);
+    return std::string(text);
+  };
+  if (entries.empty()) {
+    throw QueueError(QueueError::Code::kNotFound,
+                     "sweep has no job at mu=" + g(request.mu()) + " gamma0=" +
+                         g(request.gamma0()) + " sample=" + std::to_string(request.sample()) +
+                         (request.has_omega() ? " omega=" + g(request.omega()) : "") +
+                         (request.has_phi() ? " phi=" + g(request.phi()) : ""));
   }
-  return *entry;
+  if (entries.size() > 1) {
+    // Only an axis the request left out can hold several values here.
+    const bool omegas_differ = std::any_of(entries.begin(), entries.end(), [&](const SweepJob& e) {
+      return e.omega != entries.front().omega;
+    });
+    const char* field = omegas_differ ? "omega" : "phi";
+    std::string values;
+    for (double value : omegas_differ ? sweep_omegas(sweep->spec) : sweep_phis(sweep->spec)) {
+      values += (values.empty() ? "" : ", ") + g(value);
+    }
+    throw refused(std::string(field) + ": is required: the sweep has " +
+                  std::to_string(entries.size()) + " jobs at this mu, gamma0 and sample, one per " +
+                  field + " of its " + field + " list (" + values + ")");
+  }
+  return entries.front();
 }
 
 v1::CyclesResponse JobQueue::cycles(const v1::CyclesRequest& request) {
   std::lock_guard lock(mutex_);
-  const SweepJob entry =
-      find_sweep_job_locked(request.sweep_id(), request.mu(), request.gamma0(), request.sample());
+  const SweepJob entry = find_sweep_job_locked(request);
   v1::CyclesResponse response;
   response.set_job_id(std::to_string(entry.job.id));
   response.set_state(entry.job.state);
@@ -374,8 +409,7 @@ v1::CyclesResponse JobQueue::cycles(const v1::CyclesRequest& request) {
 
 v1::TrajectoriesResponse JobQueue::trajectories(const v1::TrajectoriesRequest& request) {
   std::lock_guard lock(mutex_);
-  const SweepJob entry =
-      find_sweep_job_locked(request.sweep_id(), request.mu(), request.gamma0(), request.sample());
+  const SweepJob entry = find_sweep_job_locked(request);
   v1::TrajectoriesResponse response;
   if (auto summary = store_.result(entry.job.id)) {
     *response.mutable_trajectories() = summary->trajectories();

@@ -118,7 +118,10 @@ class JobQueue {
   void expire_locked(JobRow& job, int64_t now);
   // Expires every lease due at `now`; returns how many.
   int expire_due_locked(int64_t now);
-  SweepJob find_sweep_job_locked(const std::string& sweep_id, double mu, double gamma0, int sample);
+  // The one job of the sweep a Cycles or Trajectories request names; refused (naming the
+  // missing field) when the sweep has several there because it lists several omega or phi.
+  template <typename Request>
+  SweepJob find_sweep_job_locked(const Request& request);
   void changed();
 
   QueueOptions options_;

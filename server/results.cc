@@ -1,10 +1,12 @@
 #include "server/results.h"
 
+#include <array>
 #include <cmath>
 #include <map>
 #include <utility>
 
 #include "granrheo/engine/phase.h"
+#include "server/validation.h"
 
 namespace granrheo::server {
 
@@ -40,73 +42,88 @@ v1::Estimate estimate(const std::vector<double>& values) {
 std::vector<v1::ResultRow> aggregate_results(const v1::SweepSpec& spec,
                                              const std::vector<SampleOutcome>& outcomes) {
   const int reference = index_in(spec.gamma0(), kLinearResponseGamma0);
-  // (mu index, gamma0 index) -> outcomes of that grid point; (mu index, sample) -> G'_0.
-  std::map<std::pair<int, int>, std::vector<const SampleOutcome*>> points;
-  std::map<std::pair<int, int>, double> linear_modulus;
+  const std::vector<double> omegas = sweep_omegas(spec), phis = sweep_phis(spec);
+  // An axis the spec does not list has one value: every outcome is at index 0 of it.
+  const auto axis_index = [](const google::protobuf::RepeatedField<double>& list, double value) {
+    return list.empty() ? 0 : index_in(list, value);
+  };
+  // (omega, phi, mu, gamma0) indices -> outcomes of that grid point; (omega, phi, mu indices,
+  // sample) -> G'_0.
+  using Point = std::array<int, 4>;
+  std::map<Point, std::vector<const SampleOutcome*>> points;
+  std::map<Point, double> linear_modulus;
   for (const SampleOutcome& outcome : outcomes) {
+    const int o = axis_index(spec.omega(), outcome.omega);
+    const int p = axis_index(spec.phi(), outcome.phi);
     const int m = index_in(spec.mu(), outcome.mu);
     const int g = index_in(spec.gamma0(), outcome.gamma0);
-    if (m < 0 || g < 0) continue;
-    points[{m, g}].push_back(&outcome);
+    if (o < 0 || p < 0 || m < 0 || g < 0) continue;
+    points[{o, p, m, g}].push_back(&outcome);
     if (g == reference && outcome.state == v1::DONE && outcome.summary) {
-      linear_modulus[{m, outcome.sample}] = outcome.summary->storage_modulus();
+      linear_modulus[{o, p, m, outcome.sample}] = outcome.summary->storage_modulus();
     }
   }
   std::vector<v1::ResultRow> rows;
-  for (int m = 0; m < spec.mu_size(); ++m) {
-    for (int g = 0; g < spec.gamma0_size(); ++g) {
-      v1::ResultRow row;
-      row.set_mu(spec.mu(m));
-      row.set_gamma0(spec.gamma0(g));
-      std::vector<double> storage, loss, area, ratio, diffusion;
-      int reversible = 0, irreversible = 0, unknown = 0, failed = 0;
-      for (const SampleOutcome* outcome : points[{m, g}]) {
-        if (outcome->state == v1::FAILED) ++failed;
-        if (outcome->state != v1::DONE || !outcome->summary) continue;
-        const v1::JobSummary& summary = *outcome->summary;
-        storage.push_back(summary.storage_modulus());
-        loss.push_back(summary.loss_modulus());
-        area.push_back(summary.loop_area());
-        if (summary.has_diffusion()) diffusion.push_back(summary.diffusion());
-        const std::optional<double> d =
-            summary.has_diffusion() ? std::optional<double>(summary.diffusion()) : std::nullopt;
-        switch (engine::classify_phase(summary.dr_over_gamma0(), d)) {
-          case engine::Verdict::kReversible:
-            ++reversible;
-            break;
-          case engine::Verdict::kIrreversible:
-            ++irreversible;
-            break;
-          case engine::Verdict::kUnknown:
-            ++unknown;
-            break;
+  for (int o = 0; o < static_cast<int>(omegas.size()); ++o) {
+    for (int p = 0; p < static_cast<int>(phis.size()); ++p) {
+      for (int m = 0; m < spec.mu_size(); ++m) {
+        for (int g = 0; g < spec.gamma0_size(); ++g) {
+          v1::ResultRow row;
+          row.set_omega(omegas[o]);
+          row.set_phi(phis[p]);
+          row.set_mu(spec.mu(m));
+          row.set_gamma0(spec.gamma0(g));
+          std::vector<double> storage, loss, area, ratio, diffusion;
+          int reversible = 0, irreversible = 0, unknown = 0, failed = 0;
+          for (const SampleOutcome* outcome : points[{o, p, m, g}]) {
+            if (outcome->state == v1::FAILED) ++failed;
+            if (outcome->state != v1::DONE || !outcome->summary) continue;
+            const v1::JobSummary& summary = *outcome->summary;
+            storage.push_back(summary.storage_modulus());
+            loss.push_back(summary.loss_modulus());
+            area.push_back(summary.loop_area());
+            if (summary.has_diffusion()) diffusion.push_back(summary.diffusion());
+            const std::optional<double> d =
+                summary.has_diffusion() ? std::optional<double>(summary.diffusion()) : std::nullopt;
+            switch (engine::classify_phase(summary.dr_over_gamma0(), d)) {
+              case engine::Verdict::kReversible:
+                ++reversible;
+                break;
+              case engine::Verdict::kIrreversible:
+                ++irreversible;
+                break;
+              case engine::Verdict::kUnknown:
+                ++unknown;
+                break;
+            }
+            const auto linear = linear_modulus.find({o, p, m, outcome->sample});
+            if (linear != linear_modulus.end() && linear->second != 0) {
+              ratio.push_back(summary.storage_modulus() / linear->second);
+            }
+          }
+          row.set_samples(static_cast<int>(storage.size()));
+          row.set_failed_samples(failed);
+          row.set_reversible_samples(reversible);
+          row.set_irreversible_samples(irreversible);
+          row.set_unknown_samples(unknown);
+          const int finished = static_cast<int>(storage.size());
+          row.set_reversible(finished > 0 && reversible == finished);
+          if (finished > 0) {
+            row.set_phase(reversible == finished     ? "reversible"
+                          : irreversible == finished ? "irreversible"
+                          : unknown == finished      ? "unknown"
+                                                     : "mixed");
+          }
+          if (!storage.empty()) {
+            *row.mutable_storage_modulus() = estimate(storage);
+            *row.mutable_loss_modulus() = estimate(loss);
+            *row.mutable_loop_area() = estimate(area);
+          }
+          if (reference >= 0 && !ratio.empty()) *row.mutable_storage_ratio() = estimate(ratio);
+          if (!diffusion.empty()) *row.mutable_diffusion() = estimate(diffusion);
+          rows.push_back(std::move(row));
         }
-        const auto linear = linear_modulus.find({m, outcome->sample});
-        if (linear != linear_modulus.end() && linear->second != 0) {
-          ratio.push_back(summary.storage_modulus() / linear->second);
-        }
       }
-      row.set_samples(static_cast<int>(storage.size()));
-      row.set_failed_samples(failed);
-      row.set_reversible_samples(reversible);
-      row.set_irreversible_samples(irreversible);
-      row.set_unknown_samples(unknown);
-      const int finished = static_cast<int>(storage.size());
-      row.set_reversible(finished > 0 && reversible == finished);
-      if (finished > 0) {
-        row.set_phase(reversible == finished     ? "reversible"
-                      : irreversible == finished ? "irreversible"
-                      : unknown == finished      ? "unknown"
-                                                 : "mixed");
-      }
-      if (!storage.empty()) {
-        *row.mutable_storage_modulus() = estimate(storage);
-        *row.mutable_loss_modulus() = estimate(loss);
-        *row.mutable_loop_area() = estimate(area);
-      }
-      if (reference >= 0 && !ratio.empty()) *row.mutable_storage_ratio() = estimate(ratio);
-      if (!diffusion.empty()) *row.mutable_diffusion() = estimate(diffusion);
-      rows.push_back(std::move(row));
     }
   }
   return rows;

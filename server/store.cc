@@ -111,6 +111,12 @@ ALTER TABLE jobs ADD COLUMN unreported_leases INTEGER NOT NULL DEFAULT 0;
     R"sql(
 ALTER TABLE cycles ADD COLUMN dr_robust REAL;
 )sql",
+    // 4: omega and phi of each sweep's job (sweep axes like mu and gamma0); older rows are
+    // filled from their job's parameters by fill_grid_axes() in the same transaction.
+    R"sql(
+ALTER TABLE sweep_jobs ADD COLUMN omega REAL;
+ALTER TABLE sweep_jobs ADD COLUMN phi REAL;
+)sql",
 };
 
 std::string to_json(const google::protobuf::Message& message) {
@@ -201,8 +207,8 @@ namespace {
 std::string damaged(const std::string& path, const std::string& finding) {
   return "database " + path + " is damaged (" + finding +
          "); the server does not start on it. Keep a copy of the file, then recover what is "
-         "readable into a new one: `sqlite3 " + path + " .recover | sqlite3 " + path +
-         ".recovered`, check it with `sqlite3 " + path +
+         "readable into a new one: `sqlite3 " +
+         path + " .recover | sqlite3 " + path + ".recovered`, check it with `sqlite3 " + path +
          ".recovered 'PRAGMA integrity_check'` and start with --db " + path + ".recovered";
 }
 
@@ -225,7 +231,8 @@ Store::Store(const std::string& path) : lock_(path), db_(path) {
     check_integrity(path);
   } catch (const sqlite::SqliteError& error) {
     const int primary = error.code() & 0xff;
-    if (primary == SQLITE_CORRUPT || primary == SQLITE_NOTADB) throw std::runtime_error(damaged(path, error.what()));
+    if (primary == SQLITE_CORRUPT || primary == SQLITE_NOTADB)
+      throw std::runtime_error(damaged(path, error.what()));
     throw;
   }
   migrate();
@@ -275,9 +282,39 @@ void Store::migrate() {
   for (; version < kKnown; ++version) {
     sqlite::Transaction transaction(db_);
     db_.execute(kMigrations[version]);
+    if (version == 3) fill_grid_axes();
     // PRAGMA takes no bound parameters; the value is this program's own integer.
     db_.execute("PRAGMA user_version = " + std::to_string(version + 1));
     transaction.commit();
+  }
+}
+
+void Store::fill_grid_axes() {
+  // The job's stored parameters are its canonical protocol, so these are the exact values it
+  // ran with (parsed here, not by SQL's JSON functions, so that no digit is lost).
+  sqlite::Statement rows(db_,
+                         "SELECT s.sweep_id, s.job_id, j.params_json FROM sweep_jobs s "
+                         "JOIN jobs j ON j.id = s.job_id");
+  sqlite::Statement update(db_,
+                           "UPDATE sweep_jobs SET omega = ?, phi = ? WHERE sweep_id = ? AND "
+                           "job_id = ?");
+  struct Link {
+    std::string sweep_id;
+    int64_t job_id;
+    v1::JobParams params;
+  };
+  std::vector<Link> links;  // read in full before the first update changes the table
+  while (rows.step()) {
+    links.push_back({rows.column_text(0), rows.column_int64(1), {}});
+    from_json(rows.column_text(2), &links.back().params);
+  }
+  for (const Link& link : links) {
+    update.bind(1, link.params.protocol().omega())
+        .bind(2, link.params.protocol().phi())
+        .bind(3, link.sweep_id)
+        .bind(4, link.job_id);
+    update.run();
+    update.reset();
   }
 }
 
@@ -442,31 +479,47 @@ int Store::leases_held(const std::string& owner) {
   return q->column_int(0);
 }
 
-void Store::link_sweep_job(const std::string& sweep_id, int64_t job_id, double mu, double gamma0,
+void Store::link_sweep_job(const std::string& sweep_id, int64_t job_id, const GridPoint& point,
                            int sample) {
-  auto q =
-      query("INSERT INTO sweep_jobs (sweep_id, job_id, mu, gamma0, sample) VALUES (?, ?, ?, ?, ?)");
-  q->bind(1, sweep_id).bind(2, job_id).bind(3, mu).bind(4, gamma0).bind(5, sample);
+  auto q = query(
+      "INSERT INTO sweep_jobs (sweep_id, job_id, mu, gamma0, sample, omega, phi) "
+      "VALUES (?, ?, ?, ?, ?, ?, ?)");
+  q->bind(1, sweep_id)
+      .bind(2, job_id)
+      .bind(3, point.mu)
+      .bind(4, point.gamma0)
+      .bind(5, sample)
+      .bind(6, point.omega)
+      .bind(7, point.phi);
   q->run();
 }
 
+namespace {
+// A SweepJob from a row of kJobColumns followed by s.mu, s.gamma0, s.sample, s.omega, s.phi.
+constexpr const char* kSweepJobColumns = ", s.mu, s.gamma0, s.sample, s.omega, s.phi";
+}  // namespace
+
 std::vector<SweepJob> Store::sweep_jobs(const std::string& sweep_id) {
-  static const std::string sql = std::string("SELECT ") + kJobColumns +
-                                 ", s.mu, s.gamma0, s.sample FROM sweep_jobs s "
+  static const std::string sql = std::string("SELECT ") + kJobColumns + kSweepJobColumns +
+                                 " FROM sweep_jobs s "
                                  "JOIN jobs j ON j.id = s.job_id WHERE s.sweep_id = ? "
                                  "ORDER BY j.id";
   auto q = query(sql.c_str());
   q->bind(1, sweep_id);
   std::vector<SweepJob> jobs;
-  while (q->step()) {
-    SweepJob job;
-    job.job = read_job(q.row(), 0);
-    job.mu = q->column_double(kJobColumnCount);
-    job.gamma0 = q->column_double(kJobColumnCount + 1);
-    job.sample = q->column_int(kJobColumnCount + 2);
-    jobs.push_back(std::move(job));
-  }
+  while (q->step()) jobs.push_back(read_sweep_job(q.row()));
   return jobs;
+}
+
+SweepJob Store::read_sweep_job(sqlite::Statement& row) {
+  SweepJob job;
+  job.job = read_job(row, 0);
+  job.mu = row.column_double(kJobColumnCount);
+  job.gamma0 = row.column_double(kJobColumnCount + 1);
+  job.sample = row.column_int(kJobColumnCount + 2);
+  job.omega = row.column_double(kJobColumnCount + 3);
+  job.phi = row.column_double(kJobColumnCount + 4);
+  return job;
 }
 
 std::vector<StateCount> Store::sweep_counts(const std::string& sweep_id) {
@@ -504,24 +557,23 @@ std::vector<std::string> Store::sweep_errors(const std::string& sweep_id, int li
   return errors;
 }
 
-std::optional<SweepJob> Store::find_sweep_job(const std::string& sweep_id, double mu, double gamma0,
-                                              int sample) {
+std::vector<SweepJob> Store::find_sweep_jobs(const std::string& sweep_id, double mu, double gamma0,
+                                             int sample, std::optional<double> omega,
+                                             std::optional<double> phi) {
   // Grid values are matched to a relative 1e-9 so that "0.1" typed again finds the 0.1
-  // submitted, whatever decimal spelling either side used.
+  // submitted, whatever decimal spelling either side used; an axis not given matches all.
   static const std::string sql =
-      std::string("SELECT ") + kJobColumns +
-      ", s.mu, s.gamma0, s.sample FROM sweep_jobs s JOIN jobs j ON j.id = s.job_id "
+      std::string("SELECT ") + kJobColumns + kSweepJobColumns +
+      " FROM sweep_jobs s JOIN jobs j ON j.id = s.job_id "
       "WHERE s.sweep_id = ?1 AND s.sample = ?4 "
-      "AND abs(s.mu - ?2) <= 1e-9 * abs(?2) AND abs(s.gamma0 - ?3) <= 1e-9 * abs(?3)";
+      "AND abs(s.mu - ?2) <= 1e-9 * abs(?2) AND abs(s.gamma0 - ?3) <= 1e-9 * abs(?3) "
+      "AND (?5 IS NULL OR abs(s.omega - ?5) <= 1e-9 * abs(?5)) "
+      "AND (?6 IS NULL OR abs(s.phi - ?6) <= 1e-9 * abs(?6)) ORDER BY j.id";
   auto q = query(sql.c_str());
-  q->bind(1, sweep_id).bind(2, mu).bind(3, gamma0).bind(4, sample);
-  if (!q->step()) return std::nullopt;
-  SweepJob job;
-  job.job = read_job(q.row(), 0);
-  job.mu = q->column_double(kJobColumnCount);
-  job.gamma0 = q->column_double(kJobColumnCount + 1);
-  job.sample = q->column_int(kJobColumnCount + 2);
-  return job;
+  q->bind(1, sweep_id).bind(2, mu).bind(3, gamma0).bind(4, sample).bind(5, omega).bind(6, phi);
+  std::vector<SweepJob> jobs;
+  while (q->step()) jobs.push_back(read_sweep_job(q.row()));
+  return jobs;
 }
 
 std::optional<int> Store::live_priority(int64_t job_id) {

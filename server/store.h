@@ -20,7 +20,7 @@
 
 namespace granrheo::server {
 
-inline constexpr int kSchemaVersion = 3;
+inline constexpr int kSchemaVersion = 4;
 
 // Text of a job state in the jobs table ("queued", "leased", ...) and back.
 const char* job_state_name(v1::JobState state);
@@ -54,12 +54,22 @@ struct JobRow {
   int unreported_leases = 0;    // leases that expired before any report
 };
 
+// A point of a sweep's grid: the job's protocol.omega and protocol.phi, mu and gamma0.
+struct GridPoint {
+  double omega = 0;
+  double phi = 0;
+  double mu = 0;
+  double gamma0 = 0;
+};
+
 // A job as one sweep sees it: its grid point and sample index in that sweep.
 struct SweepJob {
   JobRow job;
   double mu = 0;
   double gamma0 = 0;
   int sample = 0;
+  double omega = 0;
+  double phi = 0;
 };
 
 // A sweep's jobs in one state, as the sweep sees them.
@@ -120,7 +130,7 @@ class Store {
   // Leased jobs whose lease expired before `now`.
   std::vector<int64_t> expired_leases(int64_t now_unix_ms);
 
-  void link_sweep_job(const std::string& sweep_id, int64_t job_id, double mu, double gamma0,
+  void link_sweep_job(const std::string& sweep_id, int64_t job_id, const GridPoint& point,
                       int sample);
   std::vector<SweepJob> sweep_jobs(const std::string& sweep_id);
   // Jobs of the sweep counted by state, in one aggregate query.
@@ -130,8 +140,11 @@ class Store {
   std::vector<std::string> sweep_errors(const std::string& sweep_id, int limit);
   // Max priority over the live (not cancelled) sweeps holding the job; nullopt if none.
   std::optional<int> live_priority(int64_t job_id);
-  std::optional<SweepJob> find_sweep_job(const std::string& sweep_id, double mu, double gamma0,
-                                         int sample);
+  // The sweep's jobs at (mu, gamma0, sample), and at omega and phi where given: several when
+  // the sweep lists several values of an axis that was not given.
+  std::vector<SweepJob> find_sweep_jobs(const std::string& sweep_id, double mu, double gamma0,
+                                        int sample, std::optional<double> omega,
+                                        std::optional<double> phi);
 
   // Stores a new row. REQUIRES: the job has no row of that cycle yet (an acknowledged row is
   // never overwritten: JobQueue compares a resend with cycle()).
@@ -172,7 +185,10 @@ class Store {
   };
   Query query(const char* sql);
   void migrate();
+  // Migration 4's data: each sweep_jobs row's omega and phi, from its job's parameters.
+  void fill_grid_axes();
   JobRow read_job(sqlite::Statement& row, int first_column);
+  SweepJob read_sweep_job(sqlite::Statement& row);
   void check_integrity(const std::string& path);
 
   DatabaseLock lock_;  // before db_: no second server so much as opens the file

@@ -5,6 +5,7 @@
 #include <google/protobuf/unknown_field_set.h>
 #include <openssl/evp.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -194,7 +195,7 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
 // A grid list: non-empty, bounded length, every value in range, no value twice (a repeated
 // value would make one grid point two rows of the same job).
 void check_grid(const std::string& field, const google::protobuf::RepeatedField<double>& values,
-                double lo, bool lo_inclusive, double hi, Checker& check) {
+                double lo, bool lo_inclusive, double hi, Checker& check, bool hi_inclusive = true) {
   if (values.empty()) {
     check.fail(field, "must list at least one value");
     return;
@@ -207,7 +208,7 @@ void check_grid(const std::string& field, const google::protobuf::RepeatedField<
   std::set<double> seen;
   for (int i = 0; i < values.size(); ++i) {
     const std::string item = field + "[" + std::to_string(i) + "]";
-    check.real(item, values[i], lo, lo_inclusive, hi, true);
+    check.real(item, values[i], lo, lo_inclusive, hi, hi_inclusive);
     // +0.0 and -0.0 compare equal, so they count as one value.
     if (std::isfinite(values[i]) && !seen.insert(values[i]).second) {
       check.fail(item, "duplicate value " + number(values[i]));
@@ -215,7 +216,71 @@ void check_grid(const std::string& field, const google::protobuf::RepeatedField<
   }
 }
 
+// An axis list that may be empty (the protocol's single value then): the protocol's own
+// field is left unset when it is given.
+void check_axis(const std::string& field, const google::protobuf::RepeatedField<double>& values,
+                bool protocol_has_it, double lo, double hi, bool hi_inclusive, Checker& check) {
+  if (values.empty()) return;
+  if (protocol_has_it) {
+    check.fail(field,
+               "give " + field + " either as this list or as protocol." + field + ", not both");
+    return;
+  }
+  check_grid(field, values, lo, false, hi, check, hi_inclusive);
+}
+
+// The protocol and the omega and phi axes: the axis lists range-checked with the protocol
+// fields' own bounds, then the protocol checked at every (omega, phi) of the grid (the cost
+// bounds and phi_initial < phi depend on them). An error the same at several grid points is
+// reported once (those that depend on omega or phi quote the value); one under protocol.omega
+// or protocol.phi is named after its list entry.
+void check_axes(const v1::SweepSpec& spec, std::vector<FieldError>& errors, Checker& check) {
+  const size_t errors_before = check.count();
+  check_axis("omega", spec.omega(), spec.protocol().has_omega(), 0.0, limits::kMaxOmega, true,
+             check);
+  check_axis("phi", spec.phi(), spec.protocol().has_phi(), limits::kMinPhiExclusive,
+             limits::kMaxPhiExclusive, false, check);
+  if (check.count() != errors_before || (spec.omega().empty() && spec.phi().empty())) {
+    check_protocol(spec.protocol(), check);
+    return;
+  }
+  const auto axis = [](const google::protobuf::RepeatedField<double>& list) {
+    return list.empty() ? std::vector<double>{std::nan("")}
+                        : std::vector<double>(list.begin(), list.end());
+  };
+  const std::vector<double> omegas = axis(spec.omega()), phis = axis(spec.phi());
+  std::set<std::pair<std::string, std::string>> seen;
+  for (size_t o = 0; o < omegas.size(); ++o) {
+    for (size_t p = 0; p < phis.size(); ++p) {
+      v1::Protocol protocol = spec.protocol();
+      if (!std::isnan(omegas[o])) protocol.set_omega(omegas[o]);
+      if (!std::isnan(phis[p])) protocol.set_phi(phis[p]);
+      std::vector<FieldError> point;
+      Checker point_check(&point, "spec.");
+      check_protocol(protocol, point_check);
+      for (FieldError& error : point) {
+        if (error.field == "spec.protocol.omega" && !spec.omega().empty()) {
+          error.field = "spec.omega[" + std::to_string(o) + "]";
+        } else if (error.field == "spec.protocol.phi" && !spec.phi().empty()) {
+          error.field = "spec.phi[" + std::to_string(p) + "]";
+        }
+        if (seen.insert({error.field, error.message}).second) errors.push_back(error);
+      }
+    }
+  }
+}
+
 }  // namespace
+
+std::vector<double> sweep_omegas(const v1::SweepSpec& spec) {
+  if (!spec.omega().empty()) return {spec.omega().begin(), spec.omega().end()};
+  return {canonical_protocol(spec.protocol()).omega()};
+}
+
+std::vector<double> sweep_phis(const v1::SweepSpec& spec) {
+  if (!spec.phi().empty()) return {spec.phi().begin(), spec.phi().end()};
+  return {canonical_protocol(spec.protocol()).phi()};
+}
 
 void find_unknown_fields(const google::protobuf::Message& message, const std::string& prefix,
                          std::vector<FieldError>* errors) {
@@ -256,7 +321,7 @@ std::vector<FieldError> validate_submit(const v1::SubmitRequest& request) {
       !problem.empty()) {
     check.fail("name", problem);
   }
-  check_protocol(spec.protocol(), check);
+  check_axes(spec, errors, check);
   check_grid("mu", spec.mu(), 0.0, true, limits::kMaxMu, check);
   check_grid("gamma0", spec.gamma0(), limits::kMinGamma0, true, limits::kMaxGamma0, check);
   check.integer("samples", spec.samples(), 1, kMaxSamples);
@@ -266,9 +331,12 @@ std::vector<FieldError> validate_submit(const v1::SubmitRequest& request) {
     check.fail("base_seed", "base_seed + samples - 1 must fit in 64 bits, got base_seed " +
                                 std::to_string(base_seed));
   }
-  const int64_t jobs = int64_t{spec.mu_size()} * spec.gamma0_size() * spec.samples();
+  const int64_t jobs = int64_t{std::max(1, spec.omega_size())} * std::max(1, spec.phi_size()) *
+                       spec.mu_size() * spec.gamma0_size() * spec.samples();
   if (jobs > kMaxJobsPerSweep) {
-    check.fail("mu x gamma0 x samples",
+    // Named after the lists that multiply (an axis that lists nothing has one value).
+    check.fail(std::string(spec.omega().empty() ? "" : "omega x ") +
+                   (spec.phi().empty() ? "" : "phi x ") + "mu x gamma0 x samples",
                "at most " + number(kMaxJobsPerSweep) + " jobs, got " + number(jobs));
   }
   return errors;

@@ -13,7 +13,7 @@ namespace granrheo::server {
 
 // Caps of the service itself, beyond the engine's per-job limits.
 inline constexpr int kMaxSamples = 1000;
-inline constexpr int kMaxGridValues = 1000;  // entries of the mu or of the gamma0 list
+inline constexpr int kMaxGridValues = 1000;  // entries of one axis list (mu, gamma0, omega, phi)
 inline constexpr int64_t kMaxJobsPerSweep = 10'000;
 inline constexpr size_t kMaxNameLength = 200;  // characters (UTF-8 code points)
 // A worker's slots (LeaseRequest.slots): the leases one worker id may hold at once.
@@ -51,6 +51,11 @@ std::string describe(const std::vector<FieldError>& errors);
 // sampling when no particle is traced, -0.0), so equal jobs serialise equally.
 // REQUIRES: the protocol passed validation.
 v1::Protocol canonical_protocol(const v1::Protocol& protocol);
+
+// The values of a sweep's omega (phi) axis: its list, or the canonical protocol's one value
+// when it lists none. REQUIRES: the spec passed validation.
+std::vector<double> sweep_omegas(const v1::SweepSpec& spec);
+std::vector<double> sweep_phis(const v1::SweepSpec& spec);
 
 // The seed of sample `sample` (0-based) of a sweep.
 uint64_t sample_seed(const v1::SweepSpec& spec, int sample);

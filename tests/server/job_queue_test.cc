@@ -9,10 +9,13 @@
 #include <cstdio>
 #include <cstdlib>
 #include <functional>
+#include <map>
 #include <set>
 #include <thread>
+#include <tuple>
 
 #include "server/sqlite.h"
+#include "server/validation.h"
 #include "tests/server/test_support.h"
 
 namespace granrheo::server {
@@ -237,6 +240,136 @@ TEST_F(JobQueueTest, DifferentSeedsOrProtocolsAreDifferentJobs) {
   EXPECT_EQ(queue_.submit(spec).jobs_shared, 1);
   spec.mutable_protocol()->set_omega(1e-3);
   EXPECT_EQ(queue_.submit(spec).jobs_shared, 0);
+}
+
+TEST_F(JobQueueTest, OmegaAndPhiListsExpandIntoOneJobPerGridPointWithThatProtocol) {
+  auto spec = small_sweep({0.5}, {0.01}, 2);
+  spec.add_omega(1e-2);
+  spec.add_omega(1e-1);
+  spec.add_phi(0.85);
+  spec.add_phi(0.87);
+  spec.add_phi(0.89);
+  const auto outcome = queue_.submit(spec);
+  EXPECT_EQ(outcome.jobs, 12);
+  EXPECT_EQ(outcome.jobs_shared, 0);
+  std::set<std::tuple<double, double, uint64_t>> seen;
+  while (true) {
+    const auto lease = queue_.lease("w", 100);
+    if (!lease.has_job()) break;
+    const v1::Protocol& protocol = lease.params().protocol();
+    EXPECT_TRUE(seen.insert({protocol.omega(), protocol.phi(), lease.params().seed()}).second);
+    EXPECT_EQ(protocol.n_particles(), 16) << "the rest of the protocol is the sweep's";
+    queue_.report(testing::heartbeat_report(lease));
+  }
+  std::set<std::tuple<double, double, uint64_t>> expected;
+  for (double omega : {1e-2, 1e-1}) {
+    for (double phi : {0.85, 0.87, 0.89}) {
+      for (uint64_t seed : {1, 2}) expected.insert({omega, phi, seed});
+    }
+  }
+  EXPECT_EQ(seen, expected);
+}
+
+TEST_F(JobQueueTest, AOneValueAxisIsTheSameJobAsTheProtocolFieldWithAnUnchangedHash) {
+  // The old way: omega and phi in the protocol (or left to their defaults).
+  auto old_way = small_sweep({0.5}, {0.01}, 1);
+  old_way.mutable_protocol()->set_omega(1e-2);
+  queue_.submit(old_way);
+  const auto lease = queue_.lease("w");
+  ASSERT_TRUE(lease.has_job());
+  // Its hash is the canonical protocol's, as before the axes existed.
+  v1::JobParams params;
+  *params.mutable_protocol() = canonical_protocol(old_way.protocol());
+  params.set_mu(0.5);
+  params.set_gamma0(0.01);
+  params.set_seed(1);
+  EXPECT_EQ(lease.params_hash(), canonical_hash(params));
+  // The new way: the same values as one-entry lists, or among several.
+  auto new_way = small_sweep({0.5}, {0.01}, 1);
+  new_way.add_omega(1e-2);
+  new_way.add_phi(0.87);
+  EXPECT_EQ(queue_.submit(new_way).jobs_shared, 1);
+  auto scan = small_sweep({0.5}, {0.01}, 1);
+  scan.add_omega(1e-1);
+  scan.add_omega(1e-2);
+  const auto outcome = queue_.submit(scan);
+  EXPECT_EQ(outcome.jobs, 2);
+  EXPECT_EQ(outcome.jobs_shared, 1) << "omega = 1e-2 at the default phi is the old job";
+}
+
+TEST_F(JobQueueTest, ResultsHaveARowPerOmegaWithGPrimeOverG0FromTheSameOmega) {
+  auto spec = small_sweep({0.5}, {1e-4, 0.01}, 1);
+  spec.add_omega(1e-2);
+  spec.add_omega(1e-1);
+  const auto sweep = queue_.submit(spec).sweep_id;
+  // G' = 10 omega at gamma0 = 1e-4 and 3 omega at 0.01: G'/G'_0 = 0.3 at each omega, but
+  // 3 or 0.03 if paired with the other omega's G'_0.
+  while (true) {
+    const auto lease = queue_.lease("w");
+    if (!lease.has_job()) break;
+    const double omega = lease.params().protocol().omega();
+    testing::report_all_cycles_and_finish(queue_, lease,
+                                          (lease.params().gamma0() == 1e-4 ? 10 : 3) * omega);
+  }
+  const auto results = queue_.results(sweep);
+  ASSERT_EQ(results.rows_size(), 4);
+  const double omegas[] = {1e-2, 1e-2, 1e-1, 1e-1};
+  const double gamma0s[] = {1e-4, 0.01, 1e-4, 0.01};
+  for (int i = 0; i < 4; ++i) {
+    const v1::ResultRow& row = results.rows(i);
+    EXPECT_EQ(row.omega(), omegas[i]) << i;
+    EXPECT_EQ(row.phi(), 0.87) << i << ": the protocol's phi";
+    EXPECT_EQ(row.gamma0(), gamma0s[i]) << i;
+    EXPECT_EQ(row.samples(), 1) << i;
+    EXPECT_DOUBLE_EQ(row.storage_modulus().mean(), (i % 2 == 0 ? 10 : 3) * omegas[i]) << i;
+    ASSERT_TRUE(row.has_storage_ratio()) << i;
+    EXPECT_DOUBLE_EQ(row.storage_ratio().mean(), i % 2 == 0 ? 1.0 : 0.3) << i;
+  }
+}
+
+TEST_F(JobQueueTest, CyclesOfASweepWithSeveralOmegasNeedTheOmega) {
+  auto spec = small_sweep({0.5}, {0.01}, 1);
+  spec.add_omega(1e-2);
+  spec.add_omega(1e-1);
+  const auto sweep = queue_.submit(spec).sweep_id;
+  std::map<double, std::string> job_of_omega;
+  while (true) {
+    const auto lease = queue_.lease("w", 100);
+    if (!lease.has_job()) break;
+    job_of_omega[lease.params().protocol().omega()] = lease.job_id();
+    queue_.report(heartbeat_report(lease));
+  }
+  v1::CyclesRequest request;
+  request.set_sweep_id(sweep);
+  request.set_mu(0.5);
+  request.set_gamma0(0.01);
+  try {
+    queue_.cycles(request);
+    ADD_FAILURE() << "an ambiguous request was answered";
+  } catch (const QueueError& error) {
+    EXPECT_EQ(error.code(), QueueError::Code::kInvalidArgument);
+    EXPECT_EQ(std::string(error.what()),
+              "omega: is required: the sweep has 2 jobs at this mu, gamma0 and sample, one per "
+              "omega of its omega list (0.01, 0.1)");
+  }
+  for (const auto& [omega, job] : job_of_omega) {
+    request.set_omega(omega);
+    EXPECT_EQ(queue_.cycles(request).job_id(), job) << omega;
+    v1::TrajectoriesRequest trajectories;
+    trajectories.set_sweep_id(sweep);
+    trajectories.set_mu(0.5);
+    trajectories.set_gamma0(0.01);
+    trajectories.set_omega(omega);
+    EXPECT_NO_THROW(queue_.trajectories(trajectories));
+  }
+  request.set_omega(1e-3);
+  try {
+    queue_.cycles(request);
+    ADD_FAILURE() << "a job at an omega the sweep does not have was answered";
+  } catch (const QueueError& error) {
+    EXPECT_EQ(error.code(), QueueError::Code::kNotFound);
+    EXPECT_NE(std::string(error.what()).find("omega=0.001"), std::string::npos) << error.what();
+  }
 }
 
 TEST_F(JobQueueTest, CancelStopsUnsharedJobsAndTellsTheLeaseHolder) {

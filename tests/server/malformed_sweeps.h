@@ -139,6 +139,42 @@ inline const MalformedCase kMalformed[] = {
        s.mutable_protocol()->mutable_early_stop()->set_dr_tolerance(kNaN);
      },
      "spec.protocol.early_stop.dr_tolerance: must be in (0, 1], got nan"},
+    // The omega and phi axes: each value under its list entry, with the protocol field's words.
+    {"zero omega in the list", [](auto& s) { s.add_omega(1e-3), s.add_omega(0); },
+     "spec.omega[1]: must be in (0, 1], got 0"},
+    {"phi list value too high", [](auto& s) { s.add_phi(0.87), s.add_phi(0.95); },
+     "spec.phi[1]: must be in (0, 0.95), got 0.95"},
+    {"omega twice in the list", [](auto& s) { s.add_omega(1e-3), s.add_omega(1e-3); },
+     "spec.omega[1]: duplicate value 0.001"},
+    {"omega both as a list and in the protocol",
+     [](auto& s) {
+       s.add_omega(1e-3);
+       s.mutable_protocol()->set_omega(1e-2);
+     },
+     "spec.omega: give omega either as this list or as protocol.omega, not both"},
+    {"omega list value with no end of cycle",
+     [](auto& s) { s.add_omega(1e-2), s.add_omega(1e-300); },
+     "spec.omega[1]: must be >= 1.26e-08 at dt = 0.05 (omega = 1e-300 gives 1.26e+302 "
+     "steps per cycle; at most 1e+10)"},
+    {"phi list value below the preparation's phi_initial",
+     [](auto& s) {
+       s.add_phi(0.87), s.add_phi(0.7);
+       s.mutable_protocol()->mutable_preparation()->set_phi_initial(0.75);
+     },
+     "spec.protocol.preparation.phi_initial: must be in (0, 0.7], got 0.75"},
+    {"a job of a million core-hours at one omega of the list",
+     [](auto& s) {
+       s.mutable_protocol()->set_n_particles(10000);
+       s.mutable_protocol()->set_cycles(1000);
+       s.add_omega(1e-2), s.add_omega(1e-6);
+     },
+     "spec.protocol.cycles: must be smaller: the job would take 1.26e+15 particle-steps"},
+    {"more jobs than a sweep may have, counting the axes",
+     [](auto& s) {
+       for (int i = 1; i <= 50; ++i) s.add_omega(i * 1e-3);
+       for (int i = 0; i < 50; ++i) s.add_phi(0.8 + i * 1e-3);
+     },
+     "spec.omega x phi x mu x gamma0 x samples: at most 10000 jobs, got 20000"},
     {"unknown field in the protocol",
      [](auto& s) {
        s.mutable_protocol()

@@ -86,12 +86,14 @@ TEST(Store, AVersion2FileGainsDrRobustAndItsOldRowsReadWithoutIt) {
     job = store.insert_job(sample_job("h1"), sample_params());
     store.insert_cycle(job, testing::cycle_row(1, 2.0), 10);
   }
-  {  // Back to version 2 as an older server left it: no dr_robust column.
+  {  // Back to version 2 as an older server left it: no dr_robust column (nor version 4's).
     sqlite::Database db(dir.file("g.db"));
-    db.execute("ALTER TABLE cycles DROP COLUMN dr_robust; PRAGMA user_version = 2");
+    db.execute(
+        "ALTER TABLE cycles DROP COLUMN dr_robust; ALTER TABLE sweep_jobs DROP COLUMN omega; "
+        "ALTER TABLE sweep_jobs DROP COLUMN phi; PRAGMA user_version = 2");
   }
   Store store(dir.file("g.db"));
-  EXPECT_EQ(store.schema_version(), 3);
+  EXPECT_EQ(store.schema_version(), kSchemaVersion);
   const auto old_rows = store.cycles(job);
   ASSERT_EQ(old_rows.size(), 1u);
   EXPECT_EQ(old_rows[0].storage_modulus(), 2.0);
@@ -101,6 +103,44 @@ TEST(Store, AVersion2FileGainsDrRobustAndItsOldRowsReadWithoutIt) {
   store.insert_cycle(job, row, 11);
   ASSERT_TRUE(store.cycle(job, 2)->has_dr_robust());
   EXPECT_EQ(store.cycle(job, 2)->dr_robust(), 1.25e-5);
+}
+
+TEST(Store, AVersion3FileGainsOmegaAndPhiOfEverySweepJobFromItsJobsParameters) {
+  ScratchDir dir;
+  SweepRow sweep;
+  sweep.id = "s1";
+  sweep.name = "old";
+  sweep.spec.add_mu(0.5);
+  sweep.spec.add_gamma0(0.01);
+  sweep.spec.set_samples(2);
+  {
+    Store store(dir.file("g.db"));
+    store.insert_sweep(sweep);
+    v1::JobParams params = sample_params();  // omega 1/3: all 17 digits must survive
+    params.mutable_protocol()->set_phi(0.85 + 1e-16);
+    for (int sample = 0; sample < 2; ++sample) {
+      params.set_seed(7 + sample);
+      const int64_t job = store.insert_job(sample_job("h" + std::to_string(sample)), params);
+      store.link_sweep_job(sweep.id, job, {0.0, 0.0, 0.5, 0.01}, sample);
+    }
+  }
+  {  // Back to version 3 as an older server left it: sweep_jobs without omega and phi.
+    sqlite::Database db(dir.file("g.db"));
+    db.execute(
+        "ALTER TABLE sweep_jobs DROP COLUMN omega; ALTER TABLE sweep_jobs DROP COLUMN phi; "
+        "PRAGMA user_version = 3");
+  }
+  Store store(dir.file("g.db"));
+  EXPECT_EQ(store.schema_version(), kSchemaVersion);
+  const auto jobs = store.sweep_jobs(sweep.id);
+  ASSERT_EQ(jobs.size(), 2u);
+  for (const SweepJob& job : jobs) {
+    EXPECT_EQ(job.omega, 1.0 / 3.0) << "sample " << job.sample;
+    EXPECT_EQ(job.phi, 0.85 + 1e-16) << "sample " << job.sample;
+    EXPECT_EQ(job.mu, 0.5);
+  }
+  EXPECT_EQ(store.find_sweep_jobs(sweep.id, 0.5, 0.01, 1, 1.0 / 3.0, std::nullopt).size(), 1u)
+      << "an old sweep's job is found by its omega";
 }
 
 TEST(Store, ACycleRowIsStoredOnceAndReadBackByCycle) {
