@@ -8,6 +8,7 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <optional>
 
 #include "client/commands.h"
 #include "client/progress_bar.h"
@@ -106,6 +107,7 @@ struct CommonFlags {
   std::string sweep_id;
   // `cycles` only: which job of the sweep.
   double mu = 0.0, gamma0 = 0.0;
+  std::optional<double> omega, phi;  // needed when the sweep lists several
   int sample = 0;
   // `watch` only: how long jobs may wait unleased before it says that no worker takes them.
   double idle_warning_seconds = 60.0;
@@ -114,8 +116,8 @@ struct CommonFlags {
 void add_submit(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   auto sweep = std::make_shared<SweepFlags>();
-  CLI::App* command =
-      app.add_subcommand("submit", "submit a sweep over mu x gamma0 x samples; prints its id");
+  CLI::App* command = app.add_subcommand(
+      "submit", "submit a sweep over (omega x phi x) mu x gamma0 x samples; prints its id");
   sweep->add_to(command);
   flags->connection.add_to(command);
   command->callback([flags, sweep] {
@@ -188,7 +190,8 @@ void add_watch(CLI::App& app) {
 void add_results(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   CLI::App* command = app.add_subcommand(
-      "results", "one row per (mu, gamma0): G', G'', A/(gamma0 d0)^2 with standard errors");
+      "results",
+      "one row per (omega, phi, mu, gamma0): G', G'', A/(gamma0 d0)^2 with standard errors");
   command->add_option("sweep", flags->sweep_id, "sweep id")->required();
   flags->connection.add_to(command);
   add_format_option(command, &flags->format);
@@ -212,6 +215,9 @@ void add_job_options(CLI::App* command, CommonFlags* flags) {
   command->add_option("sweep", flags->sweep_id, "sweep id")->required();
   command->add_option("--mu", flags->mu, "the job's mu")->required();
   command->add_option("--gamma0", flags->gamma0, "the job's gamma0")->required();
+  command->add_option("--omega", flags->omega,
+                      "the job's omega (needed when the sweep lists several)");
+  command->add_option("--phi", flags->phi, "the job's phi (needed when the sweep lists several)");
   command->add_option("--sample", flags->sample, "0-based sample index")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
@@ -225,6 +231,8 @@ Request job_request(const CommonFlags& flags) {
   request.set_sweep_id(flags.sweep_id);
   request.set_mu(flags.mu);
   request.set_gamma0(flags.gamma0);
+  if (flags.omega) request.set_omega(*flags.omega);
+  if (flags.phi) request.set_phi(*flags.phi);
   request.set_sample(flags.sample);
   return request;
 }
@@ -269,16 +277,14 @@ void add_trajectories(CLI::App& app) {
     const auto request = job_request<v1::TrajectoriesRequest>(*flags);
     ServiceConnection connection(flags->connection);
     v1::TrajectoriesResponse response;
-    check_rpc(
-        connection.stub().Trajectories(connection.unary_context().get(), request, &response),
-        "trajectories " + flags->sweep_id);
+    check_rpc(connection.stub().Trajectories(connection.unary_context().get(), request, &response),
+              "trajectories " + flags->sweep_id);
     if (response.trajectories_size() == 0) {
       std::fprintf(stderr,
                    "the job traced no particle (submit --trajectory-particles) or has not "
                    "finished\n");
     }
-    write_table(trajectories_table(response, flags->format == OutputFormat::kTable),
-                flags->format);
+    write_table(trajectories_table(response, flags->format == OutputFormat::kTable), flags->format);
   });
 }
 
@@ -338,23 +344,33 @@ std::string estimate_text(const v1::Estimate* estimate, int samples) {
 // What a reader needs first, in under 100 columns: the grid point, the samples, the three
 // observables with their standard errors, the phase. `failed` only when a sample failed.
 Table readable_results_table(const v1::ResultsResponse& results) {
-  bool any_failed = false;
-  for (const v1::ResultRow& row : results.rows()) any_failed |= row.failed_samples() > 0;
-  std::vector<std::string> columns{"mu", "gamma0", "n", "G' (kn)", "G'' (kn)", "A/(g0 d0)^2",
-                                   "phase"};
+  bool any_failed = false, omega_varies = false, phi_varies = false;
+  for (const v1::ResultRow& row : results.rows()) {
+    any_failed |= row.failed_samples() > 0;
+    omega_varies |= row.omega() != results.rows(0).omega();
+    phi_varies |= row.phi() != results.rows(0).phi();
+  }
+  std::vector<std::string> columns;
+  if (omega_varies) columns.push_back("omega");
+  if (phi_varies) columns.push_back("phi");
+  for (const char* column : {"mu", "gamma0", "n", "G' (kn)", "G'' (kn)", "A/(g0 d0)^2", "phase"}) {
+    columns.push_back(column);
+  }
   if (any_failed) columns.push_back("failed");
   Table table(columns);
   for (const v1::ResultRow& row : results.rows()) {
     const bool has_samples = row.samples() > 0;
-    std::vector<std::string> cells{format_readable(row.mu()), format_readable(row.gamma0()),
-                                   std::to_string(row.samples()),
-                                   estimate_text(has_samples ? &row.storage_modulus() : nullptr,
-                                                 row.samples()),
-                                   estimate_text(has_samples ? &row.loss_modulus() : nullptr,
-                                                 row.samples()),
-                                   estimate_text(has_samples ? &row.loop_area() : nullptr,
-                                                 row.samples()),
-                                   row.phase()};
+    std::vector<std::string> cells;
+    if (omega_varies) cells.push_back(format_readable(row.omega()));
+    if (phi_varies) cells.push_back(format_readable(row.phi()));
+    for (std::string& cell : std::vector<std::string>{
+             format_readable(row.mu()), format_readable(row.gamma0()),
+             std::to_string(row.samples()),
+             estimate_text(has_samples ? &row.storage_modulus() : nullptr, row.samples()),
+             estimate_text(has_samples ? &row.loss_modulus() : nullptr, row.samples()),
+             estimate_text(has_samples ? &row.loop_area() : nullptr, row.samples()), row.phase()}) {
+      cells.push_back(std::move(cell));
+    }
     if (any_failed) cells.push_back(std::to_string(row.failed_samples()));
     table.add_row(std::move(cells));
   }
@@ -365,10 +381,27 @@ Table readable_results_table(const v1::ResultsResponse& results) {
 
 Table results_table(const v1::ResultsResponse& results, bool readable) {
   if (readable) return readable_results_table(results);
-  Table table({"mu", "gamma0", "samples", "storage_modulus", "storage_modulus_se", "loss_modulus",
-               "loss_modulus_se", "loop_area", "loop_area_se", "storage_ratio", "storage_ratio_se",
-               "diffusion", "diffusion_se", "phase", "reversible", "reversible_samples",
-               "irreversible_samples", "unknown_samples", "failed_samples"});
+  Table table({"mu",
+               "gamma0",
+               "samples",
+               "storage_modulus",
+               "storage_modulus_se",
+               "loss_modulus",
+               "loss_modulus_se",
+               "loop_area",
+               "loop_area_se",
+               "storage_ratio",
+               "storage_ratio_se",
+               "diffusion",
+               "diffusion_se",
+               "phase",
+               "reversible",
+               "reversible_samples",
+               "irreversible_samples",
+               "unknown_samples",
+               "failed_samples",
+               "omega",
+               "phi"});
   for (const v1::ResultRow& row : results.rows()) {
     std::vector<std::string> cells{format_exact(row.mu()), format_exact(row.gamma0()),
                                    std::to_string(row.samples())};
@@ -384,6 +417,8 @@ Table results_table(const v1::ResultsResponse& results, bool readable) {
     cells.push_back(std::to_string(row.irreversible_samples()));
     cells.push_back(std::to_string(row.unknown_samples()));
     cells.push_back(std::to_string(row.failed_samples()));
+    cells.push_back(format_exact(row.omega()));
+    cells.push_back(format_exact(row.phi()));
     table.add_row(std::move(cells));
   }
   return table;

@@ -21,9 +21,10 @@ void add_format_option(CLI::App* command, OutputFormat* format);
 // Writes the table to stdout: aligned text, CSV or JSON.
 void write_table(const Table& table, OutputFormat format);
 
-// One row per (mu, gamma0): columns mu, gamma0, samples, storage_modulus(_se),
-// loss_modulus(_se), loop_area(_se), storage_ratio(_se), diffusion(_se), reversible (1 or 0),
-// reversible_samples, failed_samples. Full precision (format_exact) unless `readable`.
+// One row per (omega, phi, mu, gamma0): columns mu, gamma0, samples, storage_modulus(_se),
+// loss_modulus(_se), loop_area(_se), storage_ratio(_se), diffusion(_se), phase, reversible
+// (1 or 0), reversible/irreversible/unknown/failed_samples, omega, phi. Full precision
+// (format_exact) unless `readable`, which shows omega and phi only where the rows vary them.
 Table results_table(const v1::ResultsResponse& results, bool readable);
 
 // Follows the sweep through the server's Watch stream with a progress bar on stderr until it

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <tuple>
 
 #include "client/commands.h"
 #include "client/protocol_options.h"
@@ -104,6 +105,16 @@ void SweepFlags::add_to(CLI::App* command) {
   command->add_option("--name", name_, "a name for the sweep");
   command->add_option("--priority", priority_, "higher runs first")->capture_default_str();
   add_protocol_options(command, &params_, &choices_);
+  // omega and phi are axes here: the protocol's single-valued options give way to grids with
+  // the same help, and one value means what it means to `granrheo run`.
+  for (auto [flag, variable, axis] :
+       {std::tuple{"--omega", &omega_, "omega"}, std::tuple{"--phi", &phi_, "phi"}}) {
+    CLI::Option* single = command->get_option(flag);
+    const std::string help = single->get_description() + "; a list or start:stop:count makes " +
+                             axis + " a sweep axis. Default: " + single->get_default_str();
+    command->remove_option(single);
+    command->add_option(flag, *variable, help);
+  }
 }
 
 v1::SweepSpec SweepFlags::to_spec() const {
@@ -121,12 +132,34 @@ v1::SweepSpec SweepFlags::to_spec() const {
   // Every job of the grid goes through the engine's own range checks (the worker will run
   // exactly these parameters), so the first bad field is named before any server is asked.
   engine::Params params = with_choices(params_, choices_);
+  const std::vector<double> omegas =
+      omega_.empty() ? std::vector<double>{params.omega} : parse_grid("omega", omega_);
+  const std::vector<double> phis =
+      phi_.empty() ? std::vector<double>{params.phi} : parse_grid("phi", phi_);
+  // One value is the protocol's own field, as before the axes existed (the same jobs and
+  // hashes); several are the spec's lists, with the protocol's field unset.
+  if (omegas.size() == 1) params.omega = omegas.front();
+  if (phis.size() == 1) params.phi = phis.front();
   *spec.mutable_protocol() = worker::to_protocol(params);
-  for (double mu : spec.mu()) {
-    for (double gamma0 : spec.gamma0()) {
-      params.mu = mu;
-      params.gamma0 = gamma0;
-      check_params(params);
+  if (omegas.size() > 1) {
+    spec.mutable_protocol()->clear_omega();
+    for (double omega : omegas) spec.add_omega(omega);
+  }
+  if (phis.size() > 1) {
+    spec.mutable_protocol()->clear_phi();
+    for (double phi : phis) spec.add_phi(phi);
+  }
+  for (double omega : omegas) {
+    for (double phi : phis) {
+      for (double mu : spec.mu()) {
+        for (double gamma0 : spec.gamma0()) {
+          params.omega = omega;
+          params.phi = phi;
+          params.mu = mu;
+          params.gamma0 = gamma0;
+          check_params(params);
+        }
+      }
     }
   }
   return spec;

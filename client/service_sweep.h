@@ -35,6 +35,8 @@ class SweepFlags {
 
  private:
   std::string mu_, gamma0_;
+  // --omega and --phi as grids (empty: the protocol's default, like `granrheo run`'s).
+  std::string omega_, phi_;
   int samples_ = 1;
   uint64_t seed_ = 1;
   std::string name_;

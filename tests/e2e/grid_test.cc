@@ -1,7 +1,13 @@
-// Grids of --mu and --gamma0 (client/service_sweep.h): lists, log-spaced ranges, refusals.
+// Grids of --mu, --gamma0, --omega and --phi (client/service_sweep.h): lists, log-spaced
+// ranges, refusals, and how one or several omega/phi values reach the sweep.
 #include <gtest/gtest.h>
 
+#include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cmath>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "client/commands.h"
 #include "client/service_sweep.h"
@@ -30,6 +36,54 @@ TEST(Grid, BadGridsAreUsageErrorsNamingTheField) {
     } catch (const CommandError& error) {
       EXPECT_EQ(error.exit_code(), kExitUsage);
       EXPECT_EQ(std::string(error.what()).rfind("gamma0: ", 0), 0u) << error.what();
+    }
+  }
+}
+
+// The spec `submit` would send for these arguments.
+v1::SweepSpec spec_of(std::vector<std::string> arguments) {
+  CLI::App app("test");
+  SweepFlags flags;
+  flags.add_to(&app);
+  arguments.insert(arguments.begin(), {"--mu", "0.5", "--gamma0", "0.01"});
+  std::reverse(arguments.begin(), arguments.end());
+  app.parse(arguments);
+  return flags.to_spec();
+}
+
+TEST(SweepAxes, OneOmegaOrPhiIsTheProtocolsFieldAsBefore) {
+  const v1::SweepSpec spec = spec_of({"--omega", "1e-2", "--phi", "0.85"});
+  EXPECT_EQ(spec.omega_size(), 0);
+  EXPECT_EQ(spec.phi_size(), 0);
+  EXPECT_EQ(spec.protocol().omega(), 1e-2);
+  EXPECT_EQ(spec.protocol().phi(), 0.85);
+  const v1::SweepSpec defaults = spec_of({});
+  EXPECT_EQ(defaults.omega_size(), 0);
+  EXPECT_EQ(defaults.protocol().omega(), 1e-4) << "the engine's default, as `run` has it";
+}
+
+TEST(SweepAxes, SeveralValuesAreTheSpecsListsWithTheProtocolFieldUnset) {
+  const v1::SweepSpec spec = spec_of({"--omega", "1e-3:1e-1:3", "--phi", "0.85,0.87"});
+  EXPECT_EQ(std::vector<double>(spec.omega().begin(), spec.omega().end()),
+            (std::vector<double>{1e-3, 1e-2, 1e-1}));
+  EXPECT_EQ(std::vector<double>(spec.phi().begin(), spec.phi().end()),
+            (std::vector<double>{0.85, 0.87}));
+  EXPECT_FALSE(spec.protocol().has_omega());
+  EXPECT_FALSE(spec.protocol().has_phi());
+}
+
+TEST(SweepAxes, AValueOutsideTheEnginesRangeIsAUsageErrorNamingTheFlag) {
+  for (const auto& [arguments, start] :
+       std::vector<std::pair<std::vector<std::string>, std::string>>{
+           {{"--omega", "1e-2,2"}, "--omega: omega must be in (0, 1], got 2"},
+           {{"--phi", "0.87,0.96"}, "--phi: phi must be in (0, 0.95), got 0.96"},
+           {{"--omega", "abc"}, "omega: \"abc\" is not a finite number"}}) {
+    try {
+      spec_of(arguments);
+      ADD_FAILURE() << "accepted " << arguments[1];
+    } catch (const CommandError& error) {
+      EXPECT_EQ(error.exit_code(), kExitUsage);
+      EXPECT_EQ(std::string(error.what()).rfind(start, 0), 0u) << error.what();
     }
   }
 }

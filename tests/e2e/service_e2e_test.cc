@@ -278,11 +278,59 @@ TEST_F(ServiceEndToEnd, WorkersAndTheCliReachATlsServerWithItsCertificate) {
   EXPECT_EQ(plaintext.exit_code, 4) << plaintext.err;
 }
 
+// A frequency scan is one sweep: each omega's row is `granrheo run` at that omega, bit for bit,
+// and the jobs of one omega are named with --omega.
+TEST_F(ServiceEndToEnd, AnOmegaScanIsOneSweepWhoseRowsMatchGranrheoRunAtEachOmega) {
+  start_server();
+  start_worker("scan");
+  const std::vector<std::string> protocol{"--N", "64", "--dt", "0.05", "--cycles", "2"};
+  const std::string sweep =
+      submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--omega", "0.1,0.2"}, protocol));
+  watch_to_the_end(sweep);
+
+  const json rows = results_json(sweep);
+  ASSERT_EQ(rows.size(), 2u);
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const json& row = rows[i];
+    EXPECT_EQ(row["omega"].get<double>(), i == 0 ? 0.1 : 0.2);
+    EXPECT_EQ(row["phi"].get<double>(), 0.87);
+    const json local = json::parse(
+        run_locally(0.5, 0.01, 1, concat(protocol, {"--omega", i == 0 ? "0.1" : "0.2"})));
+    SCOPED_TRACE("omega " + row["omega"].dump());
+    EXPECT_EQ(row["samples"], 1);
+    EXPECT_EQ(row["storage_modulus"].get<double>(), local["storage_modulus"].get<double>());
+    EXPECT_EQ(row["loss_modulus"].get<double>(), local["loss_modulus"].get<double>());
+    EXPECT_EQ(row["loop_area"].get<double>(), local["loop_area"].get<double>());
+  }
+  EXPECT_NE(rows[0]["storage_modulus"], rows[1]["storage_modulus"]) << "two different jobs";
+
+  // The default table names omega, since it varies, and still fits 100 columns.
+  const CommandResult table = cli({"results", sweep});
+  ASSERT_EQ(table.exit_code, 0) << table.err;
+  EXPECT_EQ(table.out.find("omega"), table.out.find_first_not_of(' ')) << table.out;
+  std::istringstream lines(table.out);
+  for (std::string line; std::getline(lines, line);) {
+    EXPECT_LE(line.size(), 100u) << "the default table fits 100 columns: " << line;
+  }
+
+  // Which job's cycles: without --omega the request is ambiguous and refused naming it.
+  const std::vector<std::string> job{"cycles",   sweep,  "--mu",     "0.5",
+                                     "--gamma0", "0.01", "--format", "json"};
+  const CommandResult ambiguous = cli(job);
+  EXPECT_EQ(ambiguous.exit_code, 2) << ambiguous.err;
+  EXPECT_NE(ambiguous.err.find("omega: is required"), std::string::npos) << ambiguous.err;
+  const CommandResult cycles = cli(concat(job, {"--omega", "0.2"}));
+  ASSERT_EQ(cycles.exit_code, 0) << cycles.err;
+  const json cycle_rows = json::parse(cycles.out);
+  ASSERT_EQ(cycle_rows.size(), 2u);
+  EXPECT_EQ(cycle_rows[1]["storage_modulus"], rows[1]["storage_modulus"]);
+}
+
 TEST_F(ServiceEndToEnd, TrajectoriesAndThePhaseOfAShortRunReachTheCli) {
   start_server();
   start_worker("traj");
-  const std::vector<std::string> traced{"--trajectory-particles", "0,3",
-                                        "--trajectory-samples", "10"};
+  const std::vector<std::string> traced{"--trajectory-particles", "0,3", "--trajectory-samples",
+                                        "10"};
   const std::string sweep = submit(concat(
       concat({"--mu", "0.5", "--gamma0", "0.01,0.2", "--cycles", "2"}, kFastProtocol), traced));
   watch_to_the_end(sweep);
@@ -294,8 +342,8 @@ TEST_F(ServiceEndToEnd, TrajectoriesAndThePhaseOfAShortRunReachTheCli) {
   ASSERT_EQ(fetched.exit_code, 0) << fetched.err;
   const json rows = json::parse(fetched.out);
   ASSERT_EQ(rows.size(), 40u);
-  const json local =
-      json::parse(run_locally(0.5, 0.01, 1, concat(concat(kFastProtocol, {"--cycles", "2"}), traced)));
+  const json local = json::parse(
+      run_locally(0.5, 0.01, 1, concat(concat(kFastProtocol, {"--cycles", "2"}), traced)));
   ASSERT_EQ(local["trajectories"].size(), 2u);
   for (std::size_t i = 0; i < rows.size(); ++i) {
     const json& trajectory = local["trajectories"][i / 20];
