@@ -542,16 +542,22 @@ std::vector<StateCount> Store::sweep_counts(const std::string& sweep_id) {
 }
 
 std::vector<std::string> Store::sweep_errors(const std::string& sweep_id, int limit) {
+  // omega and phi are named only in a sweep whose jobs differ in them.
   auto q = query(
-      "SELECT s.mu, s.gamma0, s.sample, j.last_error FROM sweep_jobs s "
-      "JOIN jobs j ON j.id = s.job_id WHERE s.sweep_id = ? AND j.state = 'failed' "
-      "ORDER BY j.id LIMIT ?");
+      "SELECT s.mu, s.gamma0, s.sample, j.last_error, s.omega, s.phi, "
+      "(SELECT count(DISTINCT omega) FROM sweep_jobs WHERE sweep_id = ?1), "
+      "(SELECT count(DISTINCT phi) FROM sweep_jobs WHERE sweep_id = ?1) FROM sweep_jobs s "
+      "JOIN jobs j ON j.id = s.job_id WHERE s.sweep_id = ?1 AND j.state = 'failed' "
+      "ORDER BY j.id LIMIT ?2");
   q->bind(1, sweep_id).bind(2, limit);
   std::vector<std::string> errors;
   while (q->step()) {
-    char where[96];
-    std::snprintf(where, sizeof where, "mu=%g gamma0=%g sample=%d: ", q->column_double(0),
-                  q->column_double(1), q->column_int(2));
+    char where[160];
+    char omega[40] = "", phi[40] = "";
+    if (q->column_int(6) > 1) std::snprintf(omega, sizeof omega, "omega=%g ", q->column_double(4));
+    if (q->column_int(7) > 1) std::snprintf(phi, sizeof phi, "phi=%g ", q->column_double(5));
+    std::snprintf(where, sizeof where, "%s%smu=%g gamma0=%g sample=%d: ", omega, phi,
+                  q->column_double(0), q->column_double(1), q->column_int(2));
     errors.push_back(where + q->column_text(3));
   }
   return errors;

@@ -136,7 +136,8 @@ class Store {
   // Jobs of the sweep counted by state, in one aggregate query.
   std::vector<StateCount> sweep_counts(const std::string& sweep_id);
   // The last errors of up to `limit` failed jobs of the sweep, each prefixed with its grid
-  // point ("mu=0.1 gamma0=0.01 sample=0: ...").
+  // point ("mu=0.1 gamma0=0.01 sample=0: ...", led by "omega=... " and "phi=... " in a sweep
+  // whose jobs differ in them).
   std::vector<std::string> sweep_errors(const std::string& sweep_id, int limit);
   // Max priority over the live (not cancelled) sweeps holding the job; nullopt if none.
   std::optional<int> live_priority(int64_t job_id);

@@ -28,6 +28,16 @@ using testing::finished_report;
 using testing::heartbeat_report;
 using testing::small_sweep;
 
+// The worker's report that the leased job diverged.
+v1::JobReport failure_report(const v1::LeaseResponse& lease, const std::string& message) {
+  v1::JobReport report;
+  report.set_job_id(lease.job_id());
+  report.set_lease_id(lease.lease_id());
+  report.mutable_failed()->set_reason("diverged");
+  report.mutable_failed()->set_message(message);
+  return report;
+}
+
 class JobQueueTest : public ::testing::Test {
  protected:
   static constexpr int kLeaseSeconds = 10;
@@ -150,16 +160,25 @@ TEST_F(JobQueueTest, JobFailsAfterMaxAttemptsWithTheLastErrorKept) {
 TEST_F(JobQueueTest, FailureReportFailsTheJobWithItsReason) {
   const auto sweep = queue_.submit(small_sweep({0.5}, {0.01}, 1)).sweep_id;
   const auto lease = queue_.lease("w1");
-  v1::JobReport report;
-  report.set_job_id(lease.job_id());
-  report.set_lease_id(lease.lease_id());
-  report.mutable_failed()->set_reason("diverged");
-  report.mutable_failed()->set_message("blew up at step 41230");
-  queue_.report(report);
+  queue_.report(failure_report(lease, "blew up at step 41230"));
   const auto status = queue_.status(sweep);
   EXPECT_EQ(status.jobs_failed(), 1);
-  EXPECT_NE(status.errors(0).find("diverged: blew up at step 41230"), std::string::npos);
+  EXPECT_EQ(status.errors(0), "mu=0.5 gamma0=0.01 sample=0: diverged: blew up at step 41230");
   EXPECT_EQ(queue_.results(sweep).rows(0).failed_samples(), 1);
+}
+
+TEST_F(JobQueueTest, AFailedJobOfAnOmegaScanIsNamedWithItsOmega) {
+  auto spec = small_sweep({0.5}, {0.01}, 1);
+  spec.add_omega(1e-2);
+  spec.add_omega(1e-1);
+  const auto sweep = queue_.submit(spec).sweep_id;
+  const auto lease = queue_.lease("w1");
+  queue_.report(failure_report(lease, "at step 7"));
+  const auto status = queue_.status(sweep);
+  ASSERT_EQ(status.errors_size(), 1);
+  EXPECT_EQ(status.errors(0),
+            "omega=" + std::string(lease.params().protocol().omega() == 1e-2 ? "0.01" : "0.1") +
+                " mu=0.5 gamma0=0.01 sample=0: diverged: at step 7");
 }
 
 TEST_F(JobQueueTest, ReleaseRequeuesAtOnceWithoutCountingAnAttemptAndKeepsTheCheckpoint) {

@@ -33,6 +33,13 @@ JobRow sample_job(const std::string& hash) {
   return job;
 }
 
+// Turns a current file back into what an older server left: `sql` undoes the later
+// migrations, and user_version says `version`.
+void rewind_schema(const std::string& path, const std::string& sql, int version) {
+  sqlite::Database db(path);
+  db.execute(sql + "; PRAGMA user_version = " + std::to_string(version));
+}
+
 TEST(Store, CreatesTheSchemaAtTheCurrentVersionInWalMode) {
   ScratchDir dir;
   Store store(dir.file("g.db"));
@@ -86,12 +93,11 @@ TEST(Store, AVersion2FileGainsDrRobustAndItsOldRowsReadWithoutIt) {
     job = store.insert_job(sample_job("h1"), sample_params());
     store.insert_cycle(job, testing::cycle_row(1, 2.0), 10);
   }
-  {  // Back to version 2 as an older server left it: no dr_robust column (nor version 4's).
-    sqlite::Database db(dir.file("g.db"));
-    db.execute(
-        "ALTER TABLE cycles DROP COLUMN dr_robust; ALTER TABLE sweep_jobs DROP COLUMN omega; "
-        "ALTER TABLE sweep_jobs DROP COLUMN phi; PRAGMA user_version = 2");
-  }
+  // Version 2: no dr_robust column (nor version 4's).
+  rewind_schema(dir.file("g.db"),
+                "ALTER TABLE cycles DROP COLUMN dr_robust; ALTER TABLE sweep_jobs DROP COLUMN "
+                "omega; ALTER TABLE sweep_jobs DROP COLUMN phi",
+                2);
   Store store(dir.file("g.db"));
   EXPECT_EQ(store.schema_version(), kSchemaVersion);
   const auto old_rows = store.cycles(job);
@@ -124,12 +130,10 @@ TEST(Store, AVersion3FileGainsOmegaAndPhiOfEverySweepJobFromItsJobsParameters) {
       store.link_sweep_job(sweep.id, job, {0.0, 0.0, 0.5, 0.01}, sample);
     }
   }
-  {  // Back to version 3 as an older server left it: sweep_jobs without omega and phi.
-    sqlite::Database db(dir.file("g.db"));
-    db.execute(
-        "ALTER TABLE sweep_jobs DROP COLUMN omega; ALTER TABLE sweep_jobs DROP COLUMN phi; "
-        "PRAGMA user_version = 3");
-  }
+  // Version 3: sweep_jobs without omega and phi.
+  rewind_schema(dir.file("g.db"),
+                "ALTER TABLE sweep_jobs DROP COLUMN omega; ALTER TABLE sweep_jobs DROP COLUMN phi",
+                3);
   Store store(dir.file("g.db"));
   EXPECT_EQ(store.schema_version(), kSchemaVersion);
   const auto jobs = store.sweep_jobs(sweep.id);
