@@ -326,6 +326,30 @@ TEST_F(ServiceEndToEnd, AnOmegaScanIsOneSweepWhoseRowsMatchGranrheoRunAtEachOmeg
   EXPECT_EQ(cycle_rows[1]["storage_modulus"], rows[1]["storage_modulus"]);
 }
 
+// A packing-fraction scan likewise: each phi's row is `granrheo run` at that phi, bit for bit.
+TEST_F(ServiceEndToEnd, APhiScanIsOneSweepWhoseRowsMatchGranrheoRunAtEachPhi) {
+  start_server();
+  start_worker("scan");
+  const std::vector<std::string> protocol{"--N", "64", "--omega", "0.1", "--cycles", "2"};
+  const std::string sweep =
+      submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--phi", "0.85,0.87"}, protocol));
+  watch_to_the_end(sweep);
+  const json rows = results_json(sweep);
+  ASSERT_EQ(rows.size(), 2u);
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const json& row = rows[i];
+    EXPECT_EQ(row["phi"].get<double>(), i == 0 ? 0.85 : 0.87);
+    EXPECT_EQ(row["omega"].get<double>(), 0.1);
+    const json local = json::parse(
+        run_locally(0.5, 0.01, 1, concat(protocol, {"--phi", i == 0 ? "0.85" : "0.87"})));
+    SCOPED_TRACE("phi " + row["phi"].dump());
+    EXPECT_EQ(row["storage_modulus"].get<double>(), local["storage_modulus"].get<double>());
+    EXPECT_EQ(row["loss_modulus"].get<double>(), local["loss_modulus"].get<double>());
+    EXPECT_EQ(row["loop_area"].get<double>(), local["loop_area"].get<double>());
+  }
+  EXPECT_NE(rows[0]["storage_modulus"], rows[1]["storage_modulus"]) << "two different jobs";
+}
+
 TEST_F(ServiceEndToEnd, TrajectoriesAndThePhaseOfAShortRunReachTheCli) {
   start_server();
   start_worker("traj");
