@@ -69,6 +69,36 @@ class ServiceEndToEnd : public ServiceTest {
     }
   }
 
+  // Submits a sweep of mu 0.5, gamma0 0.01 over the `axis` ("omega" or "phi") values, watches
+  // it to its end and checks that row i is at values[i] and is `granrheo run` there, bit for
+  // bit, and that the rows differ. Returns the sweep id and its results.
+  std::pair<std::string, json> scan_matching_local_runs(const std::string& axis,
+                                                        const std::vector<std::string>& values,
+                                                        const std::vector<std::string>& protocol) {
+    std::string list;
+    for (const std::string& value : values) list += (list.empty() ? "" : ",") + value;
+    const std::string sweep =
+        submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--" + axis, list}, protocol));
+    watch_to_the_end(sweep);
+    const json rows = results_json(sweep);
+    EXPECT_EQ(rows.size(), values.size());
+    for (std::size_t i = 0; i < rows.size() && i < values.size(); ++i) {
+      const json& row = rows[i];
+      SCOPED_TRACE(axis + " " + values[i]);
+      EXPECT_EQ(row[axis].get<double>(), std::stod(values[i]));
+      EXPECT_EQ(row["samples"], 1);
+      const json local =
+          json::parse(run_locally(0.5, 0.01, 1, concat(protocol, {"--" + axis, values[i]})));
+      EXPECT_EQ(row["storage_modulus"].get<double>(), local["storage_modulus"].get<double>());
+      EXPECT_EQ(row["loss_modulus"].get<double>(), local["loss_modulus"].get<double>());
+      EXPECT_EQ(row["loop_area"].get<double>(), local["loop_area"].get<double>());
+    }
+    if (rows.size() == 2) {
+      EXPECT_NE(rows[0]["storage_modulus"], rows[1]["storage_modulus"]) << "two different jobs";
+    }
+    return {sweep, rows};
+  }
+
   int64_t cycle_rows() const { return query_int("SELECT COUNT(*) FROM cycles"); }
 };
 
@@ -283,26 +313,10 @@ TEST_F(ServiceEndToEnd, WorkersAndTheCliReachATlsServerWithItsCertificate) {
 TEST_F(ServiceEndToEnd, AnOmegaScanIsOneSweepWhoseRowsMatchGranrheoRunAtEachOmega) {
   start_server();
   start_worker("scan");
-  const std::vector<std::string> protocol{"--N", "64", "--dt", "0.05", "--cycles", "2"};
-  const std::string sweep =
-      submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--omega", "0.1,0.2"}, protocol));
-  watch_to_the_end(sweep);
-
-  const json rows = results_json(sweep);
+  const auto [sweep, rows] = scan_matching_local_runs(
+      "omega", {"0.1", "0.2"}, {"--N", "64", "--dt", "0.05", "--cycles", "2"});
   ASSERT_EQ(rows.size(), 2u);
-  for (std::size_t i = 0; i < rows.size(); ++i) {
-    const json& row = rows[i];
-    EXPECT_EQ(row["omega"].get<double>(), i == 0 ? 0.1 : 0.2);
-    EXPECT_EQ(row["phi"].get<double>(), 0.87);
-    const json local = json::parse(
-        run_locally(0.5, 0.01, 1, concat(protocol, {"--omega", i == 0 ? "0.1" : "0.2"})));
-    SCOPED_TRACE("omega " + row["omega"].dump());
-    EXPECT_EQ(row["samples"], 1);
-    EXPECT_EQ(row["storage_modulus"].get<double>(), local["storage_modulus"].get<double>());
-    EXPECT_EQ(row["loss_modulus"].get<double>(), local["loss_modulus"].get<double>());
-    EXPECT_EQ(row["loop_area"].get<double>(), local["loop_area"].get<double>());
-  }
-  EXPECT_NE(rows[0]["storage_modulus"], rows[1]["storage_modulus"]) << "two different jobs";
+  EXPECT_EQ(rows[0]["phi"].get<double>(), 0.87) << "the protocol's phi";
 
   // The default table names omega, since it varies, and still fits 100 columns.
   const CommandResult table = cli({"results", sweep});
@@ -326,28 +340,14 @@ TEST_F(ServiceEndToEnd, AnOmegaScanIsOneSweepWhoseRowsMatchGranrheoRunAtEachOmeg
   EXPECT_EQ(cycle_rows[1]["storage_modulus"], rows[1]["storage_modulus"]);
 }
 
-// A packing-fraction scan likewise: each phi's row is `granrheo run` at that phi, bit for bit.
+// A packing-fraction scan likewise (phi changes the preparation as well as the shear).
 TEST_F(ServiceEndToEnd, APhiScanIsOneSweepWhoseRowsMatchGranrheoRunAtEachPhi) {
   start_server();
   start_worker("scan");
-  const std::vector<std::string> protocol{"--N", "64", "--omega", "0.1", "--cycles", "2"};
-  const std::string sweep =
-      submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--phi", "0.85,0.87"}, protocol));
-  watch_to_the_end(sweep);
-  const json rows = results_json(sweep);
+  const auto [sweep, rows] = scan_matching_local_runs(
+      "phi", {"0.85", "0.87"}, {"--N", "64", "--omega", "0.1", "--cycles", "2"});
   ASSERT_EQ(rows.size(), 2u);
-  for (std::size_t i = 0; i < rows.size(); ++i) {
-    const json& row = rows[i];
-    EXPECT_EQ(row["phi"].get<double>(), i == 0 ? 0.85 : 0.87);
-    EXPECT_EQ(row["omega"].get<double>(), 0.1);
-    const json local = json::parse(
-        run_locally(0.5, 0.01, 1, concat(protocol, {"--phi", i == 0 ? "0.85" : "0.87"})));
-    SCOPED_TRACE("phi " + row["phi"].dump());
-    EXPECT_EQ(row["storage_modulus"].get<double>(), local["storage_modulus"].get<double>());
-    EXPECT_EQ(row["loss_modulus"].get<double>(), local["loss_modulus"].get<double>());
-    EXPECT_EQ(row["loop_area"].get<double>(), local["loop_area"].get<double>());
-  }
-  EXPECT_NE(rows[0]["storage_modulus"], rows[1]["storage_modulus"]) << "two different jobs";
+  EXPECT_EQ(rows[0]["omega"].get<double>(), 0.1);
 }
 
 TEST_F(ServiceEndToEnd, TrajectoriesAndThePhaseOfAShortRunReachTheCli) {
