@@ -128,11 +128,7 @@ void Table::write_json(std::ostream& out) const {
   out << array.dump(2, ' ', true, nlohmann::json::error_handler_t::replace) << '\n';
 }
 
-std::string format_exact(double value) {
-  char buffer[32];
-  auto [ptr, ec] = std::to_chars(buffer, buffer + sizeof buffer, value);
-  return ec == std::errc() ? std::string(buffer, ptr) : std::string("nan");
-}
+std::string format_exact(double value) { return common::shortest_round_trip(value); }
 
 std::string format_readable(double value, int significant) {
   char buffer[64];

@@ -1,5 +1,6 @@
 #include "common/text.h"
 
+#include <charconv>
 #include <cstdio>
 
 namespace granrheo::common {
@@ -135,6 +136,12 @@ std::string escape_text(std::string_view text) {
     at += point->bytes;
   }
   return escaped;
+}
+
+std::string shortest_round_trip(double value) {
+  char buffer[32];
+  auto [ptr, ec] = std::to_chars(buffer, buffer + sizeof buffer, value);
+  return ec == std::errc() ? std::string(buffer, ptr) : std::string("nan");
 }
 
 }  // namespace granrheo::common

@@ -37,4 +37,8 @@ std::string text_problem(std::string_view text, size_t max_characters);
 // send an escape sequence.
 std::string escape_text(std::string_view text);
 
+// The shortest text that reads back as the same double (std::to_chars), e.g. "3e-05", not
+// "3.0000000000000001e-05"; "nan", "inf", "-inf" for those.
+std::string shortest_round_trip(double value);
+
 }  // namespace granrheo::common

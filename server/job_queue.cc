@@ -6,6 +6,7 @@
 #include <random>
 #include <variant>
 
+#include "common/text.h"
 #include "proto/message_limits.h"
 #include "server/results.h"
 #include "server/validation.h"
@@ -56,11 +57,7 @@ QueueError refused(const std::string& message) {
   return QueueError(QueueError::Code::kInvalidArgument, message);
 }
 
-std::string shortest(double value) {
-  char text[32];
-  std::snprintf(text, sizeof text, "%.17g", value);
-  return text;
-}
+std::string shortest(double value) { return common::shortest_round_trip(value); }
 
 // The first field in which a resent cycle row differs from the stored one, or "" when it
 // repeats it. wall_seconds is timing, not a result: a cycle recomputed after a restart from an
@@ -73,6 +70,9 @@ std::string first_difference(const v1::CycleRow& stored, const v1::CycleRow& sen
     if (field->name() == "wall_seconds") continue;
     const bool present = !field->has_presence() || reflection->HasField(stored, field);
     const bool sent_present = !field->has_presence() || reflection->HasField(sent, field);
+    // A row stored by an older server has no dr_robust (schema 3 added it): a worker that
+    // restarts such a job resends the same row with it, which contradicts nothing.
+    if (!present && sent_present && field->name() == "dr_robust") continue;
     if (present != sent_present) return field->name() + " (present in one of them only)";
     if (!present) continue;
     if (field->cpp_type() == google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE) {

@@ -105,7 +105,7 @@ TEST_F(Trust, FinishedIsAcceptedOnlyWithEveryCycleAndTheSummaryTheyGive) {
     return refused(report);
   };
   expect_contains(altered([](v1::JobSummary& s) { s.set_storage_modulus(1e300); }),
-                  "storage_modulus = 1.0000000000000001e+300 is not the last cycle's 1");
+                  "storage_modulus = 1e+300 is not the last cycle's 1");
   expect_contains(altered([](v1::JobSummary& s) { s.set_loss_modulus(0.2); }), "loss_modulus");
   expect_contains(altered([](v1::JobSummary& s) { s.set_loop_area(7); }), "loop_area");
   expect_contains(altered([](v1::JobSummary& s) { s.set_dr_over_gamma0(0); }), "dr_over_gamma0");
@@ -151,14 +151,28 @@ TEST_F(Trust, AnAcknowledgedRowIsNeverOverwritten) {
   v1::JobReport with_msd = cycle_report(lease, 1, 1.0);
   with_msd.mutable_cycle()->set_msd(0.5);
   expect_contains(refused(with_msd), "msd (present in one of them only)");
+  // A row stored before dr_robust existed, resent by a newer worker with it: the same row,
+  // acknowledged, and the stored one stays as it is.
+  v1::JobReport with_dr_robust = cycle_report(lease, 1, 1.0);
+  with_dr_robust.mutable_cycle()->set_dr_robust(2e-5);
+  queue_.report(with_dr_robust);
+  // A row stored with dr_robust must be resent with the same value.
+  v1::JobReport second = cycle_report(lease, 2, 1.0);
+  second.mutable_cycle()->set_dr_robust(3e-5);
+  queue_.report(second);
+  v1::JobReport other = second;
+  other.mutable_cycle()->set_dr_robust(4e-5);
+  expect_contains(refused(other), "dr_robust (stored 3e-05, sent 4e-05)");
+  expect_contains(refused(cycle_report(lease, 2, 1.0)), "dr_robust (present in one of them only)");
   v1::CyclesRequest request;
   request.set_sweep_id(sweep);
   request.set_mu(0.5);
   request.set_gamma0(0.01);
   const auto cycles = queue_.cycles(request);
-  ASSERT_EQ(cycles.cycles_size(), 1);
+  ASSERT_EQ(cycles.cycles_size(), 2);
   EXPECT_EQ(cycles.cycles(0).storage_modulus(), 1.0);
   EXPECT_EQ(cycles.cycles(0).wall_seconds(), 0.5) << "the first acknowledged row stays";
+  EXPECT_FALSE(cycles.cycles(0).has_dr_robust()) << "the first acknowledged row stays";
 }
 
 TEST_F(Trust, ALeaseThatNeverReportedIsNoAttemptUntilItKeepsHappening) {
