@@ -8,7 +8,9 @@ Submits the paper's sweeps (the preset's two: the (mu, gamma0) grid of Figs. 3-1
 diagram, and the long mu = 1 runs of Figs. 1-2), waits for them with a progress display, fetches
 every job's per-cycle rows and trajectories, and writes into --figures the twelve PNG figures
 (fig01_dr.png ... fig11_loss_vs_area.png, phase_diagram.png) and into --workdir the tables as CSV
-(points.csv, fits.csv, msd.csv, window.csv) and as Markdown (tables.md).
+(points.csv, fits.csv, msd.csv, window.csv, g0.csv) and as Markdown (tables.md). Next to the
+paper's estimate of G'_0 it computes the exact linear response of every packing of the grid
+(`granrheo linear-response`, seconds each), shown in Fig. 8 and g0.csv.
 
 It uses only the `granrheo` CLI and its JSON output. Without --server it runs `granrheo local` on
 WORKDIR/repro.db with --jobs workers; with --server it submits to that server (whose workers may
@@ -18,7 +20,8 @@ resumes from its checkpoint, and nothing is computed twice.
 
 How the numbers are taken (docs/reproduction.md): per job, G' and G'' are means and A/(gamma0
 d0)^2 the median over the last half of its cycles (single rattlers make A spike in single
-cycles); G'/G'_0 divides by the G' of the same packing (seed) at gamma0 = 1e-4; a grid point's
+cycles); G'/G'_0 divides by the G' of the same packing (seed) at gamma0 = 1e-4, the paper's
+estimate (ratio_exact in points.csv divides by the linear response instead); a grid point's
 value is the mean over its packings with the standard error of that mean. D is (MSD(n_F) -
 MSD(n_I)) / (4 (n_F - n_I)) with n_I = 10 and n_F = 100, or the largest n_F the run has (the
 window is written next to every D).
@@ -99,8 +102,8 @@ class Service:
             sys.exit(f"reproduce: {' '.join(command)} failed ({done.returncode}):\n{done.stderr}")
         return done.stdout
 
-    def json(self, arguments):
-        return json.loads(self.call(arguments + ["--format", "json"]))
+    def json(self, arguments, connected=True):
+        return json.loads(self.call(arguments + ["--format", "json"], connected))
 
     def run_sweep(self, sweep_arguments):
         """Runs a sweep to its end (progress on stderr) and returns its id."""
@@ -164,6 +167,37 @@ def fetch_sweep(service, sweep_id, spec, samples, cache_path, with_trajectories)
         json.dump(cache, f)
     os.replace(cache_path + ".tmp", cache_path)
     return jobs
+
+
+def sample_seed(sample):
+    """The seed of a sweep's sample: the service's rule with the default base seed (1 + sample,
+    docs/service.md)."""
+    return 1 + sample
+
+
+def fetch_linear_response(service, preset, cache_path):
+    """G'_0 of every (mu, sample) packing of the grid from `granrheo linear-response` (the same
+    preparation as the sweep's jobs: the preset's protocol, the sample's seed); cached on disk."""
+    setup = PRESETS[preset]
+    cache = {}
+    if os.path.exists(cache_path):
+        with open(cache_path) as f:
+            cache = json.load(f)
+    results = {}
+    for mu in setup["grid"]["mu"]:
+        for sample in range(setup["samples"]):
+            key = f"{mu!r} {sample}"
+            if key not in cache:
+                sys.stderr.write(f"\rlinear response mu {mu:g} sample {sample}")
+                cache[key] = service.json(
+                    ["linear-response", "--mu", g(mu), "--seed", str(sample_seed(sample))]
+                    + setup["protocol"], connected=False)
+            results[(mu, sample)] = cache[key]
+    sys.stderr.write("\n")
+    with open(cache_path + ".tmp", "w") as f:
+        json.dump(cache, f)
+    os.replace(cache_path + ".tmp", cache_path)
+    return results
 
 
 def diffusion(cycles, n0):
@@ -238,7 +272,7 @@ def linear_fit(xs, ys, through_origin=False):
             "r2": 1.0 - residual / total if total > 0 else float("nan")}
 
 
-def analyse(preset, grid_jobs, msd_jobs):
+def analyse(preset, grid_jobs, msd_jobs, exact):
     setup = PRESETS[preset]
     samples = setup["samples"]
     spec, n0 = setup["grid"], setup["grid"]["msd_reference"]
@@ -251,6 +285,8 @@ def analyse(preset, grid_jobs, msd_jobs):
             reference = [values.get((mu, G0_REFERENCE, s)) for s in range(samples)]
             ratio = [v["storage"] / r["storage"] for v, r in zip(per_sample, reference)
                      if r is not None]
+            ratio_exact = [v["storage"] / exact[(mu, s)]["storage_modulus"]
+                           for s, v in enumerate(per_sample)]
             # G'' at gamma0 = 1e-4 is the dashpots' viscous response, proportional to omega
             # (docs/accuracy.md "Regimes"): subtracted per packing as an estimate of the
             # rate-independent G''.
@@ -262,6 +298,7 @@ def analyse(preset, grid_jobs, msd_jobs):
                                  ("loss_excess", excess),
                                  ("area", [v["area"] for v in per_sample]),
                                  ("ratio", ratio),
+                                 ("ratio_exact", ratio_exact),
                                  ("dr", [v["dr"] for v in per_sample]),
                                  ("diffusion", [v["diffusion"] for v in per_sample])):
                 point[name], point[name + "_se"] = mean_se(series)
@@ -300,19 +337,36 @@ def analyse(preset, grid_jobs, msd_jobs):
                             "d_full": mean_se(full)[0], "d_full_se": mean_se(full)[1],
                             "d_short": mean_se(short)[0], "d_short_se": mean_se(short)[1],
                             "dr_last": statistics.fmean(r[-1]["dr"] for r in runs) / gamma0})
+    # Fig. 8: the paper's estimate (G' at gamma0 = 1e-4) against the linear response, per mu
+    # over the same packings.
+    g0_rows = []
+    for mu in spec["mu"]:
+        estimate = [values[(mu, G0_REFERENCE, s)]["storage"] for s in range(samples)
+                    if (mu, G0_REFERENCE, s) in values]
+        linear = [exact[(mu, s)] for s in range(samples)]
+        gaps = [e / l["storage_modulus"] - 1 for e, l in zip(estimate, linear)]
+        row = {"mu": mu, "samples": len(linear)}
+        for name, series in (("estimate", estimate),
+                             ("linear_response", [l["storage_modulus"] for l in linear]),
+                             ("affine", [l["affine_modulus"] for l in linear]),
+                             ("sliding_contacts", [l["sliding_contacts"] for l in linear]),
+                             ("rattlers", [l["rattlers"] for l in linear])):
+            row[name], row[name + "_se"] = mean_se(series)
+        row["gap_min"], row["gap_max"] = (min(gaps), max(gaps)) if gaps else (None, None)
+        g0_rows.append(row)
     cost = {"grid_particle_steps": sum(v["particle_steps"] for v in values.values()),
             "grid_wall": sum(v["wall"] for v in values.values())}
     msd_values = [job_values(e, k[1], m0, particles(preset)) for k, e in msd_jobs.items()]
     cost["msd_particle_steps"] = sum(v["particle_steps"] for v in msd_values)
     cost["msd_wall"] = sum(v["wall"] for v in msd_values)
-    return points, fits, msd_rows, window_rows, cost
+    return points, fits, msd_rows, window_rows, g0_rows, cost
 
 
 # ---------------------------------------------------------------------------------------
 # Figures
 
 
-def figures(preset, points, fits, msd_rows, grid_jobs, out):
+def figures(preset, points, fits, msd_rows, g0_rows, grid_jobs, out):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -405,12 +459,17 @@ def figures(preset, points, fits, msd_rows, grid_jobs, out):
     per_mu("ratio", "G' / G'_0", "fig07_storage_ratio.png", logy=False)
 
     fig, ax = plt.subplots(figsize=(5.2, 3.8))
-    rows = [p for p in points if same(p["gamma0"], G0_REFERENCE)]
-    ax.errorbar([p["mu"] for p in rows], [p["storage"] for p in rows],
-                yerr=[p["storage_se"] or 0 for p in rows], marker="o", capsize=2)
+    mus = [r["mu"] for r in g0_rows]
+    ax.errorbar(mus, [r["estimate"] for r in g0_rows],
+                yerr=[r["estimate_se"] or 0 for r in g0_rows], marker="o", capsize=2,
+                label=f"G' at gamma0 = {G0_REFERENCE:g} (the paper's estimate)")
+    ax.errorbar(mus, [r["linear_response"] for r in g0_rows],
+                yerr=[r["linear_response_se"] or 0 for r in g0_rows], marker="s", ms=4,
+                capsize=2, ls="--", label="linear response (stiffness matrix)")
     ax.set_xscale("log")
     ax.set_xlabel("mu")
-    ax.set_ylabel("G'_0 (kn), G' at gamma0 = 1e-4")
+    ax.set_ylabel("G'_0 (kn)")
+    ax.legend(fontsize=7)
     save(fig, "fig08_g0.png")
 
     per_mu("loss", "G'' (kn)", "fig09_loss_modulus.png")
@@ -491,11 +550,12 @@ def flatten_fits(fits):
     return rows
 
 
-def tables(preset, points, fits, msd_rows, window_rows, cost, workdir):
+def tables(preset, points, fits, msd_rows, window_rows, g0_rows, cost, workdir):
     write_csv(os.path.join(workdir, "points.csv"), points)
     write_csv(os.path.join(workdir, "fits.csv"), flatten_fits(fits))
     write_csv(os.path.join(workdir, "msd.csv"), msd_rows)
     write_csv(os.path.join(workdir, "window.csv"), window_rows)
+    write_csv(os.path.join(workdir, "g0.csv"), g0_rows)
     setup = PRESETS[preset]
     lines = [f"Preset `{preset}`: {' '.join(setup['protocol'])}, {setup['samples']} packings "
              f"per point; grid {setup['grid']['cycles']} cycles (MSD reference "
@@ -525,6 +585,18 @@ def tables(preset, points, fits, msd_rows, window_rows, cost, workdir):
     if len(slopes) > 1:
         lines += ["", f"Per-mu slopes of Fig. 10: mean {statistics.fmean(slopes):.4g}, sd "
                   f"{statistics.stdev(slopes):.3g} ({len(slopes)} mu)."]
+    lines += ["", f"### Fig. 8: G'_0, the paper's estimate (G' at gamma0 = {G0_REFERENCE:g}) and the "
+              "linear response of the same packings (mean ± standard error)", "",
+              "| mu | packings | G' at 1e-4 | linear response | gap per packing | affine part "
+              "| sliding contacts | rattlers |", "|---|---|---|---|---|---|---|---|"]
+    for r in g0_rows:
+        gaps = ("-" if r["gap_min"] is None
+                else f"{100 * r['gap_min']:+.2f}% .. {100 * r['gap_max']:+.2f}%")
+        lines.append(f"| {r['mu']:g} | {r['samples']} | {pm(r['estimate'], r['estimate_se'])} | "
+                     f"{pm(r['linear_response'], r['linear_response_se'])} | {gaps} | "
+                     f"{pm(r['affine'], r['affine_se'])} | "
+                     f"{pm(r['sliding_contacts'], r['sliding_contacts_se'], 2)} | "
+                     f"{pm(r['rattlers'], r['rattlers_se'], 2)} |")
     lines += ["", f"### mu = {setup['msd']['mu'][0]:g}: dr, D and the D window", "",
               "| gamma0 | dr/gamma0 (last cycle) | D (10..100) | D (10..n_F short) | n_F short |",
               "|---|---|---|---|---|"]
@@ -566,11 +638,13 @@ def main():
         fetched[part] = fetch_sweep(service, sweep_id, setup[part], setup["samples"],
                                     os.path.join(args.workdir, f"{args.preset}_{part}.json"),
                                     with_trajectories=part == "grid")
-    points, fits, msd_rows, window_rows, cost = analyse(args.preset, fetched["grid"],
-                                                        fetched["msd"])
-    written = figures(args.preset, points, fits, msd_rows, fetched["grid"],
+    exact = fetch_linear_response(service, args.preset,
+                                  os.path.join(args.workdir, f"{args.preset}_linear_response.json"))
+    points, fits, msd_rows, window_rows, g0_rows, cost = analyse(
+        args.preset, fetched["grid"], fetched["msd"], exact)
+    written = figures(args.preset, points, fits, msd_rows, g0_rows, fetched["grid"],
                       args.figures or os.path.join(args.workdir, "figures"))
-    print(tables(args.preset, points, fits, msd_rows, window_rows, cost, args.workdir))
+    print(tables(args.preset, points, fits, msd_rows, window_rows, g0_rows, cost, args.workdir))
     for path in written:
         print(f"wrote {path}")
 

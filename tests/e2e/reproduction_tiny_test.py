@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """The reproduction driver end to end on its tiny preset (64 disks, omega = 0.1) through
 `granrheo local`: every figure is written as a PNG, every CSV table parses with the columns and
-the row count the grid gives, tables.md has its three tables, and a second run computes nothing
-(the service shares the stored jobs) and gives the same tables.
+the row count the grid gives (g0.csv: the linear response of every mu's packings next to the
+paper's estimate), tables.md has its four tables, and a second run computes nothing (the service
+shares the stored jobs) and gives the same tables.
 
     reproduction_tiny_test.py SOURCE_DIR GRANRHEO_BINARY
 """
@@ -76,9 +77,18 @@ with tempfile.TemporaryDirectory() as workdir:
     window = rows(os.path.join(workdir, "window.csv"))
     if len(window) != len(tiny["msd"]["gamma0"]) or any(w["d_full"] == "" for w in window):
         fail(f"window.csv: {window}")
+    g0 = rows(os.path.join(workdir, "g0.csv"))
+    if [float(r["mu"]) for r in g0] != tiny["grid"]["mu"]:
+        fail(f"g0.csv rows: {[r['mu'] for r in g0]}")
+    for r in g0:
+        if not (0 < float(r["linear_response"]) < float(r["affine"])):
+            fail(f"g0.csv: linear response {r['linear_response']} not in (0, affine "
+                 f"{r['affine']}) at mu {r['mu']}")
+        if r["estimate"] == "" or int(r["samples"]) != tiny["samples"]:
+            fail(f"g0.csv: {r}")
     with open(os.path.join(workdir, "tables.md")) as f:
         tables = f.read()
-    for heading in ("### Grid points", "### Fits", "### mu = 1: dr, D and the D window"):
+    for heading in ("### Grid points", "### Fits", "### Fig. 8", "### mu = 1: dr, D and the D window"):
         if heading not in tables:
             fail(f"tables.md lacks {heading!r}")
     table_lines = [line for line in tables.splitlines() if line.startswith("| ")]
@@ -91,11 +101,12 @@ with tempfile.TemporaryDirectory() as workdir:
         with sqlite3.connect(os.path.join(workdir, "repro.db")) as db:
             return [db.execute(f"SELECT COUNT(*) FROM {t}").fetchone()[0] for t in ("jobs", "cycles")]
     before = stored()
-    for part in ("grid", "msd"):
+    for part in ("grid", "msd", "linear_response"):
         os.remove(os.path.join(workdir, f"tiny_{part}.json"))
     run(workdir)
     if stored() != before:
         fail(f"a rerun computed again: jobs, cycle rows {before} -> {stored()}")
-    if rows(os.path.join(workdir, "points.csv")) != points:
+    if rows(os.path.join(workdir, "points.csv")) != points or rows(
+            os.path.join(workdir, "g0.csv")) != g0:
         fail("a rerun gave other numbers")
-print("reproduction driver: 12 figures, 4 CSV tables and tables.md written; a rerun agrees")
+print("reproduction driver: 12 figures, 5 CSV tables and tables.md written; a rerun agrees")
