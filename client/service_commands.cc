@@ -24,7 +24,9 @@ std::string format_number(double value, bool readable) {
 
 void add_estimate(std::vector<std::string>* cells, const v1::Estimate* estimate, bool readable) {
   cells->push_back(estimate ? format_number(estimate->mean(), readable) : "");
-  cells->push_back(estimate ? format_number(estimate->standard_error(), readable) : "");
+  cells->push_back(estimate && estimate->has_standard_error()
+                       ? format_number(estimate->standard_error(), readable)
+                       : "");
 }
 
 const char* state_name(const v1::SweepStatus& sweep) {
@@ -335,11 +337,13 @@ void write_table(const Table& table, OutputFormat format) {
 namespace {
 
 // "mean ± se" with the standard error to two significant digits; the mean alone with one
-// sample; "" with none.
-std::string estimate_text(const v1::Estimate* estimate, int samples) {
+// sample (no standard error); "" with none.
+std::string estimate_text(const v1::Estimate* estimate) {
   if (!estimate) return "";
   std::string text = format_readable(estimate->mean(), 5);
-  if (samples > 1) text += " ± " + format_readable(estimate->standard_error(), 2);
+  if (estimate->has_standard_error()) {
+    text += " ± " + format_readable(estimate->standard_error(), 2);
+  }
   return text;
 }
 
@@ -368,9 +372,9 @@ Table readable_results_table(const v1::ResultsResponse& results) {
     for (std::string& cell : std::vector<std::string>{
              format_readable(row.mu()), format_readable(row.gamma0()),
              std::to_string(row.samples()),
-             estimate_text(has_samples ? &row.storage_modulus() : nullptr, row.samples()),
-             estimate_text(has_samples ? &row.loss_modulus() : nullptr, row.samples()),
-             estimate_text(has_samples ? &row.loop_area() : nullptr, row.samples()), row.phase()}) {
+             estimate_text(has_samples ? &row.storage_modulus() : nullptr),
+             estimate_text(has_samples ? &row.loss_modulus() : nullptr),
+             estimate_text(has_samples ? &row.loop_area() : nullptr), row.phase()}) {
       cells.push_back(std::move(cell));
     }
     if (any_failed) cells.push_back(std::to_string(row.failed_samples()));

@@ -34,7 +34,7 @@ v1::Estimate estimate(const std::vector<double>& values) {
   if (values.size() > 1) {
     double squares = 0;
     for (double value : values) squares += (value - mean) * (value - mean);
-    result.set_standard_error(std::sqrt(squares / (n - 1) / n));
+    result.set_standard_error(std::sqrt(squares / (n - 1) / n));  // unset for one value
   }
   return result;
 }

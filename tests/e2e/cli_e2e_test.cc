@@ -150,6 +150,9 @@ TEST(Cli, LocalThenStatusAndResultsReadTheSameFile) {
   for (const json& row : rows) {
     EXPECT_EQ(row["samples"], 1);
     EXPECT_TRUE(row["storage_modulus"].is_number());
+    // One sample has no standard error: null, not 0.
+    EXPECT_TRUE(row["storage_modulus_se"].is_null()) << row.dump();
+    EXPECT_TRUE(row["loop_area_se"].is_null()) << row.dump();
   }
   // The same table as the local run printed, through the same file.
   const CommandResult csv =

@@ -23,7 +23,7 @@ SampleOutcome done(double mu, double gamma0, int sample, double storage, double 
 TEST(Estimate, MeanAndStandardErrorOfTheMean) {
   const auto one = estimate({3.0});
   EXPECT_EQ(one.mean(), 3.0);
-  EXPECT_EQ(one.standard_error(), 0.0);
+  EXPECT_FALSE(one.has_standard_error()) << "one value has no standard error, not 0";
   // 1, 2, 3, 4: mean 2.5, sample variance 5/3, standard error sqrt(5/3 / 4).
   const auto four = estimate({1, 2, 3, 4});
   EXPECT_DOUBLE_EQ(four.mean(), 2.5);
