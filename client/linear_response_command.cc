@@ -13,6 +13,7 @@
 #include "client/commands.h"
 #include "client/packing_source.h"
 #include "client/protocol_options.h"
+#include "client/run_report.h"
 #include "client/table.h"
 #include "client/xyz_writer.h"
 #include "granrheo/engine/errors.h"
@@ -48,25 +49,8 @@ nlohmann::json to_json(const engine::Params& params, const std::string& packing_
   } else {
     out["packing"] = packing_path;
   }
-  out["storage_modulus"] = r.storage_modulus;
-  out["affine_modulus"] = r.affine_modulus;
-  out["nonaffine_correction"] = r.nonaffine_correction;
-  out["pressure"] = r.pressure;
-  out["contacts"] = r.contacts;
-  out["sliding_contacts"] = r.sliding_contacts;
-  out["rattlers"] = r.rattlers;
-  out["removed_translations"] = r.removed_translations;
-  out["degrees_of_freedom"] = r.degrees_of_freedom;
-  out["symmetric"] = r.symmetric;
-  out["solver_residual"] = r.solver_residual;
-  out["wall_seconds"] = r.wall_seconds;
-  out["relaxation"] = {{"ran", r.relaxation.ran},
-                       {"method", method},
-                       {"residual_before", r.relaxation.residual_before},
-                       {"residual_after", r.relaxation.residual_after},
-                       {"max_displacement", r.relaxation.max_displacement},
-                       {"steps", r.relaxation.steps},
-                       {"wall_seconds", r.relaxation.wall_seconds}};
+  out.update(linear_response_to_json(r));
+  out["relaxation"]["method"] = method;
   return out;
 }
 

@@ -57,6 +57,11 @@ void add_protocol_options(CLI::App* command, engine::Params* params, NamedChoice
          "Relative tolerance on the cycle-to-cycle change of A/(gamma0 d0)^2");
   option("--early-stop-cycles", p.early_stop.consecutive_cycles,
          "Cycles in a row that must meet the tolerances");
+  command->add_flag("--linear-response", p.linear_response,
+                    "Before shearing, compute G'_0 of the packing from its stiffness matrix (as "
+                    "`granrheo linear-response` does, seconds): the job reports it, and results "
+                    "give G'/G'_0 with each packing's exact value next to the paper's estimate "
+                    "from gamma0 = 1e-4");
   option("--prep-phi-initial", p.preparation.phi_initial,
          "Preparation: packing fraction of the random start (overlaps allowed)");
   option("--prep-phi-step", p.preparation.phi_step,

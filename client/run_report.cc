@@ -109,6 +109,7 @@ nlohmann::json params_to_json(const engine::Params& params) {
         {"modulus_tolerance", early.modulus_tolerance},
         {"area_tolerance", early.area_tolerance},
         {"consecutive_cycles", early.consecutive_cycles}}},
+      {"linear_response", params.linear_response},
   };
 }
 
@@ -125,6 +126,28 @@ nlohmann::json cycle_to_json(const CycleObservables& cycle) {
   return object;
 }
 
+nlohmann::json linear_response_to_json(const engine::LinearResponse& r) {
+  return {{"storage_modulus", r.storage_modulus},
+          {"affine_modulus", r.affine_modulus},
+          {"nonaffine_correction", r.nonaffine_correction},
+          {"pressure", r.pressure},
+          {"contacts", r.contacts},
+          {"sliding_contacts", r.sliding_contacts},
+          {"rattlers", r.rattlers},
+          {"removed_translations", r.removed_translations},
+          {"degrees_of_freedom", r.degrees_of_freedom},
+          {"symmetric", r.symmetric},
+          {"solver_residual", r.solver_residual},
+          {"wall_seconds", r.wall_seconds},
+          {"relaxation",
+           {{"ran", r.relaxation.ran},
+            {"residual_before", r.relaxation.residual_before},
+            {"residual_after", r.relaxation.residual_after},
+            {"max_displacement", r.relaxation.max_displacement},
+            {"steps", r.relaxation.steps},
+            {"wall_seconds", r.relaxation.wall_seconds}}}};
+}
+
 nlohmann::json result_to_json(const engine::Params& params, const engine::JobResult& result) {
   nlohmann::json cycles = nlohmann::json::array();
   for (const CycleObservables& cycle : result.cycles) cycles.push_back(cycle_to_json(cycle));
@@ -139,7 +162,7 @@ nlohmann::json result_to_json(const engine::Params& params, const engine::JobRes
     }
     trajectories.push_back({{"particle", trajectory.particle}, {"t", t}, {"x", x}, {"y", y}});
   }
-  return {
+  nlohmann::json out = {
       {"params", params_to_json(params)},
       {"cycles", cycles},
       {"storage_modulus", result.storage_modulus},
@@ -158,6 +181,13 @@ nlohmann::json result_to_json(const engine::Params& params, const engine::JobRes
       {"dt_effective", result.dt_effective},
       {"trajectories", trajectories},
   };
+  if (result.linear_response) {
+    nlohmann::json& linear = out["linear_response"] =
+        linear_response_to_json(*result.linear_response);
+    // G' of the last cycle over the packing's exact G'_0.
+    linear["storage_ratio"] = result.storage_modulus / result.linear_response->storage_modulus;
+  }
+  return out;
 }
 
 void write_result_text(std::ostream& out, const engine::Params& params,
@@ -185,6 +215,15 @@ void write_result_text(std::ostream& out, const engine::Params& params,
   line("G' (last cycle)", format_readable(result.storage_modulus, 7) + " kn");
   line("G'' (last cycle)", format_readable(result.loss_modulus, 7) + " kn");
   line("A/(gamma0 d0)^2", format_readable(result.loop_area, 7));
+  if (result.linear_response) {
+    const engine::LinearResponse& linear = *result.linear_response;
+    line("G'_0 (linear response)", format_readable(linear.storage_modulus, 7) + " kn (" +
+                                       std::to_string(linear.contacts) + " contacts, " +
+                                       std::to_string(linear.sliding_contacts) + " sliding, " +
+                                       std::to_string(linear.rattlers) + " rattlers removed)");
+    line("G'/G'_0 (last cycle)",
+         format_readable(result.storage_modulus / linear.storage_modulus, 7));
+  }
   line("dr/gamma0 (last cycle)", format_readable(result.dr_over_gamma0) + " d0");
   line("D", result.diffusion ? format_readable(*result.diffusion) + " d0^2 per cycle"
                              : std::string("- (needs MSD up to 100 cycles past --msd-reference)"));

@@ -21,10 +21,15 @@ nlohmann::json params_to_json(const engine::Params& params);
 // steps, wall_seconds.
 nlohmann::json cycle_to_json(const engine::CycleObservables& cycle);
 
+// The linear response's fields as `granrheo linear-response --format json` and a run's JSON
+// report ("linear_response") write them.
+nlohmann::json linear_response_to_json(const engine::LinearResponse& response);
+
 // The whole job: params, cycles[], the top-level storage_modulus, loss_modulus, loop_area,
 // diffusion (null when the run is too short), reversible, dr_over_gamma0, early_stopped,
-// cycles_saved, steps, wall_seconds, steps_per_second, particle_steps_per_second, dt_effective
-// and trajectories[] ({particle, t[], x[], y[]}).
+// cycles_saved, steps, wall_seconds, steps_per_second, particle_steps_per_second, dt_effective,
+// trajectories[] ({particle, t[], x[], y[]}) and, with --linear-response, linear_response
+// (linear_response_to_json plus storage_ratio = G' / G'_0).
 nlohmann::json result_to_json(const engine::Params& params, const engine::JobResult& result);
 
 // Per-cycle table and summary lines for a terminal.

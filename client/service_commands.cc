@@ -407,7 +407,11 @@ Table results_table(const v1::ResultsResponse& results, bool readable) {
                "unknown_samples",
                "failed_samples",
                "omega",
-               "phi"});
+               "phi",
+               "linear_response_modulus",
+               "linear_response_modulus_se",
+               "linear_response_ratio",
+               "linear_response_ratio_se"});
   for (const v1::ResultRow& row : results.rows()) {
     std::vector<std::string> cells{format_exact(row.mu()), format_exact(row.gamma0()),
                                    std::to_string(row.samples())};
@@ -425,6 +429,11 @@ Table results_table(const v1::ResultsResponse& results, bool readable) {
     cells.push_back(std::to_string(row.failed_samples()));
     cells.push_back(format_exact(row.omega()));
     cells.push_back(format_exact(row.phi()));
+    add_estimate(&cells,
+                 row.has_linear_response_modulus() ? &row.linear_response_modulus() : nullptr,
+                 false);
+    add_estimate(&cells, row.has_linear_response_ratio() ? &row.linear_response_ratio() : nullptr,
+                 false);
     table.add_row(std::move(cells));
   }
   return table;

@@ -73,7 +73,7 @@ std::vector<v1::ResultRow> aggregate_results(const v1::SweepSpec& spec,
           row.set_phi(phis[p]);
           row.set_mu(spec.mu(m));
           row.set_gamma0(spec.gamma0(g));
-          std::vector<double> storage, loss, area, ratio, diffusion;
+          std::vector<double> storage, loss, area, ratio, diffusion, exact, exact_ratio;
           int reversible = 0, irreversible = 0, unknown = 0, failed = 0;
           for (const SampleOutcome* outcome : points[{o, p, m, g}]) {
             if (outcome->state == v1::FAILED) ++failed;
@@ -95,6 +95,11 @@ std::vector<v1::ResultRow> aggregate_results(const v1::SweepSpec& spec,
               case engine::Verdict::kUnknown:
                 ++unknown;
                 break;
+            }
+            // protocol.linear_response: this packing's own G'_0 from its stiffness matrix.
+            if (summary.has_linear_response() && summary.linear_response().storage_modulus() != 0) {
+              exact.push_back(summary.linear_response().storage_modulus());
+              exact_ratio.push_back(summary.storage_modulus() / exact.back());
             }
             const auto linear = linear_modulus.find({o, p, m, outcome->sample});
             if (linear != linear_modulus.end() && linear->second != 0) {
@@ -121,6 +126,10 @@ std::vector<v1::ResultRow> aggregate_results(const v1::SweepSpec& spec,
           }
           if (reference >= 0 && !ratio.empty()) *row.mutable_storage_ratio() = estimate(ratio);
           if (!diffusion.empty()) *row.mutable_diffusion() = estimate(diffusion);
+          if (!exact.empty()) {
+            *row.mutable_linear_response_modulus() = estimate(exact);
+            *row.mutable_linear_response_ratio() = estimate(exact_ratio);
+          }
           rows.push_back(std::move(row));
         }
       }

@@ -117,6 +117,11 @@ ALTER TABLE cycles ADD COLUMN dr_robust REAL;
 ALTER TABLE sweep_jobs ADD COLUMN omega REAL;
 ALTER TABLE sweep_jobs ADD COLUMN phi REAL;
 )sql",
+    // 5: G'_0 of the job's packing from its stiffness matrix (a serialised
+    // LinearResponseSummary), NULL where the job did not ask for it.
+    R"sql(
+ALTER TABLE results ADD COLUMN linear_response BLOB;
+)sql",
 };
 
 std::string to_json(const google::protobuf::Message& message) {
@@ -690,8 +695,8 @@ void Store::put_result(int64_t job_id, const v1::JobSummary& summary, int64_t no
   auto q = query(
       "INSERT INTO results (job_id, storage_modulus, loss_modulus, loop_area, diffusion, "
       "dr_over_gamma0, reversible, early_stopped, cycles_saved, steps, wall_seconds, "
-      "steps_per_second, dt_effective, trajectories, stored_unix_ms) "
-      "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) "
+      "steps_per_second, dt_effective, trajectories, stored_unix_ms, linear_response) "
+      "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) "
       "ON CONFLICT (job_id) DO NOTHING");
   q->bind(1, job_id)
       .bind(2, summary.storage_modulus())
@@ -708,6 +713,11 @@ void Store::put_result(int64_t job_id, const v1::JobSummary& summary, int64_t no
       .bind(13, summary.dt_effective())
       .bind_blob(14, trajectories.SerializeAsString())
       .bind(15, now_unix_ms);
+  if (summary.has_linear_response()) {
+    q->bind_blob(16, summary.linear_response().SerializeAsString());
+  } else {
+    q->bind_null(16);
+  }
   q->run();
 }
 
@@ -715,7 +725,7 @@ std::optional<v1::JobSummary> Store::result(int64_t job_id) {
   auto q = query(
       "SELECT storage_modulus, loss_modulus, loop_area, diffusion, dr_over_gamma0, reversible, "
       "early_stopped, cycles_saved, steps, wall_seconds, steps_per_second, dt_effective, "
-      "trajectories FROM results WHERE job_id = ?");
+      "trajectories, linear_response FROM results WHERE job_id = ?");
   q->bind(1, job_id);
   if (!q->step()) return std::nullopt;
   v1::JobSummary summary;
@@ -736,6 +746,9 @@ std::optional<v1::JobSummary> Store::result(int64_t job_id) {
     throw std::runtime_error("corrupt trajectories of job " + std::to_string(job_id));
   }
   *summary.mutable_trajectories() = trajectories.trajectories();
+  if (!q->is_null(13) && !summary.mutable_linear_response()->ParseFromString(q->column_blob(13))) {
+    throw std::runtime_error("corrupt linear response of job " + std::to_string(job_id));
+  }
   return summary;
 }
 

@@ -20,7 +20,7 @@
 
 namespace granrheo::server {
 
-inline constexpr int kSchemaVersion = 4;
+inline constexpr int kSchemaVersion = 5;
 
 // Text of a job state in the jobs table ("queued", "leased", ...) and back.
 const char* job_state_name(v1::JobState state);

@@ -132,6 +132,11 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
     check.fail("protocol.equations", "must be \"sllod\" or \"newton\", got \"" +
                                          common::escape_text(protocol.equations()) + "\"");
   }
+  if (protocol.linear_response() &&
+      protocol.contact_law() != contact_law_name(engine::ContactLaw::kPaper)) {
+    check.fail("protocol.linear_response",
+               std::string("needs contact_law \"paper\": ") + limits::kLinearResponseLawReason);
+  }
   check_preparation(given.preparation(), protocol.phi(), check);
   check.integer("protocol.msd_reference_cycle", protocol.msd_reference_cycle(), 0,
                 protocol.cycles());
@@ -478,6 +483,8 @@ v1::Protocol canonical_protocol(const v1::Protocol& given) {
   } else {
     stop->clear_area_tolerance();
   }
+  // linear_response is spelt out only when on (jobs without it keep their hashes).
+  if (!given.linear_response()) protocol.clear_linear_response();
   return protocol;
 }
 

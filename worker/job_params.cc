@@ -60,6 +60,7 @@ void apply_protocol(const v1::Protocol& protocol, engine::Params* params) {
       params->early_stop.consecutive_cycles = early_stop.consecutive_cycles();
     }
   }
+  if (protocol.has_linear_response()) params->linear_response = protocol.linear_response();
 }
 
 v1::Protocol to_protocol(const engine::Params& params) {
@@ -94,6 +95,8 @@ v1::Protocol to_protocol(const engine::Params& params) {
   // Set only for an early stop that is on, as the canonical form has it (server/validation.cc).
   if (params.early_stop.enabled) early_stop.set_area_tolerance(params.early_stop.area_tolerance);
   early_stop.set_consecutive_cycles(params.early_stop.consecutive_cycles);
+  // Unset when off, as the canonical form has it (server/validation.cc).
+  if (params.linear_response) protocol.set_linear_response(true);
   return protocol;
 }
 
@@ -155,6 +158,18 @@ v1::JobSummary to_job_summary(const engine::JobResult& result) {
       point->set_x(sample.x);
       point->set_y(sample.y);
     }
+  }
+  if (result.linear_response) {
+    const engine::LinearResponse& response = *result.linear_response;
+    v1::LinearResponseSummary& out = *summary.mutable_linear_response();
+    out.set_storage_modulus(response.storage_modulus);
+    out.set_affine_modulus(response.affine_modulus);
+    out.set_nonaffine_correction(response.nonaffine_correction);
+    out.set_contacts(response.contacts);
+    out.set_sliding_contacts(response.sliding_contacts);
+    out.set_rattlers(response.rattlers);
+    out.set_solver_residual(response.solver_residual);
+    out.set_wall_seconds(response.wall_seconds + response.relaxation.wall_seconds);
   }
   return summary;
 }

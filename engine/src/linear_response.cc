@@ -11,6 +11,7 @@
 
 #include "dynamics.h"
 #include "granrheo/engine/errors.h"
+#include "granrheo/engine/limits.h"
 #include "granrheo/engine/linear_response.h"
 #include "preparation.h"
 
@@ -319,9 +320,8 @@ LinearResponse linear_response(const Params& params, const Packing& packing,
   using namespace detail;
   throw_if_invalid(params);
   if (params.contact_law != ContactLaw::kPaper) {
-    throw EngineError(ErrorCode::kInvalidParams,
-                      "contact_law must be \"paper\" for the linear response (the LAMMPS "
-                      "variant's sticking stiffness is not modelled)");
+    throw EngineError(ErrorCode::kInvalidParams, std::string("contact_law must be \"paper\": ") +
+                                                     limits::kLinearResponseLawReason);
   }
   if (packing.size() != params.n_particles) {
     throw EngineError(ErrorCode::kBadPacking, "the packing has " + std::to_string(packing.size()) +

@@ -121,6 +121,11 @@ std::vector<FieldError> validate(const Params& params) {
     }
   }
 
+  if (params.linear_response && params.contact_law != ContactLaw::kPaper) {
+    check.fail("linear_response", std::string("linear_response needs contact_law \"paper\": ") +
+                                      limits::kLinearResponseLawReason);
+  }
+
   const EarlyStop& stop = params.early_stop;
   check.positive("early_stop.dr_tolerance", stop.dr_tolerance);
   check.positive("early_stop.modulus_tolerance", stop.modulus_tolerance);

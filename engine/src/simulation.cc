@@ -58,6 +58,7 @@ void visit_fields(Archive& a, Params& p) {
   a(p.trajectory_particles);
   a(p.trajectory_samples_per_cycle);
   a(p.early_stop);
+  a(p.linear_response);
 }
 template <class Archive>
 void visit_fields(Archive& a, CycleObservables& c) {
@@ -95,6 +96,33 @@ void visit_fields(Archive& a, Trajectory& t) {
   a(t.samples);
 }
 template <class Archive>
+void visit_fields(Archive& a, RelaxationReport& r) {
+  a(r.ran);
+  a(r.residual_before);
+  a(r.residual_after);
+  a(r.max_displacement);
+  a(r.steps);
+  a(r.wall_seconds);
+}
+// A job never asks for the displacement field, so `state`, dx, dy, dtheta are empty and not
+// written.
+template <class Archive>
+void visit_fields(Archive& a, LinearResponse& r) {
+  a(r.storage_modulus);
+  a(r.affine_modulus);
+  a(r.nonaffine_correction);
+  a(r.pressure);
+  a(r.contacts);
+  a(r.sliding_contacts);
+  a(r.rattlers);
+  a(r.removed_translations);
+  a(r.degrees_of_freedom);
+  a(r.symmetric);
+  a(r.solver_residual);
+  a(r.wall_seconds);
+  a(r.relaxation);
+}
+template <class Archive>
 void visit_fields(Archive& a, JobResult& r) {
   a(r.cycles);
   a(r.storage_modulus);
@@ -110,13 +138,15 @@ void visit_fields(Archive& a, JobResult& r) {
   a(r.steps_per_second);
   a(r.dt_effective);
   a(r.trajectories);
+  a(r.linear_response);
 }
 
 namespace {
 
 constexpr char kCheckpointMagic[8] = {'G', 'R', 'R', 'H', 'E', 'O', 'C', 'K'};
-// 2: Params gained `equations`; 3: CycleObservables `dr_robust`, EarlyStop `area_tolerance`.
-constexpr uint32_t kCheckpointVersion = 3;
+// 2: Params gained `equations`; 3: CycleObservables `dr_robust`, EarlyStop `area_tolerance`;
+// 4: Params `linear_response`, JobResult `linear_response`.
+constexpr uint32_t kCheckpointVersion = 4;
 // Steps between looks at request_stop() and calls of on_progress, unless set_progress_interval.
 constexpr int64_t kStopCheckInterval = 2048;
 // Steps between force evaluations with diagnostics (overlap check); cycle ends always have them
@@ -237,6 +267,9 @@ void Simulation::State::start(const Packing& packing) {
   dynamics.track_loop_area = true;
   dynamics.initialize(0.0, gdot_at(0.0), dt, gddot_at(0.0));
   result.dt_effective = dt;
+  // G'_0 of the packing the shear starts from, before any shear (a packing slightly off balance
+  // is relaxed on a copy first, as `granrheo linear-response` does).
+  if (params.linear_response) result.linear_response = linear_response(params, packing);
   stored_energy_at_cycle_start = stored_energy();
   if (params.msd_reference_cycle == 0) capture_msd_reference();
   begin_cycle();

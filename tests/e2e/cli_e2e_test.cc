@@ -6,6 +6,7 @@
 #include <signal.h>
 
 #include <cctype>
+#include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -158,6 +159,58 @@ TEST(Cli, LocalThenStatusAndResultsReadTheSameFile) {
   const CommandResult csv =
       granrheo({"results", sweep_id, "--db", "granrheo.db", "--format", "csv"}, {}, folder);
   EXPECT_EQ(csv.out, local.out);
+  run_command({"/bin/rm", "-rf", folder});
+}
+
+// --linear-response end to end: a job of `granrheo run` and the jobs of a sweep through the
+// service (`granrheo local`: the server, its store and the workers) carry the G'_0 that
+// `granrheo linear-response` computes for the same packing, bit for bit, and the results give
+// G'/G'_0 per sample with it; a sweep without the option has none.
+TEST(Cli, TheLinearResponseOptionReachesRunAndTheResults) {
+  const std::vector<std::string> job = {"--N", "64", "--mu", "0.5", "--omega", "0.1"};
+  std::vector<double> exact;
+  for (const char* seed : {"1", "2"}) {
+    std::vector<std::string> arguments = {"linear-response", "--seed", seed, "--format", "json"};
+    arguments.insert(arguments.end(), job.begin(), job.end());
+    const CommandResult linear = granrheo(arguments);
+    ASSERT_EQ(linear.exit_code, 0) << linear.err;
+    exact.push_back(json::parse(linear.out)["storage_modulus"].get<double>());
+  }
+  std::vector<std::string> run = {"run", "--gamma0",          "1e-3",     "--cycles", "2", "--seed",
+                                  "2",   "--linear-response", "--format", "json"};
+  run.insert(run.end(), job.begin(), job.end());
+  const CommandResult ran = granrheo(run);
+  ASSERT_EQ(ran.exit_code, 0) << ran.err;
+  const json report = json::parse(ran.out);
+  EXPECT_EQ(report["params"]["linear_response"], true);
+  EXPECT_EQ(report["linear_response"]["storage_modulus"].get<double>(), exact[1]);
+  EXPECT_DOUBLE_EQ(report["linear_response"]["storage_ratio"].get<double>(),
+                   report["storage_modulus"].get<double>() / exact[1]);
+
+  char folder_template[] = "/tmp/granrheo-linear-XXXXXX";
+  ASSERT_NE(mkdtemp(folder_template), nullptr);
+  const std::string folder = folder_template;
+  for (const bool with : {true, false}) {
+    std::vector<std::string> local = {"local", "--gamma0",  "1e-3", "--samples", "2",   "--cycles",
+                                      "2",     "--workers", "2",    "--format",  "json"};
+    local.insert(local.end(), job.begin(), job.end());
+    if (with) local.push_back("--linear-response");
+    const CommandResult sweep = granrheo(local, {}, folder);
+    ASSERT_EQ(sweep.exit_code, 0) << sweep.err;
+    const json rows = json::parse(sweep.out);
+    ASSERT_EQ(rows.size(), 1u);
+    if (!with) {
+      EXPECT_TRUE(rows[0]["linear_response_modulus"].is_null()) << rows.dump();
+      EXPECT_TRUE(rows[0]["linear_response_ratio"].is_null()) << rows.dump();
+      continue;
+    }
+    EXPECT_DOUBLE_EQ(rows[0]["linear_response_modulus"].get<double>(), (exact[0] + exact[1]) / 2);
+    EXPECT_DOUBLE_EQ(rows[0]["linear_response_modulus_se"].get<double>(),
+                     std::fabs(exact[0] - exact[1]) / 2);
+    // Per sample G'/G'_0 with its own packing's G'_0: at gamma0 = 1e-3 and mu = 0.5 these
+    // 64-disk packings are near their linear regime.
+    EXPECT_NEAR(rows[0]["linear_response_ratio"].get<double>(), 1.0, 0.1) << rows.dump();
+  }
   run_command({"/bin/rm", "-rf", folder});
 }
 

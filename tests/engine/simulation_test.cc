@@ -268,6 +268,47 @@ TEST_P(CheckpointOf, ResumeMidCycleIsBitIdentical) {
   expect_identical(uninterrupted, final_run->result());
 }
 
+// Params::linear_response: the job carries the G'_0 that linear_response() gives for its
+// packing (the same bits), through a checkpoint too, and shears exactly as without it.
+TEST(LinearResponseOption, CarriesTheExactModulusAndLeavesTheShearAlone) {
+  Params params = small_job(0.5, 1e-3);
+  const Packing& packing = packing_for(0.5);
+  const JobResult plain = run(params, packing);
+  EXPECT_FALSE(plain.linear_response);
+  params.linear_response = true;
+  const JobResult with = run(params, packing);
+  expect_identical(plain, with);
+  ASSERT_TRUE(with.linear_response);
+  const LinearResponse direct = linear_response(params, packing);
+  EXPECT_TRUE(same_bits(with.linear_response->storage_modulus, direct.storage_modulus));
+  EXPECT_TRUE(same_bits(with.linear_response->affine_modulus, direct.affine_modulus));
+  EXPECT_EQ(with.linear_response->contacts, direct.contacts);
+  EXPECT_EQ(with.linear_response->rattlers, direct.rattlers);
+  // At gamma0 = 1e-3 and mu = 0.5 this packing is in its linear regime: G' of the last cycle
+  // is within 1% of G'_0.
+  EXPECT_NEAR(with.storage_modulus / direct.storage_modulus, 1.0, 0.01);
+
+  Simulation first(params, packing);
+  first.run({}, [&](double fraction) {
+    if (fraction > 0.5) first.request_stop();
+  });
+  std::unique_ptr<Simulation> resumed = Simulation::restore(first.checkpoint());
+  ASSERT_EQ(resumed->run(), RunStatus::kFinished);
+  ASSERT_TRUE(resumed->result().linear_response);
+  EXPECT_TRUE(
+      same_bits(resumed->result().linear_response->storage_modulus, direct.storage_modulus));
+}
+
+TEST(LinearResponseOption, NeedsThePapersContactLaw) {
+  Params params = small_job(0.5, 1e-3);
+  params.linear_response = true;
+  params.contact_law = ContactLaw::kLammps;
+  const std::vector<FieldError> errors = validate(params);
+  ASSERT_EQ(errors.size(), 1u);
+  EXPECT_EQ(errors[0].field, "linear_response");
+  EXPECT_NE(errors[0].message.find("paper"), std::string::npos);
+}
+
 INSTANTIATE_TEST_SUITE_P(Equations, CheckpointOf,
                          testing::Values(Equations::kSllod, Equations::kNewton),
                          [](const testing::TestParamInfo<Equations>& info) {

@@ -66,6 +66,25 @@ TEST(Results, StorageRatioIsPerSampleAgainstTheSameSamplesLinearModulus) {
   EXPECT_DOUBLE_EQ(rows[1].storage_ratio().standard_error(), 0.125);
 }
 
+TEST(Results, LinearResponseRatioIsPerSampleAgainstItsOwnPackingsExactModulus) {
+  const auto spec = testing::small_sweep({0.5}, {1e-2}, 2);
+  // Sample 0: G'_0 = 2 (stiffness matrix), G' = 1 -> 0.5; sample 1: G'_0 = 4, G' = 3 -> 0.75.
+  SampleOutcome a = done(0.5, 1e-2, 0, 1.0), b = done(0.5, 1e-2, 1, 3.0);
+  a.summary->mutable_linear_response()->set_storage_modulus(2.0);
+  b.summary->mutable_linear_response()->set_storage_modulus(4.0);
+  const auto rows = aggregate_results(spec, {a, b});
+  ASSERT_EQ(rows.size(), 1u);
+  ASSERT_TRUE(rows[0].has_linear_response_modulus());
+  EXPECT_DOUBLE_EQ(rows[0].linear_response_modulus().mean(), 3.0);
+  EXPECT_DOUBLE_EQ(rows[0].linear_response_modulus().standard_error(), 1.0);
+  ASSERT_TRUE(rows[0].has_linear_response_ratio());
+  EXPECT_DOUBLE_EQ(rows[0].linear_response_ratio().mean(), 0.625);
+  EXPECT_DOUBLE_EQ(rows[0].linear_response_ratio().standard_error(), 0.125);
+  EXPECT_FALSE(rows[0].has_storage_ratio()) << "no gamma0 = 1e-4 in this sweep";
+  // Without the option no such column is filled.
+  EXPECT_FALSE(aggregate_results(spec, {done(0.5, 1e-2, 0, 1.0)})[0].has_linear_response_ratio());
+}
+
 TEST(Results, RatioSkipsSamplesWhoseLinearJobIsNotDone) {
   const auto spec = testing::small_sweep({0.5}, {1e-4, 1e-2}, 2);
   SampleOutcome failed{0.5, 1e-4, 1, v1::FAILED, std::nullopt};

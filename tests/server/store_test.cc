@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 
 #include <csignal>
+#include <string>
 
 #include "server/sqlite.h"
 #include "tests/server/test_support.h"
@@ -32,6 +33,9 @@ JobRow sample_job(const std::string& hash) {
   job.created_unix_ms = 1000;
   return job;
 }
+
+// What migration 5 added, undone.
+constexpr const char* kDropVersion5 = "ALTER TABLE results DROP COLUMN linear_response";
 
 // Turns a current file back into what an older server left: `sql` undoes the later
 // migrations, and user_version says `version`.
@@ -93,10 +97,11 @@ TEST(Store, AVersion2FileGainsDrRobustAndItsOldRowsReadWithoutIt) {
     job = store.insert_job(sample_job("h1"), sample_params());
     store.insert_cycle(job, testing::cycle_row(1, 2.0), 10);
   }
-  // Version 2: no dr_robust column (nor version 4's).
+  // Version 2: no dr_robust column (nor versions 4's and 5's).
   rewind_schema(dir.file("g.db"),
                 "ALTER TABLE cycles DROP COLUMN dr_robust; ALTER TABLE sweep_jobs DROP COLUMN "
-                "omega; ALTER TABLE sweep_jobs DROP COLUMN phi",
+                "omega; ALTER TABLE sweep_jobs DROP COLUMN phi; " +
+                    std::string(kDropVersion5),
                 2);
   Store store(dir.file("g.db"));
   EXPECT_EQ(store.schema_version(), kSchemaVersion);
@@ -130,9 +135,11 @@ TEST(Store, AVersion3FileGainsOmegaAndPhiOfEverySweepJobFromItsJobsParameters) {
       store.link_sweep_job(sweep.id, job, {0.0, 0.0, 0.5, 0.01}, sample);
     }
   }
-  // Version 3: sweep_jobs without omega and phi.
+  // Version 3: sweep_jobs without omega and phi (nor version 5's column).
   rewind_schema(dir.file("g.db"),
-                "ALTER TABLE sweep_jobs DROP COLUMN omega; ALTER TABLE sweep_jobs DROP COLUMN phi",
+                "ALTER TABLE sweep_jobs DROP COLUMN omega; ALTER TABLE sweep_jobs DROP COLUMN "
+                "phi; " +
+                    std::string(kDropVersion5),
                 3);
   Store store(dir.file("g.db"));
   EXPECT_EQ(store.schema_version(), kSchemaVersion);
@@ -254,6 +261,33 @@ TEST(Store, ResultKeepsItsTrajectories) {
   EXPECT_EQ(stored->diffusion(), 1e-7);
   ASSERT_EQ(stored->trajectories_size(), 1);
   EXPECT_EQ(stored->trajectories(0).samples(0).x(), 0.25);
+}
+
+TEST(Store, AResultKeepsItsLinearResponseAndOneFromVersion4HasNone) {
+  ScratchDir dir;
+  int64_t old_job = 0, job = 0;
+  {
+    Store store(dir.file("g.db"));
+    old_job = store.insert_job(sample_job("h1"), sample_params());
+    v1::JobSummary summary;
+    summary.set_storage_modulus(0.2);
+    store.put_result(old_job, summary, 10);
+  }
+  rewind_schema(dir.file("g.db"), kDropVersion5, 4);
+  Store store(dir.file("g.db"));
+  EXPECT_EQ(store.schema_version(), kSchemaVersion);
+  ASSERT_TRUE(store.result(old_job));
+  EXPECT_FALSE(store.result(old_job)->has_linear_response());
+  job = store.insert_job(sample_job("h2"), sample_params());
+  v1::JobSummary summary;
+  summary.set_storage_modulus(0.19);
+  summary.mutable_linear_response()->set_storage_modulus(1.0 / 3.0);
+  summary.mutable_linear_response()->set_rattlers(5);
+  store.put_result(job, summary, 11);
+  const auto stored = store.result(job);
+  ASSERT_TRUE(stored && stored->has_linear_response());
+  EXPECT_EQ(stored->linear_response().storage_modulus(), 1.0 / 3.0);
+  EXPECT_EQ(stored->linear_response().rattlers(), 5);
 }
 
 TEST(Store, ForeignKeysRefuseACycleOfAnUnknownJob) {

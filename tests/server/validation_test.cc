@@ -179,6 +179,27 @@ TEST(CanonicalHash, AnEarlyStopCarriesItsAreaTolerance) {
       << "area_tolerance must be > 0: " << describe(validate_submit(request));
 }
 
+TEST(CanonicalHash, TheLinearResponseOptionIsPartOfTheJobOnlyWhenOn) {
+  const v1::SweepSpec base = testing::small_sweep({0.5}, {0.01}, 1);
+  v1::SweepSpec off = base;
+  off.mutable_protocol()->set_linear_response(false);
+  EXPECT_EQ(canonical_hash(job_of(off)), canonical_hash(job_of(base)))
+      << "linear_response = false is the job that predates the field";
+  EXPECT_FALSE(job_of(off).protocol().has_linear_response());
+  v1::SweepSpec on = base;
+  on.mutable_protocol()->set_linear_response(true);
+  EXPECT_NE(canonical_hash(job_of(on)), canonical_hash(job_of(base)));
+  // Only the paper's law has a modelled stiffness.
+  on.mutable_protocol()->set_contact_law("lammps");
+  v1::SubmitRequest request;
+  *request.mutable_spec() = on;
+  EXPECT_NE(describe(validate_submit(request))
+                .find("spec.protocol.linear_response: needs "
+                      "contact_law \"paper\""),
+            std::string::npos)
+      << describe(validate_submit(request));
+}
+
 TEST(CanonicalHash, NegativeZeroFrictionIsZeroFriction) {
   EXPECT_EQ(canonical_hash(job_of(testing::small_sweep({-0.0}, {0.01}, 1))),
             canonical_hash(job_of(testing::small_sweep({0.0}, {0.01}, 1))));

@@ -37,6 +37,7 @@ TEST(JobParams, EveryProtocolFieldReachesTheEngine) {
   protocol.mutable_early_stop()->set_dr_tolerance(1e-2);
   protocol.mutable_early_stop()->set_modulus_tolerance(1e-4);
   protocol.mutable_early_stop()->set_consecutive_cycles(2);
+  protocol.set_linear_response(true);
   job.set_mu(0.3);
   job.set_gamma0(0.04);
   job.set_seed(17);
@@ -65,6 +66,7 @@ TEST(JobParams, EveryProtocolFieldReachesTheEngine) {
   EXPECT_EQ(params.early_stop.dr_tolerance, 1e-2);
   EXPECT_EQ(params.early_stop.modulus_tolerance, 1e-4);
   EXPECT_EQ(params.early_stop.consecutive_cycles, 2);
+  EXPECT_TRUE(params.linear_response);
   EXPECT_EQ(params.mu, 0.3);
   EXPECT_EQ(params.gamma0, 0.04);
   EXPECT_EQ(params.seed, 17u);
@@ -105,6 +107,7 @@ TEST(JobParams, ToProtocolIsTheInverseOfApplyProtocol) {
   params.trajectory_particles = {4, 1};
   params.trajectory_samples_per_cycle = 33;
   params.early_stop = {true, 2e-3, 3e-3, 4};
+  params.linear_response = true;
   engine::Params back;
   apply_protocol(to_protocol(params), &back);
   // Every field (mu, gamma0 and seed are not protocol fields and stay at their defaults).
@@ -193,6 +196,27 @@ TEST(JobParams, SummaryCarriesTheResultAndTrajectories) {
   EXPECT_EQ(summary.trajectories(0).particle(), 7);
   ASSERT_EQ(summary.trajectories(0).samples_size(), 2);
   EXPECT_EQ(summary.trajectories(0).samples(1).y(), 6.0);
+  EXPECT_FALSE(summary.has_linear_response()) << "the job did not ask for it";
+  engine::LinearResponse linear;
+  linear.storage_modulus = 0.18;
+  linear.affine_modulus = 0.31;
+  linear.nonaffine_correction = -0.13;
+  linear.contacts = 2200;
+  linear.sliding_contacts = 6;
+  linear.rattlers = 4;
+  linear.solver_residual = 1e-15;
+  linear.wall_seconds = 0.25;
+  linear.relaxation.wall_seconds = 1.5;
+  result.linear_response = linear;
+  const v1::LinearResponseSummary out = to_job_summary(result).linear_response();
+  EXPECT_EQ(out.storage_modulus(), 0.18);
+  EXPECT_EQ(out.affine_modulus(), 0.31);
+  EXPECT_EQ(out.nonaffine_correction(), -0.13);
+  EXPECT_EQ(out.contacts(), 2200);
+  EXPECT_EQ(out.sliding_contacts(), 6);
+  EXPECT_EQ(out.rattlers(), 4);
+  EXPECT_EQ(out.solver_residual(), 1e-15);
+  EXPECT_EQ(out.wall_seconds(), 1.75) << "relaxation, assembly and solve";
 }
 
 TEST(JobParams, PackingKeyIgnoresTheShearButNotThePreparation) {
@@ -205,6 +229,7 @@ TEST(JobParams, PackingKeyIgnoresTheShearButNotThePreparation) {
   other_shear.trajectory_particles = {1, 2};
   other_shear.trajectory_samples_per_cycle = 7;
   other_shear.early_stop.enabled = true;
+  other_shear.linear_response = true;
   EXPECT_EQ(packing_key(base), packing_key(other_shear));
   // Every field the preparation reads (prepare_packing: size, density, seed, the contact law
   // and its coefficients, dt, the protocol), each changed alone, must change the key: a key

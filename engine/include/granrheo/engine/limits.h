@@ -50,6 +50,11 @@ inline constexpr double kMaxDt = 0.15;
 inline constexpr const char* kMaxDtReason =
     "above it the dashpots over-damp a small disk in one step, or its springs take under 10 "
     "steps per collision: limits.h";
+// Why the linear response (G'_0 from the stiffness matrix) needs contact_law "paper", in the
+// words of the engine's, the worker's and the server's messages.
+inline constexpr const char* kLinearResponseLawReason =
+    "the linear response models the paper's contact law only (the LAMMPS variant's sticking "
+    "stiffness is not modelled)";
 // The largest dt allowed with these coefficients (kMaxDt when any of them is not a finite
 // number >= 0: their own checks report that).
 inline double max_dt(double kn, double eta_n, double eta_t) {

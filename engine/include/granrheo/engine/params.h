@@ -83,6 +83,9 @@ struct Params {
   std::vector<int> trajectory_particles;
   int trajectory_samples_per_cycle = 200;
   EarlyStop early_stop;
+  // Compute G'_0 of the packing from its stiffness matrix before shearing
+  // (linear_response.h), so that G'/G'_0 can use the exact value (JobResult::linear_response).
+  bool linear_response = false;
   // Field by field (exact doubles): the translation tests compare whole parameter sets.
   bool operator==(const Params&) const = default;
 };

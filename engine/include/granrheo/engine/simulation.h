@@ -16,6 +16,7 @@
 #include <string_view>
 #include <vector>
 
+#include "granrheo/engine/linear_response.h"
 #include "granrheo/engine/packing.h"
 #include "granrheo/engine/params.h"
 #include "granrheo/engine/phase.h"
@@ -77,6 +78,8 @@ struct JobResult {
   double steps_per_second = 0.0;
   double dt_effective = 0.0;  // T / ceil(T / dt)
   std::vector<Trajectory> trajectories;
+  // Params::linear_response: G'_0 of the packing before the shear (no displacement field).
+  std::optional<LinearResponse> linear_response;
 };
 
 // classify_phase(dr_over_gamma0, diffusion) of the result (phase.h).
