@@ -2,7 +2,10 @@
 """G'_0 from the stiffness matrix against MD, and Fig. 8 of the paper (docs/linear-response.md).
 
   linear_response_study.py run GRANRHEO OUTDIR      # the runs, as JSON files in OUTDIR
-  linear_response_study.py report OUTDIR [PNG]      # markdown tables on stdout, the figure
+  linear_response_study.py report OUTDIR [PNG [G0_CSV]]
+        # markdown tables on stdout, the figure; G0_CSV: the reproduction's g0.csv
+        # (bench/reproduction/reproduce.py), whose G' at gamma0 = 1e-4 over its packings is drawn
+        # next to the linear response
 
 `run` performs, on engine-prepared packings (N = 1000, phi = 0.87):
   - MD comparison, seed 1, mu in {0, 0.1, 1}: `granrheo linear-response` (relaxed with the
@@ -79,7 +82,7 @@ def mean_se(values):
     return mean, math.sqrt(var / n)
 
 
-def report(outdir, png):
+def report(outdir, png, reproduction_csv=None):
     print("### MD G' (last cycle) against the linear response, seed 1\n")
     print("| mu | gamma0 | omega | cycles | MD G' | MD G'' | MD sliding contacts "
           "| G'_0 (damped MD) | gap | G'_0 (FIRE) | gap to FIRE | MD wall s |")
@@ -160,10 +163,19 @@ def report(outdir, png):
                     mfc="none", color="C0", ms=7, label="linear response, seeds 1, 2")
             ax.plot(md_x, md_y, "x", color="C3",
                     label=r"MD $G'$ ($\gamma_0=10^{-4}$, $\omega=10^{-3}$), seeds 1, 2")
+        if reproduction_csv:
+            import csv
+            with open(reproduction_csv, newline="") as f:
+                g0 = list(csv.DictReader(f))
+            ax.errorbar([float(r["mu"]) for r in g0], [float(r["estimate"]) for r in g0],
+                        yerr=[float(r["estimate_se"] or 0) for r in g0], fmt="s", ms=4,
+                        capsize=3, color="C2",
+                        label=rf"reproduction: MD $G'$ ($\gamma_0=10^{{-4}}$, "
+                              rf"$\omega=10^{{-2}}$), {g0[0]['samples']} packings")
         ax.set_xscale("log")
         ax.set_xlabel(r"$\mu$")
         ax.set_ylabel(r"$G'_0$ ($k_n$)")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6, loc="upper right")
         fig.tight_layout()
         fig.savefig(png)
 
@@ -171,7 +183,8 @@ def report(outdir, png):
 if __name__ == "__main__":
     if len(sys.argv) == 4 and sys.argv[1] == "run":
         run(sys.argv[2], sys.argv[3])
-    elif len(sys.argv) in (3, 4) and sys.argv[1] == "report":
-        report(sys.argv[2], sys.argv[3] if len(sys.argv) == 4 else None)
+    elif len(sys.argv) in (3, 4, 5) and sys.argv[1] == "report":
+        report(sys.argv[2], sys.argv[3] if len(sys.argv) >= 4 else None,
+               sys.argv[4] if len(sys.argv) == 5 else None)
     else:
         sys.exit(__doc__)
