@@ -86,9 +86,16 @@ ShearOutcome shear(const RunOptions& options, const engine::Params& params,
     // Stroboscopic frame: gamma(nT) = 0.
     if (frames) frames->write_frame(simulation.packing(), cycle.cycle * period, 0.0, cycle.cycle);
   };
+  // The bar's label changes once a cycle: built then, not at every report (with frames asked
+  // for, a report comes every step).
+  int labelled_cycle = -1;
+  std::string label;
   auto on_progress = [&](double fraction) {
-    bar.update(fraction * total_steps, "cycle " + std::to_string(simulation.cycles_done() + 1) +
-                                           "/" + std::to_string(params.cycles));
+    if (simulation.cycles_done() != labelled_cycle) {
+      labelled_cycle = simulation.cycles_done();
+      label = "cycle " + std::to_string(labelled_cycle + 1) + "/" + std::to_string(params.cycles);
+    }
+    bar.update(fraction * total_steps, label);
     if (!frames || frames_total == 0.0) return;
     const double reached = std::floor(fraction * frames_total);
     if (reached < next_frame) return;
