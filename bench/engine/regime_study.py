@@ -25,7 +25,7 @@ import accuracy_study as common
 REGIMES = [(0.1, 1e-2), (0.1, 4e-2), (0.01, 1e-2), (0.01, 4e-2), (1.0, 0.2), (0.1, 1e-4),
            (1.0, 1e-4)]
 # Cycles per omega at dt = 0.05: more where they are cheap, to see the start-up transient.
-OMEGA_CYCLES = {1e-2: 30, 3e-3: 10, 1e-3: 6, 3e-4: 4, 1e-4: 2}
+OMEGA_CYCLES = {1e-2: 30, 3e-3: 10, 1e-3: 6, 3e-4: 4, 1e-4: 2, 3e-5: 2, 1e-5: 2}
 # dt = 0.025 against 0.05, and independent packings (seeds), at one omega over the first
 # SHORT_CYCLES cycles; seed 1 at dt = 0.05 is the first SHORT_CYCLES of its omega run (the same
 # bits: a run is deterministic).
@@ -33,6 +33,7 @@ SHORT_OMEGA, SHORT_CYCLES = 1e-2, 15
 SEEDS = [1, 2, 3, 4]
 # The regimes still in their start-up transient after 30 cycles at omega = 1e-2: run longer there.
 LONG_REGIMES, LONG_CYCLES = [(0.1, 1e-2), (0.1, 4e-2)], 100
+SAME_CYCLE = 2  # the cycle every run has (the slowest omegas run 2)
 DT = 0.05
 FINE_DT = 0.025
 
@@ -228,6 +229,27 @@ def command_report(args):
                                for k in (10, 30, 50, 70, 100)))
         print("| " + " | ".join(cells) + " |")
     print()
+    # The slow runs have few cycles, so their late values are still in the start-up transient
+    # where the fast runs are not: the same cycle at every omega compares like with like.
+    print(f"### Cycle {SAME_CYCLE} at every omega\n")
+    print(f"G' / G'' of cycle {SAME_CYCLE} of each run (every run has it), so that the rate is "
+          "compared at an equal number of cycles; the last column is the change of G' / G'' "
+          "between the two slowest omegas.\n")
+    omegas = list(OMEGA_CYCLES)
+    print("| mu | gamma0 | " + " | ".join(f"omega {w:g}" for w in omegas) + " | last change |")
+    print("|---|---|" + "---|" * (len(omegas) + 1))
+    for mu, gamma0 in REGIMES:
+        found = [(w, load(mu, gamma0, w, DT, 1, c)) for w, c in OMEGA_CYCLES.items()]
+        cells = [f"{run['cycles'][SAME_CYCLE - 1]['storage_modulus']:.4g} / "
+                 f"{run['cycles'][SAME_CYCLE - 1]['loss_modulus']:.3g}" if run else "-"
+                 for _, run in found]
+        runs = [run["cycles"][SAME_CYCLE - 1] for _, run in found if run]
+        change = "-"
+        if len(runs) >= 2:
+            change = " / ".join(common.pct(common.relative(runs[-1][k], runs[-2][k]))
+                                for k in ("storage_modulus", "loss_modulus"))
+        print(f"| {mu:g} | {gamma0:g} | " + " | ".join(cells) + f" | {change} |")
+    print()
     print("### Overview\n")
     print("Per regime: the late values at the slowest omega run; the errors of the protocol (dt: "
           "0.05 against 0.025; omega: the two slowest runs) next to the sd between packings, "
@@ -255,7 +277,7 @@ def main():
     def add_arguments(parser):
         parser.add_argument("--N", type=int, default=1000)
         parser.add_argument("--slowest", type=float, default=3e-4,
-                            help="the smallest omega to run (from 1e-2, 3e-3, 1e-3, 3e-4, 1e-4)")
+                            help="the smallest omega to run (from 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5)")
         parser.add_argument("--regime", action="append", default=[], metavar="MU:GAMMA0",
                             help="run only these regimes (repeatable; default: all)")
 

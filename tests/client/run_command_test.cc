@@ -1,7 +1,8 @@
 // `granrheo run` as a subprocess: bad input exits 2 naming the flag, a blow-up exits 5 naming
-// the reason, --format json has the keys issue 2 lists, a packing written with --write-packing
-// and read back with --packing gives bit-identical results, and --trajectory writes extended
-// XYZ frames, saying so when it holds fewer inside the cycles than --frames-per-cycle asks.
+// the reason, --format json has the keys client/run_report.h lists, a packing written with
+// --write-packing and read back with --packing gives bit-identical results, and --trajectory
+// writes extended XYZ frames, saying so when it holds fewer inside the cycles than
+// --frames-per-cycle asks.
 // `granrheo linear-response` shares --packing and the preparation with it: the
 // same packing prepared or read back gives the same G'_0, a packing read back is relaxed (or,
 // with --no-relax, refused naming the reason), --format json has the documented keys, and

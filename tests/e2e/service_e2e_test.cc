@@ -1,4 +1,4 @@
-// The service end to end through real processes on loopback (issue 3 "Tests"): a sweep through
+// The service end to end through real processes on loopback: a sweep through
 // granrheo-server + two granrheo-worker + the granrheo CLI matches `granrheo run` bit for bit,
 // and stays right when a worker is killed, the server is killed, a lease expires under a
 // stopped worker, or a worker is told to stop.
