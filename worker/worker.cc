@@ -442,7 +442,8 @@ struct Worker::Impl {
                                          [&](const engine::PreparationProgress&) { keep_lease(); });
         },
         keep_lease);
-    return std::make_unique<engine::Simulation>(params, packing);
+    // keep_lease also through the linear response's relaxation, when the job asks for it.
+    return std::make_unique<engine::Simulation>(params, packing, keep_lease);
   }
 
   void run_leased_job(const v1::LeaseResponse& lease) {

@@ -267,6 +267,7 @@ Relaxed relax(const Params& params, const Packing& start, const LinearResponseOp
     dynamics.step(dt, 0.0, 0.0, 0.0, /*diagnostics=*/false);
     ++steps;
     check_divergence(dynamics, steps, "linear response relaxation", false);
+    if (options.on_progress && steps % kRelaxProgressInterval == 0) options.on_progress();
     if (!fire) continue;
     double power = 0.0, v2 = 0.0, f2 = 0.0;
     for (int k = 0; k < n; ++k) {

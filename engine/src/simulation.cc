@@ -233,7 +233,7 @@ struct Simulation::State {
                                                   : 0.0;
   }
 
-  void start(const Packing& packing);
+  void start(const Packing& packing, const std::function<void()>& on_setup_progress = {});
   // The unwrapped positions by id, as the MSD's reference (cycle n0).
   void capture_msd_reference() {
     const int n = dynamics.size();
@@ -250,7 +250,8 @@ struct Simulation::State {
   void update_result();
 };
 
-void Simulation::State::start(const Packing& packing) {
+void Simulation::State::start(const Packing& packing,
+                              const std::function<void()>& on_setup_progress) {
   if (packing.size() != params.n_particles) {
     throw EngineError(ErrorCode::kBadPacking, "packing has " + std::to_string(packing.size()) +
                                                   " particles but n_particles is " +
@@ -269,7 +270,11 @@ void Simulation::State::start(const Packing& packing) {
   result.dt_effective = dt;
   // G'_0 of the packing the shear starts from, before any shear (a packing slightly off balance
   // is relaxed on a copy first, as `granrheo linear-response` does).
-  if (params.linear_response) result.linear_response = linear_response(params, packing);
+  if (params.linear_response) {
+    LinearResponseOptions options;
+    options.on_progress = on_setup_progress;
+    result.linear_response = linear_response(params, packing, options);
+  }
   stored_energy_at_cycle_start = stored_energy();
   if (params.msd_reference_cycle == 0) capture_msd_reference();
   begin_cycle();
@@ -465,11 +470,12 @@ Verdict phase_verdict(const JobResult& result) {
 
 Simulation::Simulation() : state_(std::make_unique<State>()) {}
 
-Simulation::Simulation(const Params& params, const Packing& packing)
+Simulation::Simulation(const Params& params, const Packing& packing,
+                       const std::function<void()>& on_setup_progress)
     : state_(std::make_unique<State>()) {
   detail::throw_if_invalid(params);
   state_->params = params;
-  state_->start(packing);
+  state_->start(packing, on_setup_progress);
 }
 
 Simulation::Simulation(const Params& params, const Packing& packing, SkipValidationForTesting)

@@ -329,7 +329,14 @@ TEST(LinearResponseRelaxation, OffBalancePackingIsRelaxedOrRefused) {
     EXPECT_EQ(error.code(), ErrorCode::kBadPacking);
     EXPECT_NE(std::string(error.what()).find("not at mechanical equilibrium"), std::string::npos);
   }
-  const LinearResponse response = linear_response(params, packing);
+  // The relaxation reports its progress (a worker keeps its lease with it) about every
+  // kRelaxProgressInterval steps.
+  LinearResponseOptions counted;
+  int64_t calls = 0;
+  counted.on_progress = [&calls] { ++calls; };
+  const LinearResponse response = linear_response(params, packing, counted);
+  ASSERT_GE(response.relaxation.steps, kRelaxProgressInterval);
+  EXPECT_EQ(calls, response.relaxation.steps / kRelaxProgressInterval);
   EXPECT_TRUE(response.relaxation.ran);
   EXPECT_GT(response.relaxation.residual_before, 1e-6);
   EXPECT_LT(response.relaxation.residual_after, LinearResponseOptions{}.force_tolerance);

@@ -13,6 +13,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "granrheo/engine/packing.h"
@@ -37,7 +38,11 @@ struct LinearResponseOptions {
   int64_t max_relax_steps = 2'000'000;
   // Return the non-affine displacement field per unit strain.
   bool want_displacements = false;
+  // Called about every kRelaxProgressInterval steps of the relaxation (a worker keeps its
+  // lease with it); may throw to abandon the computation.
+  std::function<void()> on_progress;
 };
+inline constexpr int64_t kRelaxProgressInterval = 1024;
 
 struct RelaxationReport {
   bool ran = false;

@@ -97,7 +97,11 @@ struct SkipValidationForTesting {};
 class Simulation {
  public:
   // Starts a job at t = 0 from the given packing. Throws EngineError.
-  Simulation(const Params& params, const Packing& packing);
+  // With Params::linear_response the constructor computes G'_0 first (seconds at N = 1000);
+  // on_setup_progress is called about every 1024 steps of that relaxation and may throw to
+  // abandon the job.
+  Simulation(const Params& params, const Packing& packing,
+             const std::function<void()>& on_setup_progress = {});
   Simulation(const Params& params, const Packing& packing, SkipValidationForTesting);
   // Resumes from checkpoint(). Throws EngineError(kBadCheckpoint).
   static std::unique_ptr<Simulation> restore(std::string_view checkpoint);
