@@ -1,8 +1,11 @@
-// granrheo submit | status | watch | results | cycles | cancel: thin wrappers around one call
-// of SweepService each, printing tables for people (text) and for scripts (CSV, JSON).
+// granrheo submit | status | watch | results | cycles | trajectories | jobs | cancel: thin wrappers
+// around one call of SweepService each, printing tables for people (text) and for scripts (CSV,
+// JSON).
 #include "client/service_commands.h"
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <iostream>
@@ -292,6 +295,68 @@ void add_trajectories(CLI::App& app) {
   });
 }
 
+// A job state as the CLI writes it: "queued", "leased", "done", "failed", "cancelled".
+std::string job_state_text(v1::JobState state) {
+  std::string name = v1::JobState_Name(state);
+  std::transform(name.begin(), name.end(), name.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return name;
+}
+
+// One row per job of the sweep: grid point, sample and seed, state, attempts, the worker
+// holding it, cycles done of the total, the row's last change (UTC) and the last error.
+// Readable tables show omega and phi only where the jobs vary them.
+Table jobs_table(const v1::ListJobsResponse& response, bool readable) {
+  bool omega_varies = !readable, phi_varies = !readable;
+  for (const v1::JobInfo& job : response.jobs()) {
+    omega_varies |= job.omega() != response.jobs(0).omega();
+    phi_varies |= job.phi() != response.jobs(0).phi();
+  }
+  std::vector<std::string> columns{"job_id"};
+  if (omega_varies) columns.push_back("omega");
+  if (phi_varies) columns.push_back("phi");
+  for (const char* column : {"mu", "gamma0", "sample", "seed", "state", "attempts", "worker",
+                             "cycles_done", "cycles_total", "last_update", "error"}) {
+    columns.push_back(column);
+  }
+  Table table(columns);
+  for (const v1::JobInfo& job : response.jobs()) {
+    std::vector<std::string> cells{job.job_id()};
+    if (omega_varies) cells.push_back(format_number(job.omega(), readable));
+    if (phi_varies) cells.push_back(format_number(job.phi(), readable));
+    for (std::string& cell : std::vector<std::string>{
+             format_number(job.mu(), readable), format_number(job.gamma0(), readable),
+             std::to_string(job.sample()), std::to_string(job.seed()), job_state_text(job.state()),
+             std::to_string(job.attempts()), job.worker_id(), std::to_string(job.cycles_done()),
+             std::to_string(job.cycles_total()), format_utc_time(job.updated_unix_ms()),
+             common::escape_text(job.error())}) {
+      cells.push_back(std::move(cell));
+    }
+    table.add_row(std::move(cells));
+  }
+  return table;
+}
+
+void add_jobs(CLI::App& app) {
+  auto flags = std::make_shared<CommonFlags>();
+  CLI::App* command = app.add_subcommand(
+      "jobs",
+      "one row per job of a sweep: grid point, sample, state, attempts, the worker holding it, "
+      "cycles done, last update (UTC), error");
+  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
+  flags->connection.add_to(command);
+  add_format_option(command, &flags->format);
+  command->callback([flags] {
+    ServiceConnection connection(flags->connection);
+    v1::ListJobsRequest request;
+    request.set_sweep_id(flags->sweep_id);
+    v1::ListJobsResponse response;
+    check_rpc(connection.stub().ListJobs(connection.unary_context().get(), request, &response),
+              "jobs " + flags->sweep_id);
+    write_table(jobs_table(response, flags->format == OutputFormat::kTable), flags->format);
+  });
+}
+
 void add_cancel(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   CLI::App* command = app.add_subcommand("cancel", "cancel a sweep's queued and running jobs");
@@ -494,6 +559,7 @@ void add_service_commands(CLI::App& app) {
   add_results(app);
   add_cycles(app);
   add_trajectories(app);
+  add_jobs(app);
   add_cancel(app);
   add_local_command(app);
 }

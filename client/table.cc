@@ -4,6 +4,7 @@
 #include <charconv>
 #include <cstdint>
 #include <cstdio>
+#include <ctime>
 #include <nlohmann/json.hpp>
 #include <ostream>
 #include <stdexcept>
@@ -133,6 +134,19 @@ std::string format_exact(double value) { return common::shortest_round_trip(valu
 std::string format_readable(double value, int significant) {
   char buffer[64];
   std::snprintf(buffer, sizeof buffer, "%.*g", significant, value);
+  return buffer;
+}
+
+std::string format_utc_time(int64_t unix_ms) {
+  if (unix_ms == 0) return "";
+  const int64_t seconds = unix_ms >= 0 ? unix_ms / 1000 : (unix_ms - 999) / 1000;
+  const std::time_t time = static_cast<std::time_t>(seconds);
+  std::tm utc{};
+  if (!gmtime_r(&time, &utc)) return "";
+  char buffer[64];
+  const size_t length = std::strftime(buffer, sizeof buffer, "%Y-%m-%dT%H:%M:%S", &utc);
+  std::snprintf(buffer + length, sizeof buffer - length, ".%03dZ",
+                static_cast<int>(unix_ms - seconds * 1000));
   return buffer;
 }
 

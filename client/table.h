@@ -2,6 +2,7 @@
 // aligned, a header rule), as CSV (RFC 4180 quoting), or as a JSON array of objects.
 #pragma once
 
+#include <cstdint>
 #include <iosfwd>
 #include <string>
 #include <vector>
@@ -34,5 +35,8 @@ class Table {
 std::string format_exact(double value);
 // A readable fixed number of significant digits, for text tables.
 std::string format_readable(double value, int significant = 5);
+// UTC ISO-8601 with milliseconds ("2026-12-16T20:37:22.123Z") of a Unix time in ms; "" for 0
+// (no time stored).
+std::string format_utc_time(int64_t unix_ms);
 
 }  // namespace granrheo::client

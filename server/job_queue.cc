@@ -417,6 +417,35 @@ v1::TrajectoriesResponse JobQueue::trajectories(const v1::TrajectoriesRequest& r
   return response;
 }
 
+v1::ListJobsResponse JobQueue::list_jobs(const std::string& sweep_id) {
+  std::lock_guard lock(mutex_);
+  const auto sweep = store_.find_sweep(sweep_id);
+  if (!sweep) throw QueueError(QueueError::Code::kNotFound, "no sweep '" + sweep_id + "'");
+  v1::ListJobsResponse response;
+  response.set_sweep_id(sweep->id);
+  for (const ListedJob& listed : store_.list_sweep_jobs(sweep->id)) {
+    const SweepJob& entry = listed.entry;
+    v1::JobInfo& info = *response.add_jobs();
+    info.set_job_id(std::to_string(entry.job.id));
+    info.set_omega(entry.omega);
+    info.set_phi(entry.phi);
+    info.set_mu(entry.mu);
+    info.set_gamma0(entry.gamma0);
+    info.set_sample(entry.sample);
+    info.set_seed(listed.seed);
+    // The sweep's own view, as sweep_counts() counts it.
+    info.set_state(sweep->cancelled && !terminal(entry.job.state) ? v1::CANCELLED
+                                                                  : entry.job.state);
+    info.set_attempts(entry.job.attempts);
+    if (entry.job.state == v1::LEASED) info.set_worker_id(entry.job.lease_owner);
+    info.set_cycles_done(entry.job.cycles_done);  // fewer than cycles_total when stopped early
+    info.set_cycles_total(entry.job.cycles_total);
+    info.set_updated_unix_ms(listed.updated_unix_ms);
+    info.set_error(entry.job.last_error);
+  }
+  return response;
+}
+
 void JobQueue::expire_locked(JobRow& job, int64_t now) {
   const std::string owner = job.lease_owner;
   const bool reported = job.lease_reported;

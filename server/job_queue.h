@@ -73,6 +73,9 @@ class JobQueue {
   v1::ResultsResponse results(const std::string& sweep_id);
   v1::CyclesResponse cycles(const v1::CyclesRequest& request);
   v1::TrajectoriesResponse trajectories(const v1::TrajectoriesRequest& request);
+  // The sweep's jobs, each with its grid point, state as the sweep counts it, attempts, lease
+  // holder, progress and last error; from the job rows alone, no cycle is read.
+  v1::ListJobsResponse list_jobs(const std::string& sweep_id);
 
   // The next queued job (expired leases are requeued first), with its latest checkpoint when
   // the lease message can carry it. Throws kResourceExhausted when `worker_id` already holds

@@ -188,6 +188,16 @@ grpc::Status SweepServiceImpl::Trajectories(grpc::ServerContext* context,
   return guarded("Trajectories", [&] { *response = queue_.trajectories(*request); });
 }
 
+grpc::Status SweepServiceImpl::ListJobs(grpc::ServerContext* context,
+                                        const v1::ListJobsRequest* request,
+                                        v1::ListJobsResponse* response) {
+  if (auto status = auth_.check(*context, Role::kClient); !status.ok()) return status;
+  if (auto errors = check_sweep_request(*request, request->sweep_id()); !errors.empty()) {
+    return invalid(errors);
+  }
+  return guarded("ListJobs", [&] { *response = queue_.list_jobs(request->sweep_id()); });
+}
+
 grpc::Status WorkerServiceImpl::Lease(grpc::ServerContext* context, const v1::LeaseRequest* request,
                                       v1::LeaseResponse* response) {
   if (auto status = auth_.check(*context, Role::kWorker); !status.ok()) return status;

@@ -39,6 +39,8 @@ class SweepServiceImpl final : public v1::SweepService::Service {
                       v1::CyclesResponse* response) override;
   grpc::Status Trajectories(grpc::ServerContext* context, const v1::TrajectoriesRequest* request,
                             v1::TrajectoriesResponse* response) override;
+  grpc::Status ListJobs(grpc::ServerContext* context, const v1::ListJobsRequest* request,
+                        v1::ListJobsResponse* response) override;
 
  private:
   JobQueue& queue_;

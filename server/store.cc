@@ -511,6 +511,25 @@ std::vector<SweepJob> Store::sweep_jobs(const std::string& sweep_id) {
   return jobs;
 }
 
+std::vector<ListedJob> Store::list_sweep_jobs(const std::string& sweep_id) {
+  static const std::string sql = std::string("SELECT ") + kJobColumns + kSweepJobColumns +
+                                 ", j.seed, j.updated_unix_ms FROM sweep_jobs s "
+                                 "JOIN jobs j ON j.id = s.job_id WHERE s.sweep_id = ? "
+                                 "ORDER BY j.id";
+  auto q = query(sql.c_str());
+  q->bind(1, sweep_id);
+  std::vector<ListedJob> jobs;
+  while (q->step()) {
+    ListedJob job;
+    job.entry = read_sweep_job(q.row());
+    // Stored as its signed 64-bit bit pattern (insert_job).
+    job.seed = static_cast<uint64_t>(q->column_int64(kJobColumnCount + 5));
+    job.updated_unix_ms = q->column_int64(kJobColumnCount + 6);
+    jobs.push_back(std::move(job));
+  }
+  return jobs;
+}
+
 SweepJob Store::read_sweep_job(sqlite::Statement& row) {
   SweepJob job;
   job.job = read_job(row, 0);

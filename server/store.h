@@ -72,6 +72,13 @@ struct SweepJob {
   double phi = 0;
 };
 
+// A job of a sweep with what a listing of the sweep's jobs shows besides its queue state.
+struct ListedJob {
+  SweepJob entry;
+  uint64_t seed = 0;
+  int64_t updated_unix_ms = 0;  // the row's last change (jobs.updated_unix_ms)
+};
+
 // A sweep's jobs in one state, as the sweep sees them.
 struct StateCount {
   v1::JobState state = v1::QUEUED;
@@ -133,6 +140,9 @@ class Store {
   void link_sweep_job(const std::string& sweep_id, int64_t job_id, const GridPoint& point,
                       int sample);
   std::vector<SweepJob> sweep_jobs(const std::string& sweep_id);
+  // The sweep's jobs in job id order with their seeds and last change, from the jobs and
+  // sweep_jobs tables alone.
+  std::vector<ListedJob> list_sweep_jobs(const std::string& sweep_id);
   // Jobs of the sweep counted by state, in one aggregate query.
   std::vector<StateCount> sweep_counts(const std::string& sweep_id);
   // The last errors of up to `limit` failed jobs of the sweep, each prefixed with its grid

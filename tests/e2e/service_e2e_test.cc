@@ -395,5 +395,72 @@ TEST_F(ServiceEndToEnd, TrajectoriesAndThePhaseOfAShortRunReachTheCli) {
   EXPECT_EQ(data_lines, 2) << table.out;
 }
 
+// `granrheo jobs`: one row per job with its grid point, sample, seed, state, attempts, the
+// worker holding it (its --worker-id), cycles done, last update in UTC ISO-8601 and error, in
+// JSON (integers as integers), CSV and the table.
+TEST_F(ServiceEndToEnd, JobsListsEachJobWithItsStateWorkerAndProgress) {
+  start_server();
+  const std::string sweep =
+      submit(concat({"--mu", "0.5", "--gamma0", "0.01,0.02", "--cycles", "2"}, kSlowProtocol));
+  const auto jobs_json = [&] {
+    const CommandResult result = cli({"jobs", sweep, "--format", "json"});
+    EXPECT_EQ(result.exit_code, 0) << result.err;
+    return result.exit_code == 0 ? json::parse(result.out) : json::array();
+  };
+  json queued = jobs_json();
+  ASSERT_EQ(queued.size(), 2u) << queued.dump();
+  for (const json& job : queued) {
+    EXPECT_EQ(job["state"], "queued") << job.dump();
+    EXPECT_TRUE(job["worker"].is_null()) << job.dump();
+    EXPECT_EQ(job["attempts"], 0);
+    EXPECT_EQ(job["cycles_done"], 0);
+    EXPECT_EQ(job["cycles_total"], 2);
+  }
+  EXPECT_EQ(queued[0]["gamma0"], 0.01);
+  EXPECT_EQ(queued[1]["gamma0"], 0.02);
+
+  start_worker("w1");
+  json running;
+  ASSERT_TRUE(wait_until(
+      [&] {
+        running = jobs_json();
+        return running.size() == 2u && running[0]["state"] == "leased";
+      },
+      seconds(60)))
+      << running.dump();
+  EXPECT_EQ(running[0]["worker"], "w1");
+  EXPECT_EQ(running[0]["attempts"], 1);
+  EXPECT_EQ(running[1]["state"], "queued") << "one job at a time";
+
+  watch_to_the_end(sweep);
+  const json done = jobs_json();
+  ASSERT_EQ(done.size(), 2u);
+  for (const json& job : done) {
+    SCOPED_TRACE(job.dump());
+    EXPECT_EQ(job["state"], "done");
+    EXPECT_TRUE(job["worker"].is_null());
+    EXPECT_EQ(job["attempts"], 1);
+    EXPECT_EQ(job["cycles_done"], 2);
+    EXPECT_TRUE(job["cycles_done"].is_number_integer());
+    EXPECT_EQ(job["mu"], 0.5);
+    EXPECT_EQ(job["sample"], 0);
+    EXPECT_EQ(job["seed"], 1);
+    EXPECT_TRUE(job["error"].is_null());
+    EXPECT_TRUE(std::regex_match(job["last_update"].get<std::string>(),
+                                 std::regex(R"(20\d\d-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3}Z)")));
+  }
+  const CommandResult csv = cli({"jobs", sweep, "--format", "csv"});
+  ASSERT_EQ(csv.exit_code, 0) << csv.err;
+  EXPECT_EQ(csv.out.rfind("job_id,omega,phi,mu,gamma0,sample,seed,state,attempts,worker,"
+                          "cycles_done,cycles_total,last_update,error\n",
+                          0),
+            0u)
+      << csv.out;
+  const CommandResult table = cli({"jobs", sweep});
+  ASSERT_EQ(table.exit_code, 0) << table.err;
+  EXPECT_NE(table.out.find("done"), std::string::npos) << table.out;
+  EXPECT_EQ(table.out.find("omega"), std::string::npos) << "one omega: no column\n" << table.out;
+}
+
 }  // namespace
 }  // namespace granrheo::e2e

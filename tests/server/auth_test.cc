@@ -65,6 +65,8 @@ std::vector<Call> every_call() {
       {"Cycles", Role::kClient, sweep(unary<v1::CyclesRequest, v1::CyclesResponse>(&S::Cycles))},
       {"Trajectories", Role::kClient,
        sweep(unary<v1::TrajectoriesRequest, v1::TrajectoriesResponse>(&S::Trajectories))},
+      {"ListJobs", Role::kClient,
+       sweep(unary<v1::ListJobsRequest, v1::ListJobsResponse>(&S::ListJobs))},
       {"Lease", Role::kWorker, worker(unary<v1::LeaseRequest, v1::LeaseResponse>(&W::Lease))},
       {"Report", Role::kWorker,
        [](S&, W& w, const std::string& token) {

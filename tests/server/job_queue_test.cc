@@ -425,6 +425,70 @@ TEST_F(JobQueueTest, ResubmittingACancelledJobQueuesItAgain) {
   EXPECT_TRUE(queue_.lease("w").has_job());
 }
 
+// ListJobs: one entry per job in job id order with its grid point, sample, seed, state,
+// attempts, the lease holder (only while leased), cycles done, last change and last error.
+TEST_F(JobQueueTest, ListJobsShowsEachJobsStateHolderProgressAndError) {
+  const auto sweep = queue_.submit(small_sweep({0.1, 0.2}, {0.01}, 2, 3)).sweep_id;
+  const int64_t submitted = now_ms_;
+  const auto first = queue_.lease("w1");
+  advance_seconds(2);
+  queue_.report(cycle_report(first, 1));
+  queue_.report(cycle_report(first, 2));
+  const int64_t reported = now_ms_;
+  advance_seconds(1);
+  const auto second = queue_.lease("w2");
+  queue_.report(failure_report(second, "diverged at cycle 1"));
+  const auto third = queue_.lease("w3");
+  testing::report_all_cycles_and_finish(queue_, third, 1.0);
+
+  const v1::ListJobsResponse listed = queue_.list_jobs(sweep);
+  EXPECT_EQ(listed.sweep_id(), sweep);
+  ASSERT_EQ(listed.jobs_size(), 4);
+  // Jobs expand mu-major, then gamma0, then sample (seeds 1, 2).
+  const double mus[] = {0.1, 0.1, 0.2, 0.2};
+  for (int i = 0; i < 4; ++i) {
+    const v1::JobInfo& job = listed.jobs(i);
+    SCOPED_TRACE(i);
+    EXPECT_EQ(job.mu(), mus[i]);
+    EXPECT_EQ(job.gamma0(), 0.01);
+    EXPECT_EQ(job.sample(), i % 2);
+    EXPECT_EQ(job.seed(), static_cast<uint64_t>(1 + i % 2));
+    EXPECT_EQ(job.phi(), 0.87);
+    EXPECT_EQ(job.cycles_total(), 3);
+  }
+  EXPECT_EQ(listed.jobs(0).job_id(), first.job_id());
+  EXPECT_EQ(listed.jobs(0).state(), v1::LEASED);
+  EXPECT_EQ(listed.jobs(0).worker_id(), "w1");
+  EXPECT_EQ(listed.jobs(0).attempts(), 1);
+  EXPECT_EQ(listed.jobs(0).cycles_done(), 2);
+  EXPECT_EQ(listed.jobs(0).updated_unix_ms(), reported);
+  EXPECT_EQ(listed.jobs(1).state(), v1::FAILED);
+  EXPECT_EQ(listed.jobs(1).worker_id(), "") << "no lease is held after a failure";
+  EXPECT_EQ(listed.jobs(1).error(), "diverged: diverged at cycle 1");
+  EXPECT_EQ(listed.jobs(2).state(), v1::DONE);
+  EXPECT_EQ(listed.jobs(2).cycles_done(), 3);
+  EXPECT_EQ(listed.jobs(3).state(), v1::QUEUED);
+  EXPECT_EQ(listed.jobs(3).attempts(), 0);
+  EXPECT_EQ(listed.jobs(3).cycles_done(), 0);
+  EXPECT_EQ(listed.jobs(3).updated_unix_ms(), submitted);
+}
+
+// A cancelled sweep lists its unfinished jobs as cancelled (as its status counts them), even
+// a job that a sweep sharing it keeps queued.
+TEST_F(JobQueueTest, ListJobsOfACancelledSweepShowsItsUnfinishedJobsCancelled) {
+  const auto first = queue_.submit(small_sweep({0.1, 0.2}, {0.01}, 1)).sweep_id;
+  const auto second = queue_.submit(small_sweep({0.2}, {0.01}, 1)).sweep_id;
+  queue_.cancel(first);
+  const v1::ListJobsResponse cancelled = queue_.list_jobs(first);
+  ASSERT_EQ(cancelled.jobs_size(), 2);
+  EXPECT_EQ(cancelled.jobs(0).state(), v1::CANCELLED);
+  EXPECT_EQ(cancelled.jobs(1).state(), v1::CANCELLED);
+  const v1::ListJobsResponse live = queue_.list_jobs(second);
+  ASSERT_EQ(live.jobs_size(), 1);
+  EXPECT_EQ(live.jobs(0).state(), v1::QUEUED);
+  EXPECT_EQ(live.jobs(0).job_id(), cancelled.jobs(1).job_id()) << "one shared job";
+}
+
 TEST_F(JobQueueTest, CycleOutsideTheJobIsInvalid) {
   queue_.submit(small_sweep({0.1}, {0.01}, 1, 3));
   const auto lease = queue_.lease("w");
@@ -444,6 +508,7 @@ TEST_F(JobQueueTest, UnknownSweepsAndJobsAreNotFound) {
   };
   expect_not_found([&] { queue_.status("nope"); });
   expect_not_found([&] { queue_.cancel("nope"); });
+  expect_not_found([&] { queue_.list_jobs("nope"); });
   v1::JobReport report;
   report.set_job_id("12345");
   report.set_lease_id("x");
