@@ -120,6 +120,17 @@ struct CommonFlags {
   double idle_warning_seconds = 60.0;
 };
 
+// The SWEEP argument: the server resolves a sweep's id, a unique prefix of it, or its name
+// (JobQueue::resolve_sweep_locked), so every command takes all three.
+void add_sweep_argument(CLI::App* command, CommonFlags* flags, bool required = true) {
+  CLI::Option* option =
+      command->add_option("sweep", flags->sweep_id,
+                          required ? "sweep id, a unique prefix of it, or the sweep's --name"
+                                   : "sweep id, a unique prefix of it, or the sweep's --name "
+                                     "(default: all sweeps)");
+  if (required) option->required();
+}
+
 void add_submit(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   auto sweep = std::make_shared<SweepFlags>();
@@ -144,7 +155,7 @@ void add_status(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   CLI::App* command = app.add_subcommand(
       "status", "list sweeps, or one sweep's jobs by state, cycles done and ETA");
-  command->add_option("sweep", flags->sweep_id, "sweep id (default: all sweeps)");
+  add_sweep_argument(command, flags.get(), /*required=*/false);
   flags->connection.add_to(command);
   add_format_option(command, &flags->format);
   command->callback([flags] {
@@ -175,7 +186,7 @@ void add_watch(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   CLI::App* command = app.add_subcommand(
       "watch", "show a sweep's progress until it ends (exit 0: all done, 5: a job failed)");
-  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
+  add_sweep_argument(command, flags.get());
   command
       ->add_option("--idle-warning-seconds", flags->idle_warning_seconds,
                    "say so when jobs have waited this long with none leased (no worker)")
@@ -199,7 +210,7 @@ void add_results(CLI::App& app) {
   CLI::App* command = app.add_subcommand(
       "results",
       "one row per (omega, phi, mu, gamma0): G', G'', A/(gamma0 d0)^2 with standard errors");
-  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
+  add_sweep_argument(command, flags.get());
   flags->connection.add_to(command);
   add_format_option(command, &flags->format);
   command->callback([flags] {
@@ -219,7 +230,7 @@ void add_results(CLI::App& app) {
 
 // The sweep and the grid point of one of its jobs, and the connection (cycles, trajectories).
 void add_job_options(CLI::App* command, CommonFlags* flags) {
-  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
+  add_sweep_argument(command, flags);
   command->add_option("--mu", flags->mu, "the job's mu")->required();
   command->add_option("--gamma0", flags->gamma0, "the job's gamma0")->required();
   command->add_option("--omega", flags->omega,
@@ -343,7 +354,7 @@ void add_jobs(CLI::App& app) {
       "jobs",
       "one row per job of a sweep: grid point, sample, state, attempts, the worker holding it, "
       "cycles done, last update (UTC), error");
-  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
+  add_sweep_argument(command, flags.get());
   flags->connection.add_to(command);
   add_format_option(command, &flags->format);
   command->callback([flags] {
@@ -360,7 +371,7 @@ void add_jobs(CLI::App& app) {
 void add_cancel(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   CLI::App* command = app.add_subcommand("cancel", "cancel a sweep's queued and running jobs");
-  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
+  add_sweep_argument(command, flags.get());
   flags->connection.add_to(command);
   command->callback([flags] {
     ServiceConnection connection(flags->connection);

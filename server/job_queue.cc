@@ -293,11 +293,31 @@ v1::SweepStatus JobQueue::status_locked(const SweepRow& sweep, int64_t now) {
   return status;
 }
 
+SweepRow JobQueue::resolve_sweep_locked(const std::string& reference) {
+  std::vector<SweepRow> candidates = store_.find_sweeps_by_reference(reference);
+  for (SweepRow& sweep : candidates) {
+    if (sweep.id == reference) return std::move(sweep);  // an id wins over names and prefixes
+  }
+  const std::string quoted = "'" + common::escape_text(reference) + "'";
+  if (candidates.empty()) {
+    throw QueueError(QueueError::Code::kNotFound,
+                     "no sweep " + quoted + " (no sweep has that id, name or id prefix)");
+  }
+  if (candidates.size() == 1) return std::move(candidates.front());
+  std::string listed;
+  for (const SweepRow& sweep : candidates) {
+    listed += (listed.empty() ? "" : ", ") + sweep.id + " (name '" +
+              common::escape_text(sweep.name) + "')";
+  }
+  throw refused("sweep_id: " + quoted + " is ambiguous: it is the name or an id prefix of " +
+                std::to_string(candidates.size()) + " sweeps: " + listed +
+                "; give the full id or a longer prefix");
+}
+
 v1::SweepStatus JobQueue::status(const std::string& sweep_id) {
   std::lock_guard lock(mutex_);
-  const auto sweep = store_.find_sweep(sweep_id);
-  if (!sweep) throw QueueError(QueueError::Code::kNotFound, "no sweep '" + sweep_id + "'");
-  return status_locked(*sweep, clock_());
+  const SweepRow sweep = resolve_sweep_locked(sweep_id);
+  return status_locked(sweep, clock_());
 }
 
 std::vector<v1::SweepStatus> JobQueue::list() {
@@ -316,12 +336,11 @@ int JobQueue::cancel(const std::string& sweep_id) {
 
 int JobQueue::cancel_locked(const std::string& sweep_id) {
   const int64_t now = clock_();
-  const auto sweep = store_.find_sweep(sweep_id);
-  if (!sweep) throw QueueError(QueueError::Code::kNotFound, "no sweep '" + sweep_id + "'");
-  if (sweep->cancelled) return 0;
-  store_.set_sweep_cancelled(sweep_id);
+  const SweepRow sweep = resolve_sweep_locked(sweep_id);
+  if (sweep.cancelled) return 0;
+  store_.set_sweep_cancelled(sweep.id);
   int cancelled = 0;
-  for (SweepJob& entry : store_.sweep_jobs(sweep_id)) {
+  for (SweepJob& entry : store_.sweep_jobs(sweep.id)) {
     JobRow& job = entry.job;
     if (terminal(job.state)) continue;
     if (auto live = store_.live_priority(job.id)) {
@@ -338,35 +357,31 @@ int JobQueue::cancel_locked(const std::string& sweep_id) {
 
 v1::ResultsResponse JobQueue::results(const std::string& sweep_id) {
   std::lock_guard lock(mutex_);
-  const auto sweep = store_.find_sweep(sweep_id);
-  if (!sweep) throw QueueError(QueueError::Code::kNotFound, "no sweep '" + sweep_id + "'");
+  const SweepRow sweep = resolve_sweep_locked(sweep_id);
   std::vector<SampleOutcome> outcomes;
-  for (const SweepJob& entry : store_.sweep_jobs(sweep_id)) {
+  for (const SweepJob& entry : store_.sweep_jobs(sweep.id)) {
     SampleOutcome outcome{entry.mu,     entry.gamma0, entry.sample, entry.job.state,
                           std::nullopt, entry.omega,  entry.phi};
     if (entry.job.state == v1::DONE) outcome.summary = store_.result(entry.job.id);
     outcomes.push_back(std::move(outcome));
   }
   v1::ResultsResponse response;
-  response.set_sweep_id(sweep_id);
-  for (v1::ResultRow& row : aggregate_results(sweep->spec, outcomes)) {
+  response.set_sweep_id(sweep.id);
+  for (v1::ResultRow& row : aggregate_results(sweep.spec, outcomes)) {
     *response.add_rows() = std::move(row);
   }
-  response.set_complete(status_locked(*sweep, clock_()).finished());
+  response.set_complete(status_locked(sweep, clock_()).finished());
   return response;
 }
 
 template <typename Request>
 SweepJob JobQueue::find_sweep_job_locked(const Request& request) {
-  const auto sweep = store_.find_sweep(request.sweep_id());
-  if (!sweep) {
-    throw QueueError(QueueError::Code::kNotFound, "no sweep '" + request.sweep_id() + "'");
-  }
+  const SweepRow sweep = resolve_sweep_locked(request.sweep_id());
   const auto given = [](bool has, double value) {
     return has ? std::optional<double>(value) : std::nullopt;
   };
   const std::vector<SweepJob> entries = store_.find_sweep_jobs(
-      request.sweep_id(), request.mu(), request.gamma0(), request.sample(),
+      sweep.id, request.mu(), request.gamma0(), request.sample(),
       given(request.has_omega(), request.omega()), given(request.has_phi(), request.phi()));
   const auto g = [](double value) {
     char text[32];
@@ -387,7 +402,7 @@ SweepJob JobQueue::find_sweep_job_locked(const Request& request) {
     });
     const char* field = omegas_differ ? "omega" : "phi";
     std::string values;
-    for (double value : omegas_differ ? sweep_omegas(sweep->spec) : sweep_phis(sweep->spec)) {
+    for (double value : omegas_differ ? sweep_omegas(sweep.spec) : sweep_phis(sweep.spec)) {
       values += (values.empty() ? "" : ", ") + g(value);
     }
     throw refused(std::string(field) + ": is required: the sweep has " +
@@ -419,11 +434,10 @@ v1::TrajectoriesResponse JobQueue::trajectories(const v1::TrajectoriesRequest& r
 
 v1::ListJobsResponse JobQueue::list_jobs(const std::string& sweep_id) {
   std::lock_guard lock(mutex_);
-  const auto sweep = store_.find_sweep(sweep_id);
-  if (!sweep) throw QueueError(QueueError::Code::kNotFound, "no sweep '" + sweep_id + "'");
+  const SweepRow sweep = resolve_sweep_locked(sweep_id);
   v1::ListJobsResponse response;
-  response.set_sweep_id(sweep->id);
-  for (const ListedJob& listed : store_.list_sweep_jobs(sweep->id)) {
+  response.set_sweep_id(sweep.id);
+  for (const ListedJob& listed : store_.list_sweep_jobs(sweep.id)) {
     const SweepJob& entry = listed.entry;
     v1::JobInfo& info = *response.add_jobs();
     info.set_job_id(std::to_string(entry.job.id));
@@ -434,8 +448,7 @@ v1::ListJobsResponse JobQueue::list_jobs(const std::string& sweep_id) {
     info.set_sample(entry.sample);
     info.set_seed(listed.seed);
     // The sweep's own view, as sweep_counts() counts it.
-    info.set_state(sweep->cancelled && !terminal(entry.job.state) ? v1::CANCELLED
-                                                                  : entry.job.state);
+    info.set_state(sweep.cancelled && !terminal(entry.job.state) ? v1::CANCELLED : entry.job.state);
     info.set_attempts(entry.job.attempts);
     if (entry.job.state == v1::LEASED) info.set_worker_id(entry.job.lease_owner);
     info.set_cycles_done(entry.job.cycles_done);  // fewer than cycles_total when stopped early

@@ -66,7 +66,10 @@ class JobQueue {
   // REQUIRES: spec passed validate_submit(). Jobs identical to existing ones are shared; a
   // shared job that had failed or been cancelled is queued again.
   SubmitOutcome submit(const v1::SweepSpec& spec);
-  v1::SweepStatus status(const std::string& sweep_id);  // throws kNotFound
+  // Every call below that takes a sweep_id takes a sweep reference: the sweep's id, its name
+  // or a prefix of its id, resolved by resolve_sweep_locked(). An unknown one throws
+  // kNotFound, an ambiguous one kInvalidArgument naming the candidates.
+  v1::SweepStatus status(const std::string& sweep_id);
   std::vector<v1::SweepStatus> list();
   // Cancels the sweep's unfinished jobs that no other live sweep holds; returns how many.
   int cancel(const std::string& sweep_id);
@@ -117,6 +120,9 @@ class JobQueue {
   std::variant<v1::ReportAck, QueueError> report_locked(int64_t job_id,
                                                         const v1::JobReport& report);
   v1::SweepStatus status_locked(const SweepRow& sweep, int64_t now);
+  // The one sweep `reference` names: the sweep with that id, else the one sweep with that
+  // name or id prefix.
+  SweepRow resolve_sweep_locked(const std::string& reference);
   // Requeues or fails one expired lease. REQUIRES: inside a transaction.
   void expire_locked(JobRow& job, int64_t now);
   // Expires every lease due at `now`; returns how many.

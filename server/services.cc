@@ -46,12 +46,12 @@ grpc::Status invalid(const std::vector<FieldError>& errors) {
   return {grpc::StatusCode::INVALID_ARGUMENT, describe(errors)};
 }
 
-// Unknown fields and the sweep id of a read request.
+// Unknown fields and the sweep reference (id, id prefix or name) of a read request.
 std::vector<FieldError> check_sweep_request(const google::protobuf::Message& request,
                                             const std::string& sweep_id) {
   std::vector<FieldError> errors;
   find_unknown_fields(request, "", &errors);
-  check_id("sweep_id", sweep_id, &errors);
+  check_sweep_reference("sweep_id", sweep_id, &errors);
   return errors;
 }
 
@@ -123,14 +123,17 @@ grpc::Status SweepServiceImpl::Watch(grpc::ServerContext* context, const v1::Wat
   } release{watch_streams_};
   constexpr auto kMinInterval = std::chrono::milliseconds(200);
   constexpr auto kMaxInterval = std::chrono::seconds(1);
+  // A name or prefix is resolved once: the stream follows that sweep even if a later one
+  // takes the same name.
+  std::string sweep_id = request->sweep_id();
   while (true) {
     // The version is read before the status, so a change made while it is computed still
     // wakes the next wait.
     const uint64_t seen = queue_.version();
     v1::SweepStatus sweep;
-    const grpc::Status status =
-        guarded("Watch", [&] { sweep = queue_.status(request->sweep_id()); });
+    const grpc::Status status = guarded("Watch", [&] { sweep = queue_.status(sweep_id); });
     if (!status.ok()) return status;
+    sweep_id = sweep.sweep_id();
     if (!writer->Write(sweep) || sweep.finished()) return grpc::Status::OK;
     const auto sent = std::chrono::steady_clock::now();
     queue_.wait_for_change(seen, kMaxInterval);

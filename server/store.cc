@@ -352,6 +352,17 @@ std::optional<SweepRow> Store::find_sweep(const std::string& id) {
   return read_sweep(q.row());
 }
 
+std::vector<SweepRow> Store::find_sweeps_by_reference(const std::string& reference) {
+  auto q = query(
+      "SELECT id, name, priority, state, created_unix_ms, spec_json FROM sweeps "
+      "WHERE id = ?1 OR name = ?1 OR substr(id, 1, length(?1)) = ?1 "
+      "ORDER BY created_unix_ms, id");
+  q->bind(1, reference);
+  std::vector<SweepRow> sweeps;
+  while (q->step()) sweeps.push_back(read_sweep(q.row()));
+  return sweeps;
+}
+
 std::vector<SweepRow> Store::list_sweeps() {
   auto q = query(
       "SELECT id, name, priority, state, created_unix_ms, spec_json FROM sweeps "

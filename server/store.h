@@ -120,6 +120,9 @@ class Store {
 
   void insert_sweep(const SweepRow& sweep);
   std::optional<SweepRow> find_sweep(const std::string& id);
+  // The sweeps whose id is `reference`, or whose name is, or whose id starts with it, oldest
+  // first.
+  std::vector<SweepRow> find_sweeps_by_reference(const std::string& reference);
   std::vector<SweepRow> list_sweeps();
   void set_sweep_cancelled(const std::string& id);
 

@@ -383,6 +383,17 @@ void check_id(const std::string& field, const std::string& id, std::vector<Field
   }
 }
 
+void check_sweep_reference(const std::string& field, const std::string& reference,
+                           std::vector<FieldError>* errors) {
+  if (common::id_problem(reference).empty()) return;
+  if (reference.empty()) {
+    errors->push_back({field, "is required (a sweep id, an id prefix or a sweep name)"});
+  } else if (const std::string problem = common::text_problem(reference, kMaxNameLength);
+             !problem.empty()) {
+    errors->push_back({field, "is neither a sweep id nor a sweep name: " + problem});
+  }
+}
+
 std::vector<FieldError> validate_report(const v1::JobReport& report) {
   std::vector<FieldError> errors;
   find_unknown_fields(report, "report", &errors);

@@ -42,6 +42,9 @@ std::vector<FieldError> validate_report(const v1::JobReport& report);
 // An id of a request (`field` names it): common::id_problem's rule (1 to 128 characters of
 // A-Z a-z 0-9 . _ : @ -), so that an id can go into a log line or an error as it is.
 void check_id(const std::string& field, const std::string& id, std::vector<FieldError>* errors);
+// A sweep reference (a sweep id, an id prefix or a sweep name): an id, or a text a name may be.
+void check_sweep_reference(const std::string& field, const std::string& reference,
+                           std::vector<FieldError>* errors);
 
 // The message of an INVALID_ARGUMENT status: the first few errors, "; "-joined.
 std::string describe(const std::vector<FieldError>& errors);

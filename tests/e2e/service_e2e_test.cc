@@ -462,5 +462,55 @@ TEST_F(ServiceEndToEnd, JobsListsEachJobWithItsStateWorkerAndProgress) {
   EXPECT_EQ(table.out.find("omega"), std::string::npos) << "one omega: no column\n" << table.out;
 }
 
+// Every command that takes SWEEP takes its full id, a unique id prefix or its --name; a name two
+// sweeps share is bad usage (exit 2) listing both, an unknown sweep is said to be unknown.
+TEST_F(ServiceEndToEnd, EveryCommandFindsASweepByIdPrefixOrName) {
+  start_server();
+  start_worker("w1");
+  const std::string sweep = submit(concat(
+      {"--mu", "0.5", "--gamma0", "0.01", "--cycles", "1", "--name", "scan-a"}, kFastProtocol));
+  watch_to_the_end(sweep);
+  const std::vector<std::string> job{"--mu", "0.5", "--gamma0", "0.01", "--format", "json"};
+  for (const std::string& reference : {sweep, sweep.substr(0, 6), std::string("scan-a")}) {
+    SCOPED_TRACE(reference);
+    const CommandResult status = cli({"status", reference, "--format", "json"});
+    ASSERT_EQ(status.exit_code, 0) << status.err;
+    EXPECT_EQ(json::parse(status.out)[0]["sweep_id"], sweep);
+    EXPECT_EQ(cli({"watch", reference}).exit_code, 0);
+    const CommandResult results = cli({"results", reference, "--format", "json"});
+    ASSERT_EQ(results.exit_code, 0) << results.err;
+    EXPECT_EQ(json::parse(results.out).size(), 1u);
+    const CommandResult cycles = cli(concat({"cycles", reference}, job));
+    ASSERT_EQ(cycles.exit_code, 0) << cycles.err;
+    EXPECT_EQ(json::parse(cycles.out).size(), 1u);
+    EXPECT_EQ(cli(concat({"trajectories", reference}, job)).exit_code, 0);
+    const CommandResult jobs = cli({"jobs", reference, "--format", "json"});
+    ASSERT_EQ(jobs.exit_code, 0) << jobs.err;
+    EXPECT_EQ(json::parse(jobs.out)[0]["state"], "done");
+    EXPECT_EQ(cli({"cancel", reference}).exit_code, 0);
+  }
+
+  const std::string first = submit(concat(
+      {"--mu", "0.4", "--gamma0", "0.01", "--cycles", "1", "--name", "twin"}, kFastProtocol));
+  const std::string second = submit(concat(
+      {"--mu", "0.3", "--gamma0", "0.01", "--cycles", "1", "--name", "twin"}, kFastProtocol));
+  for (const std::vector<std::string>& command :
+       {std::vector<std::string>{"status", "twin"},
+        {"jobs", "twin"},
+        {"cancel", "twin"},
+        {"cycles", "twin", "--mu", "0.4", "--gamma0", "0.01"}}) {
+    SCOPED_TRACE(command[0]);
+    const CommandResult ambiguous = cli(command);
+    EXPECT_EQ(ambiguous.exit_code, 2) << ambiguous.err;
+    EXPECT_NE(ambiguous.err.find("'twin' is ambiguous"), std::string::npos) << ambiguous.err;
+    EXPECT_NE(ambiguous.err.find(first), std::string::npos) << ambiguous.err;
+    EXPECT_NE(ambiguous.err.find(second), std::string::npos) << ambiguous.err;
+    EXPECT_TRUE(ambiguous.out.empty());
+  }
+  const CommandResult unknown = cli({"results", "no-such-sweep"});
+  EXPECT_EQ(unknown.exit_code, 3) << unknown.err;
+  EXPECT_NE(unknown.err.find("no sweep 'no-such-sweep'"), std::string::npos) << unknown.err;
+}
+
 }  // namespace
 }  // namespace granrheo::e2e

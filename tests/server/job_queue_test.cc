@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -487,6 +488,88 @@ TEST_F(JobQueueTest, ListJobsOfACancelledSweepShowsItsUnfinishedJobsCancelled) {
   ASSERT_EQ(live.jobs_size(), 1);
   EXPECT_EQ(live.jobs(0).state(), v1::QUEUED);
   EXPECT_EQ(live.jobs(0).job_id(), cancelled.jobs(1).job_id()) << "one shared job";
+}
+
+// A sweep is named by its id, a unique prefix of it or its name in every call that takes one;
+// the resolved sweep's full id comes back.
+TEST_F(JobQueueTest, ASweepIsFoundByItsIdAUniqueIdPrefixOrItsName) {
+  auto spec = small_sweep({0.1}, {0.01}, 1);
+  spec.set_name("mu scan, run 2");
+  const std::string id = queue_.submit(spec).sweep_id;
+  spec.set_name("other");
+  const std::string other = queue_.submit(spec).sweep_id;
+  size_t common = 0;
+  while (id[common] == other[common]) ++common;
+  const std::string prefix = id.substr(0, common + 1);  // unique: the ids differ there
+  for (const std::string& reference : {id, prefix, std::string("mu scan, run 2")}) {
+    SCOPED_TRACE(reference);
+    EXPECT_EQ(queue_.status(reference).sweep_id(), id);
+    EXPECT_EQ(queue_.results(reference).sweep_id(), id);
+    EXPECT_EQ(queue_.list_jobs(reference).sweep_id(), id);
+    v1::CyclesRequest cycles;
+    cycles.set_sweep_id(reference);
+    cycles.set_mu(0.1);
+    cycles.set_gamma0(0.01);
+    EXPECT_EQ(queue_.cycles(cycles).job_id(), queue_.list_jobs(id).jobs(0).job_id());
+  }
+  EXPECT_EQ(queue_.cancel(prefix), 0) << "the job is shared with the other sweep";
+  EXPECT_TRUE(queue_.status(id).finished()) << "cancelled through its prefix";
+  EXPECT_FALSE(queue_.status(other).finished());
+}
+
+// A name two sweeps share, or a prefix of two ids, is refused listing both; a full id wins
+// over a name or prefix that matches others; an unknown reference is not found.
+TEST_F(JobQueueTest, AnAmbiguousSweepReferenceIsRefusedListingTheCandidates) {
+  auto spec = small_sweep({0.1}, {0.01}, 1);
+  spec.set_name("twin");
+  const std::string first = queue_.submit(spec).sweep_id;
+  const std::string second = queue_.submit(spec).sweep_id;
+  auto refusal = [&](const std::string& reference) -> std::string {
+    try {
+      queue_.status(reference);
+    } catch (const QueueError& error) {
+      EXPECT_EQ(error.code(), QueueError::Code::kInvalidArgument) << error.what();
+      return error.what();
+    }
+    ADD_FAILURE() << reference << " was resolved";
+    return "";
+  };
+  const std::string twin = refusal("twin");
+  EXPECT_NE(twin.find("'twin' is ambiguous"), std::string::npos) << twin;
+  EXPECT_NE(twin.find(first + " (name 'twin')"), std::string::npos) << twin;
+  EXPECT_NE(twin.find(second + " (name 'twin')"), std::string::npos) << twin;
+
+  // Sixteen more sweeps: among 18 ids of hex digits two share a first character.
+  std::map<char, std::vector<std::string>> by_first;
+  by_first[first[0]].push_back(first);
+  by_first[second[0]].push_back(second);
+  spec.set_name("many");
+  for (int i = 0; i < 16; ++i) {
+    const std::string id = queue_.submit(spec).sweep_id;
+    by_first[id[0]].push_back(id);
+  }
+  auto shared = std::find_if(by_first.begin(), by_first.end(),
+                             [](const auto& entry) { return entry.second.size() >= 2; });
+  ASSERT_NE(shared, by_first.end());
+  const std::string prefix(1, shared->first);
+  const std::string ambiguous = refusal(prefix);
+  for (const std::string& id : shared->second) {
+    EXPECT_NE(ambiguous.find(id), std::string::npos) << ambiguous;
+  }
+  EXPECT_EQ(queue_.status(shared->second[1]).sweep_id(), shared->second[1]);
+
+  // A sweep named like another's full id: the id wins.
+  spec.set_name(first);
+  queue_.submit(spec);
+  EXPECT_EQ(queue_.status(first).sweep_id(), first);
+  try {
+    queue_.status("no such sweep");
+    ADD_FAILURE() << "an unknown sweep was found";
+  } catch (const QueueError& error) {
+    EXPECT_EQ(error.code(), QueueError::Code::kNotFound);
+    EXPECT_EQ(std::string(error.what()),
+              "no sweep 'no such sweep' (no sweep has that id, name or id prefix)");
+  }
 }
 
 TEST_F(JobQueueTest, CycleOutsideTheJobIsInvalid) {
