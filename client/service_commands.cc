@@ -39,9 +39,28 @@ const char* state_name(const v1::SweepStatus& sweep) {
   return "done";
 }
 
+// The ids of the workers, space-separated.
+std::string worker_ids(const google::protobuf::RepeatedPtrField<v1::WorkerInfo>& workers) {
+  std::string ids;
+  for (const v1::WorkerInfo& worker : workers) ids += (ids.empty() ? "" : " ") + worker.worker_id();
+  return ids;
+}
+
+// The latest last contact of the workers; 0 with none.
+int64_t last_contact(const google::protobuf::RepeatedPtrField<v1::WorkerInfo>& workers) {
+  int64_t latest = 0;
+  for (const v1::WorkerInfo& worker : workers) {
+    latest = std::max(latest, worker.last_contact_unix_ms());
+  }
+  return latest;
+}
+
+// One row per sweep; `workers` are those holding its jobs now, `last_contact` the latest
+// contact (UTC) of any of them: both empty when no worker holds one of its jobs.
 Table status_table(const std::vector<const v1::SweepStatus*>& sweeps, bool readable) {
   Table table({"sweep_id", "name", "priority", "state", "jobs", "queued", "leased", "done",
-               "failed", "cancelled", "cycles_done", "cycles_total", "eta_seconds"});
+               "failed", "cancelled", "cycles_done", "cycles_total", "eta_seconds", "workers",
+               "last_contact"});
   for (const v1::SweepStatus* sweep : sweeps) {
     std::string eta;
     if (sweep->eta_seconds() >= 0 && !sweep->finished()) {
@@ -53,9 +72,45 @@ Table status_table(const std::vector<const v1::SweepStatus*>& sweeps, bool reada
                    std::to_string(sweep->jobs_queued()), std::to_string(sweep->jobs_leased()),
                    std::to_string(sweep->jobs_done()), std::to_string(sweep->jobs_failed()),
                    std::to_string(sweep->jobs_cancelled()), std::to_string(sweep->cycles_done()),
-                   std::to_string(sweep->cycles_total()), eta});
+                   std::to_string(sweep->cycles_total()), eta, worker_ids(sweep->workers()),
+                   format_utc_time(last_contact(sweep->workers()))});
   }
   return table;
+}
+
+// The workers' last contact, UTC, and how long ago it was.
+std::string contact_text(int64_t unix_ms, int64_t now_unix_ms) {
+  if (unix_ms == 0) return "";
+  return format_utc_time(unix_ms) + " (" +
+         ProgressBar::format_duration(std::max<int64_t>(0, now_unix_ms - unix_ms) / 1000.0) +
+         " ago)";
+}
+
+// One row per worker: its id, how many jobs it holds and which, its last contact.
+Table workers_table(const google::protobuf::RepeatedPtrField<v1::WorkerInfo>& workers) {
+  const int64_t now = std::chrono::duration_cast<std::chrono::milliseconds>(
+                          std::chrono::system_clock::now().time_since_epoch())
+                          .count();
+  Table table({"worker", "jobs", "job_ids", "last_contact"});
+  for (const v1::WorkerInfo& worker : workers) {
+    std::string jobs;
+    for (const std::string& job : worker.job_ids()) jobs += (jobs.empty() ? "" : " ") + job;
+    table.add_row({worker.worker_id(), std::to_string(worker.job_ids_size()), jobs,
+                   contact_text(worker.last_contact_unix_ms(), now)});
+  }
+  return table;
+}
+
+// The readable form of `status`: after the sweeps, the workers (or why there are none).
+void write_workers(const google::protobuf::RepeatedPtrField<v1::WorkerInfo>& workers,
+                   const std::string& which) {
+  if (workers.empty()) {
+    std::cout << "\nworkers: none " << which << std::endl;
+    return;
+  }
+  std::cout << "\nworkers:\n";
+  workers_table(workers).write_text(std::cout);
+  std::cout.flush();
 }
 
 Table cycles_table(const v1::CyclesResponse& response, bool readable) {
@@ -154,7 +209,9 @@ void add_submit(CLI::App& app) {
 void add_status(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   CLI::App* command = app.add_subcommand(
-      "status", "list sweeps, or one sweep's jobs by state, cycles done and ETA");
+      "status",
+      "list sweeps, or one sweep's jobs by state, cycles done and ETA, and the workers: which "
+      "jobs each holds and when it was last heard from");
   add_sweep_argument(command, flags.get(), /*required=*/false);
   flags->connection.add_to(command);
   add_format_option(command, &flags->format);
@@ -168,6 +225,7 @@ void add_status(CLI::App& app) {
       std::vector<const v1::SweepStatus*> sweeps;
       for (const v1::SweepStatus& sweep : response.sweeps()) sweeps.push_back(&sweep);
       write_table(status_table(sweeps, readable), flags->format);
+      if (readable) write_workers(response.workers(), "has called this server since it started");
       return;
     }
     v1::GetSweepRequest request;
@@ -176,6 +234,10 @@ void add_status(CLI::App& app) {
     check_rpc(connection.stub().GetSweep(connection.unary_context().get(), request, &sweep),
               "status " + flags->sweep_id);
     write_table(status_table({&sweep}, readable), flags->format);
+    if (readable) {
+      write_workers(sweep.workers(), sweep.finished() ? "holds a job of this sweep (it is finished)"
+                                                      : "holds a job of this sweep");
+    }
     for (const std::string& error : sweep.errors()) {
       std::fprintf(stderr, "failed job: %s\n", common::escape_text(error).c_str());
     }

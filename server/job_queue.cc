@@ -18,6 +18,8 @@ namespace {
 // The ETA divides a sweep's remaining cycles by its cycle rate over this recent window.
 constexpr int64_t kRateWindowMs = 60'000;
 constexpr int kErrorsShown = 5;
+// Worker ids whose last contact is kept; past it the longest silent one is forgotten.
+constexpr size_t kMaxWorkersKept = 10'000;
 
 std::string random_hex(int bytes) {
   static thread_local std::random_device device;
@@ -320,14 +322,73 @@ v1::SweepStatus JobQueue::status(const std::string& sweep_id) {
   return status_locked(sweep, clock_());
 }
 
+v1::SweepStatus JobQueue::status_with_workers(const std::string& sweep_id) {
+  std::lock_guard lock(mutex_);
+  const SweepRow sweep = resolve_sweep_locked(sweep_id);
+  v1::SweepStatus status = status_locked(sweep, clock_());
+  for (v1::WorkerInfo& worker : workers_locked(store_.leased_jobs(), &sweep.id)) {
+    *status.add_workers() = std::move(worker);
+  }
+  return status;
+}
+
 std::vector<v1::SweepStatus> JobQueue::list() {
   std::lock_guard lock(mutex_);
   const int64_t now = clock_();
+  const std::vector<LeasedJob> leased = store_.leased_jobs();
   std::vector<v1::SweepStatus> statuses;
   for (const SweepRow& sweep : store_.list_sweeps()) {
     statuses.push_back(status_locked(sweep, now));
+    for (v1::WorkerInfo& worker : workers_locked(leased, &sweep.id)) {
+      *statuses.back().add_workers() = std::move(worker);
+    }
   }
   return statuses;
+}
+
+std::vector<v1::WorkerInfo> JobQueue::workers() {
+  std::lock_guard lock(mutex_);
+  return workers_locked(store_.leased_jobs(), nullptr);
+}
+
+std::vector<v1::WorkerInfo> JobQueue::workers_locked(const std::vector<LeasedJob>& leased,
+                                                     const std::string* sweep_id) {
+  std::map<std::string, v1::WorkerInfo> workers;
+  auto worker = [&](const std::string& id) -> v1::WorkerInfo& {
+    v1::WorkerInfo& info = workers[id];
+    if (info.worker_id().empty()) {
+      info.set_worker_id(id);
+      if (auto contact = worker_contacts_.find(id); contact != worker_contacts_.end()) {
+        info.set_last_contact_unix_ms(contact->second);
+      }
+    }
+    return info;
+  };
+  if (!sweep_id) {
+    for (const auto& [id, contact] : worker_contacts_) worker(id);
+  }
+  int64_t previous_job = 0;
+  for (const LeasedJob& job : leased) {
+    if (sweep_id ? job.sweep_id != *sweep_id : job.job_id == previous_job) continue;
+    previous_job = job.job_id;
+    v1::WorkerInfo& info = worker(job.owner);
+    info.add_job_ids(std::to_string(job.job_id));
+    // A lease or report of the job is a contact too (the only one known after a restart).
+    info.set_last_contact_unix_ms(std::max(info.last_contact_unix_ms(), job.updated_unix_ms));
+  }
+  std::vector<v1::WorkerInfo> listed;
+  for (auto& [id, info] : workers) listed.push_back(std::move(info));
+  return listed;
+}
+
+void JobQueue::heard_from_locked(const std::string& worker_id, int64_t now) {
+  if (worker_contacts_.size() >= kMaxWorkersKept && !worker_contacts_.count(worker_id)) {
+    worker_contacts_.erase(
+        std::min_element(worker_contacts_.begin(), worker_contacts_.end(),
+                         [](const auto& a, const auto& b) { return a.second < b.second; }));
+  }
+  int64_t& contact = worker_contacts_[worker_id];
+  contact = std::max(contact, now);
 }
 
 int JobQueue::cancel(const std::string& sweep_id) {
@@ -519,6 +580,7 @@ std::variant<v1::LeaseResponse, QueueError> JobQueue::lease_locked(const std::st
   v1::LeaseResponse response;
   {
     const int64_t now = clock_();
+    heard_from_locked(worker_id, now);
     expire_due_locked(now);  // kept (committed) even when this worker is refused
     if (const int held = store_.leases_held(worker_id); held >= slots) {
       return QueueError(QueueError::Code::kResourceExhausted,
@@ -585,6 +647,7 @@ std::variant<v1::ReportAck, QueueError> JobQueue::report_locked(int64_t job_id,
                        "job " + report.job_id() + ": this lease is no longer held (job is " +
                            job_state_name(job.state) + "); the report was not stored");
     }
+    heard_from_locked(job.lease_owner, now);  // the lease's holder, even if it expired
     if (job.state == v1::CANCELLED) {
       ack.set_cancelled(true);
       return ack;  // nothing stored: the job is no longer wanted

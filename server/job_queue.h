@@ -70,7 +70,12 @@ class JobQueue {
   // or a prefix of its id, resolved by resolve_sweep_locked(). An unknown one throws
   // kNotFound, an ambiguous one kInvalidArgument naming the candidates.
   v1::SweepStatus status(const std::string& sweep_id);
+  // status() with the workers holding the sweep's jobs (SweepStatus.workers).
+  v1::SweepStatus status_with_workers(const std::string& sweep_id);
+  // Every sweep's status with the workers holding its jobs.
   std::vector<v1::SweepStatus> list();
+  // Every worker heard from since this queue was opened or holding a lease, by worker id.
+  std::vector<v1::WorkerInfo> workers();
   // Cancels the sweep's unfinished jobs that no other live sweep holds; returns how many.
   int cancel(const std::string& sweep_id);
   v1::ResultsResponse results(const std::string& sweep_id);
@@ -132,6 +137,12 @@ class JobQueue {
   template <typename Request>
   SweepJob find_sweep_job_locked(const Request& request);
   void changed();
+  // Notes that worker `worker_id` called now (a lease or a report under its lease).
+  void heard_from_locked(const std::string& worker_id, int64_t now);
+  // The workers holding the leased jobs of `sweep_id` (of every sweep when null, with every
+  // worker heard from besides).
+  std::vector<v1::WorkerInfo> workers_locked(const std::vector<LeasedJob>& leased,
+                                             const std::string* sweep_id);
 
   QueueOptions options_;
   Clock clock_;
@@ -151,6 +162,9 @@ class JobQueue {
   std::map<uint64_t, FailedBatch> failed_batches_;
   std::condition_variable gathered_;
   std::condition_variable committed_;
+  // Last contact per worker id (ms), under mutex_: in memory, not in the file, so that a
+  // worker polling an empty queue costs no write. Bounded by kMaxWorkersKept.
+  std::map<std::string, int64_t> worker_contacts_;
   mutable std::mutex change_mutex_;
   std::condition_variable change_;
   uint64_t version_ = 0;

@@ -89,7 +89,7 @@ grpc::Status SweepServiceImpl::GetSweep(grpc::ServerContext* context,
   if (auto errors = check_sweep_request(*request, request->sweep_id()); !errors.empty()) {
     return invalid(errors);
   }
-  return guarded("GetSweep", [&] { *response = queue_.status(request->sweep_id()); });
+  return guarded("GetSweep", [&] { *response = queue_.status_with_workers(request->sweep_id()); });
 }
 
 grpc::Status SweepServiceImpl::ListSweeps(grpc::ServerContext* context,
@@ -101,6 +101,7 @@ grpc::Status SweepServiceImpl::ListSweeps(grpc::ServerContext* context,
   if (!errors.empty()) return invalid(errors);
   return guarded("ListSweeps", [&] {
     for (v1::SweepStatus& sweep : queue_.list()) *response->add_sweeps() = std::move(sweep);
+    for (v1::WorkerInfo& worker : queue_.workers()) *response->add_workers() = std::move(worker);
   });
 }
 

@@ -483,6 +483,17 @@ std::vector<int64_t> Store::expired_leases(int64_t now_unix_ms) {
   return ids;
 }
 
+std::vector<LeasedJob> Store::leased_jobs() {
+  auto q = query(
+      "SELECT j.id, j.lease_owner, j.updated_unix_ms, s.sweep_id FROM jobs j "
+      "JOIN sweep_jobs s ON s.job_id = j.id WHERE j.state = 'leased' ORDER BY j.id, s.sweep_id");
+  std::vector<LeasedJob> jobs;
+  while (q->step()) {
+    jobs.push_back({q->column_int64(0), q->column_text(1), q->column_int64(2), q->column_text(3)});
+  }
+  return jobs;
+}
+
 int Store::leases_held(const std::string& owner) {
   auto q = query("SELECT count(*) FROM jobs WHERE state = 'leased' AND lease_owner = ?");
   q->bind(1, owner);

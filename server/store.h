@@ -79,6 +79,14 @@ struct ListedJob {
   int64_t updated_unix_ms = 0;  // the row's last change (jobs.updated_unix_ms)
 };
 
+// A leased job, once per sweep that holds it.
+struct LeasedJob {
+  int64_t job_id = 0;
+  std::string owner;
+  int64_t updated_unix_ms = 0;  // its last report or lease
+  std::string sweep_id;
+};
+
 // A sweep's jobs in one state, as the sweep sees them.
 struct StateCount {
   v1::JobState state = v1::QUEUED;
@@ -137,6 +145,8 @@ class Store {
   std::optional<int64_t> next_queued_job();
   // Jobs leased to this worker id now.
   int leases_held(const std::string& owner);
+  // Every leased job with its holder, once per sweep holding it, in job id order.
+  std::vector<LeasedJob> leased_jobs();
   // Leased jobs whose lease expired before `now`.
   std::vector<int64_t> expired_leases(int64_t now_unix_ms);
 

@@ -512,5 +512,54 @@ TEST_F(ServiceEndToEnd, EveryCommandFindsASweepByIdPrefixOrName) {
   EXPECT_NE(unknown.err.find("no sweep 'no-such-sweep'"), std::string::npos) << unknown.err;
 }
 
+// `granrheo status` names the workers: the one-sweep form those holding its jobs, the
+// all-sweeps form every worker heard from, each with its jobs and last contact; a sweep whose
+// worker died shows none once the lease expires, while the dead worker's last contact ages.
+TEST_F(ServiceEndToEnd, StatusShowsTheWorkersTheirJobsAndLastContact) {
+  start_server(/*lease_seconds=*/2);
+  const std::string sweep =
+      submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--cycles", "20"}, kSlowProtocol));
+  const auto status_json = [&] {
+    const CommandResult result = cli({"status", sweep, "--format", "json"});
+    EXPECT_EQ(result.exit_code, 0) << result.err;
+    return result.exit_code == 0 ? json::parse(result.out)[0] : json::object();
+  };
+  EXPECT_TRUE(status_json()["workers"].is_null());
+  CommandResult table = cli({"status", sweep});
+  EXPECT_NE(table.out.find("workers: none holds a job of this sweep"), std::string::npos)
+      << table.out;
+
+  Process& worker = start_worker("w1");
+  json running;
+  ASSERT_TRUE(wait_until(
+      [&] {
+        running = status_json();
+        return running["workers"] == "w1";
+      },
+      seconds(60)))
+      << running.dump();
+  EXPECT_TRUE(std::regex_match(running["last_contact"].get<std::string>(),
+                               std::regex(R"(20\d\d-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3}Z)")))
+      << running.dump();
+  table = cli({"status", sweep});
+  EXPECT_TRUE(std::regex_search(table.out, std::regex(R"(\nw1 +1 +1 +20\d\d-.*Z \(\d+s ago\))")))
+      << table.out;
+  CommandResult all = cli({"status"});
+  EXPECT_TRUE(std::regex_search(all.out, std::regex(R"(\nworkers:\n(.*\n)*w1 +1 )"))) << all.out;
+
+  worker.signal(SIGKILL);
+  worker.wait(seconds(10));
+  ASSERT_TRUE(wait_until([&] { return status_json()["workers"].is_null(); }, seconds(30)))
+      << "the dead worker's lease expires";
+  table = cli({"status", sweep});
+  EXPECT_NE(table.out.find("workers: none holds a job of this sweep"), std::string::npos)
+      << table.out;
+  all = cli({"status"});
+  EXPECT_TRUE(std::regex_search(all.out, std::regex(R"(\nw1 +0 +- +20\d\d-.*Z \(\d+s ago\))")))
+      << "still known, holding nothing:\n"
+      << all.out;
+  cli({"cancel", sweep});
+}
+
 }  // namespace
 }  // namespace granrheo::e2e

@@ -572,6 +572,55 @@ TEST_F(JobQueueTest, AnAmbiguousSweepReferenceIsRefusedListingTheCandidates) {
   }
 }
 
+// A sweep's status names the workers holding its jobs, each with the jobs it holds and its
+// last contact (lease call or report); the list of all workers also has those holding none.
+TEST_F(JobQueueTest, StatusNamesTheWorkersHoldingTheSweepsJobsAndTheirLastContact) {
+  const auto first = queue_.submit(small_sweep({0.1, 0.2}, {0.01}, 1)).sweep_id;
+  const auto second = queue_.submit(small_sweep({0.3}, {0.01}, 1)).sweep_id;
+  const int64_t start = now_ms_;
+  const auto lease1 = queue_.lease("w1");
+  advance_seconds(1);
+  const auto lease2 = queue_.lease("w2");
+  advance_seconds(1);
+  const auto lease3 = queue_.lease("w3");
+  advance_seconds(1);
+  queue_.report(cycle_report(lease1, 1));
+  advance_seconds(1);
+  EXPECT_FALSE(queue_.lease("idle").has_job());
+
+  const v1::SweepStatus status = queue_.status_with_workers(first);
+  ASSERT_EQ(status.workers_size(), 2);
+  EXPECT_EQ(status.workers(0).worker_id(), "w1");
+  ASSERT_EQ(status.workers(0).job_ids_size(), 1);
+  EXPECT_EQ(status.workers(0).job_ids(0), lease1.job_id());
+  EXPECT_EQ(status.workers(0).last_contact_unix_ms(), start + 3000) << "its report";
+  EXPECT_EQ(status.workers(1).worker_id(), "w2");
+  EXPECT_EQ(status.workers(1).last_contact_unix_ms(), start + 1000) << "its lease";
+  const v1::SweepStatus other = queue_.status_with_workers(second);
+  ASSERT_EQ(other.workers_size(), 1);
+  EXPECT_EQ(other.workers(0).worker_id(), "w3");
+  EXPECT_EQ(other.workers(0).job_ids(0), lease3.job_id());
+  EXPECT_EQ(queue_.status(first).workers_size(), 0) << "Watch's status carries none";
+
+  const auto listed = queue_.list();
+  ASSERT_EQ(listed.size(), 2u);
+  EXPECT_EQ(listed[0].workers_size(), 2);
+  EXPECT_EQ(listed[1].workers_size(), 1);
+  const std::vector<v1::WorkerInfo> all = queue_.workers();
+  ASSERT_EQ(all.size(), 4u);
+  EXPECT_EQ(all[0].worker_id(), "idle");
+  EXPECT_EQ(all[0].job_ids_size(), 0);
+  EXPECT_EQ(all[0].last_contact_unix_ms(), start + 4000);
+  EXPECT_EQ(all[1].worker_id(), "w1");
+
+  // Once its jobs' leases end, the sweep has no worker, though the workers stay known.
+  queue_.report(failure_report(lease1, "diverged"));
+  queue_.report(failure_report(lease2, "diverged"));
+  EXPECT_EQ(queue_.status_with_workers(first).workers_size(), 0);
+  EXPECT_EQ(queue_.workers().size(), 4u);
+  EXPECT_EQ(queue_.workers()[2].job_ids_size(), 0) << "w2 holds nothing now";
+}
+
 TEST_F(JobQueueTest, CycleOutsideTheJobIsInvalid) {
   queue_.submit(small_sweep({0.1}, {0.01}, 1, 3));
   const auto lease = queue_.lease("w");
