@@ -113,6 +113,26 @@ void write_workers(const google::protobuf::RepeatedPtrField<v1::WorkerInfo>& wor
   std::cout.flush();
 }
 
+// The provenance columns of the cycles CSV and JSON, and their values for the job.
+constexpr const char* kCyclesProvenance[] = {"mu",          "gamma0",      "sample",   "seed",
+                                             "n_particles", "phi",         "omega",    "dt",
+                                             "cycles",      "contact_law", "equations"};
+std::vector<std::string> job_provenance(const v1::CyclesResponse& response) {
+  const v1::JobParams& params = response.params();
+  const v1::Protocol& protocol = params.protocol();
+  return {format_exact(params.mu()),
+          format_exact(params.gamma0()),
+          std::to_string(response.sample()),
+          std::to_string(params.seed()),
+          std::to_string(protocol.n_particles()),
+          format_exact(protocol.phi()),
+          format_exact(protocol.omega()),
+          format_exact(protocol.dt()),
+          std::to_string(protocol.cycles()),
+          protocol.contact_law(),
+          protocol.equations()};
+}
+
 Table cycles_table(const v1::CyclesResponse& response, bool readable) {
   Table table({"cycle",
                "storage_modulus",
@@ -135,6 +155,8 @@ Table cycles_table(const v1::CyclesResponse& response, bool readable) {
                "kinetic_temperature",
                "steps",
                "wall_seconds"});
+  std::vector<std::string> provenance;
+  if (!readable) provenance = job_provenance(response);
   for (const v1::CycleRow& row : response.cycles()) {
     auto number = [&](double value) { return format_number(value, readable); };
     table.add_row({std::to_string(row.cycle()),
@@ -159,7 +181,16 @@ Table cycles_table(const v1::CyclesResponse& response, bool readable) {
                    std::to_string(row.steps()),
                    number(row.wall_seconds())});
   }
-  return table;
+  if (readable) return table;
+  // Scripts get every row's provenance (the same in each row of a job).
+  std::vector<std::string> columns = table.columns();
+  columns.insert(columns.end(), std::begin(kCyclesProvenance), std::end(kCyclesProvenance));
+  Table with_provenance(columns);
+  for (std::vector<std::string> cells : table.rows()) {
+    cells.insert(cells.end(), provenance.begin(), provenance.end());
+    with_provenance.add_row(std::move(cells));
+  }
+  return with_provenance;
 }
 
 // Flags that the service subcommands share (each uses those it registers).
@@ -525,27 +556,14 @@ Table readable_results_table(const v1::ResultsResponse& results) {
 
 Table results_table(const v1::ResultsResponse& results, bool readable) {
   if (readable) return readable_results_table(results);
-  Table table({"mu",
-               "gamma0",
-               "samples",
-               "storage_modulus",
-               "storage_modulus_se",
-               "loss_modulus",
-               "loss_modulus_se",
-               "loop_area",
-               "loop_area_se",
-               "storage_ratio",
-               "storage_ratio_se",
-               "diffusion",
-               "diffusion_se",
-               "phase",
-               "reversible",
-               "reversible_samples",
-               "irreversible_samples",
-               "unknown_samples",
-               "failed_samples",
-               "omega",
-               "phi"});
+  Table table({"mu", "gamma0", "samples", "storage_modulus", "storage_modulus_se", "loss_modulus",
+               "loss_modulus_se", "loop_area", "loop_area_se", "storage_ratio", "storage_ratio_se",
+               "diffusion", "diffusion_se", "phase", "reversible", "reversible_samples",
+               "irreversible_samples", "unknown_samples", "failed_samples", "omega", "phi",
+               // Provenance: the protocol every row ran with and the seeds of its samples.
+               "n_particles", "dt", "cycles", "contact_law", "equations", "sweep_samples",
+               "base_seed"});
+  const v1::Protocol& protocol = results.protocol();
   for (const v1::ResultRow& row : results.rows()) {
     std::vector<std::string> cells{format_exact(row.mu()), format_exact(row.gamma0()),
                                    std::to_string(row.samples())};
@@ -563,6 +581,13 @@ Table results_table(const v1::ResultsResponse& results, bool readable) {
     cells.push_back(std::to_string(row.failed_samples()));
     cells.push_back(format_exact(row.omega()));
     cells.push_back(format_exact(row.phi()));
+    cells.push_back(std::to_string(protocol.n_particles()));
+    cells.push_back(format_exact(protocol.dt()));
+    cells.push_back(std::to_string(protocol.cycles()));
+    cells.push_back(protocol.contact_law());
+    cells.push_back(protocol.equations());
+    cells.push_back(std::to_string(results.samples()));
+    cells.push_back(std::to_string(results.base_seed()));
     table.add_row(std::move(cells));
   }
   return table;

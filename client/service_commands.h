@@ -23,7 +23,8 @@ void write_table(const Table& table, OutputFormat format);
 
 // One row per (omega, phi, mu, gamma0): columns mu, gamma0, samples, storage_modulus(_se),
 // loss_modulus(_se), loop_area(_se), storage_ratio(_se), diffusion(_se), phase, reversible
-// (1 or 0), reversible/irreversible/unknown/failed_samples, omega, phi. Full precision
+// (1 or 0), reversible/irreversible/unknown/failed_samples, omega, phi, then the provenance:
+// n_particles, dt, cycles, contact_law, equations, sweep_samples, base_seed. Full precision
 // (format_exact) unless `readable`, which shows omega and phi only where the rows vary them.
 Table results_table(const v1::ResultsResponse& results, bool readable);
 

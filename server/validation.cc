@@ -435,6 +435,12 @@ std::string describe(const std::vector<FieldError>& errors) {
   return text;
 }
 
+v1::Protocol protocol_as_run(const v1::Protocol& canonical) {
+  v1::Protocol protocol = canonical;
+  if (!protocol.has_equations()) protocol.set_equations("sllod");
+  return protocol;
+}
+
 v1::Protocol canonical_protocol(const v1::Protocol& given) {
   const engine::Params defaults;
   const engine::PreparationParams& prep = defaults.preparation;

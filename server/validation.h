@@ -54,6 +54,9 @@ std::string describe(const std::vector<FieldError>& errors);
 // sampling when no particle is traced, -0.0), so equal jobs serialise equally.
 // REQUIRES: the protocol passed validation.
 v1::Protocol canonical_protocol(const v1::Protocol& protocol);
+// A canonical protocol as people read it: the equations named even when they are the default
+// "sllod", which the canonical form leaves unset.
+v1::Protocol protocol_as_run(const v1::Protocol& canonical);
 
 // The values of a sweep's omega (phi) axis: its list, or the canonical protocol's one value
 // when it lists none. REQUIRES: the spec passed validation.

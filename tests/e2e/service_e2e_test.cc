@@ -561,5 +561,49 @@ TEST_F(ServiceEndToEnd, StatusShowsTheWorkersTheirJobsAndLastContact) {
   cli({"cancel", sweep});
 }
 
+// The results and cycles CSV/JSON say where they came from: N, phi, omega, dt, cycles, contact
+// law, equations and the samples and first seed (results) or the job's mu, gamma0, sample and
+// seed (cycles), with the defaults the jobs ran with filled in.
+TEST_F(ServiceEndToEnd, ResultsAndCyclesCarryTheirProvenance) {
+  start_server();
+  start_worker("w1");
+  const std::string sweep = submit(
+      concat({"--mu", "0.5", "--gamma0", "0.02", "--cycles", "2", "--samples", "2", "--seed", "7"},
+             kFastProtocol));
+  watch_to_the_end(sweep);
+  const json rows = results_json(sweep);
+  ASSERT_EQ(rows.size(), 1u);
+  const json& row = rows[0];
+  EXPECT_EQ(row["n_particles"], 64) << row.dump();
+  EXPECT_EQ(row["phi"], 0.87) << "the default, filled in";
+  EXPECT_EQ(row["omega"], 0.1);
+  EXPECT_EQ(row["dt"], 0.05);
+  EXPECT_EQ(row["cycles"], 2);
+  EXPECT_EQ(row["contact_law"], "paper");
+  EXPECT_EQ(row["equations"], "sllod");
+  EXPECT_EQ(row["sweep_samples"], 2);
+  EXPECT_EQ(row["base_seed"], 7);
+
+  const CommandResult cycles =
+      cli({"cycles", sweep, "--mu", "0.5", "--gamma0", "0.02", "--sample", "1", "--format", "csv"});
+  ASSERT_EQ(cycles.exit_code, 0) << cycles.err;
+  std::istringstream lines(cycles.out);
+  std::string header, line;
+  std::getline(lines, header);
+  EXPECT_NE(header.find(",mu,gamma0,sample,seed,n_particles,phi,omega,dt,cycles,contact_law,"
+                        "equations"),
+            std::string::npos)
+      << header;
+  int data_lines = 0;
+  while (std::getline(lines, line)) {
+    ++data_lines;
+    EXPECT_NE(line.find(",0.5,0.02,1,8,64,0.87,0.1,0.05,2,paper,sllod"), std::string::npos) << line;
+  }
+  EXPECT_EQ(data_lines, 2);
+  // The readable cycles table keeps to the observables.
+  const CommandResult table = cli({"cycles", sweep, "--mu", "0.5", "--gamma0", "0.02"});
+  EXPECT_EQ(table.out.find("contact_law"), std::string::npos) << table.out;
+}
+
 }  // namespace
 }  // namespace granrheo::e2e

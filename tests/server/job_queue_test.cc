@@ -602,10 +602,10 @@ TEST_F(JobQueueTest, StatusNamesTheWorkersHoldingTheSweepsJobsAndTheirLastContac
   EXPECT_EQ(other.workers(0).job_ids(0), lease3.job_id());
   EXPECT_EQ(queue_.status(first).workers_size(), 0) << "Watch's status carries none";
 
-  const auto listed = queue_.list();
-  ASSERT_EQ(listed.size(), 2u);
-  EXPECT_EQ(listed[0].workers_size(), 2);
-  EXPECT_EQ(listed[1].workers_size(), 1);
+  std::map<std::string, int> listed;  // sweep id -> workers (both sweeps share a creation time)
+  for (const v1::SweepStatus& sweep : queue_.list())
+    listed[sweep.sweep_id()] = sweep.workers_size();
+  EXPECT_EQ(listed, (std::map<std::string, int>{{first, 2}, {second, 1}}));
   const std::vector<v1::WorkerInfo> all = queue_.workers();
   ASSERT_EQ(all.size(), 4u);
   EXPECT_EQ(all[0].worker_id(), "idle");
