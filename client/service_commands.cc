@@ -12,6 +12,8 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <ostream>
+#include <stdexcept>
 
 #include "client/commands.h"
 #include "client/progress_bar.h"
@@ -376,14 +378,49 @@ Table trajectories_table(const v1::TrajectoriesResponse& response, bool readable
   return table;
 }
 
+// The trajectories as extended XYZ (OVITO, ASE): one frame per sample time, each frame the
+// particle count, a comment line naming the columns and the time, and one row per traced
+// particle: its index and non-affine position x~, y~ (d0), z = 0. The positions are unwrapped,
+// so the frames have no cell (pbc all false). Throws CommandError when the particles were not
+// sampled at the same times (a frame needs them all).
+void write_trajectories_xyz(const v1::TrajectoriesResponse& response, std::ostream& out) {
+  if (response.trajectories().empty()) return;
+  const v1::Trajectory& first = response.trajectories(0);
+  for (const v1::Trajectory& trajectory : response.trajectories()) {
+    bool same = trajectory.samples_size() == first.samples_size();
+    for (int i = 0; same && i < first.samples_size(); ++i) {
+      same = trajectory.samples(i).t() == first.samples(i).t();
+    }
+    if (!same) {
+      throw CommandError(kExitServer, "trajectories: particle " +
+                                          std::to_string(trajectory.particle()) +
+                                          " was sampled at other times than particle " +
+                                          std::to_string(first.particle()) +
+                                          ": no XYZ frame holds both (use --format csv)");
+    }
+  }
+  for (int i = 0; i < first.samples_size(); ++i) {
+    out << response.trajectories_size() << "\n"
+        << "Properties=id:I:1:pos:R:3 Time=" << format_exact(first.samples(i).t())
+        << " pbc=\"F F F\" Positions=non-affine\n";
+    for (const v1::Trajectory& trajectory : response.trajectories()) {
+      const v1::TrajectorySample& sample = trajectory.samples(i);
+      out << trajectory.particle() << " " << format_exact(sample.x()) << " "
+          << format_exact(sample.y()) << " 0\n";
+    }
+  }
+  out.flush();
+}
+
 void add_trajectories(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   CLI::App* command = app.add_subcommand(
       "trajectories",
       "non-affine trajectories x~, y~ (d0) against t (t0) of the particles a job traced "
-      "(submit --trajectory-particles) over its last two cycles: one row per sample");
+      "(submit --trajectory-particles) over its last two cycles: one row per sample, or with "
+      "--format xyz one extended XYZ frame per sample time (OVITO)");
   add_job_options(command, flags.get());
-  add_format_option(command, &flags->format);
+  add_format_option(command, &flags->format, /*xyz=*/true);
   command->callback([flags] {
     const auto request = job_request<v1::TrajectoriesRequest>(*flags);
     ServiceConnection connection(flags->connection);
@@ -394,6 +431,10 @@ void add_trajectories(CLI::App& app) {
       std::fprintf(stderr,
                    "the job traced no particle (submit --trajectory-particles) or has not "
                    "finished\n");
+    }
+    if (flags->format == OutputFormat::kXyz) {
+      write_trajectories_xyz(response, std::cout);
+      return;
     }
     write_table(trajectories_table(response, flags->format == OutputFormat::kTable), flags->format);
   });
@@ -480,10 +521,11 @@ void add_cancel(CLI::App& app) {
 
 }  // namespace
 
-void add_format_option(CLI::App* command, OutputFormat* format) {
-  const std::map<std::string, OutputFormat> names{
+void add_format_option(CLI::App* command, OutputFormat* format, bool xyz) {
+  std::map<std::string, OutputFormat> names{
       {"table", OutputFormat::kTable}, {"csv", OutputFormat::kCsv}, {"json", OutputFormat::kJson}};
-  command->add_option("--format", *format, "table, csv or json")
+  if (xyz) names["xyz"] = OutputFormat::kXyz;
+  command->add_option("--format", *format, xyz ? "table, csv, json or xyz" : "table, csv or json")
       ->transform(CLI::CheckedTransformer(names, CLI::ignore_case))
       ->default_str("table");
 }
@@ -499,6 +541,8 @@ void write_table(const Table& table, OutputFormat format) {
     case OutputFormat::kJson:
       table.write_json(std::cout);
       break;
+    case OutputFormat::kXyz:
+      throw std::logic_error("write_table: a table has no XYZ form");
   }
   std::cout.flush();
 }

@@ -14,11 +14,12 @@ class App;
 
 namespace granrheo::client {
 
-enum class OutputFormat { kTable, kCsv, kJson };
+// kXyz: extended XYZ frames (`trajectories` only).
+enum class OutputFormat { kTable, kCsv, kJson, kXyz };
 
-// Registers --format table|csv|json on `command`, writing into `format`.
-void add_format_option(CLI::App* command, OutputFormat* format);
-// Writes the table to stdout: aligned text, CSV or JSON.
+// Registers --format table|csv|json (and xyz when `xyz`) on `command`, writing into `format`.
+void add_format_option(CLI::App* command, OutputFormat* format, bool xyz = false);
+// Writes the table to stdout: aligned text, CSV or JSON. REQUIRES: format is not kXyz.
 void write_table(const Table& table, OutputFormat format);
 
 // One row per (omega, phi, mu, gamma0): columns mu, gamma0, samples, storage_modulus(_se),

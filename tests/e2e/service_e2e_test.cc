@@ -377,6 +377,41 @@ TEST_F(ServiceEndToEnd, TrajectoriesAndThePhaseOfAShortRunReachTheCli) {
     EXPECT_EQ(rows[i]["y"].get<double>(), trajectory["y"][i % 20].get<double>()) << i;
   }
 
+  // --format xyz: one extended XYZ frame per sample time, read back here as a reader would: the
+  // count line, the comment with the column layout and the time, then one row per particle
+  // (id, x~, y~, 0) holding the same numbers as the JSON rows.
+  const CommandResult xyz =
+      cli({"trajectories", sweep, "--mu", "0.5", "--gamma0", "0.01", "--format", "xyz"});
+  ASSERT_EQ(xyz.exit_code, 0) << xyz.err;
+  std::istringstream frames(xyz.out);
+  int frame = 0;
+  for (std::string count; std::getline(frames, count); ++frame) {
+    SCOPED_TRACE("frame " + std::to_string(frame));
+    ASSERT_EQ(count, "2");
+    std::string comment;
+    ASSERT_TRUE(std::getline(frames, comment));
+    std::smatch time;
+    ASSERT_TRUE(std::regex_match(
+        comment, time, std::regex(R"(Properties=id:I:1:pos:R:3 Time=(\S+) pbc="F F F" .*)")))
+        << comment;
+    for (int particle = 0; particle < 2; ++particle) {
+      const json& row = rows[particle * 20 + frame];
+      EXPECT_EQ(std::stod(time[1].str()), row["t"].get<double>());
+      std::string line;
+      ASSERT_TRUE(std::getline(frames, line));
+      std::istringstream fields(line);
+      int id = -1;
+      double x = 0, y = 0, z = 1;
+      fields >> id >> x >> y >> z;
+      ASSERT_FALSE(fields.fail()) << line;
+      EXPECT_EQ(id, row["particle"].get<int>());
+      EXPECT_EQ(x, row["x"].get<double>()) << line;
+      EXPECT_EQ(y, row["y"].get<double>()) << line;
+      EXPECT_EQ(z, 0.0);
+    }
+  }
+  EXPECT_EQ(frame, 20) << "2 cycles x 10 samples";
+
   // Two cycles give no D: the phase is "unknown" at both amplitudes, not "irreversible" for the
   // start-up transient's large dr, in the JSON and in the table.
   for (const json& row : results_json(sweep)) {
