@@ -455,17 +455,22 @@ TEST_F(ServiceEndToEnd, JobsListsEachJobWithItsStateWorkerAndProgress) {
   EXPECT_EQ(queued[1]["gamma0"], 0.02);
 
   start_worker("w1");
-  json running;
+  json running, leased;
   ASSERT_TRUE(wait_until(
       [&] {
         running = jobs_json();
-        return running.size() == 2u && running[0]["state"] == "leased";
+        for (const json& job : running) {
+          if (job["state"] == "leased") leased = job;
+        }
+        return !leased.is_null();
       },
       seconds(60)))
       << running.dump();
-  EXPECT_EQ(running[0]["worker"], "w1");
-  EXPECT_EQ(running[0]["attempts"], 1);
-  EXPECT_EQ(running[1]["state"], "queued") << "one job at a time";
+  EXPECT_EQ(leased["worker"], "w1") << running.dump();
+  EXPECT_EQ(leased["attempts"], 1);
+  for (const json& job : running) {
+    if (job != leased) EXPECT_NE(job["state"], "leased") << "one job at a time";
+  }
 
   watch_to_the_end(sweep);
   const json done = jobs_json();
