@@ -1,14 +1,19 @@
-// granrheo submit | status | watch | results | cycles | cancel: thin wrappers around one call
-// of SweepService each, printing tables for people (text) and for scripts (CSV, JSON).
+// granrheo submit | status | watch | results | cycles | trajectories | jobs | cancel: thin wrappers
+// around one call of SweepService each, printing tables for people (text) and for scripts (CSV,
+// JSON).
 #include "client/service_commands.h"
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <iostream>
 #include <map>
 #include <memory>
 #include <optional>
+#include <ostream>
+#include <stdexcept>
 
 #include "client/commands.h"
 #include "client/progress_bar.h"
@@ -36,9 +41,28 @@ const char* state_name(const v1::SweepStatus& sweep) {
   return "done";
 }
 
+// The ids of the workers, space-separated.
+std::string worker_ids(const google::protobuf::RepeatedPtrField<v1::WorkerInfo>& workers) {
+  std::string ids;
+  for (const v1::WorkerInfo& worker : workers) ids += (ids.empty() ? "" : " ") + worker.worker_id();
+  return ids;
+}
+
+// The latest last contact of the workers; 0 with none.
+int64_t last_contact(const google::protobuf::RepeatedPtrField<v1::WorkerInfo>& workers) {
+  int64_t latest = 0;
+  for (const v1::WorkerInfo& worker : workers) {
+    latest = std::max(latest, worker.last_contact_unix_ms());
+  }
+  return latest;
+}
+
+// One row per sweep; `workers` are those holding its jobs now, `last_contact` the latest
+// contact (UTC) of any of them: both empty when no worker holds one of its jobs.
 Table status_table(const std::vector<const v1::SweepStatus*>& sweeps, bool readable) {
   Table table({"sweep_id", "name", "priority", "state", "jobs", "queued", "leased", "done",
-               "failed", "cancelled", "cycles_done", "cycles_total", "eta_seconds"});
+               "failed", "cancelled", "cycles_done", "cycles_total", "eta_seconds", "workers",
+               "last_contact"});
   for (const v1::SweepStatus* sweep : sweeps) {
     std::string eta;
     if (sweep->eta_seconds() >= 0 && !sweep->finished()) {
@@ -50,9 +74,65 @@ Table status_table(const std::vector<const v1::SweepStatus*>& sweeps, bool reada
                    std::to_string(sweep->jobs_queued()), std::to_string(sweep->jobs_leased()),
                    std::to_string(sweep->jobs_done()), std::to_string(sweep->jobs_failed()),
                    std::to_string(sweep->jobs_cancelled()), std::to_string(sweep->cycles_done()),
-                   std::to_string(sweep->cycles_total()), eta});
+                   std::to_string(sweep->cycles_total()), eta, worker_ids(sweep->workers()),
+                   format_utc_time(last_contact(sweep->workers()))});
   }
   return table;
+}
+
+// The workers' last contact, UTC, and how long ago it was.
+std::string contact_text(int64_t unix_ms, int64_t now_unix_ms) {
+  if (unix_ms == 0) return "";
+  return format_utc_time(unix_ms) + " (" +
+         ProgressBar::format_duration(std::max<int64_t>(0, now_unix_ms - unix_ms) / 1000.0) +
+         " ago)";
+}
+
+// One row per worker: its id, how many jobs it holds and which, its last contact.
+Table workers_table(const google::protobuf::RepeatedPtrField<v1::WorkerInfo>& workers) {
+  const int64_t now = std::chrono::duration_cast<std::chrono::milliseconds>(
+                          std::chrono::system_clock::now().time_since_epoch())
+                          .count();
+  Table table({"worker", "jobs", "job_ids", "last_contact"});
+  for (const v1::WorkerInfo& worker : workers) {
+    std::string jobs;
+    for (const std::string& job : worker.job_ids()) jobs += (jobs.empty() ? "" : " ") + job;
+    table.add_row({worker.worker_id(), std::to_string(worker.job_ids_size()), jobs,
+                   contact_text(worker.last_contact_unix_ms(), now)});
+  }
+  return table;
+}
+
+// The readable form of `status`: after the sweeps, the workers (or why there are none).
+void write_workers(const google::protobuf::RepeatedPtrField<v1::WorkerInfo>& workers,
+                   const std::string& which) {
+  if (workers.empty()) {
+    std::cout << "\nworkers: none " << which << std::endl;
+    return;
+  }
+  std::cout << "\nworkers:\n";
+  workers_table(workers).write_text(std::cout);
+  std::cout.flush();
+}
+
+// The provenance columns of the cycles CSV and JSON, and their values for the job.
+constexpr const char* kCyclesProvenance[] = {"mu",          "gamma0",      "sample",   "seed",
+                                             "n_particles", "phi",         "omega",    "dt",
+                                             "cycles",      "contact_law", "equations"};
+std::vector<std::string> job_provenance(const v1::CyclesResponse& response) {
+  const v1::JobParams& params = response.params();
+  const v1::Protocol& protocol = params.protocol();
+  return {format_exact(params.mu()),
+          format_exact(params.gamma0()),
+          std::to_string(response.sample()),
+          std::to_string(params.seed()),
+          std::to_string(protocol.n_particles()),
+          format_exact(protocol.phi()),
+          format_exact(protocol.omega()),
+          format_exact(protocol.dt()),
+          std::to_string(protocol.cycles()),
+          protocol.contact_law(),
+          protocol.equations()};
 }
 
 Table cycles_table(const v1::CyclesResponse& response, bool readable) {
@@ -77,6 +157,8 @@ Table cycles_table(const v1::CyclesResponse& response, bool readable) {
                "kinetic_temperature",
                "steps",
                "wall_seconds"});
+  std::vector<std::string> provenance;
+  if (!readable) provenance = job_provenance(response);
   for (const v1::CycleRow& row : response.cycles()) {
     auto number = [&](double value) { return format_number(value, readable); };
     table.add_row({std::to_string(row.cycle()),
@@ -101,7 +183,16 @@ Table cycles_table(const v1::CyclesResponse& response, bool readable) {
                    std::to_string(row.steps()),
                    number(row.wall_seconds())});
   }
-  return table;
+  if (readable) return table;
+  // Scripts get every row's provenance (the same in each row of a job).
+  std::vector<std::string> columns = table.columns();
+  columns.insert(columns.end(), std::begin(kCyclesProvenance), std::end(kCyclesProvenance));
+  Table with_provenance(columns);
+  for (std::vector<std::string> cells : table.rows()) {
+    cells.insert(cells.end(), provenance.begin(), provenance.end());
+    with_provenance.add_row(std::move(cells));
+  }
+  return with_provenance;
 }
 
 // Flags that the service subcommands share (each uses those it registers).
@@ -116,6 +207,17 @@ struct CommonFlags {
   // `watch` only: how long jobs may wait unleased before it says that no worker takes them.
   double idle_warning_seconds = 60.0;
 };
+
+// The SWEEP argument: the server resolves a sweep's id, a unique prefix of it, or its name
+// (JobQueue::resolve_sweep_locked), so every command takes all three.
+void add_sweep_argument(CLI::App* command, CommonFlags* flags, bool required = true) {
+  CLI::Option* option =
+      command->add_option("sweep", flags->sweep_id,
+                          required ? "sweep id, a unique prefix of it, or the sweep's --name"
+                                   : "sweep id, a unique prefix of it, or the sweep's --name "
+                                     "(default: all sweeps)");
+  if (required) option->required();
+}
 
 void add_submit(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
@@ -140,8 +242,10 @@ void add_submit(CLI::App& app) {
 void add_status(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   CLI::App* command = app.add_subcommand(
-      "status", "list sweeps, or one sweep's jobs by state, cycles done and ETA");
-  command->add_option("sweep", flags->sweep_id, "sweep id (default: all sweeps)");
+      "status",
+      "list sweeps, or one sweep's jobs by state, cycles done and ETA, and the workers: which "
+      "jobs each holds and when it was last heard from");
+  add_sweep_argument(command, flags.get(), /*required=*/false);
   flags->connection.add_to(command);
   add_format_option(command, &flags->format);
   command->callback([flags] {
@@ -154,6 +258,7 @@ void add_status(CLI::App& app) {
       std::vector<const v1::SweepStatus*> sweeps;
       for (const v1::SweepStatus& sweep : response.sweeps()) sweeps.push_back(&sweep);
       write_table(status_table(sweeps, readable), flags->format);
+      if (readable) write_workers(response.workers(), "has called this server since it started");
       return;
     }
     v1::GetSweepRequest request;
@@ -162,6 +267,10 @@ void add_status(CLI::App& app) {
     check_rpc(connection.stub().GetSweep(connection.unary_context().get(), request, &sweep),
               "status " + flags->sweep_id);
     write_table(status_table({&sweep}, readable), flags->format);
+    if (readable) {
+      write_workers(sweep.workers(), sweep.finished() ? "holds a job of this sweep (it is finished)"
+                                                      : "holds a job of this sweep");
+    }
     for (const std::string& error : sweep.errors()) {
       std::fprintf(stderr, "failed job: %s\n", common::escape_text(error).c_str());
     }
@@ -172,7 +281,7 @@ void add_watch(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   CLI::App* command = app.add_subcommand(
       "watch", "show a sweep's progress until it ends (exit 0: all done, 5: a job failed)");
-  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
+  add_sweep_argument(command, flags.get());
   command
       ->add_option("--idle-warning-seconds", flags->idle_warning_seconds,
                    "say so when jobs have waited this long with none leased (no worker)")
@@ -196,7 +305,7 @@ void add_results(CLI::App& app) {
   CLI::App* command = app.add_subcommand(
       "results",
       "one row per (omega, phi, mu, gamma0): G', G'', A/(gamma0 d0)^2 with standard errors");
-  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
+  add_sweep_argument(command, flags.get());
   flags->connection.add_to(command);
   add_format_option(command, &flags->format);
   command->callback([flags] {
@@ -216,7 +325,7 @@ void add_results(CLI::App& app) {
 
 // The sweep and the grid point of one of its jobs, and the connection (cycles, trajectories).
 void add_job_options(CLI::App* command, CommonFlags* flags) {
-  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
+  add_sweep_argument(command, flags);
   command->add_option("--mu", flags->mu, "the job's mu")->required();
   command->add_option("--gamma0", flags->gamma0, "the job's gamma0")->required();
   command->add_option("--omega", flags->omega,
@@ -269,14 +378,49 @@ Table trajectories_table(const v1::TrajectoriesResponse& response, bool readable
   return table;
 }
 
+// The trajectories as extended XYZ (OVITO, ASE): one frame per sample time, each frame the
+// particle count, a comment line naming the columns and the time, and one row per traced
+// particle: its index and non-affine position x~, y~ (d0), z = 0. The positions are unwrapped,
+// so the frames have no cell (pbc all false). Throws CommandError when the particles were not
+// sampled at the same times (a frame needs them all).
+void write_trajectories_xyz(const v1::TrajectoriesResponse& response, std::ostream& out) {
+  if (response.trajectories().empty()) return;
+  const v1::Trajectory& first = response.trajectories(0);
+  for (const v1::Trajectory& trajectory : response.trajectories()) {
+    bool same = trajectory.samples_size() == first.samples_size();
+    for (int i = 0; same && i < first.samples_size(); ++i) {
+      same = trajectory.samples(i).t() == first.samples(i).t();
+    }
+    if (!same) {
+      throw CommandError(kExitServer, "trajectories: particle " +
+                                          std::to_string(trajectory.particle()) +
+                                          " was sampled at other times than particle " +
+                                          std::to_string(first.particle()) +
+                                          ": no XYZ frame holds both (use --format csv)");
+    }
+  }
+  for (int i = 0; i < first.samples_size(); ++i) {
+    out << response.trajectories_size() << "\n"
+        << "Properties=id:I:1:pos:R:3 Time=" << format_exact(first.samples(i).t())
+        << " pbc=\"F F F\" Positions=non-affine\n";
+    for (const v1::Trajectory& trajectory : response.trajectories()) {
+      const v1::TrajectorySample& sample = trajectory.samples(i);
+      out << trajectory.particle() << " " << format_exact(sample.x()) << " "
+          << format_exact(sample.y()) << " 0\n";
+    }
+  }
+  out.flush();
+}
+
 void add_trajectories(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   CLI::App* command = app.add_subcommand(
       "trajectories",
       "non-affine trajectories x~, y~ (d0) against t (t0) of the particles a job traced "
-      "(submit --trajectory-particles) over its last two cycles: one row per sample");
+      "(submit --trajectory-particles) over its last two cycles: one row per sample, or with "
+      "--format xyz one extended XYZ frame per sample time (OVITO)");
   add_job_options(command, flags.get());
-  add_format_option(command, &flags->format);
+  add_format_option(command, &flags->format, /*xyz=*/true);
   command->callback([flags] {
     const auto request = job_request<v1::TrajectoriesRequest>(*flags);
     ServiceConnection connection(flags->connection);
@@ -288,14 +432,80 @@ void add_trajectories(CLI::App& app) {
                    "the job traced no particle (submit --trajectory-particles) or has not "
                    "finished\n");
     }
+    if (flags->format == OutputFormat::kXyz) {
+      write_trajectories_xyz(response, std::cout);
+      return;
+    }
     write_table(trajectories_table(response, flags->format == OutputFormat::kTable), flags->format);
+  });
+}
+
+// A job state as the CLI writes it: "queued", "leased", "done", "failed", "cancelled".
+std::string job_state_text(v1::JobState state) {
+  std::string name = v1::JobState_Name(state);
+  std::transform(name.begin(), name.end(), name.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return name;
+}
+
+// One row per job of the sweep: grid point, sample and seed, state, attempts, the worker
+// holding it, cycles done of the total, the row's last change (UTC) and the last error.
+// Readable tables show omega and phi only where the jobs vary them.
+Table jobs_table(const v1::ListJobsResponse& response, bool readable) {
+  bool omega_varies = !readable, phi_varies = !readable;
+  for (const v1::JobInfo& job : response.jobs()) {
+    omega_varies |= job.omega() != response.jobs(0).omega();
+    phi_varies |= job.phi() != response.jobs(0).phi();
+  }
+  std::vector<std::string> columns{"job_id"};
+  if (omega_varies) columns.push_back("omega");
+  if (phi_varies) columns.push_back("phi");
+  for (const char* column : {"mu", "gamma0", "sample", "seed", "state", "attempts", "worker",
+                             "cycles_done", "cycles_total", "last_update", "error"}) {
+    columns.push_back(column);
+  }
+  Table table(columns);
+  for (const v1::JobInfo& job : response.jobs()) {
+    std::vector<std::string> cells{job.job_id()};
+    if (omega_varies) cells.push_back(format_number(job.omega(), readable));
+    if (phi_varies) cells.push_back(format_number(job.phi(), readable));
+    for (std::string& cell : std::vector<std::string>{
+             format_number(job.mu(), readable), format_number(job.gamma0(), readable),
+             std::to_string(job.sample()), std::to_string(job.seed()), job_state_text(job.state()),
+             std::to_string(job.attempts()), job.worker_id(), std::to_string(job.cycles_done()),
+             std::to_string(job.cycles_total()), format_utc_time(job.updated_unix_ms()),
+             common::escape_text(job.error())}) {
+      cells.push_back(std::move(cell));
+    }
+    table.add_row(std::move(cells));
+  }
+  return table;
+}
+
+void add_jobs(CLI::App& app) {
+  auto flags = std::make_shared<CommonFlags>();
+  CLI::App* command = app.add_subcommand(
+      "jobs",
+      "one row per job of a sweep: grid point, sample, state, attempts, the worker holding it, "
+      "cycles done, last update (UTC), error");
+  add_sweep_argument(command, flags.get());
+  flags->connection.add_to(command);
+  add_format_option(command, &flags->format);
+  command->callback([flags] {
+    ServiceConnection connection(flags->connection);
+    v1::ListJobsRequest request;
+    request.set_sweep_id(flags->sweep_id);
+    v1::ListJobsResponse response;
+    check_rpc(connection.stub().ListJobs(connection.unary_context().get(), request, &response),
+              "jobs " + flags->sweep_id);
+    write_table(jobs_table(response, flags->format == OutputFormat::kTable), flags->format);
   });
 }
 
 void add_cancel(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   CLI::App* command = app.add_subcommand("cancel", "cancel a sweep's queued and running jobs");
-  command->add_option("sweep", flags->sweep_id, "sweep id")->required();
+  add_sweep_argument(command, flags.get());
   flags->connection.add_to(command);
   command->callback([flags] {
     ServiceConnection connection(flags->connection);
@@ -311,10 +521,11 @@ void add_cancel(CLI::App& app) {
 
 }  // namespace
 
-void add_format_option(CLI::App* command, OutputFormat* format) {
-  const std::map<std::string, OutputFormat> names{
+void add_format_option(CLI::App* command, OutputFormat* format, bool xyz) {
+  std::map<std::string, OutputFormat> names{
       {"table", OutputFormat::kTable}, {"csv", OutputFormat::kCsv}, {"json", OutputFormat::kJson}};
-  command->add_option("--format", *format, "table, csv or json")
+  if (xyz) names["xyz"] = OutputFormat::kXyz;
+  command->add_option("--format", *format, xyz ? "table, csv, json or xyz" : "table, csv or json")
       ->transform(CLI::CheckedTransformer(names, CLI::ignore_case))
       ->default_str("table");
 }
@@ -330,6 +541,8 @@ void write_table(const Table& table, OutputFormat format) {
     case OutputFormat::kJson:
       table.write_json(std::cout);
       break;
+    case OutputFormat::kXyz:
+      throw std::logic_error("write_table: a table has no XYZ form");
   }
   std::cout.flush();
 }
@@ -387,31 +600,17 @@ Table readable_results_table(const v1::ResultsResponse& results) {
 
 Table results_table(const v1::ResultsResponse& results, bool readable) {
   if (readable) return readable_results_table(results);
-  Table table({"mu",
-               "gamma0",
-               "samples",
-               "storage_modulus",
-               "storage_modulus_se",
-               "loss_modulus",
-               "loss_modulus_se",
-               "loop_area",
-               "loop_area_se",
-               "storage_ratio",
-               "storage_ratio_se",
-               "diffusion",
-               "diffusion_se",
-               "phase",
-               "reversible",
-               "reversible_samples",
-               "irreversible_samples",
-               "unknown_samples",
-               "failed_samples",
-               "omega",
-               "phi",
-               "linear_response_modulus",
-               "linear_response_modulus_se",
-               "linear_response_ratio",
+  Table table({"mu", "gamma0", "samples", "storage_modulus", "storage_modulus_se", "loss_modulus",
+               "loss_modulus_se", "loop_area", "loop_area_se", "storage_ratio", "storage_ratio_se",
+               "diffusion", "diffusion_se", "phase", "reversible", "reversible_samples",
+               "irreversible_samples", "unknown_samples", "failed_samples", "omega", "phi",
+               // Provenance: the protocol every row ran with and the seeds of its samples.
+               "n_particles", "dt", "cycles", "contact_law", "equations", "sweep_samples",
+               "base_seed",
+               // With --linear-response: G'_0 from the stiffness matrices, and G'/G'_0 with it.
+               "linear_response_modulus", "linear_response_modulus_se", "linear_response_ratio",
                "linear_response_ratio_se"});
+  const v1::Protocol& protocol = results.protocol();
   for (const v1::ResultRow& row : results.rows()) {
     std::vector<std::string> cells{format_exact(row.mu()), format_exact(row.gamma0()),
                                    std::to_string(row.samples())};
@@ -429,6 +628,13 @@ Table results_table(const v1::ResultsResponse& results, bool readable) {
     cells.push_back(std::to_string(row.failed_samples()));
     cells.push_back(format_exact(row.omega()));
     cells.push_back(format_exact(row.phi()));
+    cells.push_back(std::to_string(protocol.n_particles()));
+    cells.push_back(format_exact(protocol.dt()));
+    cells.push_back(std::to_string(protocol.cycles()));
+    cells.push_back(protocol.contact_law());
+    cells.push_back(protocol.equations());
+    cells.push_back(std::to_string(results.samples()));
+    cells.push_back(std::to_string(results.base_seed()));
     add_estimate(&cells,
                  row.has_linear_response_modulus() ? &row.linear_response_modulus() : nullptr,
                  false);
@@ -503,6 +709,7 @@ void add_service_commands(CLI::App& app) {
   add_results(app);
   add_cycles(app);
   add_trajectories(app);
+  add_jobs(app);
   add_cancel(app);
   add_local_command(app);
 }

@@ -18,6 +18,8 @@ namespace {
 // The ETA divides a sweep's remaining cycles by its cycle rate over this recent window.
 constexpr int64_t kRateWindowMs = 60'000;
 constexpr int kErrorsShown = 5;
+// Worker ids whose last contact is kept; past it the longest silent one is forgotten.
+constexpr size_t kMaxWorkersKept = 10'000;
 
 std::string random_hex(int bytes) {
   static thread_local std::random_device device;
@@ -293,21 +295,100 @@ v1::SweepStatus JobQueue::status_locked(const SweepRow& sweep, int64_t now) {
   return status;
 }
 
+SweepRow JobQueue::resolve_sweep_locked(const std::string& reference) {
+  std::vector<SweepRow> candidates = store_.find_sweeps_by_reference(reference);
+  for (SweepRow& sweep : candidates) {
+    if (sweep.id == reference) return std::move(sweep);  // an id wins over names and prefixes
+  }
+  const std::string quoted = "'" + common::escape_text(reference) + "'";
+  if (candidates.empty()) {
+    throw QueueError(QueueError::Code::kNotFound,
+                     "no sweep " + quoted + " (no sweep has that id, name or id prefix)");
+  }
+  if (candidates.size() == 1) return std::move(candidates.front());
+  std::string listed;
+  for (const SweepRow& sweep : candidates) {
+    listed += (listed.empty() ? "" : ", ") + sweep.id + " (name '" +
+              common::escape_text(sweep.name) + "')";
+  }
+  throw refused("sweep_id: " + quoted + " is ambiguous: it is the name or an id prefix of " +
+                std::to_string(candidates.size()) + " sweeps: " + listed +
+                "; give the full id or a longer prefix");
+}
+
 v1::SweepStatus JobQueue::status(const std::string& sweep_id) {
   std::lock_guard lock(mutex_);
-  const auto sweep = store_.find_sweep(sweep_id);
-  if (!sweep) throw QueueError(QueueError::Code::kNotFound, "no sweep '" + sweep_id + "'");
-  return status_locked(*sweep, clock_());
+  const SweepRow sweep = resolve_sweep_locked(sweep_id);
+  return status_locked(sweep, clock_());
+}
+
+v1::SweepStatus JobQueue::status_with_workers(const std::string& sweep_id) {
+  std::lock_guard lock(mutex_);
+  const SweepRow sweep = resolve_sweep_locked(sweep_id);
+  v1::SweepStatus status = status_locked(sweep, clock_());
+  for (v1::WorkerInfo& worker : workers_locked(store_.leased_jobs(), &sweep.id)) {
+    *status.add_workers() = std::move(worker);
+  }
+  return status;
 }
 
 std::vector<v1::SweepStatus> JobQueue::list() {
   std::lock_guard lock(mutex_);
   const int64_t now = clock_();
+  const std::vector<LeasedJob> leased = store_.leased_jobs();
   std::vector<v1::SweepStatus> statuses;
   for (const SweepRow& sweep : store_.list_sweeps()) {
     statuses.push_back(status_locked(sweep, now));
+    for (v1::WorkerInfo& worker : workers_locked(leased, &sweep.id)) {
+      *statuses.back().add_workers() = std::move(worker);
+    }
   }
   return statuses;
+}
+
+std::vector<v1::WorkerInfo> JobQueue::workers() {
+  std::lock_guard lock(mutex_);
+  return workers_locked(store_.leased_jobs(), nullptr);
+}
+
+std::vector<v1::WorkerInfo> JobQueue::workers_locked(const std::vector<LeasedJob>& leased,
+                                                     const std::string* sweep_id) {
+  std::map<std::string, v1::WorkerInfo> workers;
+  auto worker = [&](const std::string& id) -> v1::WorkerInfo& {
+    v1::WorkerInfo& info = workers[id];
+    if (info.worker_id().empty()) {
+      info.set_worker_id(id);
+      if (auto contact = worker_contacts_.find(id); contact != worker_contacts_.end()) {
+        info.set_last_contact_unix_ms(contact->second);
+      }
+    }
+    return info;
+  };
+  if (!sweep_id) {
+    for (const auto& [id, contact] : worker_contacts_) worker(id);
+  }
+  int64_t previous_job = 0;
+  for (const LeasedJob& job : leased) {
+    if (sweep_id ? job.sweep_id != *sweep_id : job.job_id == previous_job) continue;
+    previous_job = job.job_id;
+    v1::WorkerInfo& info = worker(job.owner);
+    info.add_job_ids(std::to_string(job.job_id));
+    // A lease or report of the job is a contact too (the only one known after a restart).
+    info.set_last_contact_unix_ms(std::max(info.last_contact_unix_ms(), job.updated_unix_ms));
+  }
+  std::vector<v1::WorkerInfo> listed;
+  for (auto& [id, info] : workers) listed.push_back(std::move(info));
+  return listed;
+}
+
+void JobQueue::heard_from_locked(const std::string& worker_id, int64_t now) {
+  if (worker_contacts_.size() >= kMaxWorkersKept && !worker_contacts_.count(worker_id)) {
+    worker_contacts_.erase(
+        std::min_element(worker_contacts_.begin(), worker_contacts_.end(),
+                         [](const auto& a, const auto& b) { return a.second < b.second; }));
+  }
+  int64_t& contact = worker_contacts_[worker_id];
+  contact = std::max(contact, now);
 }
 
 int JobQueue::cancel(const std::string& sweep_id) {
@@ -316,12 +397,11 @@ int JobQueue::cancel(const std::string& sweep_id) {
 
 int JobQueue::cancel_locked(const std::string& sweep_id) {
   const int64_t now = clock_();
-  const auto sweep = store_.find_sweep(sweep_id);
-  if (!sweep) throw QueueError(QueueError::Code::kNotFound, "no sweep '" + sweep_id + "'");
-  if (sweep->cancelled) return 0;
-  store_.set_sweep_cancelled(sweep_id);
+  const SweepRow sweep = resolve_sweep_locked(sweep_id);
+  if (sweep.cancelled) return 0;
+  store_.set_sweep_cancelled(sweep.id);
   int cancelled = 0;
-  for (SweepJob& entry : store_.sweep_jobs(sweep_id)) {
+  for (SweepJob& entry : store_.sweep_jobs(sweep.id)) {
     JobRow& job = entry.job;
     if (terminal(job.state)) continue;
     if (auto live = store_.live_priority(job.id)) {
@@ -338,35 +418,41 @@ int JobQueue::cancel_locked(const std::string& sweep_id) {
 
 v1::ResultsResponse JobQueue::results(const std::string& sweep_id) {
   std::lock_guard lock(mutex_);
-  const auto sweep = store_.find_sweep(sweep_id);
-  if (!sweep) throw QueueError(QueueError::Code::kNotFound, "no sweep '" + sweep_id + "'");
+  const SweepRow sweep = resolve_sweep_locked(sweep_id);
   std::vector<SampleOutcome> outcomes;
-  for (const SweepJob& entry : store_.sweep_jobs(sweep_id)) {
+  for (const SweepJob& entry : store_.sweep_jobs(sweep.id)) {
     SampleOutcome outcome{entry.mu,     entry.gamma0, entry.sample, entry.job.state,
                           std::nullopt, entry.omega,  entry.phi};
     if (entry.job.state == v1::DONE) outcome.summary = store_.result(entry.job.id);
     outcomes.push_back(std::move(outcome));
   }
   v1::ResultsResponse response;
-  response.set_sweep_id(sweep_id);
-  for (v1::ResultRow& row : aggregate_results(sweep->spec, outcomes)) {
+  response.set_sweep_id(sweep.id);
+  for (v1::ResultRow& row : aggregate_results(sweep.spec, outcomes)) {
     *response.add_rows() = std::move(row);
   }
-  response.set_complete(status_locked(*sweep, clock_()).finished());
+  response.set_complete(status_locked(sweep, clock_()).finished());
+  // The protocol as the jobs ran it (submit_locked), at the first omega and phi, which are
+  // then cleared where the sweep lists several.
+  v1::Protocol protocol = sweep.spec.protocol();
+  protocol.set_omega(sweep_omegas(sweep.spec).front());
+  protocol.set_phi(sweep_phis(sweep.spec).front());
+  *response.mutable_protocol() = protocol_as_run(canonical_protocol(protocol));
+  if (sweep.spec.omega_size() > 1) response.mutable_protocol()->clear_omega();
+  if (sweep.spec.phi_size() > 1) response.mutable_protocol()->clear_phi();
+  response.set_samples(sweep.spec.samples());
+  response.set_base_seed(sample_seed(sweep.spec, 0));
   return response;
 }
 
 template <typename Request>
 SweepJob JobQueue::find_sweep_job_locked(const Request& request) {
-  const auto sweep = store_.find_sweep(request.sweep_id());
-  if (!sweep) {
-    throw QueueError(QueueError::Code::kNotFound, "no sweep '" + request.sweep_id() + "'");
-  }
+  const SweepRow sweep = resolve_sweep_locked(request.sweep_id());
   const auto given = [](bool has, double value) {
     return has ? std::optional<double>(value) : std::nullopt;
   };
   const std::vector<SweepJob> entries = store_.find_sweep_jobs(
-      request.sweep_id(), request.mu(), request.gamma0(), request.sample(),
+      sweep.id, request.mu(), request.gamma0(), request.sample(),
       given(request.has_omega(), request.omega()), given(request.has_phi(), request.phi()));
   const auto g = [](double value) {
     char text[32];
@@ -387,7 +473,7 @@ SweepJob JobQueue::find_sweep_job_locked(const Request& request) {
     });
     const char* field = omegas_differ ? "omega" : "phi";
     std::string values;
-    for (double value : omegas_differ ? sweep_omegas(sweep->spec) : sweep_phis(sweep->spec)) {
+    for (double value : omegas_differ ? sweep_omegas(sweep.spec) : sweep_phis(sweep.spec)) {
       values += (values.empty() ? "" : ", ") + g(value);
     }
     throw refused(std::string(field) + ": is required: the sweep has " +
@@ -404,6 +490,10 @@ v1::CyclesResponse JobQueue::cycles(const v1::CyclesRequest& request) {
   response.set_job_id(std::to_string(entry.job.id));
   response.set_state(entry.job.state);
   for (v1::CycleRow& row : store_.cycles(entry.job.id)) *response.add_cycles() = std::move(row);
+  v1::JobParams params = store_.job_params(entry.job.id);
+  *params.mutable_protocol() = protocol_as_run(params.protocol());
+  *response.mutable_params() = std::move(params);
+  response.set_sample(entry.sample);
   return response;
 }
 
@@ -413,6 +503,33 @@ v1::TrajectoriesResponse JobQueue::trajectories(const v1::TrajectoriesRequest& r
   v1::TrajectoriesResponse response;
   if (auto summary = store_.result(entry.job.id)) {
     *response.mutable_trajectories() = summary->trajectories();
+  }
+  return response;
+}
+
+v1::ListJobsResponse JobQueue::list_jobs(const std::string& sweep_id) {
+  std::lock_guard lock(mutex_);
+  const SweepRow sweep = resolve_sweep_locked(sweep_id);
+  v1::ListJobsResponse response;
+  response.set_sweep_id(sweep.id);
+  for (const ListedJob& listed : store_.list_sweep_jobs(sweep.id)) {
+    const SweepJob& entry = listed.entry;
+    v1::JobInfo& info = *response.add_jobs();
+    info.set_job_id(std::to_string(entry.job.id));
+    info.set_omega(entry.omega);
+    info.set_phi(entry.phi);
+    info.set_mu(entry.mu);
+    info.set_gamma0(entry.gamma0);
+    info.set_sample(entry.sample);
+    info.set_seed(listed.seed);
+    // The sweep's own view, as sweep_counts() counts it.
+    info.set_state(sweep.cancelled && !terminal(entry.job.state) ? v1::CANCELLED : entry.job.state);
+    info.set_attempts(entry.job.attempts);
+    if (entry.job.state == v1::LEASED) info.set_worker_id(entry.job.lease_owner);
+    info.set_cycles_done(entry.job.cycles_done);  // fewer than cycles_total when stopped early
+    info.set_cycles_total(entry.job.cycles_total);
+    info.set_updated_unix_ms(listed.updated_unix_ms);
+    info.set_error(entry.job.last_error);
   }
   return response;
 }
@@ -477,6 +594,7 @@ std::variant<v1::LeaseResponse, QueueError> JobQueue::lease_locked(const std::st
   v1::LeaseResponse response;
   {
     const int64_t now = clock_();
+    heard_from_locked(worker_id, now);
     expire_due_locked(now);  // kept (committed) even when this worker is refused
     if (const int held = store_.leases_held(worker_id); held >= slots) {
       return QueueError(QueueError::Code::kResourceExhausted,
@@ -543,6 +661,7 @@ std::variant<v1::ReportAck, QueueError> JobQueue::report_locked(int64_t job_id,
                        "job " + report.job_id() + ": this lease is no longer held (job is " +
                            job_state_name(job.state) + "); the report was not stored");
     }
+    heard_from_locked(job.lease_owner, now);  // the lease's holder, even if it expired
     if (job.state == v1::CANCELLED) {
       ack.set_cancelled(true);
       return ack;  // nothing stored: the job is no longer wanted

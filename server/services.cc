@@ -46,12 +46,12 @@ grpc::Status invalid(const std::vector<FieldError>& errors) {
   return {grpc::StatusCode::INVALID_ARGUMENT, describe(errors)};
 }
 
-// Unknown fields and the sweep id of a read request.
+// Unknown fields and the sweep reference (id, id prefix or name) of a read request.
 std::vector<FieldError> check_sweep_request(const google::protobuf::Message& request,
                                             const std::string& sweep_id) {
   std::vector<FieldError> errors;
   find_unknown_fields(request, "", &errors);
-  check_id("sweep_id", sweep_id, &errors);
+  check_sweep_reference("sweep_id", sweep_id, &errors);
   return errors;
 }
 
@@ -89,7 +89,7 @@ grpc::Status SweepServiceImpl::GetSweep(grpc::ServerContext* context,
   if (auto errors = check_sweep_request(*request, request->sweep_id()); !errors.empty()) {
     return invalid(errors);
   }
-  return guarded("GetSweep", [&] { *response = queue_.status(request->sweep_id()); });
+  return guarded("GetSweep", [&] { *response = queue_.status_with_workers(request->sweep_id()); });
 }
 
 grpc::Status SweepServiceImpl::ListSweeps(grpc::ServerContext* context,
@@ -101,6 +101,7 @@ grpc::Status SweepServiceImpl::ListSweeps(grpc::ServerContext* context,
   if (!errors.empty()) return invalid(errors);
   return guarded("ListSweeps", [&] {
     for (v1::SweepStatus& sweep : queue_.list()) *response->add_sweeps() = std::move(sweep);
+    for (v1::WorkerInfo& worker : queue_.workers()) *response->add_workers() = std::move(worker);
   });
 }
 
@@ -123,14 +124,17 @@ grpc::Status SweepServiceImpl::Watch(grpc::ServerContext* context, const v1::Wat
   } release{watch_streams_};
   constexpr auto kMinInterval = std::chrono::milliseconds(200);
   constexpr auto kMaxInterval = std::chrono::seconds(1);
+  // A name or prefix is resolved once: the stream follows that sweep even if a later one
+  // takes the same name.
+  std::string sweep_id = request->sweep_id();
   while (true) {
     // The version is read before the status, so a change made while it is computed still
     // wakes the next wait.
     const uint64_t seen = queue_.version();
     v1::SweepStatus sweep;
-    const grpc::Status status =
-        guarded("Watch", [&] { sweep = queue_.status(request->sweep_id()); });
+    const grpc::Status status = guarded("Watch", [&] { sweep = queue_.status(sweep_id); });
     if (!status.ok()) return status;
+    sweep_id = sweep.sweep_id();
     if (!writer->Write(sweep) || sweep.finished()) return grpc::Status::OK;
     const auto sent = std::chrono::steady_clock::now();
     queue_.wait_for_change(seen, kMaxInterval);
@@ -186,6 +190,16 @@ grpc::Status SweepServiceImpl::Trajectories(grpc::ServerContext* context,
     return invalid(errors);
   }
   return guarded("Trajectories", [&] { *response = queue_.trajectories(*request); });
+}
+
+grpc::Status SweepServiceImpl::ListJobs(grpc::ServerContext* context,
+                                        const v1::ListJobsRequest* request,
+                                        v1::ListJobsResponse* response) {
+  if (auto status = auth_.check(*context, Role::kClient); !status.ok()) return status;
+  if (auto errors = check_sweep_request(*request, request->sweep_id()); !errors.empty()) {
+    return invalid(errors);
+  }
+  return guarded("ListJobs", [&] { *response = queue_.list_jobs(request->sweep_id()); });
 }
 
 grpc::Status WorkerServiceImpl::Lease(grpc::ServerContext* context, const v1::LeaseRequest* request,

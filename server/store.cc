@@ -357,6 +357,17 @@ std::optional<SweepRow> Store::find_sweep(const std::string& id) {
   return read_sweep(q.row());
 }
 
+std::vector<SweepRow> Store::find_sweeps_by_reference(const std::string& reference) {
+  auto q = query(
+      "SELECT id, name, priority, state, created_unix_ms, spec_json FROM sweeps "
+      "WHERE id = ?1 OR name = ?1 OR substr(id, 1, length(?1)) = ?1 "
+      "ORDER BY created_unix_ms, id");
+  q->bind(1, reference);
+  std::vector<SweepRow> sweeps;
+  while (q->step()) sweeps.push_back(read_sweep(q.row()));
+  return sweeps;
+}
+
 std::vector<SweepRow> Store::list_sweeps() {
   auto q = query(
       "SELECT id, name, priority, state, created_unix_ms, spec_json FROM sweeps "
@@ -477,6 +488,17 @@ std::vector<int64_t> Store::expired_leases(int64_t now_unix_ms) {
   return ids;
 }
 
+std::vector<LeasedJob> Store::leased_jobs() {
+  auto q = query(
+      "SELECT j.id, j.lease_owner, j.updated_unix_ms, s.sweep_id FROM jobs j "
+      "JOIN sweep_jobs s ON s.job_id = j.id WHERE j.state = 'leased' ORDER BY j.id, s.sweep_id");
+  std::vector<LeasedJob> jobs;
+  while (q->step()) {
+    jobs.push_back({q->column_int64(0), q->column_text(1), q->column_int64(2), q->column_text(3)});
+  }
+  return jobs;
+}
+
 int Store::leases_held(const std::string& owner) {
   auto q = query("SELECT count(*) FROM jobs WHERE state = 'leased' AND lease_owner = ?");
   q->bind(1, owner);
@@ -513,6 +535,25 @@ std::vector<SweepJob> Store::sweep_jobs(const std::string& sweep_id) {
   q->bind(1, sweep_id);
   std::vector<SweepJob> jobs;
   while (q->step()) jobs.push_back(read_sweep_job(q.row()));
+  return jobs;
+}
+
+std::vector<ListedJob> Store::list_sweep_jobs(const std::string& sweep_id) {
+  static const std::string sql = std::string("SELECT ") + kJobColumns + kSweepJobColumns +
+                                 ", j.seed, j.updated_unix_ms FROM sweep_jobs s "
+                                 "JOIN jobs j ON j.id = s.job_id WHERE s.sweep_id = ? "
+                                 "ORDER BY j.id";
+  auto q = query(sql.c_str());
+  q->bind(1, sweep_id);
+  std::vector<ListedJob> jobs;
+  while (q->step()) {
+    ListedJob job;
+    job.entry = read_sweep_job(q.row());
+    // Stored as its signed 64-bit bit pattern (insert_job).
+    job.seed = static_cast<uint64_t>(q->column_int64(kJobColumnCount + 5));
+    job.updated_unix_ms = q->column_int64(kJobColumnCount + 6);
+    jobs.push_back(std::move(job));
+  }
   return jobs;
 }
 

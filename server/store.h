@@ -72,6 +72,21 @@ struct SweepJob {
   double phi = 0;
 };
 
+// A job of a sweep with what a listing of the sweep's jobs shows besides its queue state.
+struct ListedJob {
+  SweepJob entry;
+  uint64_t seed = 0;
+  int64_t updated_unix_ms = 0;  // the row's last change (jobs.updated_unix_ms)
+};
+
+// A leased job, once per sweep that holds it.
+struct LeasedJob {
+  int64_t job_id = 0;
+  std::string owner;
+  int64_t updated_unix_ms = 0;  // its last report or lease
+  std::string sweep_id;
+};
+
 // A sweep's jobs in one state, as the sweep sees them.
 struct StateCount {
   v1::JobState state = v1::QUEUED;
@@ -113,6 +128,9 @@ class Store {
 
   void insert_sweep(const SweepRow& sweep);
   std::optional<SweepRow> find_sweep(const std::string& id);
+  // The sweeps whose id is `reference`, or whose name is, or whose id starts with it, oldest
+  // first.
+  std::vector<SweepRow> find_sweeps_by_reference(const std::string& reference);
   std::vector<SweepRow> list_sweeps();
   void set_sweep_cancelled(const std::string& id);
 
@@ -127,12 +145,17 @@ class Store {
   std::optional<int64_t> next_queued_job();
   // Jobs leased to this worker id now.
   int leases_held(const std::string& owner);
+  // Every leased job with its holder, once per sweep holding it, in job id order.
+  std::vector<LeasedJob> leased_jobs();
   // Leased jobs whose lease expired before `now`.
   std::vector<int64_t> expired_leases(int64_t now_unix_ms);
 
   void link_sweep_job(const std::string& sweep_id, int64_t job_id, const GridPoint& point,
                       int sample);
   std::vector<SweepJob> sweep_jobs(const std::string& sweep_id);
+  // The sweep's jobs in job id order with their seeds and last change, from the jobs and
+  // sweep_jobs tables alone.
+  std::vector<ListedJob> list_sweep_jobs(const std::string& sweep_id);
   // Jobs of the sweep counted by state, in one aggregate query.
   std::vector<StateCount> sweep_counts(const std::string& sweep_id);
   // The last errors of up to `limit` failed jobs of the sweep, each prefixed with its grid

@@ -388,6 +388,17 @@ void check_id(const std::string& field, const std::string& id, std::vector<Field
   }
 }
 
+void check_sweep_reference(const std::string& field, const std::string& reference,
+                           std::vector<FieldError>* errors) {
+  if (common::id_problem(reference).empty()) return;
+  if (reference.empty()) {
+    errors->push_back({field, "is required (a sweep id, an id prefix or a sweep name)"});
+  } else if (const std::string problem = common::text_problem(reference, kMaxNameLength);
+             !problem.empty()) {
+    errors->push_back({field, "is neither a sweep id nor a sweep name: " + problem});
+  }
+}
+
 std::vector<FieldError> validate_report(const v1::JobReport& report) {
   std::vector<FieldError> errors;
   find_unknown_fields(report, "report", &errors);
@@ -427,6 +438,12 @@ std::string describe(const std::vector<FieldError>& errors) {
     text += "; and " + std::to_string(errors.size() - kShown) + " more";
   }
   return text;
+}
+
+v1::Protocol protocol_as_run(const v1::Protocol& canonical) {
+  v1::Protocol protocol = canonical;
+  if (!protocol.has_equations()) protocol.set_equations("sllod");
+  return protocol;
 }
 
 v1::Protocol canonical_protocol(const v1::Protocol& given) {

@@ -377,6 +377,41 @@ TEST_F(ServiceEndToEnd, TrajectoriesAndThePhaseOfAShortRunReachTheCli) {
     EXPECT_EQ(rows[i]["y"].get<double>(), trajectory["y"][i % 20].get<double>()) << i;
   }
 
+  // --format xyz: one extended XYZ frame per sample time, read back here as a reader would: the
+  // count line, the comment with the column layout and the time, then one row per particle
+  // (id, x~, y~, 0) holding the same numbers as the JSON rows.
+  const CommandResult xyz =
+      cli({"trajectories", sweep, "--mu", "0.5", "--gamma0", "0.01", "--format", "xyz"});
+  ASSERT_EQ(xyz.exit_code, 0) << xyz.err;
+  std::istringstream frames(xyz.out);
+  int frame = 0;
+  for (std::string count; std::getline(frames, count); ++frame) {
+    SCOPED_TRACE("frame " + std::to_string(frame));
+    ASSERT_EQ(count, "2");
+    std::string comment;
+    ASSERT_TRUE(std::getline(frames, comment));
+    std::smatch time;
+    ASSERT_TRUE(std::regex_match(
+        comment, time, std::regex(R"(Properties=id:I:1:pos:R:3 Time=(\S+) pbc="F F F" .*)")))
+        << comment;
+    for (int particle = 0; particle < 2; ++particle) {
+      const json& row = rows[particle * 20 + frame];
+      EXPECT_EQ(std::stod(time[1].str()), row["t"].get<double>());
+      std::string line;
+      ASSERT_TRUE(std::getline(frames, line));
+      std::istringstream fields(line);
+      int id = -1;
+      double x = 0, y = 0, z = 1;
+      fields >> id >> x >> y >> z;
+      ASSERT_FALSE(fields.fail()) << line;
+      EXPECT_EQ(id, row["particle"].get<int>());
+      EXPECT_EQ(x, row["x"].get<double>()) << line;
+      EXPECT_EQ(y, row["y"].get<double>()) << line;
+      EXPECT_EQ(z, 0.0);
+    }
+  }
+  EXPECT_EQ(frame, 20) << "2 cycles x 10 samples";
+
   // Two cycles give no D: the phase is "unknown" at both amplitudes, not "irreversible" for the
   // start-up transient's large dr, in the JSON and in the table.
   for (const json& row : results_json(sweep)) {
@@ -393,6 +428,221 @@ TEST_F(ServiceEndToEnd, TrajectoriesAndThePhaseOfAShortRunReachTheCli) {
     if (line.find("unknown") != std::string::npos) ++data_lines;
   }
   EXPECT_EQ(data_lines, 2) << table.out;
+}
+
+// `granrheo jobs`: one row per job with its grid point, sample, seed, state, attempts, the
+// worker holding it (its --worker-id), cycles done, last update in UTC ISO-8601 and error, in
+// JSON (integers as integers), CSV and the table.
+TEST_F(ServiceEndToEnd, JobsListsEachJobWithItsStateWorkerAndProgress) {
+  start_server();
+  const std::string sweep =
+      submit(concat({"--mu", "0.5", "--gamma0", "0.01,0.02", "--cycles", "2"}, kSlowProtocol));
+  const auto jobs_json = [&] {
+    const CommandResult result = cli({"jobs", sweep, "--format", "json"});
+    EXPECT_EQ(result.exit_code, 0) << result.err;
+    return result.exit_code == 0 ? json::parse(result.out) : json::array();
+  };
+  json queued = jobs_json();
+  ASSERT_EQ(queued.size(), 2u) << queued.dump();
+  for (const json& job : queued) {
+    EXPECT_EQ(job["state"], "queued") << job.dump();
+    EXPECT_TRUE(job["worker"].is_null()) << job.dump();
+    EXPECT_EQ(job["attempts"], 0);
+    EXPECT_EQ(job["cycles_done"], 0);
+    EXPECT_EQ(job["cycles_total"], 2);
+  }
+  EXPECT_EQ(queued[0]["gamma0"], 0.01);
+  EXPECT_EQ(queued[1]["gamma0"], 0.02);
+
+  start_worker("w1");
+  json running, leased;
+  ASSERT_TRUE(wait_until(
+      [&] {
+        running = jobs_json();
+        for (const json& job : running) {
+          if (job["state"] == "leased") leased = job;
+        }
+        return !leased.is_null();
+      },
+      seconds(60)))
+      << running.dump();
+  EXPECT_EQ(leased["worker"], "w1") << running.dump();
+  EXPECT_EQ(leased["attempts"], 1);
+  for (const json& job : running) {
+    if (job != leased) EXPECT_NE(job["state"], "leased") << "one job at a time";
+  }
+
+  watch_to_the_end(sweep);
+  const json done = jobs_json();
+  ASSERT_EQ(done.size(), 2u);
+  for (const json& job : done) {
+    SCOPED_TRACE(job.dump());
+    EXPECT_EQ(job["state"], "done");
+    EXPECT_TRUE(job["worker"].is_null());
+    EXPECT_EQ(job["attempts"], 1);
+    EXPECT_EQ(job["cycles_done"], 2);
+    EXPECT_TRUE(job["cycles_done"].is_number_integer());
+    EXPECT_EQ(job["mu"], 0.5);
+    EXPECT_EQ(job["sample"], 0);
+    EXPECT_EQ(job["seed"], 1);
+    EXPECT_TRUE(job["error"].is_null());
+    EXPECT_TRUE(std::regex_match(job["last_update"].get<std::string>(),
+                                 std::regex(R"(20\d\d-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3}Z)")));
+  }
+  const CommandResult csv = cli({"jobs", sweep, "--format", "csv"});
+  ASSERT_EQ(csv.exit_code, 0) << csv.err;
+  EXPECT_EQ(csv.out.rfind("job_id,omega,phi,mu,gamma0,sample,seed,state,attempts,worker,"
+                          "cycles_done,cycles_total,last_update,error\n",
+                          0),
+            0u)
+      << csv.out;
+  const CommandResult table = cli({"jobs", sweep});
+  ASSERT_EQ(table.exit_code, 0) << table.err;
+  EXPECT_NE(table.out.find("done"), std::string::npos) << table.out;
+  EXPECT_EQ(table.out.find("omega"), std::string::npos) << "one omega: no column\n" << table.out;
+}
+
+// Every command that takes SWEEP takes its full id, a unique id prefix or its --name; a name two
+// sweeps share is bad usage (exit 2) listing both, an unknown sweep is said to be unknown.
+TEST_F(ServiceEndToEnd, EveryCommandFindsASweepByIdPrefixOrName) {
+  start_server();
+  start_worker("w1");
+  const std::string sweep = submit(concat(
+      {"--mu", "0.5", "--gamma0", "0.01", "--cycles", "1", "--name", "scan-a"}, kFastProtocol));
+  watch_to_the_end(sweep);
+  const std::vector<std::string> job{"--mu", "0.5", "--gamma0", "0.01", "--format", "json"};
+  for (const std::string& reference : {sweep, sweep.substr(0, 6), std::string("scan-a")}) {
+    SCOPED_TRACE(reference);
+    const CommandResult status = cli({"status", reference, "--format", "json"});
+    ASSERT_EQ(status.exit_code, 0) << status.err;
+    EXPECT_EQ(json::parse(status.out)[0]["sweep_id"], sweep);
+    EXPECT_EQ(cli({"watch", reference}).exit_code, 0);
+    const CommandResult results = cli({"results", reference, "--format", "json"});
+    ASSERT_EQ(results.exit_code, 0) << results.err;
+    EXPECT_EQ(json::parse(results.out).size(), 1u);
+    const CommandResult cycles = cli(concat({"cycles", reference}, job));
+    ASSERT_EQ(cycles.exit_code, 0) << cycles.err;
+    EXPECT_EQ(json::parse(cycles.out).size(), 1u);
+    EXPECT_EQ(cli(concat({"trajectories", reference}, job)).exit_code, 0);
+    const CommandResult jobs = cli({"jobs", reference, "--format", "json"});
+    ASSERT_EQ(jobs.exit_code, 0) << jobs.err;
+    EXPECT_EQ(json::parse(jobs.out)[0]["state"], "done");
+    EXPECT_EQ(cli({"cancel", reference}).exit_code, 0);
+  }
+
+  const std::string first = submit(concat(
+      {"--mu", "0.4", "--gamma0", "0.01", "--cycles", "1", "--name", "twin"}, kFastProtocol));
+  const std::string second = submit(concat(
+      {"--mu", "0.3", "--gamma0", "0.01", "--cycles", "1", "--name", "twin"}, kFastProtocol));
+  for (const std::vector<std::string>& command :
+       {std::vector<std::string>{"status", "twin"},
+        {"jobs", "twin"},
+        {"cancel", "twin"},
+        {"cycles", "twin", "--mu", "0.4", "--gamma0", "0.01"}}) {
+    SCOPED_TRACE(command[0]);
+    const CommandResult ambiguous = cli(command);
+    EXPECT_EQ(ambiguous.exit_code, 2) << ambiguous.err;
+    EXPECT_NE(ambiguous.err.find("'twin' is ambiguous"), std::string::npos) << ambiguous.err;
+    EXPECT_NE(ambiguous.err.find(first), std::string::npos) << ambiguous.err;
+    EXPECT_NE(ambiguous.err.find(second), std::string::npos) << ambiguous.err;
+    EXPECT_TRUE(ambiguous.out.empty());
+  }
+  const CommandResult unknown = cli({"results", "no-such-sweep"});
+  EXPECT_EQ(unknown.exit_code, 3) << unknown.err;
+  EXPECT_NE(unknown.err.find("no sweep 'no-such-sweep'"), std::string::npos) << unknown.err;
+}
+
+// `granrheo status` names the workers: the one-sweep form those holding its jobs, the
+// all-sweeps form every worker heard from, each with its jobs and last contact; a sweep whose
+// worker died shows none once the lease expires, while the dead worker's last contact ages.
+TEST_F(ServiceEndToEnd, StatusShowsTheWorkersTheirJobsAndLastContact) {
+  start_server(/*lease_seconds=*/2);
+  const std::string sweep =
+      submit(concat({"--mu", "0.5", "--gamma0", "0.01", "--cycles", "20"}, kSlowProtocol));
+  const auto status_json = [&] {
+    const CommandResult result = cli({"status", sweep, "--format", "json"});
+    EXPECT_EQ(result.exit_code, 0) << result.err;
+    return result.exit_code == 0 ? json::parse(result.out)[0] : json::object();
+  };
+  EXPECT_TRUE(status_json()["workers"].is_null());
+  CommandResult table = cli({"status", sweep});
+  EXPECT_NE(table.out.find("workers: none holds a job of this sweep"), std::string::npos)
+      << table.out;
+
+  Process& worker = start_worker("w1");
+  json running;
+  ASSERT_TRUE(wait_until(
+      [&] {
+        running = status_json();
+        return running["workers"] == "w1";
+      },
+      seconds(60)))
+      << running.dump();
+  EXPECT_TRUE(std::regex_match(running["last_contact"].get<std::string>(),
+                               std::regex(R"(20\d\d-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3}Z)")))
+      << running.dump();
+  table = cli({"status", sweep});
+  EXPECT_TRUE(std::regex_search(table.out, std::regex(R"(\nw1 +1 +1 +20\d\d-.*Z \(\d+s ago\))")))
+      << table.out;
+  CommandResult all = cli({"status"});
+  EXPECT_TRUE(std::regex_search(all.out, std::regex(R"(\nworkers:\n(.*\n)*w1 +1 )"))) << all.out;
+
+  worker.signal(SIGKILL);
+  worker.wait(seconds(10));
+  ASSERT_TRUE(wait_until([&] { return status_json()["workers"].is_null(); }, seconds(30)))
+      << "the dead worker's lease expires";
+  table = cli({"status", sweep});
+  EXPECT_NE(table.out.find("workers: none holds a job of this sweep"), std::string::npos)
+      << table.out;
+  all = cli({"status"});
+  EXPECT_TRUE(std::regex_search(all.out, std::regex(R"(\nw1 +0 +- +20\d\d-.*Z \(\d+s ago\))")))
+      << "still known, holding nothing:\n"
+      << all.out;
+  cli({"cancel", sweep});
+}
+
+// The results and cycles CSV/JSON say where they came from: N, phi, omega, dt, cycles, contact
+// law, equations and the samples and first seed (results) or the job's mu, gamma0, sample and
+// seed (cycles), with the defaults the jobs ran with filled in.
+TEST_F(ServiceEndToEnd, ResultsAndCyclesCarryTheirProvenance) {
+  start_server();
+  start_worker("w1");
+  const std::string sweep = submit(
+      concat({"--mu", "0.5", "--gamma0", "0.02", "--cycles", "2", "--samples", "2", "--seed", "7"},
+             kFastProtocol));
+  watch_to_the_end(sweep);
+  const json rows = results_json(sweep);
+  ASSERT_EQ(rows.size(), 1u);
+  const json& row = rows[0];
+  EXPECT_EQ(row["n_particles"], 64) << row.dump();
+  EXPECT_EQ(row["phi"], 0.87) << "the default, filled in";
+  EXPECT_EQ(row["omega"], 0.1);
+  EXPECT_EQ(row["dt"], 0.05);
+  EXPECT_EQ(row["cycles"], 2);
+  EXPECT_EQ(row["contact_law"], "paper");
+  EXPECT_EQ(row["equations"], "sllod");
+  EXPECT_EQ(row["sweep_samples"], 2);
+  EXPECT_EQ(row["base_seed"], 7);
+
+  const CommandResult cycles =
+      cli({"cycles", sweep, "--mu", "0.5", "--gamma0", "0.02", "--sample", "1", "--format", "csv"});
+  ASSERT_EQ(cycles.exit_code, 0) << cycles.err;
+  std::istringstream lines(cycles.out);
+  std::string header, line;
+  std::getline(lines, header);
+  EXPECT_NE(header.find(",mu,gamma0,sample,seed,n_particles,phi,omega,dt,cycles,contact_law,"
+                        "equations"),
+            std::string::npos)
+      << header;
+  int data_lines = 0;
+  while (std::getline(lines, line)) {
+    ++data_lines;
+    EXPECT_NE(line.find(",0.5,0.02,1,8,64,0.87,0.1,0.05,2,paper,sllod"), std::string::npos) << line;
+  }
+  EXPECT_EQ(data_lines, 2);
+  // The readable cycles table keeps to the observables.
+  const CommandResult table = cli({"cycles", sweep, "--mu", "0.5", "--gamma0", "0.02"});
+  EXPECT_EQ(table.out.find("contact_law"), std::string::npos) << table.out;
 }
 
 }  // namespace

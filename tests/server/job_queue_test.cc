@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -425,6 +426,201 @@ TEST_F(JobQueueTest, ResubmittingACancelledJobQueuesItAgain) {
   EXPECT_TRUE(queue_.lease("w").has_job());
 }
 
+// ListJobs: one entry per job in job id order with its grid point, sample, seed, state,
+// attempts, the lease holder (only while leased), cycles done, last change and last error.
+TEST_F(JobQueueTest, ListJobsShowsEachJobsStateHolderProgressAndError) {
+  const auto sweep = queue_.submit(small_sweep({0.1, 0.2}, {0.01}, 2, 3)).sweep_id;
+  const int64_t submitted = now_ms_;
+  const auto first = queue_.lease("w1");
+  advance_seconds(2);
+  queue_.report(cycle_report(first, 1));
+  queue_.report(cycle_report(first, 2));
+  const int64_t reported = now_ms_;
+  advance_seconds(1);
+  const auto second = queue_.lease("w2");
+  queue_.report(failure_report(second, "diverged at cycle 1"));
+  const auto third = queue_.lease("w3");
+  testing::report_all_cycles_and_finish(queue_, third, 1.0);
+
+  const v1::ListJobsResponse listed = queue_.list_jobs(sweep);
+  EXPECT_EQ(listed.sweep_id(), sweep);
+  ASSERT_EQ(listed.jobs_size(), 4);
+  // Jobs expand mu-major, then gamma0, then sample (seeds 1, 2).
+  const double mus[] = {0.1, 0.1, 0.2, 0.2};
+  for (int i = 0; i < 4; ++i) {
+    const v1::JobInfo& job = listed.jobs(i);
+    SCOPED_TRACE(i);
+    EXPECT_EQ(job.mu(), mus[i]);
+    EXPECT_EQ(job.gamma0(), 0.01);
+    EXPECT_EQ(job.sample(), i % 2);
+    EXPECT_EQ(job.seed(), static_cast<uint64_t>(1 + i % 2));
+    EXPECT_EQ(job.phi(), 0.87);
+    EXPECT_EQ(job.cycles_total(), 3);
+  }
+  EXPECT_EQ(listed.jobs(0).job_id(), first.job_id());
+  EXPECT_EQ(listed.jobs(0).state(), v1::LEASED);
+  EXPECT_EQ(listed.jobs(0).worker_id(), "w1");
+  EXPECT_EQ(listed.jobs(0).attempts(), 1);
+  EXPECT_EQ(listed.jobs(0).cycles_done(), 2);
+  EXPECT_EQ(listed.jobs(0).updated_unix_ms(), reported);
+  EXPECT_EQ(listed.jobs(1).state(), v1::FAILED);
+  EXPECT_EQ(listed.jobs(1).worker_id(), "") << "no lease is held after a failure";
+  EXPECT_EQ(listed.jobs(1).error(), "diverged: diverged at cycle 1");
+  EXPECT_EQ(listed.jobs(2).state(), v1::DONE);
+  EXPECT_EQ(listed.jobs(2).cycles_done(), 3);
+  EXPECT_EQ(listed.jobs(3).state(), v1::QUEUED);
+  EXPECT_EQ(listed.jobs(3).attempts(), 0);
+  EXPECT_EQ(listed.jobs(3).cycles_done(), 0);
+  EXPECT_EQ(listed.jobs(3).updated_unix_ms(), submitted);
+}
+
+// A cancelled sweep lists its unfinished jobs as cancelled (as its status counts them), even
+// a job that a sweep sharing it keeps queued.
+TEST_F(JobQueueTest, ListJobsOfACancelledSweepShowsItsUnfinishedJobsCancelled) {
+  const auto first = queue_.submit(small_sweep({0.1, 0.2}, {0.01}, 1)).sweep_id;
+  const auto second = queue_.submit(small_sweep({0.2}, {0.01}, 1)).sweep_id;
+  queue_.cancel(first);
+  const v1::ListJobsResponse cancelled = queue_.list_jobs(first);
+  ASSERT_EQ(cancelled.jobs_size(), 2);
+  EXPECT_EQ(cancelled.jobs(0).state(), v1::CANCELLED);
+  EXPECT_EQ(cancelled.jobs(1).state(), v1::CANCELLED);
+  const v1::ListJobsResponse live = queue_.list_jobs(second);
+  ASSERT_EQ(live.jobs_size(), 1);
+  EXPECT_EQ(live.jobs(0).state(), v1::QUEUED);
+  EXPECT_EQ(live.jobs(0).job_id(), cancelled.jobs(1).job_id()) << "one shared job";
+}
+
+// A sweep is named by its id, a unique prefix of it or its name in every call that takes one;
+// the resolved sweep's full id comes back.
+TEST_F(JobQueueTest, ASweepIsFoundByItsIdAUniqueIdPrefixOrItsName) {
+  auto spec = small_sweep({0.1}, {0.01}, 1);
+  spec.set_name("mu scan, run 2");
+  const std::string id = queue_.submit(spec).sweep_id;
+  spec.set_name("other");
+  const std::string other = queue_.submit(spec).sweep_id;
+  size_t common = 0;
+  while (id[common] == other[common]) ++common;
+  const std::string prefix = id.substr(0, common + 1);  // unique: the ids differ there
+  for (const std::string& reference : {id, prefix, std::string("mu scan, run 2")}) {
+    SCOPED_TRACE(reference);
+    EXPECT_EQ(queue_.status(reference).sweep_id(), id);
+    EXPECT_EQ(queue_.results(reference).sweep_id(), id);
+    EXPECT_EQ(queue_.list_jobs(reference).sweep_id(), id);
+    v1::CyclesRequest cycles;
+    cycles.set_sweep_id(reference);
+    cycles.set_mu(0.1);
+    cycles.set_gamma0(0.01);
+    EXPECT_EQ(queue_.cycles(cycles).job_id(), queue_.list_jobs(id).jobs(0).job_id());
+  }
+  EXPECT_EQ(queue_.cancel(prefix), 0) << "the job is shared with the other sweep";
+  EXPECT_TRUE(queue_.status(id).finished()) << "cancelled through its prefix";
+  EXPECT_FALSE(queue_.status(other).finished());
+}
+
+// A name two sweeps share, or a prefix of two ids, is refused listing both; a full id wins
+// over a name or prefix that matches others; an unknown reference is not found.
+TEST_F(JobQueueTest, AnAmbiguousSweepReferenceIsRefusedListingTheCandidates) {
+  auto spec = small_sweep({0.1}, {0.01}, 1);
+  spec.set_name("twin");
+  const std::string first = queue_.submit(spec).sweep_id;
+  const std::string second = queue_.submit(spec).sweep_id;
+  auto refusal = [&](const std::string& reference) -> std::string {
+    try {
+      queue_.status(reference);
+    } catch (const QueueError& error) {
+      EXPECT_EQ(error.code(), QueueError::Code::kInvalidArgument) << error.what();
+      return error.what();
+    }
+    ADD_FAILURE() << reference << " was resolved";
+    return "";
+  };
+  const std::string twin = refusal("twin");
+  EXPECT_NE(twin.find("'twin' is ambiguous"), std::string::npos) << twin;
+  EXPECT_NE(twin.find(first + " (name 'twin')"), std::string::npos) << twin;
+  EXPECT_NE(twin.find(second + " (name 'twin')"), std::string::npos) << twin;
+
+  // Sixteen more sweeps: among 18 ids of hex digits two share a first character.
+  std::map<char, std::vector<std::string>> by_first;
+  by_first[first[0]].push_back(first);
+  by_first[second[0]].push_back(second);
+  spec.set_name("many");
+  for (int i = 0; i < 16; ++i) {
+    const std::string id = queue_.submit(spec).sweep_id;
+    by_first[id[0]].push_back(id);
+  }
+  auto shared = std::find_if(by_first.begin(), by_first.end(),
+                             [](const auto& entry) { return entry.second.size() >= 2; });
+  ASSERT_NE(shared, by_first.end());
+  const std::string prefix(1, shared->first);
+  const std::string ambiguous = refusal(prefix);
+  for (const std::string& id : shared->second) {
+    EXPECT_NE(ambiguous.find(id), std::string::npos) << ambiguous;
+  }
+  EXPECT_EQ(queue_.status(shared->second[1]).sweep_id(), shared->second[1]);
+
+  // A sweep named like another's full id: the id wins.
+  spec.set_name(first);
+  queue_.submit(spec);
+  EXPECT_EQ(queue_.status(first).sweep_id(), first);
+  try {
+    queue_.status("no such sweep");
+    ADD_FAILURE() << "an unknown sweep was found";
+  } catch (const QueueError& error) {
+    EXPECT_EQ(error.code(), QueueError::Code::kNotFound);
+    EXPECT_EQ(std::string(error.what()),
+              "no sweep 'no such sweep' (no sweep has that id, name or id prefix)");
+  }
+}
+
+// A sweep's status names the workers holding its jobs, each with the jobs it holds and its
+// last contact (lease call or report); the list of all workers also has those holding none.
+TEST_F(JobQueueTest, StatusNamesTheWorkersHoldingTheSweepsJobsAndTheirLastContact) {
+  const auto first = queue_.submit(small_sweep({0.1, 0.2}, {0.01}, 1)).sweep_id;
+  const auto second = queue_.submit(small_sweep({0.3}, {0.01}, 1)).sweep_id;
+  const int64_t start = now_ms_;
+  const auto lease1 = queue_.lease("w1");
+  advance_seconds(1);
+  const auto lease2 = queue_.lease("w2");
+  advance_seconds(1);
+  const auto lease3 = queue_.lease("w3");
+  advance_seconds(1);
+  queue_.report(cycle_report(lease1, 1));
+  advance_seconds(1);
+  EXPECT_FALSE(queue_.lease("idle").has_job());
+
+  const v1::SweepStatus status = queue_.status_with_workers(first);
+  ASSERT_EQ(status.workers_size(), 2);
+  EXPECT_EQ(status.workers(0).worker_id(), "w1");
+  ASSERT_EQ(status.workers(0).job_ids_size(), 1);
+  EXPECT_EQ(status.workers(0).job_ids(0), lease1.job_id());
+  EXPECT_EQ(status.workers(0).last_contact_unix_ms(), start + 3000) << "its report";
+  EXPECT_EQ(status.workers(1).worker_id(), "w2");
+  EXPECT_EQ(status.workers(1).last_contact_unix_ms(), start + 1000) << "its lease";
+  const v1::SweepStatus other = queue_.status_with_workers(second);
+  ASSERT_EQ(other.workers_size(), 1);
+  EXPECT_EQ(other.workers(0).worker_id(), "w3");
+  EXPECT_EQ(other.workers(0).job_ids(0), lease3.job_id());
+  EXPECT_EQ(queue_.status(first).workers_size(), 0) << "Watch's status carries none";
+
+  std::map<std::string, int> listed;  // sweep id -> workers (both sweeps share a creation time)
+  for (const v1::SweepStatus& sweep : queue_.list())
+    listed[sweep.sweep_id()] = sweep.workers_size();
+  EXPECT_EQ(listed, (std::map<std::string, int>{{first, 2}, {second, 1}}));
+  const std::vector<v1::WorkerInfo> all = queue_.workers();
+  ASSERT_EQ(all.size(), 4u);
+  EXPECT_EQ(all[0].worker_id(), "idle");
+  EXPECT_EQ(all[0].job_ids_size(), 0);
+  EXPECT_EQ(all[0].last_contact_unix_ms(), start + 4000);
+  EXPECT_EQ(all[1].worker_id(), "w1");
+
+  // Once its jobs' leases end, the sweep has no worker, though the workers stay known.
+  queue_.report(failure_report(lease1, "diverged"));
+  queue_.report(failure_report(lease2, "diverged"));
+  EXPECT_EQ(queue_.status_with_workers(first).workers_size(), 0);
+  EXPECT_EQ(queue_.workers().size(), 4u);
+  EXPECT_EQ(queue_.workers()[2].job_ids_size(), 0) << "w2 holds nothing now";
+}
+
 TEST_F(JobQueueTest, CycleOutsideTheJobIsInvalid) {
   queue_.submit(small_sweep({0.1}, {0.01}, 1, 3));
   const auto lease = queue_.lease("w");
@@ -444,6 +640,7 @@ TEST_F(JobQueueTest, UnknownSweepsAndJobsAreNotFound) {
   };
   expect_not_found([&] { queue_.status("nope"); });
   expect_not_found([&] { queue_.cancel("nope"); });
+  expect_not_found([&] { queue_.list_jobs("nope"); });
   v1::JobReport report;
   report.set_job_id("12345");
   report.set_lease_id("x");
