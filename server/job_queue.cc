@@ -72,9 +72,12 @@ std::string first_difference(const v1::CycleRow& stored, const v1::CycleRow& sen
     if (field->name() == "wall_seconds") continue;
     const bool present = !field->has_presence() || reflection->HasField(stored, field);
     const bool sent_present = !field->has_presence() || reflection->HasField(sent, field);
-    // A row stored by an older server has no dr_robust (schema 3 added it): a worker that
-    // restarts such a job resends the same row with it, which contradicts nothing.
-    if (!present && sent_present && field->name() == "dr_robust") continue;
+    // A row stored before a migration added this field (kAddedCycleFields) lacks it.
+    if (!present && sent_present &&
+        std::any_of(std::begin(kAddedCycleFields), std::end(kAddedCycleFields),
+                    [&](const AddedCycleField& added) { return added.name == field->name(); })) {
+      continue;
+    }
     if (present != sent_present) return field->name() + " (present in one of them only)";
     if (!present) continue;
     if (field->cpp_type() == google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE) {

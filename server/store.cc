@@ -107,7 +107,8 @@ CREATE TABLE results (
 ALTER TABLE jobs ADD COLUMN lease_reported INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE jobs ADD COLUMN unreported_leases INTEGER NOT NULL DEFAULT 0;
 )sql",
-    // 3: the robust per-cycle displacement (median of |dr_i - m|), NULL for older rows.
+    // 3: the robust per-cycle displacement (median of |dr_i - m|), NULL for older rows
+    // (kAddedCycleFields in store.h lists it for the resent-row check).
     R"sql(
 ALTER TABLE cycles ADD COLUMN dr_robust REAL;
 )sql",

@@ -12,6 +12,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "granrheo.pb.h"
@@ -21,6 +22,15 @@
 namespace granrheo::server {
 
 inline constexpr int kSchemaVersion = 5;
+
+// CycleRow fields that a migration added to the cycles table, with the schema version that
+// added each: a row stored before it lacks the field, and a worker that resends that cycle
+// (a job restarted from an older checkpoint) sends it. That contradicts nothing.
+struct AddedCycleField {
+  std::string_view name;
+  int schema_version;
+};
+inline constexpr AddedCycleField kAddedCycleFields[] = {{"dr_robust", 3}};
 
 // Text of a job state in the jobs table ("queued", "leased", ...) and back.
 const char* job_state_name(v1::JobState state);

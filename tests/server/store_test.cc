@@ -290,6 +290,25 @@ TEST(Store, AResultKeepsItsLinearResponseAndOneFromVersion4HasNone) {
   EXPECT_EQ(stored->linear_response().rattlers(), 5);
 }
 
+// kAddedCycleFields names optional CycleRow fields that a migration up to this schema added as
+// a column of the cycles table: the resent-row check trusts it to be so.
+TEST(Store, EveryCycleFieldAMigrationAddedIsAnOptionalColumn) {
+  ScratchDir dir;
+  Store store(dir.file("g.db"));
+  sqlite::Database db(dir.file("g.db"));
+  for (const AddedCycleField& added : kAddedCycleFields) {
+    const auto* field = v1::CycleRow::descriptor()->FindFieldByName(std::string(added.name));
+    ASSERT_NE(field, nullptr) << added.name;
+    EXPECT_TRUE(field->has_presence()) << added.name << " must be optional: old rows lack it";
+    EXPECT_GT(added.schema_version, 1);
+    EXPECT_LE(added.schema_version, kSchemaVersion);
+    sqlite::Statement columns(db, "SELECT COUNT(*) FROM pragma_table_info('cycles') WHERE name = ?");
+    columns.bind(1, added.name);
+    ASSERT_TRUE(columns.step());
+    EXPECT_EQ(columns.column_int(0), 1) << added.name << " is not a column of cycles";
+  }
+}
+
 TEST(Store, ForeignKeysRefuseACycleOfAnUnknownJob) {
   ScratchDir dir;
   Store store(dir.file("g.db"));
