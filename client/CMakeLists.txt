@@ -13,4 +13,17 @@ foreach(lib granrheo_worker_lib granrheo_server_lib granrheo_proto)
     list(APPEND GRANRHEO_CLI_LIBS ${lib})
   endif()
 endforeach()
-granrheo_add_binary(granrheo SOURCES ${GRANRHEO_CLI_SOURCES} LIBS ${GRANRHEO_CLI_LIBS})
+# `granrheo dashboard` serves its page from the binary: client/dashboard/ as a generated header.
+set(GRANRHEO_DASHBOARD_HTML ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/index.html)
+set(GRANRHEO_DASHBOARD_JS ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/dashboard.js)
+set(GRANRHEO_DASHBOARD_HEADER ${PROJECT_BINARY_DIR}/generated/client/dashboard_assets.h)
+add_custom_command(
+  OUTPUT ${GRANRHEO_DASHBOARD_HEADER}
+  COMMAND ${CMAKE_COMMAND} -DOUTPUT=${GRANRHEO_DASHBOARD_HEADER} -DHTML=${GRANRHEO_DASHBOARD_HTML}
+          -DJS=${GRANRHEO_DASHBOARD_JS} -P ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/embed.cmake
+  DEPENDS ${GRANRHEO_DASHBOARD_HTML} ${GRANRHEO_DASHBOARD_JS}
+          ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/embed.cmake
+  COMMENT "Embedding the dashboard's page and script")
+granrheo_add_binary(granrheo SOURCES ${GRANRHEO_CLI_SOURCES} ${GRANRHEO_DASHBOARD_HEADER}
+                    LIBS ${GRANRHEO_CLI_LIBS} PkgConfig::HTTPLIB)
+target_include_directories(granrheo PRIVATE ${PROJECT_BINARY_DIR}/generated)

@@ -39,6 +39,8 @@ const char* state_name(const v1::SweepStatus& sweep) {
   return "done";
 }
 
+}  // namespace
+
 Table status_table(const std::vector<const v1::SweepStatus*>& sweeps, bool readable) {
   Table table({"sweep_id", "name", "priority", "state", "jobs", "queued", "leased", "done",
                "failed", "cancelled", "cycles_done", "cycles_total", "eta_seconds"});
@@ -106,6 +108,8 @@ Table cycles_table(const v1::CyclesResponse& response, bool readable) {
   }
   return table;
 }
+
+namespace {
 
 // Flags that the service subcommands share (each uses those it registers).
 struct CommonFlags {
@@ -270,6 +274,8 @@ void add_cycles(CLI::App& app) {
   });
 }
 
+}  // namespace
+
 // One row per sample of a traced particle: its non-affine trajectory x~ = x - gamma y, y~ = y
 // (unwrapped, d0) at time t (t0), over the job's last two cycles.
 Table trajectories_table(const v1::TrajectoriesResponse& response, bool readable) {
@@ -282,6 +288,8 @@ Table trajectories_table(const v1::TrajectoriesResponse& response, bool readable
   }
   return table;
 }
+
+namespace {
 
 void add_trajectories(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
@@ -306,7 +314,8 @@ void add_trajectories(CLI::App& app) {
   });
 }
 
-// A job state as the CLI writes it: "queued", "leased", "done", "failed", "cancelled".
+}  // namespace
+
 std::string job_state_text(v1::JobState state) {
   std::string name = v1::JobState_Name(state);
   std::transform(name.begin(), name.end(), name.begin(),
@@ -347,6 +356,8 @@ Table jobs_table(const v1::ListJobsResponse& response, bool readable) {
   }
   return table;
 }
+
+namespace {
 
 void add_jobs(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
@@ -573,6 +584,7 @@ void add_service_commands(CLI::App& app) {
   add_jobs(app);
   add_cancel(app);
   add_local_command(app);
+  add_dashboard_command(app);
 }
 
 }  // namespace granrheo::client

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "client/service_client.h"
 #include "client/table.h"
@@ -27,6 +28,15 @@ void write_table(const Table& table, OutputFormat format);
 // (format_exact) unless `readable`, which shows omega and phi only where the rows vary them.
 Table results_table(const v1::ResultsResponse& results, bool readable);
 
+// The tables that `status`, `cycles`, `trajectories` and `jobs` write (service_commands.cc),
+// shared with `granrheo dashboard` (dashboard.cc), which serves them as JSON and CSV.
+Table status_table(const std::vector<const v1::SweepStatus*>& sweeps, bool readable);
+Table cycles_table(const v1::CyclesResponse& response, bool readable);
+Table trajectories_table(const v1::TrajectoriesResponse& response, bool readable);
+Table jobs_table(const v1::ListJobsResponse& response, bool readable);
+// A job state as the CLI writes it: "queued", "leased", "done", "failed", "cancelled".
+std::string job_state_text(v1::JobState state);
+
 // Follows the sweep through the server's Watch stream with a progress bar on stderr until it
 // ends. Returns kExitOk when every job is done, kExitFailed when a job failed or was
 // cancelled; throws CommandError when the stream breaks before the end. `context` comes from
@@ -38,5 +48,7 @@ int watch_sweep(ServiceConnection& connection, grpc::ClientContext* context,
 
 // `granrheo local` (embedded.cc).
 void add_local_command(CLI::App& app);
+// `granrheo dashboard` (dashboard.cc).
+void add_dashboard_command(CLI::App& app);
 
 }  // namespace granrheo::client

@@ -23,6 +23,11 @@ if(TARGET granrheo-server AND TARGET granrheo-worker AND TARGET granrheo)
   granrheo_add_test(hardening_e2e_test SOURCES hardening_e2e_test.cc
                     LIBS granrheo_e2e_harness SQLite::SQLite3 LABELS e2e faults TIMEOUT 300)
   add_dependencies(hardening_e2e_test granrheo-server granrheo-worker granrheo)
+  # `granrheo dashboard` in Debian's headless chromium (fails without chromium).
+  granrheo_add_test(dashboard_browser_test SOURCES dashboard_browser_test.cc
+                    LIBS granrheo_e2e_harness nlohmann_json::nlohmann_json PkgConfig::HTTPLIB
+                    LABELS e2e browser TIMEOUT 400)
+  add_dependencies(dashboard_browser_test granrheo-server granrheo-worker granrheo)
   # granrheo against LAMMPS on one packing (skips without lmp).
   granrheo_add_test(lammps_crosscheck_test SOURCES lammps_crosscheck_test.cc
                     LIBS granrheo_e2e_harness nlohmann_json::nlohmann_json
