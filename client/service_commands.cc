@@ -57,6 +57,8 @@ int64_t last_contact(const google::protobuf::RepeatedPtrField<v1::WorkerInfo>& w
   return latest;
 }
 
+}  // namespace
+
 // One row per sweep; `workers` are those holding its jobs now, `last_contact` the latest
 // contact (UTC) of any of them: both empty when no worker holds one of its jobs.
 Table status_table(const std::vector<const v1::SweepStatus*>& sweeps, bool readable) {
@@ -194,6 +196,8 @@ Table cycles_table(const v1::CyclesResponse& response, bool readable) {
   }
   return with_provenance;
 }
+
+namespace {
 
 // Flags that the service subcommands share (each uses those it registers).
 struct CommonFlags {
@@ -365,6 +369,8 @@ void add_cycles(CLI::App& app) {
   });
 }
 
+}  // namespace
+
 // One row per sample of a traced particle: its non-affine trajectory x~ = x - gamma y, y~ = y
 // (unwrapped, d0) at time t (t0), over the job's last two cycles.
 Table trajectories_table(const v1::TrajectoriesResponse& response, bool readable) {
@@ -377,6 +383,8 @@ Table trajectories_table(const v1::TrajectoriesResponse& response, bool readable
   }
   return table;
 }
+
+namespace {
 
 // The trajectories as extended XYZ (OVITO, ASE): one frame per sample time, each frame the
 // particle count, a comment line naming the columns and the time, and one row per traced
@@ -440,7 +448,8 @@ void add_trajectories(CLI::App& app) {
   });
 }
 
-// A job state as the CLI writes it: "queued", "leased", "done", "failed", "cancelled".
+}  // namespace
+
 std::string job_state_text(v1::JobState state) {
   std::string name = v1::JobState_Name(state);
   std::transform(name.begin(), name.end(), name.begin(),
@@ -481,6 +490,8 @@ Table jobs_table(const v1::ListJobsResponse& response, bool readable) {
   }
   return table;
 }
+
+namespace {
 
 void add_jobs(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
@@ -712,6 +723,7 @@ void add_service_commands(CLI::App& app) {
   add_jobs(app);
   add_cancel(app);
   add_local_command(app);
+  add_dashboard_command(app);
 }
 
 }  // namespace granrheo::client
