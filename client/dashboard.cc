@@ -140,38 +140,26 @@ Request job_request(const httplib::Request& http) {
   return request;
 }
 
-// One row per worker holding a lease in an unfinished sweep: how many jobs it holds, of which
-// sweeps, and its last contact (the latest change of a job it holds: its last report or lease).
-Table workers_table(ServiceConnection& connection, const v1::ListSweepsResponse& sweeps) {
-  struct Worker {
-    int jobs = 0;
-    std::set<std::string> sweeps;
-    int64_t last_unix_ms = 0;
-  };
-  std::map<std::string, Worker> workers;
+// One row per worker the server has heard from (ListSweeps' workers: since it started, or
+// holding a lease): how many jobs it holds, of which sweeps, and its last contact (a lease call
+// or a report under its lease).
+Table workers_table(const v1::ListSweepsResponse& sweeps) {
+  std::map<std::string, std::set<std::string>> sweeps_of;
   for (const v1::SweepStatus& sweep : sweeps.sweeps()) {
-    if (sweep.finished() || sweep.jobs_leased() == 0) continue;
-    v1::ListJobsRequest request;
-    request.set_sweep_id(sweep.sweep_id());
-    v1::ListJobsResponse jobs;
-    check_rpc(connection.stub().ListJobs(connection.unary_context().get(), request, &jobs),
-              "jobs " + sweep.sweep_id());
-    for (const v1::JobInfo& job : jobs.jobs()) {
-      if (job.worker_id().empty() || job.state() != v1::LEASED) continue;
-      Worker& worker = workers[job.worker_id()];
-      ++worker.jobs;
-      worker.sweeps.insert(sweep.name().empty() ? sweep.sweep_id() : sweep.name());
-      worker.last_unix_ms = std::max(worker.last_unix_ms, job.updated_unix_ms());
+    for (const v1::WorkerInfo& worker : sweep.workers()) {
+      sweeps_of[worker.worker_id()].insert(sweep.name().empty() ? sweep.sweep_id()
+                                                                : sweep.name());
     }
   }
   Table table({"worker", "jobs_leased", "sweeps", "last_contact", "last_contact_unix_ms"});
-  for (const auto& [name, worker] : workers) {
+  for (const v1::WorkerInfo& worker : sweeps.workers()) {
     std::string sweep_names;
-    for (const std::string& sweep : worker.sweeps) {
+    for (const std::string& sweep : sweeps_of[worker.worker_id()]) {
       sweep_names += (sweep_names.empty() ? "" : " ") + sweep;
     }
-    table.add_row({name, std::to_string(worker.jobs), sweep_names,
-                   format_utc_time(worker.last_unix_ms), std::to_string(worker.last_unix_ms)});
+    table.add_row({worker.worker_id(), std::to_string(worker.job_ids_size()), sweep_names,
+                   format_utc_time(worker.last_contact_unix_ms()),
+                   std::to_string(worker.last_contact_unix_ms())});
   }
   return table;
 }
@@ -248,7 +236,7 @@ void serve(const DashboardFlags& flags) {
         return;
       }
       const nlohmann::json body{{"sweeps", table_value(status_table(rows, false))},
-                                {"workers", table_value(workers_table(connection, sweeps))}};
+                                {"workers", table_value(workers_table(sweeps))}};
       response.set_content(body.dump(), "application/json");
     });
   });
@@ -257,7 +245,7 @@ void serve(const DashboardFlags& flags) {
       v1::ListSweepsResponse sweeps;
       check_rpc(connection.stub().ListSweeps(connection.unary_context().get(), {}, &sweeps),
                 "status");
-      reply_table(request, response, workers_table(connection, sweeps), "workers");
+      reply_table(request, response, workers_table(sweeps), "workers");
     });
   });
   // One sweep: its status, its results (the rows of `granrheo results --format json`) and

@@ -223,6 +223,12 @@ TEST_F(DashboardBrowser, ShowsTheFinishedPointsAndTheJobStatesOfASweepInProgress
   const auto sweeps = elements_with(dom, "tr", "data-sweep-id");
   ASSERT_EQ(sweeps.size(), 1u) << dom;
   EXPECT_EQ(sweeps[0].at("data-sweep-id"), sweep);
+  // The workers table: the one worker, as the server heard from it.
+  bool worker_listed = false;
+  for (const auto& row : elements_with(dom, "tr", "data-worker")) {
+    if (!row.count("data-job-id")) worker_listed |= row.at("data-worker") == "w1";
+  }
+  EXPECT_TRUE(worker_listed) << "no row of the workers table names w1";
 
   if (const char* screenshot = std::getenv("GRANRHEO_DASHBOARD_SCREENSHOT")) {
     // The finished sweep, with a job chosen: its per-cycle series and trajectories. The page
