@@ -17,8 +17,12 @@
 
 #include "client/commands.h"
 #include "client/progress_bar.h"
+#include "client/protocol_options.h"
 #include "client/service_sweep.h"
 #include "common/text.h"
+#include "granrheo/engine/limits.h"
+#include "server/validation.h"
+#include "worker/job_params.h"
 
 namespace granrheo::client {
 namespace {
@@ -223,16 +227,67 @@ void add_sweep_argument(CLI::App* command, CommonFlags* flags, bool required = t
   if (required) option->required();
 }
 
+// `submit --dry-run`: the sweep checked as the server checks a submit and expanded into its
+// jobs as the server expands it (server/validation.h), each job checked as the engine checks it
+// on a worker (engine::validate), and listed with its shear cost; then the total with the
+// core-hours it takes at `rate` particle-steps per second. No server is asked, so jobs that
+// other sweeps have already computed are counted too.
+void print_dry_run(const v1::SubmitRequest& request, OutputFormat format, double rate) {
+  const std::vector<server::FieldError> errors = server::validate_submit(request);
+  if (!errors.empty()) throw CommandError(kExitUsage, "submit: " + server::describe(errors));
+  Table table({"omega", "phi", "mu", "gamma0", "sample", "seed", "n_particles", "cycles",
+               "steps_per_cycle", "shear_particle_steps"});
+  const bool readable = format == OutputFormat::kTable;
+  double total = 0.0;
+  const std::vector<server::ExpandedJob> jobs = server::expand_sweep(request.spec());
+  for (const server::ExpandedJob& job : jobs) {
+    check_params(worker::to_engine_params(job.params));
+    const v1::Protocol& protocol = job.params.protocol();
+    const double cycle_steps = engine::limits::steps_per_cycle(protocol.omega(), protocol.dt());
+    const double particle_steps =
+        static_cast<double>(protocol.n_particles()) * protocol.cycles() * cycle_steps;
+    total += particle_steps;
+    table.add_row({format_number(job.omega, readable), format_number(job.phi, readable),
+                   format_number(job.mu, readable), format_number(job.gamma0, readable),
+                   std::to_string(job.sample), std::to_string(job.params.seed()),
+                   std::to_string(protocol.n_particles()), std::to_string(protocol.cycles()),
+                   format_exact(cycle_steps), format_number(particle_steps, readable)});
+  }
+  write_table(table, format);
+  std::fprintf(stderr,
+               "dry run: %zu jobs, %.3g shear particle-steps, about %.3g core-hours at %.3g "
+               "particle-steps per second and core (--rate; preparations not counted); nothing "
+               "submitted\n",
+               jobs.size(), total, total / rate / 3600.0, rate);
+}
+
 void add_submit(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   auto sweep = std::make_shared<SweepFlags>();
+  auto dry_run = std::make_shared<bool>(false);
+  auto rate = std::make_shared<double>(2e7);
   CLI::App* command = app.add_subcommand(
       "submit", "submit a sweep over (omega x phi x) mu x gamma0 x samples; prints its id");
   sweep->add_to(command);
   flags->connection.add_to(command);
-  command->callback([flags, sweep] {
+  command->add_flag("--dry-run", *dry_run,
+                    "Print the sweep's jobs and their cost without submitting: checked and "
+                    "expanded as the server does, no server needed");
+  command
+      ->add_option("--rate", *rate,
+                   "With --dry-run: particle-steps per second and core for the time estimate "
+                   "(the engine's rate on one core is 2.0-2.3e7 at N = 1000-16000, "
+                   "docs/speed.md)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  add_format_option(command, &flags->format);
+  command->callback([flags, sweep, dry_run, rate] {
     v1::SubmitRequest request;
     *request.mutable_spec() = sweep->to_spec();
+    if (*dry_run) {
+      print_dry_run(request, flags->format, *rate);
+      return;
+    }
     ServiceConnection connection(flags->connection);
     v1::SubmitResponse response;
     check_rpc(connection.stub().Submit(connection.unary_context().get(), request, &response),

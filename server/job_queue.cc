@@ -206,47 +206,31 @@ SubmitOutcome JobQueue::submit_locked(const v1::SweepSpec& spec) {
   store_.insert_sweep(sweep);
 
   SubmitOutcome outcome{sweep.id, 0, 0};
-  v1::JobParams params;
-  // omega and phi outermost: a sweep that lists neither expands as it always did.
-  for (double omega : sweep_omegas(spec)) {
-    for (double phi : sweep_phis(spec)) {
-      v1::Protocol protocol = spec.protocol();
-      protocol.set_omega(omega);
-      protocol.set_phi(phi);
-      *params.mutable_protocol() = canonical_protocol(protocol);
-      for (double mu : spec.mu()) {
-        for (double gamma0 : spec.gamma0()) {
-          for (int sample = 0; sample < spec.samples(); ++sample) {
-            params.set_mu(mu + 0.0);  // -0.0 and 0.0 are one job
-            params.set_gamma0(gamma0);
-            params.set_seed(sample_seed(spec, sample));
-            const std::string hash = canonical_hash(params);
-            if (auto existing = store_.find_job_by_hash(hash)) {
-              ++outcome.jobs_shared;
-              store_.link_sweep_job(sweep.id, existing->id, {omega, phi, mu, gamma0}, sample);
-              if (existing->state == v1::FAILED || existing->state == v1::CANCELLED) {
-                existing->state = v1::QUEUED;
-                existing->attempts = 0;
-                clear_lease(*existing);
-              }
-              // The rank of the most urgent live sweep holding it, this one included.
-              existing->priority = store_.live_priority(existing->id).value_or(spec.priority());
-              store_.update_job(*existing, now);
-            } else {
-              JobRow job;
-              job.params_hash = hash;
-              job.cycles_total = params.protocol().cycles();
-              job.priority = spec.priority();
-              job.state = v1::QUEUED;
-              job.created_unix_ms = now;
-              store_.link_sweep_job(sweep.id, store_.insert_job(job, params),
-                                    {omega, phi, mu, gamma0}, sample);
-            }
-            ++outcome.jobs;
-          }
-        }
+  for (const ExpandedJob& entry : expand_sweep(spec)) {
+    const v1::JobParams& params = entry.params;
+    const GridPoint point{entry.omega, entry.phi, entry.mu, entry.gamma0};
+    const std::string hash = canonical_hash(params);
+    if (auto existing = store_.find_job_by_hash(hash)) {
+      ++outcome.jobs_shared;
+      store_.link_sweep_job(sweep.id, existing->id, point, entry.sample);
+      if (existing->state == v1::FAILED || existing->state == v1::CANCELLED) {
+        existing->state = v1::QUEUED;
+        existing->attempts = 0;
+        clear_lease(*existing);
       }
+      // The rank of the most urgent live sweep holding it, this one included.
+      existing->priority = store_.live_priority(existing->id).value_or(spec.priority());
+      store_.update_job(*existing, now);
+    } else {
+      JobRow job;
+      job.params_hash = hash;
+      job.cycles_total = params.protocol().cycles();
+      job.priority = spec.priority();
+      job.state = v1::QUEUED;
+      job.created_unix_ms = now;
+      store_.link_sweep_job(sweep.id, store_.insert_job(job, params), point, entry.sample);
     }
+    ++outcome.jobs;
   }
   return outcome;
 }

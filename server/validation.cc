@@ -291,6 +291,30 @@ std::vector<double> sweep_phis(const v1::SweepSpec& spec) {
   return {canonical_protocol(spec.protocol()).phi()};
 }
 
+std::vector<ExpandedJob> expand_sweep(const v1::SweepSpec& spec) {
+  std::vector<ExpandedJob> jobs;
+  v1::JobParams params;
+  for (double omega : sweep_omegas(spec)) {
+    for (double phi : sweep_phis(spec)) {
+      v1::Protocol protocol = spec.protocol();
+      protocol.set_omega(omega);
+      protocol.set_phi(phi);
+      *params.mutable_protocol() = canonical_protocol(protocol);
+      for (double mu : spec.mu()) {
+        for (double gamma0 : spec.gamma0()) {
+          for (int sample = 0; sample < spec.samples(); ++sample) {
+            params.set_mu(mu + 0.0);  // -0.0 and 0.0 are one job
+            params.set_gamma0(gamma0);
+            params.set_seed(sample_seed(spec, sample));
+            jobs.push_back({omega, phi, mu, gamma0, sample, params});
+          }
+        }
+      }
+    }
+  }
+  return jobs;
+}
+
 void find_unknown_fields(const google::protobuf::Message& message, const std::string& prefix,
                          std::vector<FieldError>* errors) {
   const google::protobuf::Reflection* reflection = message.GetReflection();

@@ -66,6 +66,17 @@ std::vector<double> sweep_phis(const v1::SweepSpec& spec);
 // The seed of sample `sample` (0-based) of a sweep.
 uint64_t sample_seed(const v1::SweepSpec& spec, int sample);
 
+// One job of a sweep: its grid point, its sample and its canonical parameters.
+struct ExpandedJob {
+  double omega, phi, mu, gamma0;
+  int sample;
+  v1::JobParams params;
+};
+// Every job of a sweep, in the order the server stores them: omega and phi outermost (a sweep
+// that lists neither expands as it always did), then mu, gamma0, sample. REQUIRES: the spec
+// passed validation.
+std::vector<ExpandedJob> expand_sweep(const v1::SweepSpec& spec);
+
 // SHA-256 (lower-case hex) of the deterministic serialisation of canonical JobParams: equal
 // hashes mean identical jobs, computed once and shared across sweeps.
 std::string canonical_hash(const v1::JobParams& params);

@@ -214,6 +214,46 @@ TEST(Cli, TheLinearResponseOptionReachesRunAndTheResults) {
   run_command({"/bin/rm", "-rf", folder});
 }
 
+// `submit --dry-run` lists the sweep's jobs in the server's order (omega outermost, then mu,
+// gamma0, sample) with their seeds and shear cost, asks no server (the address given has none
+// listening), submits nothing, and refuses what the server or a worker would refuse, naming it.
+TEST(Cli, SubmitDryRunListsTheJobsAndTheirCostWithoutAServer) {
+  const std::string nowhere = "127.0.0.1:" + std::to_string(free_loopback_port());
+  const CommandResult dry =
+      granrheo({"submit", "--dry-run", "--mu", "0.1,1", "--gamma0", "1e-3", "--samples", "2",
+                "--omega", "1e-2,1e-3", "--N", "100", "--cycles", "3", "--seed", "5",
+                "--format", "json", "--server", nowhere});
+  ASSERT_EQ(dry.exit_code, 0) << dry.err;
+  const json jobs = json::parse(dry.out);
+  ASSERT_EQ(jobs.size(), 8u);
+  const double omegas[] = {1e-2, 1e-3}, mus[] = {0.1, 1.0};
+  int k = 0;
+  for (double omega : omegas) {
+    for (double mu : mus) {
+      for (int sample = 0; sample < 2; ++sample, ++k) {
+        EXPECT_EQ(jobs[k]["omega"].get<double>(), omega) << k;
+        EXPECT_EQ(jobs[k]["mu"].get<double>(), mu) << k;
+        EXPECT_EQ(jobs[k]["sample"], sample) << k;
+        EXPECT_EQ(jobs[k]["seed"], 5 + sample) << k;
+        const double cycle_steps = std::ceil(2 * M_PI / omega / 0.05);
+        EXPECT_EQ(jobs[k]["steps_per_cycle"].get<double>(), cycle_steps) << k;
+        EXPECT_EQ(jobs[k]["shear_particle_steps"].get<double>(), 100 * 3 * cycle_steps) << k;
+      }
+    }
+  }
+  EXPECT_NE(dry.err.find("8 jobs"), std::string::npos) << dry.err;
+  EXPECT_NE(dry.err.find("nothing submitted"), std::string::npos) << dry.err;
+  // What a submit would have refused, named as the server names it.
+  const CommandResult bad =
+      granrheo({"submit", "--dry-run", "--mu", "0.1", "--gamma0", "1e-3", "--cycles", "3",
+                "--early-stop", "--early-stop-cycles", "5"});
+  EXPECT_EQ(bad.exit_code, 2) << bad.err;
+  EXPECT_NE(bad.err.find("spec.protocol.early_stop.consecutive_cycles: must be in [1, 3], got 5"),
+            std::string::npos)
+      << bad.err;
+  EXPECT_TRUE(bad.out.empty()) << bad.out;
+}
+
 std::string file_text(const std::string& path) {
   std::ifstream in(path);
   std::stringstream text;
