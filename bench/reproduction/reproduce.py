@@ -169,16 +169,13 @@ def fetch_sweep(service, sweep_id, spec, samples, cache_path, with_trajectories)
     return jobs
 
 
-def sample_seed(sample):
-    """The seed of a sweep's sample: the service's rule with the default base seed (1 + sample,
-    docs/service.md)."""
-    return 1 + sample
-
-
-def fetch_linear_response(service, preset, cache_path):
+def fetch_linear_response(service, preset, sweep_id, cache_path):
     """G'_0 of every (mu, sample) packing of the grid from `granrheo linear-response` (the same
-    preparation as the sweep's jobs: the preset's protocol, the sample's seed); cached on disk."""
+    preparation as the sweep's jobs: the preset's protocol, and the seed `granrheo jobs` reports
+    for the sample); cached on disk."""
     setup = PRESETS[preset]
+    seeds = {(job["mu"], job["sample"]): job["seed"]
+             for job in service.json(["jobs", sweep_id])}
     cache = {}
     if os.path.exists(cache_path):
         with open(cache_path) as f:
@@ -190,7 +187,7 @@ def fetch_linear_response(service, preset, cache_path):
             if key not in cache:
                 sys.stderr.write(f"\rlinear response mu {mu:g} sample {sample}")
                 cache[key] = service.json(
-                    ["linear-response", "--mu", g(mu), "--seed", str(sample_seed(sample))]
+                    ["linear-response", "--mu", g(mu), "--seed", str(seeds[(mu, sample)])]
                     + setup["protocol"], connected=False)
             results[(mu, sample)] = cache[key]
     sys.stderr.write("\n")
@@ -630,15 +627,16 @@ def main():
     service = Service(args)
     setup = PRESETS[args.preset]
 
-    fetched = {}
+    fetched, sweep_ids = {}, {}
     for part, name in (("grid", "reproduction grid"), ("msd", "reproduction mu=1 MSD")):
         jobs = len(setup[part]["mu"]) * len(setup[part]["gamma0"]) * setup["samples"]
         sys.stderr.write(f"{name}: {jobs} jobs\n")
         sweep_id = service.run_sweep(sweep_arguments(args.preset, part, name))
+        sweep_ids[part] = sweep_id
         fetched[part] = fetch_sweep(service, sweep_id, setup[part], setup["samples"],
                                     os.path.join(args.workdir, f"{args.preset}_{part}.json"),
                                     with_trajectories=part == "grid")
-    exact = fetch_linear_response(service, args.preset,
+    exact = fetch_linear_response(service, args.preset, sweep_ids["grid"],
                                   os.path.join(args.workdir, f"{args.preset}_linear_response.json"))
     points, fits, msd_rows, window_rows, g0_rows, cost = analyse(
         args.preset, fetched["grid"], fetched["msd"], exact)
