@@ -208,7 +208,9 @@ TEST(Cli, TheLinearResponseOptionReachesRunAndTheResults) {
     EXPECT_DOUBLE_EQ(rows[0]["linear_response_modulus_se"].get<double>(),
                      std::fabs(exact[0] - exact[1]) / 2);
     // Per sample G'/G'_0 with its own packing's G'_0: at gamma0 = 1e-3 and mu = 0.5 these
-    // 64-disk packings are near their linear regime.
+    // 64-disk packings are near their linear regime (measured 1.008 and 1.022 for seeds 1 and
+    // 2 at omega = 0.1 after 2 cycles: rate and start-up, not the ratio's arithmetic, which
+    // the results test checks exactly).
     EXPECT_NEAR(rows[0]["linear_response_ratio"].get<double>(), 1.0, 0.1) << rows.dump();
   }
   run_command({"/bin/rm", "-rf", folder});

@@ -284,8 +284,9 @@ TEST(LinearResponseOption, CarriesTheExactModulusAndLeavesTheShearAlone) {
   EXPECT_TRUE(same_bits(with.linear_response->affine_modulus, direct.affine_modulus));
   EXPECT_EQ(with.linear_response->contacts, direct.contacts);
   EXPECT_EQ(with.linear_response->rattlers, direct.rattlers);
-  // At gamma0 = 1e-3 and mu = 0.5 this packing is in its linear regime: G' of the last cycle
-  // is within 1% of G'_0.
+  // At gamma0 = 1e-3 and mu = 0.5 this packing is near its linear regime: G' of the last cycle
+  // is within 1% of G'_0 (measured +0.30%; the rest is the rate, omega = 0.05, and the
+  // amplitude, which LinearResponseAgainstMd takes to the limit).
   EXPECT_NEAR(with.storage_modulus / direct.storage_modulus, 1.0, 0.01);
 
   Simulation first(params, packing);
