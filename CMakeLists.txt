@@ -37,6 +37,8 @@ find_package(GTest REQUIRED)
 # `granrheo dashboard`'s HTTP server (Debian: libcpp-httplib-dev, found through pkg-config).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+# Sweep files (`granrheo submit --file`, `status --format yaml`; Debian: libyaml-cpp-dev).
+pkg_check_modules(YAMLCPP REQUIRED IMPORTED_TARGET yaml-cpp)
 
 enable_testing()
 

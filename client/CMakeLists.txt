@@ -25,5 +25,5 @@ add_custom_command(
           ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/embed.cmake
   COMMENT "Embedding the dashboard's page and script")
 granrheo_add_binary(granrheo SOURCES ${GRANRHEO_CLI_SOURCES} ${GRANRHEO_DASHBOARD_HEADER}
-                    LIBS ${GRANRHEO_CLI_LIBS} PkgConfig::HTTPLIB)
+                    LIBS ${GRANRHEO_CLI_LIBS} PkgConfig::HTTPLIB PkgConfig::YAMLCPP)
 target_include_directories(granrheo PRIVATE ${PROJECT_BINARY_DIR}/generated)

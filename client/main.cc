@@ -9,42 +9,11 @@
 #include <vector>
 
 #include "client/commands.h"
+#include "client/did_you_mean.h"
 #include "common/text.h"
 #include "common/version.h"
 
 namespace {
-
-// Edits (insert, delete, substitute, swap two neighbours) that turn `a` into `b`.
-size_t edit_distance(const std::string& a, const std::string& b) {
-  std::vector<std::vector<size_t>> d(a.size() + 1, std::vector<size_t>(b.size() + 1));
-  for (size_t i = 0; i <= a.size(); ++i) d[i][0] = i;
-  for (size_t j = 0; j <= b.size(); ++j) d[0][j] = j;
-  for (size_t i = 1; i <= a.size(); ++i) {
-    for (size_t j = 1; j <= b.size(); ++j) {
-      d[i][j] = std::min(
-          {d[i - 1][j] + 1, d[i][j - 1] + 1, d[i - 1][j - 1] + (a[i - 1] == b[j - 1] ? 0 : 1)});
-      if (i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1]) {
-        d[i][j] = std::min(d[i][j], d[i - 2][j - 2] + 1);
-      }
-    }
-  }
-  return d[a.size()][b.size()];
-}
-
-// "; did you mean 'X'?" for the known name nearest to `typed`, when one is near enough to be
-// a typo (a third of its letters wrong at most), else "".
-std::string did_you_mean(const std::string& typed, const std::vector<std::string>& known) {
-  const std::string* best = nullptr;
-  size_t best_distance = std::max<size_t>(1, typed.size() / 3) + 1;
-  for (const std::string& name : known) {
-    const size_t distance = edit_distance(typed, name);
-    if (distance < best_distance) {
-      best = &name;
-      best_distance = distance;
-    }
-  }
-  return best ? "; did you mean '" + *best + "'?" : "";
-}
 
 // The first name on the command line that the CLI does not know: a subcommand, or an option
 // of the subcommand given, with the nearest known name. Empty when every name is known (the
@@ -62,7 +31,8 @@ std::string unknown_name(const CLI::App& app, int argc, char** argv) {
     if (subcommand->check_name(command_name)) command = subcommand;
   }
   if (command == nullptr) {
-    return "unknown command '" + command_name + "'" + did_you_mean(command_name, commands) +
+    return "unknown command '" + command_name + "'" +
+           granrheo::client::did_you_mean(command_name, commands) +
            " (granrheo --help lists the commands)";
   }
   std::vector<std::string> options;
@@ -80,8 +50,9 @@ std::string unknown_name(const CLI::App& app, int argc, char** argv) {
     if (!is_option) continue;
     const std::string name = argument.substr(0, argument.find('='));
     if (command->get_option_no_throw(name) != nullptr) continue;
-    return "unknown option " + name + " of '" + command_name + "'" + did_you_mean(name, options) +
-           " (granrheo " + command_name + " --help lists the options)";
+    return "unknown option " + name + " of '" + command_name + "'" +
+           granrheo::client::did_you_mean(name, options) + " (granrheo " + command_name +
+           " --help lists the options)";
   }
   return "";
 }

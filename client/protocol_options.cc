@@ -5,14 +5,41 @@
 #include <vector>
 
 #include "client/commands.h"
+#include "client/table.h"
 
 namespace granrheo::client {
+
+std::string option_text(double value) { return format_exact(value); }
+std::string option_text(int64_t value) { return std::to_string(value); }
+std::string option_text(bool value) { return value ? "true" : "false"; }
+
+template <typename T>
+CLI::Option* add_exact_option(CLI::App* command, const std::string& name, T& variable,
+                              const std::string& help) {
+  return command->add_option(name, variable, help)
+      ->default_function([&variable] { return option_text(variable); })
+      ->capture_default_str();
+}
+template CLI::Option* add_exact_option(CLI::App*, const std::string&, double&, const std::string&);
+template CLI::Option* add_exact_option(CLI::App*, const std::string&, int&, const std::string&);
+template CLI::Option* add_exact_option(CLI::App*, const std::string&, int64_t&, const std::string&);
+template CLI::Option* add_exact_option(CLI::App*, const std::string&, uint64_t&,
+                                       const std::string&);
+template CLI::Option* add_exact_option(CLI::App*, const std::string&, std::string&,
+                                       const std::string&);
+
+CLI::Option* add_exact_flag(CLI::App* command, const std::string& name, bool& variable,
+                            const std::string& help) {
+  return command->add_flag(name, variable, help)->default_function([&variable] {
+    return option_text(variable);
+  });
+}
 
 void add_protocol_options(CLI::App* command, engine::Params* params, NamedChoices* choices) {
   engine::Params& p = *params;
   // Every option shows its default in --help.
   auto option = [command](const std::string& name, auto& variable, const std::string& help) {
-    return command->add_option(name, variable, help)->capture_default_str();
+    return add_exact_option(command, name, variable, help);
   };
   option("--omega", p.omega,
          "Angular frequency omega in 1/t0, in (0, 1]; the paper's quasi-static "
@@ -41,13 +68,18 @@ void add_protocol_options(CLI::App* command, engine::Params* params, NamedChoice
       ->add_option("--trajectory-particles", p.trajectory_particles,
                    "Particle ids (0-based, comma separated) whose non-affine trajectory x~, y~ "
                    "is sampled over the last two cycles")
-      ->delimiter(',');
+      ->delimiter(',')
+      ->default_function([&p] {
+        std::string ids;
+        for (int id : p.trajectory_particles) ids += (ids.empty() ? "" : ",") + option_text(id);
+        return ids;
+      });
   option("--trajectory-samples", p.trajectory_samples_per_cycle,
          "Samples per cycle of those trajectories");
-  command->add_flag("--early-stop", p.early_stop.enabled,
-                    "End the job early once it is periodic: the robust displacement "
-                    "dr_robust/gamma0 and the cycle-to-cycle change of G', G'' and A below the "
-                    "tolerances for --early-stop-cycles cycles");
+  add_exact_flag(command, "--early-stop", p.early_stop.enabled,
+                 "End the job early once it is periodic: the robust displacement "
+                 "dr_robust/gamma0 and the cycle-to-cycle change of G', G'' and A below the "
+                 "tolerances for --early-stop-cycles cycles");
   option("--early-stop-dr", p.early_stop.dr_tolerance,
          "dr_robust/gamma0 tolerance (d0): dr_robust is the median displacement per cycle with "
          "the rigid translation removed, which the few rattlers do not dominate");
@@ -57,11 +89,11 @@ void add_protocol_options(CLI::App* command, engine::Params* params, NamedChoice
          "Relative tolerance on the cycle-to-cycle change of A/(gamma0 d0)^2");
   option("--early-stop-cycles", p.early_stop.consecutive_cycles,
          "Cycles in a row that must meet the tolerances");
-  command->add_flag("--linear-response", p.linear_response,
-                    "Before shearing, compute G'_0 of the packing from its stiffness matrix (as "
-                    "`granrheo linear-response` does, seconds): the job reports it, and results "
-                    "give G'/G'_0 with each packing's exact value next to the paper's estimate "
-                    "from gamma0 = 1e-4");
+  add_exact_flag(command, "--linear-response", p.linear_response,
+                 "Before shearing, compute G'_0 of the packing from its stiffness matrix (as "
+                 "`granrheo linear-response` does, seconds): the job reports it, and results "
+                 "give G'/G'_0 with each packing's exact value next to the paper's estimate "
+                 "from gamma0 = 1e-4");
   option("--prep-phi-initial", p.preparation.phi_initial,
          "Preparation: packing fraction of the random start (overlaps allowed)");
   option("--prep-phi-step", p.preparation.phi_step,

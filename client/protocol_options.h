@@ -4,13 +4,15 @@
 // seed, which each command reads its own way (one value, or a grid and a base seed).
 #pragma once
 
+#include <cstdint>
 #include <string>
 
 #include "granrheo/engine/params.h"
 
 namespace CLI {
 class App;
-}
+class Option;
+}  // namespace CLI
 
 namespace granrheo::client {
 
@@ -19,6 +21,24 @@ struct NamedChoices {
   std::string contact_law = "paper";  // --contact
   std::string equations = "sllod";    // --equations
 };
+
+// The text of an option's value as a sweep file and --help show it: the shortest text that
+// reads back as the same number (CLI11's own conversion keeps 6 digits), "true"/"false".
+std::string option_text(double value);
+std::string option_text(int64_t value);
+std::string option_text(bool value);
+inline std::string option_text(int value) { return option_text(int64_t{value}); }
+inline std::string option_text(uint64_t value) { return std::to_string(value); }
+inline std::string option_text(const std::string& value) { return value; }
+
+// Registers an option bound to `variable` whose default (shown in --help, and what a sweep
+// file writes back) is option_text(variable) at the time it is asked.
+template <typename T>
+CLI::Option* add_exact_option(CLI::App* command, const std::string& name, T& variable,
+                              const std::string& help);
+// A flag bound to `variable`, its value read back the same way ("true"/"false").
+CLI::Option* add_exact_flag(CLI::App* command, const std::string& name, bool& variable,
+                            const std::string& help);
 
 // Registers the protocol flags on `command`, bound to `params` (whose values are the defaults
 // shown in --help) and to `choices` (the text of --contact and --equations).

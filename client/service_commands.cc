@@ -306,8 +306,16 @@ void add_status(CLI::App& app) {
       "jobs each holds and when it was last heard from");
   add_sweep_argument(command, flags.get(), /*required=*/false);
   flags->connection.add_to(command);
-  add_format_option(command, &flags->format);
+  add_format_option(command, &flags->format,
+                    {{OutputFormat::kYaml, "yaml",
+                      "the sweep as the server stored it, as a file that `granrheo submit "
+                      "--file` submits again"}});
   command->callback([flags] {
+    if (flags->format == OutputFormat::kYaml && flags->sweep_id.empty()) {
+      throw CommandError(kExitUsage,
+                         "--format yaml writes one sweep's file: name the sweep (granrheo status "
+                         "SWEEP --format yaml > sweep.yaml)");
+    }
     ServiceConnection connection(flags->connection);
     const bool readable = flags->format == OutputFormat::kTable;
     if (flags->sweep_id.empty()) {
@@ -325,6 +333,15 @@ void add_status(CLI::App& app) {
     v1::SweepStatus sweep;
     check_rpc(connection.stub().GetSweep(connection.unary_context().get(), request, &sweep),
               "status " + flags->sweep_id);
+    if (flags->format == OutputFormat::kYaml) {
+      std::cout << SweepFlags::to_file(
+          sweep.spec(),
+          "granrheo sweep " + sweep.sweep_id() +
+              (sweep.name().empty() ? "" : " (" + common::escape_text(sweep.name()) + ")") +
+              " as the server stored it.\n`granrheo submit --file FILE` "
+              "submits the same jobs again (those already computed are shared).");
+      return;
+    }
     write_table(status_table({&sweep}, readable), flags->format);
     if (readable) {
       write_workers(sweep.workers(), sweep.finished() ? "holds a job of this sweep (it is finished)"
@@ -483,7 +500,8 @@ void add_trajectories(CLI::App& app) {
       "(submit --trajectory-particles) over its last two cycles: one row per sample, or with "
       "--format xyz one extended XYZ frame per sample time (OVITO)");
   add_job_options(command, flags.get());
-  add_format_option(command, &flags->format, /*xyz=*/true);
+  add_format_option(command, &flags->format,
+                    {{OutputFormat::kXyz, "xyz", "extended XYZ frames, one per sample time"}});
   command->callback([flags] {
     const auto request = job_request<v1::TrajectoriesRequest>(*flags);
     ServiceConnection connection(flags->connection);
@@ -587,11 +605,16 @@ void add_cancel(CLI::App& app) {
 
 }  // namespace
 
-void add_format_option(CLI::App* command, OutputFormat* format, bool xyz) {
+void add_format_option(CLI::App* command, OutputFormat* format,
+                       const std::vector<ExtraFormat>& extra) {
   std::map<std::string, OutputFormat> names{
       {"table", OutputFormat::kTable}, {"csv", OutputFormat::kCsv}, {"json", OutputFormat::kJson}};
-  if (xyz) names["xyz"] = OutputFormat::kXyz;
-  command->add_option("--format", *format, xyz ? "table, csv, json or xyz" : "table, csv or json")
+  std::string help = "table, csv or json";
+  for (const ExtraFormat& format : extra) {
+    names[format.name] = format.format;
+    help += std::string("; ") + format.name + ": " + format.help;
+  }
+  command->add_option("--format", *format, help)
       ->transform(CLI::CheckedTransformer(names, CLI::ignore_case))
       ->default_str("table");
 }
@@ -608,7 +631,8 @@ void write_table(const Table& table, OutputFormat format) {
       table.write_json(std::cout);
       break;
     case OutputFormat::kXyz:
-      throw std::logic_error("write_table: a table has no XYZ form");
+    case OutputFormat::kYaml:
+      throw std::logic_error("write_table: a table has no XYZ or YAML form");
   }
   std::cout.flush();
 }

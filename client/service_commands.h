@@ -15,12 +15,19 @@ class App;
 
 namespace granrheo::client {
 
-// kXyz: extended XYZ frames (`trajectories` only).
-enum class OutputFormat { kTable, kCsv, kJson, kXyz };
+// kXyz: extended XYZ frames (`trajectories` only); kYaml: a sweep file (`status SWEEP` only).
+enum class OutputFormat { kTable, kCsv, kJson, kXyz, kYaml };
 
-// Registers --format table|csv|json (and xyz when `xyz`) on `command`, writing into `format`.
-void add_format_option(CLI::App* command, OutputFormat* format, bool xyz = false);
-// Writes the table to stdout: aligned text, CSV or JSON. REQUIRES: format is not kXyz.
+// Registers --format table|csv|json (and the `extra` formats, each with the help that says
+// what it writes) on `command`, writing into `format`.
+struct ExtraFormat {
+  OutputFormat format;
+  const char* name;
+  const char* help;
+};
+void add_format_option(CLI::App* command, OutputFormat* format,
+                       const std::vector<ExtraFormat>& extra = {});
+// Writes the table to stdout: aligned text, CSV or JSON. REQUIRES: format is a table's.
 void write_table(const Table& table, OutputFormat format);
 
 // One row per (omega, phi, mu, gamma0): columns mu, gamma0, samples, storage_modulus(_se),

@@ -9,6 +9,8 @@
 
 #include "client/commands.h"
 #include "client/protocol_options.h"
+#include "client/sweep_file.h"
+#include "client/table.h"
 #include "granrheo/engine/params.h"
 #include "worker/job_params.h"
 
@@ -95,29 +97,52 @@ std::vector<double> parse_grid(const std::string& field, const std::string& text
 }
 
 void SweepFlags::add_to(CLI::App* command) {
-  command->add_option("--mu", mu_, "friction coefficients: list or start:stop:count")->required();
-  command->add_option("--gamma0", gamma0_, "strain amplitudes: list or start:stop:count")
-      ->required();
-  command->add_option("--samples", samples_, "samples (seeds) per grid point")
-      ->capture_default_str();
-  command->add_option("--seed", seed_, "base seed: samples use seed .. seed+samples-1")
-      ->capture_default_str();
-  command->add_option("--name", name_, "a name for the sweep");
-  command->add_option("--priority", priority_, "higher runs first")->capture_default_str();
+  const std::size_t first = command->get_options().size();
+  CLI::Option* mu = add_exact_option(command, "--mu", mu_,
+                                     "friction coefficients: list or start:stop:count (required, "
+                                     "here or in the --file)");
+  CLI::Option* gamma0 =
+      add_exact_option(command, "--gamma0", gamma0_,
+                       "strain amplitudes: list or start:stop:count (required, here or in the "
+                       "--file)");
+  add_exact_option(command, "--samples", samples_, "samples (seeds) per grid point");
+  add_exact_option(command, "--seed", seed_, "base seed: samples use seed .. seed+samples-1");
+  add_exact_option(command, "--name", name_, "a name for the sweep");
+  add_exact_option(command, "--priority", priority_, "higher runs first");
   add_protocol_options(command, &params_, &choices_);
   // omega and phi are axes here: the protocol's single-valued options give way to grids with
   // the same help, and one value means what it means to `granrheo run`.
+  grid_options_ = {mu, gamma0};
   for (auto [flag, variable, axis] :
        {std::tuple{"--omega", &omega_, "omega"}, std::tuple{"--phi", &phi_, "phi"}}) {
     CLI::Option* single = command->get_option(flag);
     const std::string help = single->get_description() + "; a list or start:stop:count makes " +
                              axis + " a sweep axis. Default: " + single->get_default_str();
     command->remove_option(single);
-    command->add_option(flag, *variable, help);
+    grid_options_.push_back(
+        command->add_option(flag, *variable, help)->default_function([variable] {
+          return *variable;
+        }));
   }
+  const std::vector<CLI::Option*> options = command->get_options();
+  sweep_options_.assign(options.begin() + first, options.end());
+  command
+      ->add_option("--file", file_,
+                   "a sweep file (YAML or JSON) holding any of these flags without their "
+                   "dashes (mu: [0.1, 0.5], N: 4000, early-stop: true ...); a flag given here "
+                   "overrides the file. `granrheo status SWEEP --format yaml` writes one.")
+      ->check(CLI::ExistingFile);
 }
 
-v1::SweepSpec SweepFlags::to_spec() const {
+v1::SweepSpec SweepFlags::to_spec() {
+  if (!file_.empty()) read_sweep_file(file_, sweep_options_, grid_options_);
+  for (auto [flag, grid] : {std::pair{"--mu", &mu_}, std::pair{"--gamma0", &gamma0_}}) {
+    if (grid->empty()) {
+      throw CommandError(kExitUsage, std::string(flag) +
+                                         " is required: a list or start:stop:count, as a flag "
+                                         "or in the --file");
+    }
+  }
   v1::SweepSpec spec;
   spec.set_name(name_);
   spec.set_priority(priority_);
@@ -163,6 +188,39 @@ v1::SweepSpec SweepFlags::to_spec() const {
     }
   }
   return spec;
+}
+
+namespace {
+
+std::string joined(const google::protobuf::RepeatedField<double>& values) {
+  std::string text;
+  for (double value : values) text += (text.empty() ? "" : ",") + format_exact(value);
+  return text;
+}
+
+}  // namespace
+
+void SweepFlags::set_from(const v1::SweepSpec& spec) {
+  name_ = spec.name();
+  priority_ = spec.priority();
+  samples_ = spec.samples();
+  seed_ = spec.base_seed() == 0 ? 1 : spec.base_seed();
+  mu_ = joined(spec.mu());
+  gamma0_ = joined(spec.gamma0());
+  params_ = engine::Params();
+  worker::apply_protocol(spec.protocol(), &params_);
+  choices_.contact_law = engine::to_string(params_.contact_law);
+  choices_.equations = engine::to_string(params_.equations);
+  omega_ = spec.omega().empty() ? format_exact(params_.omega) : joined(spec.omega());
+  phi_ = spec.phi().empty() ? format_exact(params_.phi) : joined(spec.phi());
+}
+
+std::string SweepFlags::to_file(const v1::SweepSpec& spec, const std::string& comment) {
+  CLI::App command;
+  SweepFlags flags;
+  flags.add_to(&command);
+  flags.set_from(spec);
+  return write_sweep_file(flags.sweep_options_, flags.grid_options_, comment);
 }
 
 }  // namespace granrheo::client

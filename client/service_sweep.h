@@ -12,6 +12,7 @@
 
 namespace CLI {
 class App;
+class Option;
 }  // namespace CLI
 
 namespace granrheo::client {
@@ -25,15 +26,29 @@ std::vector<double> parse_grid(const std::string& field, const std::string& text
 
 class SweepFlags {
  public:
-  // Registers the grid, protocol, preparation and bookkeeping flags on `command`.
+  // Registers the grid, protocol, preparation and bookkeeping flags on `command`, and --file
+  // (a sweep file holding any of them, client/sweep_file.h). `command` must outlive this.
   void add_to(CLI::App* command);
-  // The sweep the flags describe, every protocol field set (to the engine's default where
-  // no flag was given: the server's canonical form fills the same defaults). Throws
-  // CommandError(kExitUsage) naming the field when a grid does not parse or a job of the grid is
-  // outside the engine's ranges.
-  v1::SweepSpec to_spec() const;
+  // The sweep the flags and the --file describe (a flag given overrides the file), every
+  // protocol field set (to the engine's default where neither gives it: the server's
+  // canonical form fills the same defaults). Throws CommandError(kExitUsage) naming the
+  // field when the file or a grid does not parse or a job of the grid is outside the
+  // engine's ranges.
+  v1::SweepSpec to_spec();
+  // The sweep file (YAML) of `spec`, every flag written out (defaults too, so that the file
+  // means the same sweep under a later build's defaults): `granrheo submit --file` of it
+  // submits the same jobs. `comment` heads it.
+  static std::string to_file(const v1::SweepSpec& spec, const std::string& comment);
 
  private:
+  // The flags' values that give `spec`.
+  void set_from(const v1::SweepSpec& spec);
+
+  // The options a sweep file may set (every flag add_to registers but --file), in order, and
+  // the grids among them.
+  std::vector<CLI::Option*> sweep_options_;
+  std::vector<const CLI::Option*> grid_options_;
+  std::string file_;
   std::string mu_, gamma0_;
   // --omega and --phi as grids (empty: the protocol's default, like `granrheo run`'s).
   std::string omega_, phi_;

@@ -1,7 +1,9 @@
 # The CLI's grid parser on its own (no processes).
 granrheo_add_test(service_grid_test SOURCES grid_test.cc ${PROJECT_SOURCE_DIR}/client/service_sweep.cc
-  ${PROJECT_SOURCE_DIR}/client/protocol_options.cc
-                  LIBS granrheo_worker_lib CLI11::CLI11 LABELS cli)
+  ${PROJECT_SOURCE_DIR}/client/protocol_options.cc ${PROJECT_SOURCE_DIR}/client/sweep_file.cc
+  ${PROJECT_SOURCE_DIR}/client/did_you_mean.cc
+                  LIBS granrheo_worker_lib granrheo_client_table CLI11::CLI11 PkgConfig::YAMLCPP
+                  LABELS cli)
 
 # End-to-end tests: real granrheo-server, granrheo-worker and granrheo processes on loopback.
 if(TARGET granrheo-server AND TARGET granrheo-worker AND TARGET granrheo)

@@ -7,6 +7,7 @@
 
 #include <cctype>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -24,6 +25,21 @@ CommandResult granrheo(std::vector<std::string> arguments,
                        const std::string& folder = "") {
   arguments.insert(arguments.begin(), GRANRHEO_CLI_BINARY);
   return run_command(arguments, environment, folder);
+}
+
+std::string file_text(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+void write_file(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
+
+// A scratch folder for one test's files (removed by the test).
+std::string scratch_folder() {
+  char pattern[] = "/tmp/granrheo-cli-XXXXXX";
+  return mkdtemp(pattern);
 }
 
 struct BadSubmit {
@@ -256,17 +272,114 @@ TEST(Cli, SubmitDryRunListsTheJobsAndTheirCostWithoutAServer) {
   EXPECT_TRUE(bad.out.empty()) << bad.out;
 }
 
-std::string file_text(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
-
 // Extended XYZ frames of 64 disks in `path` (each frame: count, comment, 64 rows).
 int frames_in(const std::string& path) {
   const std::string text = file_text(path);
   return static_cast<int>(std::count(text.begin(), text.end(), '\n') / (64 + 2));
+}
+
+// A sweep file holds the sweep flags without their dashes, grids as lists or as text: its jobs
+// are those of the same flags, and a flag on the command line overrides the file's key.
+TEST(Cli, ASweepFileMeansWhatItsFlagsMeanAndAFlagOverridesIt) {
+  const std::string folder = scratch_folder();
+  const std::string file = folder + "/sweep.yaml";
+  write_file(file,
+             "# a small friction scan\n"
+             "name: file-sweep\n"
+             "mu: [0.1, 1]\n"
+             "gamma0: \"1e-3:1e-2:2\"\n"
+             "samples: 2\n"
+             "seed: 7\n"
+             "N: 100\n"
+             "cycles: 3\n"
+             "omega: [1e-2, 1e-3]\n"
+             "early-stop: true\n"
+             "early-stop-cycles: 2\n"
+             "trajectory-particles: [0, 5]\n");
+  const std::vector<std::string> flags{"--mu",
+                                       "0.1,1",
+                                       "--gamma0",
+                                       "1e-3:1e-2:2",
+                                       "--samples",
+                                       "2",
+                                       "--seed",
+                                       "7",
+                                       "--N",
+                                       "100",
+                                       "--cycles",
+                                       "3",
+                                       "--omega",
+                                       "1e-2,1e-3",
+                                       "--early-stop",
+                                       "--early-stop-cycles",
+                                       "2",
+                                       "--trajectory-particles",
+                                       "0,5"};
+  auto dry_run = [](std::vector<std::string> arguments) {
+    arguments.insert(arguments.begin(), {"submit", "--dry-run", "--format", "csv"});
+    return granrheo(arguments);
+  };
+  const CommandResult from_file = dry_run({"--file", file});
+  ASSERT_EQ(from_file.exit_code, 0) << from_file.err;
+  const CommandResult from_flags = dry_run(flags);
+  ASSERT_EQ(from_flags.exit_code, 0) << from_flags.err;
+  EXPECT_EQ(from_file.out, from_flags.out);
+  EXPECT_NE(from_file.err.find("16 jobs"), std::string::npos) << from_file.err;
+
+  // The command line wins: one mu, 4 cycles.
+  const CommandResult overridden = dry_run({"--file", file, "--mu", "0.5", "--cycles", "4"});
+  ASSERT_EQ(overridden.exit_code, 0) << overridden.err;
+  std::vector<std::string> override_flags = flags;
+  override_flags[1] = "0.5";
+  override_flags[11] = "4";
+  EXPECT_EQ(overridden.out, dry_run(override_flags).out);
+  EXPECT_NE(overridden.err.find("8 jobs"), std::string::npos) << overridden.err;
+
+  // JSON is YAML: the same sweep as a JSON file.
+  const std::string json_file = folder + "/sweep.json";
+  write_file(json_file,
+             R"({"mu": [0.1, 1], "gamma0": "1e-3:1e-2:2", "samples": 2, "seed": 7, "N": 100,
+                 "cycles": 3, "omega": [1e-2, 1e-3], "early-stop": true,
+                 "early-stop-cycles": 2, "trajectory-particles": [0, 5]})");
+  EXPECT_EQ(dry_run({"--file", json_file}).out, from_flags.out);
+  run_command({"/bin/rm", "-rf", folder});
+}
+
+// A mistake in a sweep file is a usage error naming the file, the line and the key, with the
+// nearest key for a typo; nothing is submitted (no server is asked: none listens).
+TEST(Cli, ASweepFileWithAMistakeIsRefusedNamingTheKey) {
+  const std::string folder = scratch_folder();
+  const std::string file = folder + "/sweep.yaml";
+  const std::string nowhere = "127.0.0.1:" + std::to_string(free_loopback_port());
+  struct Case {
+    std::string text, message;
+  };
+  const std::vector<Case> cases{
+      {"mu: 0.1\ngama0: 0.01\n", "line 2: unknown key 'gama0'; did you mean 'gamma0'?"},
+      {"mu: 0.1\ngamma0: 0.01\nN: many\n", "line 3: N: "},
+      {"mu: 0.1\ngamma0: 0.01\ncycles: [3, 4]\n", "line 3: cycles: takes one value, not a list"},
+      {"mu: 0.1\ngamma0: 0.01\nomega:\n", "line 3: omega: has no value"},
+      {"mu: 0.1\ngamma0: 0.01\nserver: 127.0.0.1:1\n", "unknown key 'server'"},
+      {"mu: [0.1\ngamma0: 0.01\n", ": not YAML: "},
+      {"- mu\n- 0.1\n", "must be a mapping of sweep flags to values"},
+      {"gamma0: 0.01\n",
+       "--mu is required: a list or start:stop:count, as a flag or in the --file"},
+      {"mu: [0.1, -1]\ngamma0: 0.01\n", "mu"},
+  };
+  for (const Case& bad : cases) {
+    SCOPED_TRACE(bad.text);
+    write_file(file, bad.text);
+    const CommandResult result =
+        granrheo({"submit", "--file", file, "--server", nowhere}, {{"GRANRHEO_TOKEN", "x"}});
+    EXPECT_EQ(result.exit_code, 2) << result.err;
+    EXPECT_NE(result.err.find(bad.message), std::string::npos) << result.err;
+    EXPECT_TRUE(result.out.empty()) << result.out;
+  }
+  const CommandResult missing =
+      granrheo({"submit", "--file", folder + "/none.yaml", "--server", nowhere});
+  EXPECT_EQ(missing.exit_code, 2) << missing.err;
+  EXPECT_NE(missing.err.find("none.yaml"), std::string::npos) << missing.err;
+  run_command({"/bin/rm", "-rf", folder});
 }
 
 // Ctrl-C in the middle of a long `granrheo run` prints the cycles finished so far in the format
@@ -450,6 +563,85 @@ TEST_F(CliConnection, ARefusedTokenNamesWhereItCameFrom) {
 
   const CommandResult right = status(server_address(), {"--token-file", client_token_file_});
   EXPECT_EQ(right.exit_code, 0) << right.err;
+}
+
+// `status SWEEP --format yaml` writes the sweep as the server stored it, every flag written
+// out; submitting that file again gives a sweep of the same jobs (every one shared, since each
+// job's hash covers its whole protocol), whose own file differs only in the heading's id.
+TEST_F(CliConnection, StatusWritesTheSweepAsAFileThatSubmitsTheSameJobs) {
+  start_server();
+  const CommandResult submitted = cli({"submit",
+                                       "--name",
+                                       "round trip",
+                                       "--priority",
+                                       "3",
+                                       "--mu",
+                                       "0.1,1",
+                                       "--gamma0",
+                                       "1e-3:1e-2:3",
+                                       "--samples",
+                                       "2",
+                                       "--seed",
+                                       "11",
+                                       "--N",
+                                       "64",
+                                       "--cycles",
+                                       "4",
+                                       "--omega",
+                                       "1e-2,2e-2",
+                                       "--phi",
+                                       "0.86",
+                                       "--dt",
+                                       "0.04",
+                                       "--kt",
+                                       "0.3",
+                                       "--eta-t",
+                                       "0.5",
+                                       "--msd-reference",
+                                       "1",
+                                       "--trajectory-particles",
+                                       "3,1",
+                                       "--trajectory-samples",
+                                       "20",
+                                       "--early-stop",
+                                       "--early-stop-dr",
+                                       "2e-3",
+                                       "--early-stop-cycles",
+                                       "2",
+                                       "--linear-response",
+                                       "--prep-phi-step",
+                                       "2e-4",
+                                       "--equations",
+                                       "newton"});
+  ASSERT_EQ(submitted.exit_code, 0) << submitted.err;
+  const std::string first_id = submitted.out.substr(0, submitted.out.find('\n'));
+  const CommandResult first = cli({"status", first_id, "--format", "yaml"});
+  ASSERT_EQ(first.exit_code, 0) << first.err;
+  EXPECT_NE(first.out.find("name: round trip\n"), std::string::npos) << first.out;
+  EXPECT_NE(first.out.find("mu: [0.1, 1]\n"), std::string::npos) << first.out;
+  EXPECT_NE(first.out.find("trajectory-particles: [3, 1]\n"), std::string::npos) << first.out;
+  EXPECT_NE(first.out.find("early-stop: true\n"), std::string::npos) << first.out;
+  EXPECT_NE(first.out.find("kn: 1\n"), std::string::npos) << first.out;  // defaults too
+
+  const std::string file = folder_ + "/round-trip.yaml";
+  write_file(file, first.out);
+  const CommandResult again = cli({"submit", "--file", file});
+  ASSERT_EQ(again.exit_code, 0) << again.err;
+  EXPECT_NE(again.err.find("24 jobs (24 already computed or queued by other sweeps)"),
+            std::string::npos)
+      << again.err;
+  const std::string second_id = again.out.substr(0, again.out.find('\n'));
+  ASSERT_NE(second_id, first_id);
+  const CommandResult second = cli({"status", second_id, "--format", "yaml"});
+  ASSERT_EQ(second.exit_code, 0) << second.err;
+  auto body = [](const std::string& text) { return text.substr(text.find("\nmu:")); };
+  EXPECT_EQ(body(second.out), body(first.out));
+
+  const CommandResult all = cli({"status", "--format", "yaml"});
+  EXPECT_EQ(all.exit_code, 2) << all.err;
+  EXPECT_NE(all.err.find("--format yaml writes one sweep's file: name the sweep"),
+            std::string::npos)
+      << all.err;
 }
 
 // `watch` in a log (stderr not a terminal): while nothing changes it writes no line after the
