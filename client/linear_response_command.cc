@@ -89,7 +89,7 @@ void linear_response_command(const LinearResponseCommandOptions& options, const 
   const bool have_packing = !options.packing_path.empty();
   engine::Packing packing;
   if (have_packing) packing = read_packing(options.packing_path, command, &params);
-  check_params(params);
+  check_params(params, /*prepared=*/!have_packing);
   if (params.contact_law != engine::ContactLaw::kPaper) {
     throw CommandError(kExitUsage,
                        "--contact: the linear response models the paper's law only (\"paper\")");

@@ -150,8 +150,9 @@ std::string flag_for_field(const std::string& field) {
 
 // engine::validate's verdict on `params`: every rejected field, one line each, named by
 // its flag. Throws CommandError(kExitUsage).
-void check_params(const engine::Params& params) {
-  const std::vector<engine::FieldError> errors = engine::validate(params);
+void check_params(const engine::Params& params, bool prepared) {
+  const std::vector<engine::FieldError> errors =
+      prepared ? engine::validate_prepared(params) : engine::validate(params);
   if (errors.empty()) return;
   // main() prefixes the first line with "granrheo: "; the others get the same prefix here so
   // that every rejected field is one line of the same shape.

@@ -52,8 +52,9 @@ engine::Params with_choices(engine::Params params, const NamedChoices& choices);
 // error reads as the user typed it.
 std::string flag_for_field(const std::string& field);
 
-// Throws CommandError(kExitUsage) listing every field engine::validate() rejects in
-// `params`, one line each, under its flag; returns when there is none.
-void check_params(const engine::Params& params);
+// Throws CommandError(kExitUsage) listing every field engine::validate_prepared() (for a job
+// whose packing the engine prepares: `prepared`) or engine::validate() rejects in `params`,
+// one line each, under its flag; returns when there is none.
+void check_params(const engine::Params& params, bool prepared = true);
 
 }  // namespace granrheo::client

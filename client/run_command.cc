@@ -144,7 +144,7 @@ void run_command(const RunOptions& options, const CLI::App& command) {
   const bool have_packing = !options.packing_path.empty();
   engine::Packing packing;
   if (have_packing) packing = read_packing(options.packing_path, command, &params);
-  check_params(params);
+  check_params(params, /*prepared=*/!have_packing);
   const bool show_progress = !options.quiet;
   if (!have_packing) packing = prepare(params, show_progress);
   if (!options.write_packing_path.empty()) write_packing(options.write_packing_path, packing);

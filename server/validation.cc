@@ -75,10 +75,12 @@ const char* contact_law_name(engine::ContactLaw law) {
   return "paper";
 }
 
-void check_preparation(const v1::Preparation& preparation, double phi, Checker& check) {
+void check_preparation(const v1::Preparation& preparation, Checker& check) {
+  // A start denser than phi starts at phi (the engine's prepare_packing), as engine::validate
+  // allows.
   if (preparation.has_phi_initial()) {
-    check.real("protocol.preparation.phi_initial", preparation.phi_initial(), 0.0, false, phi,
-               true);
+    check.real("protocol.preparation.phi_initial", preparation.phi_initial(),
+               limits::kMinPhiExclusive, false, limits::kMaxPhiExclusive, false);
   }
   if (preparation.has_phi_step()) {
     check.real("protocol.preparation.phi_step", preparation.phi_step(), 0.0, false,
@@ -137,7 +139,7 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
     check.fail("protocol.linear_response",
                std::string("needs contact_law \"paper\": ") + limits::kLinearResponseLawReason);
   }
-  check_preparation(given.preparation(), protocol.phi(), check);
+  check_preparation(given.preparation(), check);
   check.integer("protocol.msd_reference_cycle", protocol.msd_reference_cycle(), 0,
                 protocol.cycles());
   if (protocol.trajectory_particles_size() > limits::kMaxTrajectoryParticles) {
@@ -181,24 +183,17 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
   }
   // The tolerances of an early stop that is off mean nothing (the canonical form drops them),
   // so they are checked only when it is on.
-  const v1::EarlyStop& early_stop = given.early_stop();
-  if (!early_stop.enabled()) return;
-  if (early_stop.has_dr_tolerance()) {
-    check.real("protocol.early_stop.dr_tolerance", early_stop.dr_tolerance(), 0.0, false, 1.0,
-               true);
-  }
-  if (early_stop.has_modulus_tolerance()) {
-    check.real("protocol.early_stop.modulus_tolerance", early_stop.modulus_tolerance(), 0.0, false,
-               1.0, true);
-  }
-  if (early_stop.has_area_tolerance()) {
-    check.real("protocol.early_stop.area_tolerance", early_stop.area_tolerance(), 0.0, false, 1.0,
-               true);
-  }
-  if (early_stop.has_consecutive_cycles()) {
-    check.integer("protocol.early_stop.consecutive_cycles", early_stop.consecutive_cycles(), 1,
-                  protocol.cycles());
-  }
+  // The values the job will run with (the canonical form fills the defaults), as the engine
+  // checks them: a default of 3 cycles in a row needs a job of at least 3 cycles.
+  if (!given.early_stop().enabled()) return;
+  const v1::EarlyStop& early_stop = protocol.early_stop();
+  check.real("protocol.early_stop.dr_tolerance", early_stop.dr_tolerance(), 0.0, false, 1.0, true);
+  check.real("protocol.early_stop.modulus_tolerance", early_stop.modulus_tolerance(), 0.0, false,
+             1.0, true);
+  check.real("protocol.early_stop.area_tolerance", early_stop.area_tolerance(), 0.0, false, 1.0,
+             true);
+  check.integer("protocol.early_stop.consecutive_cycles", early_stop.consecutive_cycles(), 1,
+                protocol.cycles());
 }
 
 // A grid list: non-empty, bounded length, every value in range, no value twice (a repeated
@@ -357,6 +352,17 @@ std::vector<FieldError> validate_submit(const v1::SubmitRequest& request) {
   check_axes(spec, errors, check);
   check_grid("mu", spec.mu(), 0.0, true, limits::kMaxMu, check);
   check_grid("gamma0", spec.gamma0(), limits::kMinGamma0, true, limits::kMaxGamma0, check);
+  // The box the engine will prepare must fit its neighbour list at every job's gamma0: the
+  // engine's own bound (limits::box_problem), at the sweep's largest phi (the smallest box)
+  // and largest gamma0, once every value passed its own check.
+  if (errors.empty()) {
+    const std::vector<double> phis = sweep_phis(spec);
+    const double phi = *std::max_element(phis.begin(), phis.end());
+    const double gamma0 = *std::max_element(spec.gamma0().begin(), spec.gamma0().end());
+    const std::string box =
+        limits::box_problem(canonical_protocol(spec.protocol()).n_particles(), phi, gamma0);
+    if (!box.empty()) check.fail("protocol.n_particles", box);
+  }
   check.integer("samples", spec.samples(), 1, kMaxSamples);
   const uint64_t base_seed = spec.base_seed() == 0 ? 1 : spec.base_seed();
   if (spec.samples() > 0 && base_seed > std::numeric_limits<uint64_t>::max() -

@@ -50,6 +50,7 @@
 #include <vector>
 
 #include "contact_law.h"
+#include "granrheo/engine/limits.h"
 #include "granrheo/engine/packing.h"
 
 namespace granrheo::engine::detail {
@@ -252,8 +253,9 @@ void Dynamics::visit(Archive& archive) {
 namespace granrheo::engine::detail {
 
 // Verlet skin in d0 for the preparation, where particles move far between rebuilds. Also
-// sets the smallest box the list supports (minimum_box_length).
-inline constexpr double kNeighbourSkin = 0.3;
+// sets the smallest box the list supports (limits::minimum_box_length, which the parameters'
+// check uses too).
+inline constexpr double kNeighbourSkin = limits::kNeighbourSkin;
 // The shear run's skin: under oscillatory shear the list is rebuilt a few times per cycle
 // whatever the skin (the offset term of the rebuild test), so a thinner skin, with fewer
 // listed pairs that do not touch, is cheaper: 7% fewer instructions than 0.3 at gamma0 =
@@ -261,12 +263,7 @@ inline constexpr double kNeighbourSkin = 0.3;
 // kNeighbourSkin (the box-size check uses that).
 inline constexpr double kShearSkin = 0.15;
 static_assert(kShearSkin <= kNeighbourSkin);
-
-// The list finds each pair through one image only, which is right while the box is at least
-// 2 (d_max + skin)(1 + |gamma|max) wide.
-inline double minimum_box_length(double max_diameter, double max_abs_gamma) {
-  return 2.0 * (max_diameter + kNeighbourSkin) * (1.0 + max_abs_gamma);
-}
+using limits::minimum_box_length;
 
 // Throws EngineError(kDiverged) naming the step and the symptom when the last step produced a
 // non-finite or runaway kinetic energy, or (check_overlap, on steps with diagnostics) an

@@ -84,12 +84,13 @@ std::vector<FieldError> validate(const Params& params) {
   check.integer("cycles", params.cycles, 1, limits::kMaxCycles);
 
   const PreparationParams& prep = params.preparation;
+  // A start denser than phi starts at phi (prepare_packing: min(phi_initial, phi)).
   check.real("preparation.phi_initial", prep.phi_initial, limits::kMinPhiExclusive, true,
              limits::kMaxPhiExclusive, true);
   check.real("preparation.phi_step", prep.phi_step, 0.0, true, limits::kMaxPhiStep, false);
-  check.integer("preparation.steps_per_compression", prep.steps_per_compression, 0,
+  check.integer("preparation.steps_per_compression", prep.steps_per_compression, 1,
                 limits::kMaxStepsPerCompression);
-  check.integer("preparation.relax_max_steps", prep.relax_max_steps, 0, limits::kMaxRelaxSteps);
+  check.integer("preparation.relax_max_steps", prep.relax_max_steps, 1, limits::kMaxRelaxSteps);
   check.real("preparation.relax_temperature", prep.relax_temperature, 0.0, true,
              limits::kMaxRelaxTemperature, false);
 
@@ -126,11 +127,16 @@ std::vector<FieldError> validate(const Params& params) {
                                       limits::kLinearResponseLawReason);
   }
 
+  // The early stop's rule is checked when it is on (off, nothing reads it).
   const EarlyStop& stop = params.early_stop;
-  check.positive("early_stop.dr_tolerance", stop.dr_tolerance);
-  check.positive("early_stop.modulus_tolerance", stop.modulus_tolerance);
-  check.positive("early_stop.area_tolerance", stop.area_tolerance);
-  check.integer("early_stop.consecutive_cycles", stop.consecutive_cycles, 1, limits::kMaxCycles);
+  if (!stop.enabled) return check.take();
+  // Relative tolerances: 1 already accepts any change.
+  check.real("early_stop.dr_tolerance", stop.dr_tolerance, 0.0, true, 1.0, false);
+  check.real("early_stop.modulus_tolerance", stop.modulus_tolerance, 0.0, true, 1.0, false);
+  check.real("early_stop.area_tolerance", stop.area_tolerance, 0.0, true, 1.0, false);
+  // A stop needs that many cycles in a row: more than the job has could never happen.
+  check.integer("early_stop.consecutive_cycles", stop.consecutive_cycles, 1,
+                std::max(1, params.cycles));
   return check.take();
 }
 
@@ -162,6 +168,14 @@ bool parse_equations(const std::string& text, Equations* equations) {
     return true;
   }
   return false;
+}
+
+std::vector<FieldError> validate_prepared(const Params& params) {
+  std::vector<FieldError> errors = validate(params);
+  if (!errors.empty()) return errors;
+  const std::string box = limits::box_problem(params.n_particles, params.phi, params.gamma0);
+  if (!box.empty()) errors.push_back({"n_particles", "n_particles " + box});
+  return errors;
 }
 
 }  // namespace granrheo::engine

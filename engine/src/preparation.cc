@@ -20,7 +20,7 @@ namespace detail {
 std::vector<double> bidisperse_diameters(int n_particles) {
   // Half large (d0), half small (d0/1.4); an odd count gets one more large disk.
   const int large = n_particles - n_particles / 2;
-  std::vector<double> diameters(n_particles, 1.0 / 1.4);
+  std::vector<double> diameters(n_particles, limits::kSmallDiameter);
   std::fill(diameters.begin(), diameters.begin() + large, 1.0);
   return diameters;
 }
@@ -31,8 +31,8 @@ double box_length_for(const std::vector<double>& diameters, double phi) {
   return std::sqrt(area / phi);
 }
 
-void throw_if_invalid(const Params& params) {
-  const std::vector<FieldError> errors = validate(params);
+void throw_if_invalid(const Params& params, bool prepared) {
+  const std::vector<FieldError> errors = prepared ? validate_prepared(params) : validate(params);
   if (errors.empty()) return;
   std::string message;
   for (const FieldError& error : errors) {
@@ -58,11 +58,11 @@ void check_box_size(double box_length, double max_diameter, double max_abs_gamma
 
 Packing prepare_packing(const Params& params,
                         const std::function<void(const PreparationProgress&)>& progress) {
-  detail::throw_if_invalid(params);
+  detail::throw_if_invalid(params, /*prepared=*/true);
   const PreparationParams& protocol = params.preparation;
   const int n = params.n_particles;
+  // validate_prepared() has checked that the box fits the neighbour list.
   const std::vector<double> diameters = detail::bidisperse_diameters(n);
-  detail::check_box_size(detail::box_length_for(diameters, params.phi), 1.0, 0.0, n);
 
   const double phi_start = std::min(protocol.phi_initial, params.phi);
   Packing initial;

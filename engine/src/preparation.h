@@ -11,8 +11,9 @@ namespace granrheo::engine::detail {
 std::vector<double> bidisperse_diameters(int n_particles);
 // L such that the disks' area over L^2 is phi.
 double box_length_for(const std::vector<double>& diameters, double phi);
-// Throws EngineError(kInvalidParams) with every field's message when validate() objects.
-void throw_if_invalid(const Params& params);
+// Throws EngineError(kInvalidParams) with every field's message when validate() objects, or
+// validate_prepared() for `prepared` (the engine makes the packing).
+void throw_if_invalid(const Params& params, bool prepared = false);
 // Throws EngineError(kInvalidParams) when the box is too small for the neighbour list.
 void check_box_size(double box_length, double max_diameter, double max_abs_gamma, int n_particles);
 

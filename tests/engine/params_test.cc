@@ -1,5 +1,6 @@
-// validate(): every field refused outside its range with a message naming the field and the
-// range; NaN and infinities refused; contact-law names; error-code names.
+// validate() and validate_prepared(): every field refused outside its range with a message
+// naming the field and the range; NaN and infinities refused; contact-law names; error-code
+// names.
 #include "granrheo/engine/params.h"
 
 #include <gtest/gtest.h>
@@ -8,7 +9,9 @@
 #include <limits>
 #include <string>
 
+#include "engine/src/preparation.h"
 #include "granrheo/engine/errors.h"
+#include "granrheo/engine/limits.h"
 
 namespace granrheo::engine {
 namespace {
@@ -69,9 +72,27 @@ TEST(Validate, EveryFieldHasARange) {
       {"msd_reference_cycle", [](Params& p) { p.msd_reference_cycle = 11; }},
       {"trajectory_particles", [](Params& p) { p.trajectory_particles = {1000}; }},
       {"trajectory_samples_per_cycle", [](Params& p) { p.trajectory_samples_per_cycle = 0; }},
-      {"early_stop.dr_tolerance", [](Params& p) { p.early_stop.dr_tolerance = 0.0; }},
-      {"early_stop.modulus_tolerance", [](Params& p) { p.early_stop.modulus_tolerance = -1; }},
-      {"early_stop.consecutive_cycles", [](Params& p) { p.early_stop.consecutive_cycles = 0; }},
+      // The early stop's rule is checked when it is on.
+      {"early_stop.dr_tolerance",
+       [](Params& p) {
+         p.early_stop.enabled = true;
+         p.early_stop.dr_tolerance = 0.0;
+       }},
+      {"early_stop.modulus_tolerance",
+       [](Params& p) {
+         p.early_stop.enabled = true;
+         p.early_stop.modulus_tolerance = 1.5;
+       }},
+      {"early_stop.area_tolerance",
+       [](Params& p) {
+         p.early_stop.enabled = true;
+         p.early_stop.area_tolerance = -1;
+       }},
+      {"early_stop.consecutive_cycles",
+       [](Params& p) {
+         p.early_stop.enabled = true;
+         p.early_stop.consecutive_cycles = 11;
+       }},
   };
   for (const Case& c : cases) {
     Params params;
@@ -79,6 +100,40 @@ TEST(Validate, EveryFieldHasARange) {
     const FieldError error = only_error(params);
     EXPECT_EQ(error.field, c.field);
     EXPECT_NE(error.message.find(c.field), std::string::npos) << error.message;
+  }
+}
+
+// A prepared packing's box must be 2 (d0 + skin)(1 + gamma0) wide: the fewest disks that make
+// one pass, one fewer is refused naming that count, and a packing given by the user is
+// checked on its own box (validate() alone).
+TEST(Validate, APreparedPackingNeedsABoxTheNeighbourListSupports) {
+  for (double gamma0 : {1e-2, 0.5, 1.0}) {
+    SCOPED_TRACE(gamma0);
+    Params params;
+    params.gamma0 = gamma0;
+    const double needed = limits::minimum_box_length(1.0, gamma0);
+    int fewest = 2;
+    while (limits::packing_box_length(fewest, params.phi) < needed) ++fewest;
+    params.n_particles = fewest;
+    EXPECT_TRUE(validate_prepared(params).empty());
+    params.n_particles = fewest - 1;
+    const std::vector<FieldError> errors = validate_prepared(params);
+    ASSERT_EQ(errors.size(), 1u);
+    EXPECT_EQ(errors[0].field, "n_particles");
+    EXPECT_NE(errors[0].message.find("n_particles must be >= " + std::to_string(fewest) + " "),
+              std::string::npos)
+        << errors[0].message;
+    EXPECT_TRUE(validate(params).empty());
+  }
+}
+
+// The box of limits::packing_box_length is the box the preparation makes, to the bit.
+TEST(Validate, ThePackingBoxIsThePreparedBox) {
+  for (int n : {11, 64, 1000, 1001}) {
+    for (double phi : {0.5, 0.87}) {
+      EXPECT_EQ(limits::packing_box_length(n, phi),
+                detail::box_length_for(detail::bidisperse_diameters(n), phi));
+    }
   }
 }
 

@@ -107,7 +107,8 @@ TEST(Preparation, InvalidParamsAndTinyBoxesAreRefused) {
     FAIL();
   } catch (const EngineError& error) {
     EXPECT_EQ(error.code(), ErrorCode::kInvalidParams);
-    EXPECT_NE(std::string(error.what()).find("use more particles"), std::string::npos);
+    EXPECT_NE(std::string(error.what()).find("n_particles must be >= "), std::string::npos)
+        << error.what();
   }
 }
 

@@ -96,9 +96,15 @@ inline const MalformedCase kMalformed[] = {
      "spec.protocol.contact_law: must be \"paper\" or \"lammps\", got \"hertz\""},
     {"unknown equations", [](auto& s) { s.mutable_protocol()->set_equations("langevin"); },
      "spec.protocol.equations: must be \"sllod\" or \"newton\", got \"langevin\""},
-    {"phi_initial above phi",
-     [](auto& s) { s.mutable_protocol()->mutable_preparation()->set_phi_initial(0.9); },
-     "spec.protocol.preparation.phi_initial: must be in (0, 0.87], got 0.9"},
+    // A start denser than phi starts at phi (the engine's rule): only phi's own range binds.
+    {"phi_initial at the densest phi",
+     [](auto& s) { s.mutable_protocol()->mutable_preparation()->set_phi_initial(0.95); },
+     "spec.protocol.preparation.phi_initial: must be in (0, 0.95), got 0.95"},
+    {"too few disks for the box at the largest gamma0",
+     [](auto& s) { s.mutable_protocol()->set_n_particles(8); },
+     "spec.protocol.n_particles: must be >= 11 at phi = 0.87, gamma0 = 0.01: the neighbour list "
+     "needs a box at least 2 (d0 + 0.3 d0)(1 + gamma0) = 2.63 d0 wide, and 8 disks make one of "
+     "2.34 d0; got 8"},
     {"zero phi_step", [](auto& s) { s.mutable_protocol()->mutable_preparation()->set_phi_step(0); },
      "spec.protocol.preparation.phi_step: must be in (0, 0.1], got 0"},
     {"zero relax steps",
@@ -156,12 +162,6 @@ inline const MalformedCase kMalformed[] = {
      [](auto& s) { s.add_omega(1e-2), s.add_omega(1e-300); },
      "spec.omega[1]: must be >= 1.26e-08 at dt = 0.05 (omega = 1e-300 gives 1.26e+302 "
      "steps per cycle; at most 1e+10)"},
-    {"phi list value below the preparation's phi_initial",
-     [](auto& s) {
-       s.add_phi(0.87), s.add_phi(0.7);
-       s.mutable_protocol()->mutable_preparation()->set_phi_initial(0.75);
-     },
-     "spec.protocol.preparation.phi_initial: must be in (0, 0.7], got 0.75"},
     {"a job of a million core-hours at one omega of the list",
      [](auto& s) {
        s.mutable_protocol()->set_n_particles(10000);

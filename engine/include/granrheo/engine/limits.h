@@ -3,6 +3,7 @@
 // the same words. Header-only on purpose.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -155,6 +156,47 @@ inline std::vector<CostProblem> cost_problems(int n_particles, double omega, dou
   }
   return problems;
 }
+// The box a job's particles fit: the neighbour list finds each pair through one image only,
+// which is right while the box is at least 2 (d_max + skin)(1 + |gamma|max) wide
+// (engine/src/dynamics.h). kNeighbourSkin is the preparation's skin, the larger of the two the
+// engine uses.
+inline constexpr double kNeighbourSkin = 0.3;
+inline double minimum_box_length(double max_diameter, double max_abs_gamma) {
+  return 2.0 * (max_diameter + kNeighbourSkin) * (1.0 + max_abs_gamma);
+}
+// The side of the box of SPEC.md's 50:50 mixture of n_particles disks (d0 and kSmallDiameter
+// d0; an odd count has one more large disk) at packing fraction phi. The areas are summed disk
+// by disk in the preparation's order, so that this is the box the engine prepares, to the bit.
+inline double packing_box_length(int n_particles, double phi) {
+  const int large = n_particles - n_particles / 2;
+  double area = 0.0;
+  for (int i = 0; i < n_particles; ++i) {
+    const double d = i < large ? 1.0 : kSmallDiameter;
+    area += std::numbers::pi * d * d / 4.0;
+  }
+  return std::sqrt(area / phi);
+}
+// Why n_particles disks at phi are too few for shear amplitude gamma0 ("must be >= M ..."), or
+// "" when they are enough. REQUIRES: each argument passed its own range check.
+inline std::string box_problem(int n_particles, double phi, double gamma0) {
+  const double needed = minimum_box_length(1.0, std::fabs(gamma0));
+  if (packing_box_length(n_particles, phi) >= needed) return "";
+  // The fewest disks that are enough: from the area estimate, then step to the exact bound.
+  const double mean_area = std::numbers::pi / 8.0 * (1.0 + kSmallDiameter * kSmallDiameter);
+  int fewest =
+      std::max(n_particles + 1, static_cast<int>(std::ceil(needed * needed * phi / mean_area)) - 2);
+  while (packing_box_length(fewest, phi) < needed) ++fewest;
+  while (fewest - 1 > n_particles && packing_box_length(fewest - 1, phi) >= needed) --fewest;
+  char text[320];
+  std::snprintf(text, sizeof text,
+                "must be >= %d at phi = %g, gamma0 = %g: the neighbour list needs a box at least "
+                "2 (d0 + %g d0)(1 + gamma0) = %.3g d0 wide, and %d disks make one of %.3g d0; "
+                "got %d",
+                fewest, phi, gamma0, kNeighbourSkin, needed, n_particles,
+                packing_box_length(n_particles, phi), n_particles);
+  return text;
+}
+
 inline constexpr double kMaxStiffness = 1e6;
 inline constexpr int kMaxStepsPerCompression = 1'000'000;
 inline constexpr int64_t kMaxRelaxSteps = 10'000'000'000LL;

@@ -97,8 +97,13 @@ struct FieldError {
   std::string message;
 };
 
-// Range-checks every field against limits.h. Empty when the parameters are acceptable.
+// Range-checks every field against limits.h. Empty when the parameters are acceptable for a
+// run on any packing that fits them.
 std::vector<FieldError> validate(const Params& params);
+// validate(), and for a job whose packing the engine prepares (prepare_packing: every job of
+// the service, `granrheo run` without --packing) that n_particles disks at phi make a box the
+// neighbour list supports at gamma0 (limits::box_problem, the server's bound too).
+std::vector<FieldError> validate_prepared(const Params& params);
 
 // Name of a contact law as the CLI and API spell it: "paper" or "lammps".
 const char* to_string(ContactLaw law);
