@@ -3,6 +3,18 @@
 # program reports for itself.
 add_library(granrheo_common text.cc token_file.cc version.cc)
 target_include_directories(granrheo_common PUBLIC ${PROJECT_SOURCE_DIR})
-# Only version.cc sees the definition, so a new version rebuilds one file.
-set_source_files_properties(version.cc PROPERTIES
-  COMPILE_DEFINITIONS GRANRHEO_VERSION="${PROJECT_VERSION}")
+
+# The build version (project version + git commit, common/build_version.cmake), regenerated at
+# every build so that it never goes stale; the header changes, and version.cc (the one file
+# that includes it) recompiles, only when the commit or the work tree's cleanliness does.
+find_package(Git QUIET)
+set(GRANRHEO_BUILD_VERSION_HEADER ${PROJECT_BINARY_DIR}/generated/common/build_version.h)
+add_custom_target(granrheo_build_version
+  COMMAND ${CMAKE_COMMAND} -DOUTPUT=${GRANRHEO_BUILD_VERSION_HEADER}
+          -DVERSION=${PROJECT_VERSION} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+          -DGIT=${GIT_EXECUTABLE} -P ${CMAKE_CURRENT_SOURCE_DIR}/build_version.cmake
+  BYPRODUCTS ${GRANRHEO_BUILD_VERSION_HEADER}
+  COMMENT "Checking the build version"
+  VERBATIM)
+add_dependencies(granrheo_common granrheo_build_version)
+target_include_directories(granrheo_common PRIVATE ${PROJECT_BINARY_DIR}/generated)

@@ -1,0 +1,9 @@
+# The build version's script (common/build_version.cmake) on scratch git trees.
+find_package(Git QUIET)
+if(GIT_FOUND)
+  add_test(NAME common.build_version
+           COMMAND ${CMAKE_COMMAND} -DSCRIPT=${PROJECT_SOURCE_DIR}/common/build_version.cmake
+                   -DGIT=${GIT_EXECUTABLE} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/build_version_scratch
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/build_version_test.cmake)
+  set_tests_properties(common.build_version PROPERTIES LABELS build TIMEOUT 60)
+endif()
