@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "client/table.h"
+#include "common/version.h"
 
 namespace granrheo::client {
 namespace {
@@ -164,6 +165,8 @@ nlohmann::json result_to_json(const engine::Params& params, const engine::JobRes
   }
   nlohmann::json out = {
       {"params", params_to_json(params)},
+      // The build that computed it, as the service's results and cycles name theirs.
+      {"build_version", common::version()},
       {"cycles", cycles},
       {"storage_modulus", result.storage_modulus},
       {"loss_modulus", result.loss_modulus},

@@ -25,11 +25,12 @@ nlohmann::json cycle_to_json(const engine::CycleObservables& cycle);
 // report ("linear_response") write them.
 nlohmann::json linear_response_to_json(const engine::LinearResponse& response);
 
-// The whole job: params, cycles[], the top-level storage_modulus, loss_modulus, loop_area,
-// diffusion (null when the run is too short), reversible, dr_over_gamma0, early_stopped,
-// cycles_saved, steps, wall_seconds, steps_per_second, particle_steps_per_second, dt_effective,
-// trajectories[] ({particle, t[], x[], y[]}) and, with --linear-response, linear_response
-// (linear_response_to_json plus storage_ratio = G' / G'_0).
+// The whole job: params, build_version (common::version()), cycles[], the top-level
+// storage_modulus, loss_modulus, loop_area, diffusion (null when the run is too short),
+// reversible, dr_over_gamma0, early_stopped, cycles_saved, steps, wall_seconds,
+// steps_per_second, particle_steps_per_second, dt_effective, trajectories[] ({particle, t[],
+// x[], y[]}) and, with --linear-response, linear_response (linear_response_to_json plus
+// storage_ratio = G' / G'_0).
 nlohmann::json result_to_json(const engine::Params& params, const engine::JobResult& result);
 
 // Per-cycle table and summary lines for a terminal.

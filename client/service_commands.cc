@@ -121,10 +121,11 @@ void write_workers(const google::protobuf::RepeatedPtrField<v1::WorkerInfo>& wor
   std::cout.flush();
 }
 
-// The provenance columns of the cycles CSV and JSON, and their values for the job.
-constexpr const char* kCyclesProvenance[] = {"mu",          "gamma0",      "sample",   "seed",
-                                             "n_particles", "phi",         "omega",    "dt",
-                                             "cycles",      "contact_law", "equations"};
+// The provenance columns of the cycles CSV and JSON, and their values for the job
+// (build_version: the build of the worker that finished it, empty until then).
+constexpr const char* kCyclesProvenance[] = {
+    "mu",    "gamma0", "sample", "seed",        "n_particles", "phi",
+    "omega", "dt",     "cycles", "contact_law", "equations",   "build_version"};
 std::vector<std::string> job_provenance(const v1::CyclesResponse& response) {
   const v1::JobParams& params = response.params();
   const v1::Protocol& protocol = params.protocol();
@@ -138,7 +139,8 @@ std::vector<std::string> job_provenance(const v1::CyclesResponse& response) {
           format_exact(protocol.dt()),
           std::to_string(protocol.cycles()),
           protocol.contact_law(),
-          protocol.equations()};
+          protocol.equations(),
+          response.build_version()};
 }
 
 Table cycles_table(const v1::CyclesResponse& response, bool readable) {
@@ -675,7 +677,9 @@ Table results_table(const v1::ResultsResponse& results, bool readable) {
                "base_seed",
                // With --linear-response: G'_0 from the stiffness matrices, and G'/G'_0 with it.
                "linear_response_modulus", "linear_response_modulus_se", "linear_response_ratio",
-               "linear_response_ratio_se"});
+               "linear_response_ratio_se",
+               // The builds that computed the row's samples, distinct, in sample order.
+               "build_version"});
   const v1::Protocol& protocol = results.protocol();
   for (const v1::ResultRow& row : results.rows()) {
     std::vector<std::string> cells{format_exact(row.mu()), format_exact(row.gamma0()),
@@ -706,6 +710,11 @@ Table results_table(const v1::ResultsResponse& results, bool readable) {
                  false);
     add_estimate(&cells, row.has_linear_response_ratio() ? &row.linear_response_ratio() : nullptr,
                  false);
+    std::string builds;
+    for (const std::string& build : row.build_versions()) {
+      builds += (builds.empty() ? "" : " ") + build;
+    }
+    cells.push_back(std::move(builds));
     table.add_row(std::move(cells));
   }
   return table;

@@ -26,8 +26,11 @@ void write_table(const Table& table, OutputFormat format);
 // One row per (omega, phi, mu, gamma0): columns mu, gamma0, samples, storage_modulus(_se),
 // loss_modulus(_se), loop_area(_se), storage_ratio(_se), diffusion(_se), phase, reversible
 // (1 or 0), reversible/irreversible/unknown/failed_samples, omega, phi, then the provenance:
-// n_particles, dt, cycles, contact_law, equations, sweep_samples, base_seed. Full precision
-// (format_exact) unless `readable`, which shows omega and phi only where the rows vary them.
+// n_particles, dt, cycles, contact_law, equations, sweep_samples, base_seed, then
+// linear_response_modulus(_se), linear_response_ratio(_se) and build_version (the samples'
+// distinct builds in sample order, joined by spaces). Full precision (format_exact) unless
+// `readable`: the short table for a terminal, which shows omega and phi only where the rows
+// vary them and leaves out the provenance.
 Table results_table(const v1::ResultsResponse& results, bool readable);
 
 // The tables that `status`, `cycles`, `trajectories` and `jobs` write (service_commands.cc),

@@ -481,6 +481,11 @@ v1::CyclesResponse JobQueue::cycles(const v1::CyclesRequest& request) {
   *params.mutable_protocol() = protocol_as_run(params.protocol());
   *response.mutable_params() = std::move(params);
   response.set_sample(entry.sample);
+  if (entry.job.state == v1::DONE) {
+    if (auto summary = store_.result(entry.job.id)) {
+      response.set_build_version(summary->build_version());
+    }
+  }
   return response;
 }
 

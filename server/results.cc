@@ -1,8 +1,10 @@
 #include "server/results.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <map>
+#include <string>
 #include <utility>
 
 #include "granrheo/engine/phase.h"
@@ -75,10 +77,14 @@ std::vector<v1::ResultRow> aggregate_results(const v1::SweepSpec& spec,
           row.set_gamma0(spec.gamma0(g));
           std::vector<double> storage, loss, area, ratio, diffusion, exact, exact_ratio;
           int reversible = 0, irreversible = 0, unknown = 0, failed = 0;
+          std::vector<std::pair<int, std::string>> builds;  // (sample, build version)
           for (const SampleOutcome* outcome : points[{o, p, m, g}]) {
             if (outcome->state == v1::FAILED) ++failed;
             if (outcome->state != v1::DONE || !outcome->summary) continue;
             const v1::JobSummary& summary = *outcome->summary;
+            if (!summary.build_version().empty()) {
+              builds.emplace_back(outcome->sample, summary.build_version());
+            }
             storage.push_back(summary.storage_modulus());
             loss.push_back(summary.loss_modulus());
             area.push_back(summary.loop_area());
@@ -129,6 +135,14 @@ std::vector<v1::ResultRow> aggregate_results(const v1::SweepSpec& spec,
           if (!exact.empty()) {
             *row.mutable_linear_response_modulus() = estimate(exact);
             *row.mutable_linear_response_ratio() = estimate(exact_ratio);
+          }
+          std::stable_sort(builds.begin(), builds.end(),
+                           [](const auto& a, const auto& b) { return a.first < b.first; });
+          for (const auto& [sample, build] : builds) {
+            const auto& seen = row.build_versions();
+            if (std::find(seen.begin(), seen.end(), build) == seen.end()) {
+              row.add_build_versions(build);
+            }
           }
           rows.push_back(std::move(row));
         }

@@ -34,7 +34,9 @@ v1::Estimate estimate(const std::vector<double>& values);
 // Rows in the order of the spec's omega list, its phi list, its mu list, then its gamma0 list.
 // G'/G'_0 is computed per sample against the gamma0 = 1e-4 job of the same omega, phi, mu and
 // sample (both done), then averaged; it is set
-// only when the spec has that amplitude. D is averaged over the samples that have one.
+// only when the spec has that amplitude. D is averaged over the samples that have one. The
+// row's build_versions are its finished samples' distinct build versions in sample order
+// (empty ones, from before builds were reported, left out).
 std::vector<v1::ResultRow> aggregate_results(const v1::SweepSpec& spec,
                                              const std::vector<SampleOutcome>& outcomes);
 

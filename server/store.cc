@@ -123,6 +123,11 @@ ALTER TABLE sweep_jobs ADD COLUMN phi REAL;
     R"sql(
 ALTER TABLE results ADD COLUMN linear_response BLOB;
 )sql",
+    // 6: the build of the worker that computed the result (JobSummary.build_version), ''
+    // for rows stored before workers reported it.
+    R"sql(
+ALTER TABLE results ADD COLUMN build_version TEXT NOT NULL DEFAULT '';
+)sql",
 };
 
 std::string to_json(const google::protobuf::Message& message) {
@@ -737,8 +742,9 @@ void Store::put_result(int64_t job_id, const v1::JobSummary& summary, int64_t no
   auto q = query(
       "INSERT INTO results (job_id, storage_modulus, loss_modulus, loop_area, diffusion, "
       "dr_over_gamma0, reversible, early_stopped, cycles_saved, steps, wall_seconds, "
-      "steps_per_second, dt_effective, trajectories, stored_unix_ms, linear_response) "
-      "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) "
+      "steps_per_second, dt_effective, trajectories, stored_unix_ms, linear_response, "
+      "build_version) "
+      "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) "
       "ON CONFLICT (job_id) DO NOTHING");
   q->bind(1, job_id)
       .bind(2, summary.storage_modulus())
@@ -760,6 +766,7 @@ void Store::put_result(int64_t job_id, const v1::JobSummary& summary, int64_t no
   } else {
     q->bind_null(16);
   }
+  q->bind(17, summary.build_version());
   q->run();
 }
 
@@ -767,7 +774,7 @@ std::optional<v1::JobSummary> Store::result(int64_t job_id) {
   auto q = query(
       "SELECT storage_modulus, loss_modulus, loop_area, diffusion, dr_over_gamma0, reversible, "
       "early_stopped, cycles_saved, steps, wall_seconds, steps_per_second, dt_effective, "
-      "trajectories, linear_response FROM results WHERE job_id = ?");
+      "trajectories, linear_response, build_version FROM results WHERE job_id = ?");
   q->bind(1, job_id);
   if (!q->step()) return std::nullopt;
   v1::JobSummary summary;
@@ -791,6 +798,7 @@ std::optional<v1::JobSummary> Store::result(int64_t job_id) {
   if (!q->is_null(13) && !summary.mutable_linear_response()->ParseFromString(q->column_blob(13))) {
     throw std::runtime_error("corrupt linear response of job " + std::to_string(job_id));
   }
+  summary.set_build_version(q->column_text(14));
   return summary;
 }
 

@@ -21,7 +21,7 @@
 
 namespace granrheo::server {
 
-inline constexpr int kSchemaVersion = 5;
+inline constexpr int kSchemaVersion = 6;
 
 // CycleRow fields that a migration added to the cycles table, with the schema version that
 // added each: a row stored before it lacks the field, and a worker that resends that cycle

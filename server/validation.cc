@@ -440,6 +440,14 @@ std::vector<FieldError> validate_report(const v1::JobReport& report) {
         errors.push_back({"report.checkpoint.state", "is empty"});
       }
       break;
+    case v1::JobReport::kFinished:
+      // Printed in the results' and cycles' build_version column: text, not bytes.
+      if (const std::string problem =
+              common::text_problem(report.finished().build_version(), kMaxBuildVersionLength);
+          !problem.empty()) {
+        errors.push_back({"report.finished.build_version", problem});
+      }
+      break;
     case v1::JobReport::kFailed:
       if (report.failed().reason().empty()) {
         errors.push_back({"report.failed.reason", "is required"});

@@ -16,6 +16,8 @@ inline constexpr int kMaxSamples = 1000;
 inline constexpr int kMaxGridValues = 1000;  // entries of one axis list (mu, gamma0, omega, phi)
 inline constexpr int64_t kMaxJobsPerSweep = 10'000;
 inline constexpr size_t kMaxNameLength = 200;  // characters (UTF-8 code points)
+// JobSummary.build_version, in characters: "0.1.0+gcb86743.dirty" is 20.
+inline constexpr size_t kMaxBuildVersionLength = 100;
 // A worker's slots (LeaseRequest.slots): the leases one worker id may hold at once.
 inline constexpr int kMaxWorkerSlots = 1024;
 

@@ -3,6 +3,8 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "common/version.h"
+
 namespace granrheo::worker {
 
 void apply_protocol(const v1::Protocol& protocol, engine::Params* params) {
@@ -149,6 +151,7 @@ v1::JobSummary to_job_summary(const engine::JobResult& result) {
   summary.set_wall_seconds(result.wall_seconds);
   summary.set_steps_per_second(result.steps_per_second);
   summary.set_dt_effective(result.dt_effective);
+  summary.set_build_version(common::version());
   for (const engine::Trajectory& trajectory : result.trajectories) {
     v1::Trajectory* out = summary.add_trajectories();
     out->set_particle(trajectory.particle);

@@ -27,7 +27,8 @@ v1::Protocol to_protocol(const engine::Params& params);
 engine::Params to_engine_params(const v1::JobParams& job);
 
 v1::CycleRow to_cycle_row(const engine::CycleObservables& cycle);
-// The job's summary: everything of JobResult but its per-cycle rows (already streamed).
+// The job's summary: everything of JobResult but its per-cycle rows (already streamed), and
+// the build that computed it (common::version()).
 v1::JobSummary to_job_summary(const engine::JobResult& result);
 
 // The parameters a prepared packing depends on (SPEC.md "Preparation": N, phi, mu, seed, the

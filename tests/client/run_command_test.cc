@@ -158,6 +158,9 @@ TEST_F(RunCommand, JsonHasTheKeysOfIssueTwo) {
     EXPECT_TRUE(result.contains(key)) << key;
   }
   EXPECT_EQ(result["params"]["n_particles"], 64);
+  // The build that computed it: the version `granrheo --version` prints.
+  const std::string version = invoke("--version", {}).out;
+  EXPECT_EQ("granrheo " + result.value("build_version", std::string("(none)")) + "\n", version);
   // Two cycles give no D: the phase is a value, "unknown", and not reversible or irreversible.
   EXPECT_EQ(result["phase"], "unknown");
   EXPECT_EQ(result["reversible"], false);

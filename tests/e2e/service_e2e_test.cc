@@ -603,8 +603,14 @@ TEST_F(ServiceEndToEnd, StatusShowsTheWorkersTheirJobsAndLastContact) {
 
 // The results and cycles CSV/JSON say where they came from: N, phi, omega, dt, cycles, contact
 // law, equations and the samples and first seed (results) or the job's mu, gamma0, sample and
-// seed (cycles), with the defaults the jobs ran with filled in.
+// seed (cycles), with the defaults the jobs ran with filled in, and the worker's build.
 TEST_F(ServiceEndToEnd, ResultsAndCyclesCarryTheirProvenance) {
+  const CommandResult worker_version = run_command({GRANRHEO_WORKER_BINARY, "--version"});
+  ASSERT_EQ(worker_version.out.rfind("granrheo-worker ", 0), 0u) << worker_version.out;
+  // "0.1.0+gcb86743" or the like: no comma, quote or space, so one plain CSV cell.
+  std::string build = worker_version.out.substr(std::string("granrheo-worker ").size());
+  if (!build.empty() && build.back() == '\n') build.pop_back();
+  ASSERT_TRUE(std::regex_match(build, std::regex("[0-9][0-9A-Za-z.+-]*"))) << build;
   start_server();
   start_worker("w1");
   const std::string sweep = submit(
@@ -623,6 +629,15 @@ TEST_F(ServiceEndToEnd, ResultsAndCyclesCarryTheirProvenance) {
   EXPECT_EQ(row["equations"], "sllod");
   EXPECT_EQ(row["sweep_samples"], 2);
   EXPECT_EQ(row["base_seed"], 7);
+  EXPECT_EQ(row["build_version"], build) << "both samples by the one worker";
+  const CommandResult results = cli({"results", sweep, "--format", "csv"});
+  ASSERT_EQ(results.exit_code, 0) << results.err;
+  std::istringstream result_lines(results.out);
+  std::string result_header, result_row;
+  std::getline(result_lines, result_header);
+  std::getline(result_lines, result_row);
+  EXPECT_TRUE(result_header.ends_with(",build_version")) << result_header;
+  EXPECT_TRUE(result_row.ends_with("," + build)) << result_row;
 
   const CommandResult cycles =
       cli({"cycles", sweep, "--mu", "0.5", "--gamma0", "0.02", "--sample", "1", "--format", "csv"});
@@ -630,19 +645,20 @@ TEST_F(ServiceEndToEnd, ResultsAndCyclesCarryTheirProvenance) {
   std::istringstream lines(cycles.out);
   std::string header, line;
   std::getline(lines, header);
-  EXPECT_NE(header.find(",mu,gamma0,sample,seed,n_particles,phi,omega,dt,cycles,contact_law,"
-                        "equations"),
-            std::string::npos)
+  EXPECT_TRUE(
+      header.ends_with(",mu,gamma0,sample,seed,n_particles,phi,omega,dt,cycles,"
+                       "contact_law,equations,build_version"))
       << header;
   int data_lines = 0;
   while (std::getline(lines, line)) {
     ++data_lines;
-    EXPECT_NE(line.find(",0.5,0.02,1,8,64,0.87,0.1,0.05,2,paper,sllod"), std::string::npos) << line;
+    EXPECT_TRUE(line.ends_with(",0.5,0.02,1,8,64,0.87,0.1,0.05,2,paper,sllod," + build)) << line;
   }
   EXPECT_EQ(data_lines, 2);
   // The readable cycles table keeps to the observables.
   const CommandResult table = cli({"cycles", sweep, "--mu", "0.5", "--gamma0", "0.02"});
   EXPECT_EQ(table.out.find("contact_law"), std::string::npos) << table.out;
+  EXPECT_EQ(table.out.find(build), std::string::npos) << table.out;
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <vector>
 
 #include "tests/server/test_support.h"
 
@@ -83,6 +84,25 @@ TEST(Results, LinearResponseRatioIsPerSampleAgainstItsOwnPackingsExactModulus) {
   EXPECT_FALSE(rows[0].has_storage_ratio()) << "no gamma0 = 1e-4 in this sweep";
   // Without the option no such column is filled.
   EXPECT_FALSE(aggregate_results(spec, {done(0.5, 1e-2, 0, 1.0)})[0].has_linear_response_ratio());
+}
+
+TEST(Results, BuildVersionsAreTheSamplesDistinctBuildsInSampleOrder) {
+  const auto spec = testing::small_sweep({0.5}, {1e-2}, 5);
+  // Listed out of sample order; sample 3 from before builds were reported, sample 4 failed.
+  std::vector<SampleOutcome> outcomes{done(0.5, 1e-2, 2, 1.0),
+                                      done(0.5, 1e-2, 0, 1.0),
+                                      done(0.5, 1e-2, 1, 1.0),
+                                      done(0.5, 1e-2, 3, 1.0),
+                                      {0.5, 1e-2, 4, v1::FAILED, std::nullopt}};
+  outcomes[0].summary->set_build_version("0.1.0+gaaaaaaa");
+  outcomes[1].summary->set_build_version("0.1.0+gbbbbbbb");
+  outcomes[2].summary->set_build_version("0.1.0+gaaaaaaa");
+  const auto rows = aggregate_results(spec, outcomes);
+  ASSERT_EQ(rows.size(), 1u);
+  ASSERT_EQ(rows[0].build_versions_size(), 2) << rows[0].DebugString();
+  EXPECT_EQ(rows[0].build_versions(0), "0.1.0+gbbbbbbb") << "sample 0's";
+  EXPECT_EQ(rows[0].build_versions(1), "0.1.0+gaaaaaaa") << "samples 1 and 2's, once";
+  EXPECT_EQ(aggregate_results(spec, {done(0.5, 1e-2, 0, 1.0)})[0].build_versions_size(), 0);
 }
 
 TEST(Results, RatioSkipsSamplesWhoseLinearJobIsNotDone) {

@@ -34,8 +34,11 @@ JobRow sample_job(const std::string& hash) {
   return job;
 }
 
-// What migration 5 added, undone.
-constexpr const char* kDropVersion5 = "ALTER TABLE results DROP COLUMN linear_response";
+// What migration 6 added, and what migrations 5 and later added, undone.
+constexpr const char* kDropVersion6 = "ALTER TABLE results DROP COLUMN build_version";
+constexpr const char* kDropFromVersion5 =
+    "ALTER TABLE results DROP COLUMN linear_response; ALTER TABLE results DROP COLUMN "
+    "build_version";
 
 // Turns a current file back into what an older server left: `sql` undoes the later
 // migrations, and user_version says `version`.
@@ -97,11 +100,11 @@ TEST(Store, AVersion2FileGainsDrRobustAndItsOldRowsReadWithoutIt) {
     job = store.insert_job(sample_job("h1"), sample_params());
     store.insert_cycle(job, testing::cycle_row(1, 2.0), 10);
   }
-  // Version 2: no dr_robust column (nor versions 4's and 5's).
+  // Version 2: no dr_robust column (nor versions 4's, 5's and 6's).
   rewind_schema(dir.file("g.db"),
                 "ALTER TABLE cycles DROP COLUMN dr_robust; ALTER TABLE sweep_jobs DROP COLUMN "
                 "omega; ALTER TABLE sweep_jobs DROP COLUMN phi; " +
-                    std::string(kDropVersion5),
+                    std::string(kDropFromVersion5),
                 2);
   Store store(dir.file("g.db"));
   EXPECT_EQ(store.schema_version(), kSchemaVersion);
@@ -135,11 +138,11 @@ TEST(Store, AVersion3FileGainsOmegaAndPhiOfEverySweepJobFromItsJobsParameters) {
       store.link_sweep_job(sweep.id, job, {0.0, 0.0, 0.5, 0.01}, sample);
     }
   }
-  // Version 3: sweep_jobs without omega and phi (nor version 5's column).
+  // Version 3: sweep_jobs without omega and phi (nor versions 5's and 6's columns).
   rewind_schema(dir.file("g.db"),
                 "ALTER TABLE sweep_jobs DROP COLUMN omega; ALTER TABLE sweep_jobs DROP COLUMN "
                 "phi; " +
-                    std::string(kDropVersion5),
+                    std::string(kDropFromVersion5),
                 3);
   Store store(dir.file("g.db"));
   EXPECT_EQ(store.schema_version(), kSchemaVersion);
@@ -273,7 +276,7 @@ TEST(Store, AResultKeepsItsLinearResponseAndOneFromVersion4HasNone) {
     summary.set_storage_modulus(0.2);
     store.put_result(old_job, summary, 10);
   }
-  rewind_schema(dir.file("g.db"), kDropVersion5, 4);
+  rewind_schema(dir.file("g.db"), kDropFromVersion5, 4);
   Store store(dir.file("g.db"));
   EXPECT_EQ(store.schema_version(), kSchemaVersion);
   ASSERT_TRUE(store.result(old_job));
@@ -307,6 +310,34 @@ TEST(Store, EveryCycleFieldAMigrationAddedIsAnOptionalColumn) {
     ASSERT_TRUE(columns.step());
     EXPECT_EQ(columns.column_int(0), 1) << added.name << " is not a column of cycles";
   }
+}
+
+TEST(Store, AVersion5FileGainsBuildVersionAndItsOldResultsReadWithAnEmptyOne) {
+  ScratchDir dir;
+  int64_t old_job = 0;
+  {
+    Store store(dir.file("g.db"));
+    old_job = store.insert_job(sample_job("h1"), sample_params());
+    v1::JobSummary summary;
+    summary.set_storage_modulus(0.2);
+    summary.mutable_linear_response()->set_storage_modulus(0.25);
+    store.put_result(old_job, summary, 10);
+  }
+  rewind_schema(dir.file("g.db"), kDropVersion6, 5);
+  Store store(dir.file("g.db"));
+  EXPECT_EQ(store.schema_version(), kSchemaVersion);
+  const auto old_result = store.result(old_job);
+  ASSERT_TRUE(old_result);
+  EXPECT_EQ(old_result->build_version(), "") << "stored before builds were reported";
+  EXPECT_EQ(old_result->storage_modulus(), 0.2);
+  EXPECT_EQ(old_result->linear_response().storage_modulus(), 0.25) << "version 5's column kept";
+  const int64_t job = store.insert_job(sample_job("h2"), sample_params());
+  v1::JobSummary summary;
+  summary.set_storage_modulus(0.19);
+  summary.set_build_version("0.1.0+gcb86743.dirty");
+  store.put_result(job, summary, 11);
+  ASSERT_TRUE(store.result(job));
+  EXPECT_EQ(store.result(job)->build_version(), "0.1.0+gcb86743.dirty");
 }
 
 TEST(Store, ForeignKeysRefuseACycleOfAnUnknownJob) {

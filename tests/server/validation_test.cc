@@ -87,6 +87,22 @@ TEST(Validation, ReportsWithNonFiniteNumbersAreRefused) {
             "report.finished.storage_modulus: must be finite, got inf");
 }
 
+TEST(Validation, AFinishedReportsBuildVersionIsShortTextOrEmpty) {
+  v1::JobReport report;
+  report.set_job_id("1");
+  report.set_lease_id("abc");
+  report.mutable_finished()->set_build_version("0.1.0+gcb86743.dirty");
+  EXPECT_TRUE(validate_report(report).empty());
+  report.mutable_finished()->set_build_version("");
+  EXPECT_TRUE(validate_report(report).empty()) << "a worker from before builds were reported";
+  report.mutable_finished()->set_build_version("0.1.0\x1b[2J");
+  EXPECT_EQ(describe(validate_report(report)),
+            "report.finished.build_version: character 6 is a control character (U+001B)");
+  report.mutable_finished()->set_build_version(std::string(101, 'a'));
+  EXPECT_EQ(describe(validate_report(report)),
+            "report.finished.build_version: at most 100 characters, got 101");
+}
+
 TEST(Validation, ReportsNeedIdsAndABody) {
   const std::string text = describe(validate_report(v1::JobReport()));
   EXPECT_NE(text.find("report.job_id: is required"), std::string::npos) << text;

@@ -7,6 +7,8 @@
 #include <utility>
 #include <vector>
 
+#include "common/version.h"
+
 namespace granrheo::worker {
 namespace {
 
@@ -196,6 +198,7 @@ TEST(JobParams, SummaryCarriesTheResultAndTrajectories) {
   EXPECT_EQ(summary.trajectories(0).particle(), 7);
   ASSERT_EQ(summary.trajectories(0).samples_size(), 2);
   EXPECT_EQ(summary.trajectories(0).samples(1).y(), 6.0);
+  EXPECT_EQ(summary.build_version(), common::version()) << "the build that computed it";
   EXPECT_FALSE(summary.has_linear_response()) << "the job did not ask for it";
   engine::LinearResponse linear;
   linear.storage_modulus = 0.18;
