@@ -311,12 +311,23 @@ void add_status(CLI::App& app) {
   add_format_option(command, &flags->format,
                     {{OutputFormat::kYaml, "yaml",
                       "the sweep as the server stored it, as a file that `granrheo submit "
-                      "--file` submits again"}});
-  command->callback([flags] {
-    if (flags->format == OutputFormat::kYaml && flags->sweep_id.empty()) {
+                      "--file` submits again (--sweep-file)"}});
+  auto sweep_file = std::make_shared<bool>(false);
+  command->add_flag("--sweep-file", *sweep_file,
+                    "Write the sweep as the server stored it, as a sweep file that `granrheo "
+                    "submit --file` submits again: YAML (--format yaml, the default here) or "
+                    "JSON (--format json)");
+  command->callback([flags, sweep_file] {
+    if (flags->format == OutputFormat::kYaml) *sweep_file = true;
+    if (*sweep_file && flags->sweep_id.empty()) {
       throw CommandError(kExitUsage,
-                         "--format yaml writes one sweep's file: name the sweep (granrheo status "
-                         "SWEEP --format yaml > sweep.yaml)");
+                         "--format yaml and --sweep-file write one sweep's file: name the sweep "
+                         "(granrheo status SWEEP --format yaml > sweep.yaml)");
+    }
+    if (*sweep_file && flags->format == OutputFormat::kCsv) {
+      throw CommandError(kExitUsage,
+                         "--sweep-file: a sweep file is YAML or JSON (--format yaml or json), "
+                         "not csv");
     }
     ServiceConnection connection(flags->connection);
     const bool readable = flags->format == OutputFormat::kTable;
@@ -335,13 +346,14 @@ void add_status(CLI::App& app) {
     v1::SweepStatus sweep;
     check_rpc(connection.stub().GetSweep(connection.unary_context().get(), request, &sweep),
               "status " + flags->sweep_id);
-    if (flags->format == OutputFormat::kYaml) {
+    if (*sweep_file) {
       std::cout << SweepFlags::to_file(
           sweep.spec(),
           "granrheo sweep " + sweep.sweep_id() +
               (sweep.name().empty() ? "" : " (" + common::escape_text(sweep.name()) + ")") +
               " as the server stored it.\n`granrheo submit --file FILE` "
-              "submits the same jobs again (those already computed are shared).");
+              "submits the same jobs again (those already computed are shared).",
+          /*json=*/flags->format == OutputFormat::kJson);
       return;
     }
     write_table(status_table({&sweep}, readable), flags->format);

@@ -215,12 +215,12 @@ void SweepFlags::set_from(const v1::SweepSpec& spec) {
   phi_ = spec.phi().empty() ? format_exact(params_.phi) : joined(spec.phi());
 }
 
-std::string SweepFlags::to_file(const v1::SweepSpec& spec, const std::string& comment) {
+std::string SweepFlags::to_file(const v1::SweepSpec& spec, const std::string& comment, bool json) {
   CLI::App command;
   SweepFlags flags;
   flags.add_to(&command);
   flags.set_from(spec);
-  return write_sweep_file(flags.sweep_options_, flags.grid_options_, comment);
+  return write_sweep_file(flags.sweep_options_, flags.grid_options_, comment, json);
 }
 
 }  // namespace granrheo::client

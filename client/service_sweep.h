@@ -35,10 +35,12 @@ class SweepFlags {
   // field when the file or a grid does not parse or a job of the grid is outside the
   // engine's ranges.
   v1::SweepSpec to_spec();
-  // The sweep file (YAML) of `spec`, every flag written out (defaults too, so that the file
-  // means the same sweep under a later build's defaults): `granrheo submit --file` of it
+  // The sweep file (YAML, or JSON) of `spec`, every flag written out (defaults too, so that the
+  // file means the same sweep under a later build's defaults): `granrheo submit --file` of it
   // submits the same jobs. `comment` heads it.
-  static std::string to_file(const v1::SweepSpec& spec, const std::string& comment);
+  // `json`: as one JSON object, without the comment.
+  static std::string to_file(const v1::SweepSpec& spec, const std::string& comment,
+                             bool json = false);
 
  private:
   // The flags' values that give `spec`.

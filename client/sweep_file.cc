@@ -8,6 +8,7 @@
 
 #include "client/commands.h"
 #include "client/did_you_mean.h"
+#include "client/table.h"
 
 namespace granrheo::client {
 namespace {
@@ -101,7 +102,22 @@ void read_sweep_file(const std::string& path, const std::vector<CLI::Option*>& o
 
 std::string write_sweep_file(const std::vector<CLI::Option*>& options,
                              const std::vector<const CLI::Option*>& lists,
-                             const std::string& comment) {
+                             const std::string& comment, bool json) {
+  if (json) {
+    nlohmann::json object = nlohmann::json::object();
+    for (CLI::Option* option : options) {
+      option->capture_default_str();
+      const std::string value = option->get_default_str();
+      nlohmann::json& entry = object[key_of(*option)];
+      if (contains(lists, option) || option->get_items_expected_max() > 1) {
+        entry = nlohmann::json::array();
+        for (const std::string& item : split_items(value)) entry.push_back(json_value(item));
+      } else {
+        entry = value.empty() ? nlohmann::json("") : json_value(value);
+      }
+    }
+    return object.dump(2, ' ', true, nlohmann::json::error_handler_t::replace) + "\n";
+  }
   YAML::Emitter out;
   out << YAML::BeginMap;
   for (CLI::Option* option : options) {

@@ -32,11 +32,12 @@ namespace granrheo::client {
 void read_sweep_file(const std::string& path, const std::vector<CLI::Option*>& options,
                      const std::vector<const CLI::Option*>& lists);
 
-// The YAML text of `options`' current values (each option's default_function), keys in
-// order, comma-separated values of `lists` (and of multi-value options) written as YAML
-// lists; `comment` (lines without '#') heads the file.
+// The text of `options`' current values (each option's default_function): YAML with the keys
+// in order and `comment` (lines without '#') at its head, or, for `json`, one JSON object
+// (which has no comments). Comma-separated values of `lists` (and of multi-value options) are
+// written as lists.
 std::string write_sweep_file(const std::vector<CLI::Option*>& options,
                              const std::vector<const CLI::Option*>& lists,
-                             const std::string& comment);
+                             const std::string& comment, bool json = false);
 
 }  // namespace granrheo::client

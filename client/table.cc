@@ -103,25 +103,21 @@ void Table::write_csv(std::ostream& out) const {
   }
 }
 
+nlohmann::json json_value(const std::string& cell) {
+  int64_t integer;
+  double number;
+  if (cell.empty()) return nullptr;
+  if (parse_integer(cell, &integer)) return integer;
+  if (parse_number(cell, &number)) return number;
+  if (cell == "true" || cell == "false") return cell == "true";
+  return cell;
+}
+
 void Table::write_json(std::ostream& out) const {
   nlohmann::json array = nlohmann::json::array();
   for (const auto& row : rows_) {
     nlohmann::json object = nlohmann::json::object();
-    for (size_t c = 0; c < row.size(); ++c) {
-      int64_t integer;
-      double number;
-      if (row[c].empty()) {
-        object[columns_[c]] = nullptr;
-      } else if (parse_integer(row[c], &integer)) {
-        object[columns_[c]] = integer;
-      } else if (parse_number(row[c], &number)) {
-        object[columns_[c]] = number;
-      } else if (row[c] == "true" || row[c] == "false") {
-        object[columns_[c]] = row[c] == "true";
-      } else {
-        object[columns_[c]] = row[c];
-      }
-    }
+    for (size_t c = 0; c < row.size(); ++c) object[columns_[c]] = json_value(row[c]);
     array.push_back(std::move(object));
   }
   // ASCII only (\uXXXX for the rest, exact for any JSON reader): no control character of a

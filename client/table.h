@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <iosfwd>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -18,8 +19,8 @@ class Table {
 
   void write_text(std::ostream& out) const;
   void write_csv(std::ostream& out) const;
-  // Cells that parse fully as numbers are written as JSON numbers (whole numbers as integers:
-  // "cycle": 1, not 1.0), "true" / "false" as booleans, empty cells as null, others as strings.
+  // Each cell as json_value(): numbers as JSON numbers (whole numbers as integers: "cycle": 1,
+  // not 1.0), "true" / "false" as booleans, empty cells as null, others as strings.
   void write_json(std::ostream& out) const;
 
   const std::vector<std::string>& columns() const { return columns_; }
@@ -29,6 +30,10 @@ class Table {
   std::vector<std::string> columns_;
   std::vector<std::vector<std::string>> rows_;
 };
+
+// A cell as JSON: null when empty, an integer or number when it parses fully as one,
+// true/false, else the text.
+nlohmann::json json_value(const std::string& cell);
 
 // The shortest text that reads back as the same double (std::to_chars: 0.1, not
 // 0.10000000000000001), for CSV/JSON.

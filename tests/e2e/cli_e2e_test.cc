@@ -261,14 +261,12 @@ TEST(Cli, SubmitDryRunListsTheJobsAndTheirCostWithoutAServer) {
   }
   EXPECT_NE(dry.err.find("8 jobs"), std::string::npos) << dry.err;
   EXPECT_NE(dry.err.find("nothing submitted"), std::string::npos) << dry.err;
-  // What a submit would have refused, named as the server names it.
+  // What only the server's check of a sweep refuses (a grid value twice), named as the server
+  // names it.
   const CommandResult bad =
-      granrheo({"submit", "--dry-run", "--mu", "0.1", "--gamma0", "1e-3", "--cycles", "3",
-                "--early-stop", "--early-stop-cycles", "5"});
+      granrheo({"submit", "--dry-run", "--mu", "0.1,0.1", "--gamma0", "1e-3", "--cycles", "3"});
   EXPECT_EQ(bad.exit_code, 2) << bad.err;
-  EXPECT_NE(bad.err.find("spec.protocol.early_stop.consecutive_cycles: must be in [1, 3], got 5"),
-            std::string::npos)
-      << bad.err;
+  EXPECT_NE(bad.err.find("spec.mu[1]: duplicate value 0.1"), std::string::npos) << bad.err;
   EXPECT_TRUE(bad.out.empty()) << bad.out;
 }
 
@@ -623,23 +621,36 @@ TEST_F(CliConnection, StatusWritesTheSweepAsAFileThatSubmitsTheSameJobs) {
   EXPECT_NE(first.out.find("early-stop: true\n"), std::string::npos) << first.out;
   EXPECT_NE(first.out.find("kn: 1\n"), std::string::npos) << first.out;  // defaults too
 
-  const std::string file = folder_ + "/round-trip.yaml";
-  write_file(file, first.out);
-  const CommandResult again = cli({"submit", "--file", file});
-  ASSERT_EQ(again.exit_code, 0) << again.err;
-  EXPECT_NE(again.err.find("24 jobs (24 already computed or queued by other sweeps)"),
-            std::string::npos)
-      << again.err;
-  const std::string second_id = again.out.substr(0, again.out.find('\n'));
+  // Submits the file `text` again: every job is shared with the first sweep. The new id.
+  auto resubmit = [&](const std::string& name, const std::string& text) {
+    const std::string file = folder_ + "/" + name;
+    write_file(file, text);
+    const CommandResult again = cli({"submit", "--file", file});
+    EXPECT_EQ(again.exit_code, 0) << again.err;
+    EXPECT_NE(again.err.find("24 jobs (24 already computed or queued by other sweeps)"),
+              std::string::npos)
+        << again.err;
+    return again.out.substr(0, again.out.find('\n'));
+  };
+  const std::string second_id = resubmit("round-trip.yaml", first.out);
   ASSERT_NE(second_id, first_id);
   const CommandResult second = cli({"status", second_id, "--format", "yaml"});
   ASSERT_EQ(second.exit_code, 0) << second.err;
   auto body = [](const std::string& text) { return text.substr(text.find("\nmu:")); };
   EXPECT_EQ(body(second.out), body(first.out));
 
+  // The same file as JSON.
+  const CommandResult as_json = cli({"status", first_id, "--sweep-file", "--format", "json"});
+  ASSERT_EQ(as_json.exit_code, 0) << as_json.err;
+  const json object = json::parse(as_json.out);
+  EXPECT_EQ(object["mu"], json::parse("[0.1, 1]"));
+  EXPECT_EQ(object["early-stop"], true);
+  EXPECT_EQ(object["N"], 64);
+  resubmit("round-trip.json", as_json.out);
+
   const CommandResult all = cli({"status", "--format", "yaml"});
   EXPECT_EQ(all.exit_code, 2) << all.err;
-  EXPECT_NE(all.err.find("--format yaml writes one sweep's file: name the sweep"),
+  EXPECT_NE(all.err.find("--format yaml and --sweep-file write one sweep's file: name the sweep"),
             std::string::npos)
       << all.err;
 }
