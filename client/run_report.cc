@@ -1,70 +1,27 @@
 #include "client/run_report.h"
 
 #include <cmath>
-#include <functional>
 #include <optional>
 #include <ostream>
 #include <string>
 #include <vector>
 
+#include "client/cycle_table.h"
 #include "client/table.h"
 #include "common/version.h"
+#include "worker/job_params.h"
 
 namespace granrheo::client {
 namespace {
 
 using engine::CycleObservables;
 
-// One per-cycle column: its name in JSON and CSV, its short heading in the text table (empty:
-// left out of the text table), and how to read it. Integer columns are written as integers.
-struct CycleColumn {
-  const char* name;
-  const char* heading;
-  bool integer;
-  std::function<std::optional<double>(const CycleObservables&)> value;
-};
-
-const std::vector<CycleColumn>& cycle_columns() {
-  static const std::vector<CycleColumn> columns = {
-      {"cycle", "cycle", true, [](const CycleObservables& c) { return double(c.cycle); }},
-      {"storage_modulus", "G'", false, [](const CycleObservables& c) { return c.storage_modulus; }},
-      {"loss_modulus", "G''", false, [](const CycleObservables& c) { return c.loss_modulus; }},
-      {"loop_area", "A/(g0 d0)^2", false, [](const CycleObservables& c) { return c.loop_area; }},
-      {"loop_area_raw", "", false, [](const CycleObservables& c) { return c.loop_area_raw; }},
-      {"dr", "dr", false, [](const CycleObservables& c) { return c.dr; }},
-      {"dr_robust", "", false, [](const CycleObservables& c) { return c.dr_robust; }},
-      {"msd", "MSD", false, [](const CycleObservables& c) { return c.msd; }},
-      {"work", "work", false, [](const CycleObservables& c) { return c.work; }},
-      {"dissipation", "dissipated", false, [](const CycleObservables& c) { return c.dissipation; }},
-      {"dissipation_normal", "", false,
-       [](const CycleObservables& c) { return c.dissipation_normal; }},
-      {"dissipation_tangential", "", false,
-       [](const CycleObservables& c) { return c.dissipation_tangential; }},
-      {"dissipation_sliding", "", false,
-       [](const CycleObservables& c) { return c.dissipation_sliding; }},
-      {"dissipation_frozen", "", false,
-       [](const CycleObservables& c) { return c.dissipation_frozen; }},
-      {"stored_energy_change", "", false,
-       [](const CycleObservables& c) { return c.stored_energy_change; }},
-      {"contacts", "Z", false, [](const CycleObservables& c) { return c.contacts; }},
-      {"sliding_fraction", "sliding", false,
-       [](const CycleObservables& c) { return c.sliding_fraction; }},
-      {"pressure", "P", false, [](const CycleObservables& c) { return c.pressure; }},
-      {"kinetic_temperature", "T_K", false,
-       [](const CycleObservables& c) { return c.kinetic_temperature; }},
-      {"steps", "steps", true, [](const CycleObservables& c) { return double(c.steps); }},
-      {"wall_seconds", "wall s", false, [](const CycleObservables& c) { return c.wall_seconds; }},
-  };
-  return columns;
-}
-
-// A table cell: empty for no value, integers as integers, reals through `format`.
-std::string cell_text(const CycleColumn& column, const CycleObservables& cycle,
-                      const std::function<std::string(double)>& format) {
-  const std::optional<double> value = column.value(cycle);
-  if (!value) return "";
-  if (column.integer) return std::to_string(static_cast<int64_t>(*value));
-  return format(*value);
+// The job's cycles as the service stores them: through the worker's own translation, so that
+// `granrheo run` and `granrheo cycles` write one record with one writer (client/cycle_table.h).
+google::protobuf::RepeatedPtrField<v1::CycleRow> cycle_rows(const engine::JobResult& result) {
+  google::protobuf::RepeatedPtrField<v1::CycleRow> rows;
+  for (const CycleObservables& cycle : result.cycles) *rows.Add() = worker::to_cycle_row(cycle);
+  return rows;
 }
 
 nlohmann::json optional_number(const std::optional<double>& value) {
@@ -114,19 +71,6 @@ nlohmann::json params_to_json(const engine::Params& params) {
   };
 }
 
-nlohmann::json cycle_to_json(const CycleObservables& cycle) {
-  nlohmann::json object = nlohmann::json::object();
-  for (const CycleColumn& column : cycle_columns()) {
-    const std::optional<double> value = column.value(cycle);
-    if (value && column.integer) {
-      object[column.name] = static_cast<int64_t>(*value);
-    } else {
-      object[column.name] = optional_number(value);
-    }
-  }
-  return object;
-}
-
 nlohmann::json linear_response_to_json(const engine::LinearResponse& r) {
   return {{"storage_modulus", r.storage_modulus},
           {"affine_modulus", r.affine_modulus},
@@ -150,8 +94,6 @@ nlohmann::json linear_response_to_json(const engine::LinearResponse& r) {
 }
 
 nlohmann::json result_to_json(const engine::Params& params, const engine::JobResult& result) {
-  nlohmann::json cycles = nlohmann::json::array();
-  for (const CycleObservables& cycle : result.cycles) cycles.push_back(cycle_to_json(cycle));
   nlohmann::json trajectories = nlohmann::json::array();
   for (const engine::Trajectory& trajectory : result.trajectories) {
     nlohmann::json t = nlohmann::json::array(), x = nlohmann::json::array(),
@@ -167,7 +109,7 @@ nlohmann::json result_to_json(const engine::Params& params, const engine::JobRes
       {"params", params_to_json(params)},
       // The build that computed it, as the service's results and cycles name theirs.
       {"build_version", common::version()},
-      {"cycles", cycles},
+      {"cycles", cycle_json(cycle_rows(result))},
       {"storage_modulus", result.storage_modulus},
       {"loss_modulus", result.loss_modulus},
       {"loop_area", result.loop_area},
@@ -195,20 +137,7 @@ nlohmann::json result_to_json(const engine::Params& params, const engine::JobRes
 
 void write_result_text(std::ostream& out, const engine::Params& params,
                        const engine::JobResult& result) {
-  std::vector<std::string> headings;
-  for (const CycleColumn& column : cycle_columns()) {
-    if (*column.heading) headings.push_back(column.heading);
-  }
-  Table table(headings);
-  for (const CycleObservables& cycle : result.cycles) {
-    std::vector<std::string> cells;
-    for (const CycleColumn& column : cycle_columns()) {
-      if (*column.heading)
-        cells.push_back(
-            cell_text(column, cycle, [](double value) { return format_readable(value); }));
-    }
-    table.add_row(std::move(cells));
-  }
+  const Table table = cycle_table(cycle_rows(result), /*readable=*/true);
   table.write_text(out);
 
   auto line = [&](const std::string& name, const std::string& value) {
@@ -253,17 +182,7 @@ void write_result_text(std::ostream& out, const engine::Params& params,
 }
 
 void write_result_csv(std::ostream& out, const engine::JobResult& result) {
-  std::vector<std::string> names;
-  for (const CycleColumn& column : cycle_columns()) names.push_back(column.name);
-  Table table(names);
-  for (const CycleObservables& cycle : result.cycles) {
-    std::vector<std::string> cells;
-    for (const CycleColumn& column : cycle_columns()) {
-      cells.push_back(cell_text(column, cycle, [](double value) { return format_exact(value); }));
-    }
-    table.add_row(std::move(cells));
-  }
-  table.write_csv(out);
+  cycle_table(cycle_rows(result), /*readable=*/false).write_csv(out);
 }
 
 }  // namespace granrheo::client

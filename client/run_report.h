@@ -15,17 +15,12 @@ namespace granrheo::client {
 // Every field of Params, under the names the CLI's flags and the API use.
 nlohmann::json params_to_json(const engine::Params& params);
 
-// One cycle's observables: cycle, storage_modulus, loss_modulus, loop_area (= A/(gamma0 d0)^2),
-// loop_area_raw, dr, msd (null before the reference cycle), work, dissipation and its four
-// channels, stored_energy_change, contacts, sliding_fraction, pressure, kinetic_temperature,
-// steps, wall_seconds.
-nlohmann::json cycle_to_json(const engine::CycleObservables& cycle);
-
 // The linear response's fields as `granrheo linear-response --format json` and a run's JSON
 // report ("linear_response") write them.
 nlohmann::json linear_response_to_json(const engine::LinearResponse& response);
 
-// The whole job: params, build_version (common::version()), cycles[], the top-level
+// The whole job: params, build_version (common::version()), cycles[] (every CycleRow field,
+// client/cycle_table.h; msd null before the reference cycle), the top-level
 // storage_modulus, loss_modulus, loop_area, diffusion (null when the run is too short),
 // reversible, dr_over_gamma0, early_stopped, cycles_saved, steps, wall_seconds,
 // steps_per_second, particle_steps_per_second, dt_effective, trajectories[] ({particle, t[],
@@ -36,7 +31,8 @@ nlohmann::json result_to_json(const engine::Params& params, const engine::JobRes
 // Per-cycle table and summary lines for a terminal.
 void write_result_text(std::ostream& out, const engine::Params& params,
                        const engine::JobResult& result);
-// One CSV row per cycle, with the same columns as the JSON cycle objects.
+// One CSV row per cycle, with the same columns as the JSON cycle objects and `granrheo
+// cycles --format csv` (client/cycle_table.h).
 void write_result_csv(std::ostream& out, const engine::JobResult& result);
 
 }  // namespace granrheo::client

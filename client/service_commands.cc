@@ -16,6 +16,7 @@
 #include <stdexcept>
 
 #include "client/commands.h"
+#include "client/cycle_table.h"
 #include "client/progress_bar.h"
 #include "client/protocol_options.h"
 #include "client/service_sweep.h"
@@ -144,55 +145,10 @@ std::vector<std::string> job_provenance(const v1::CyclesResponse& response) {
 }
 
 Table cycles_table(const v1::CyclesResponse& response, bool readable) {
-  Table table({"cycle",
-               "storage_modulus",
-               "loss_modulus",
-               "loop_area",
-               "loop_area_raw",
-               "dr",
-               "dr_robust",
-               "msd",
-               "work",
-               "dissipation",
-               "dissipation_normal",
-               "dissipation_tangential",
-               "dissipation_sliding",
-               "dissipation_frozen",
-               "stored_energy_change",
-               "contacts",
-               "sliding_fraction",
-               "pressure",
-               "kinetic_temperature",
-               "steps",
-               "wall_seconds"});
-  std::vector<std::string> provenance;
-  if (!readable) provenance = job_provenance(response);
-  for (const v1::CycleRow& row : response.cycles()) {
-    auto number = [&](double value) { return format_number(value, readable); };
-    table.add_row({std::to_string(row.cycle()),
-                   number(row.storage_modulus()),
-                   number(row.loss_modulus()),
-                   number(row.loop_area()),
-                   number(row.loop_area_raw()),
-                   number(row.dr()),
-                   row.has_dr_robust() ? number(row.dr_robust()) : "",
-                   row.has_msd() ? number(row.msd()) : "",
-                   number(row.work()),
-                   number(row.dissipation()),
-                   number(row.dissipation_normal()),
-                   number(row.dissipation_tangential()),
-                   number(row.dissipation_sliding()),
-                   number(row.dissipation_frozen()),
-                   number(row.stored_energy_change()),
-                   number(row.contacts()),
-                   number(row.sliding_fraction()),
-                   number(row.pressure()),
-                   number(row.kinetic_temperature()),
-                   std::to_string(row.steps()),
-                   number(row.wall_seconds())});
-  }
+  const Table table = cycle_table(response.cycles(), readable);
   if (readable) return table;
   // Scripts get every row's provenance (the same in each row of a job).
+  const std::vector<std::string> provenance = job_provenance(response);
   std::vector<std::string> columns = table.columns();
   columns.insert(columns.end(), std::begin(kCyclesProvenance), std::end(kCyclesProvenance));
   Table with_provenance(columns);

@@ -113,13 +113,18 @@ nlohmann::json json_value(const std::string& cell) {
   return cell;
 }
 
-void Table::write_json(std::ostream& out) const {
+nlohmann::json Table::to_json() const {
   nlohmann::json array = nlohmann::json::array();
   for (const auto& row : rows_) {
     nlohmann::json object = nlohmann::json::object();
     for (size_t c = 0; c < row.size(); ++c) object[columns_[c]] = json_value(row[c]);
     array.push_back(std::move(object));
   }
+  return array;
+}
+
+void Table::write_json(std::ostream& out) const {
+  const nlohmann::json array = to_json();
   // ASCII only (\uXXXX for the rest, exact for any JSON reader): no control character of a
   // stored name reaches the terminal; bytes that are not UTF-8 become U+FFFD, not an abort.
   out << array.dump(2, ' ', true, nlohmann::json::error_handler_t::replace) << '\n';

@@ -22,6 +22,8 @@ class Table {
   // Each cell as json_value(): numbers as JSON numbers (whole numbers as integers: "cycle": 1,
   // not 1.0), "true" / "false" as booleans, empty cells as null, others as strings.
   void write_json(std::ostream& out) const;
+  // The array write_json writes.
+  nlohmann::json to_json() const;
 
   const std::vector<std::string>& columns() const { return columns_; }
   const std::vector<std::vector<std::string>>& rows() const { return rows_; }

@@ -9,7 +9,8 @@ granrheo_add_test(service_grid_test SOURCES grid_test.cc ${PROJECT_SOURCE_DIR}/c
 if(TARGET granrheo-server AND TARGET granrheo-worker AND TARGET granrheo)
   add_library(granrheo_e2e_harness STATIC harness.cc)
   target_include_directories(granrheo_e2e_harness PUBLIC ${PROJECT_SOURCE_DIR})
-  target_link_libraries(granrheo_e2e_harness PUBLIC GTest::gtest SQLite::SQLite3)
+  # granrheo_proto: tests compare the CLI's tables with the API's descriptors.
+  target_link_libraries(granrheo_e2e_harness PUBLIC GTest::gtest SQLite::SQLite3 granrheo_proto)
   target_compile_definitions(granrheo_e2e_harness PUBLIC
     GRANRHEO_SERVER_BINARY="$<TARGET_FILE:granrheo-server>"
     GRANRHEO_WORKER_BINARY="$<TARGET_FILE:granrheo-worker>"

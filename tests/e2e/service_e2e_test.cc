@@ -13,6 +13,7 @@
 #include <sstream>
 #include <thread>
 
+#include "granrheo.pb.h"
 #include "tests/e2e/harness.h"
 
 namespace granrheo::e2e {
@@ -655,6 +656,32 @@ TEST_F(ServiceEndToEnd, ResultsAndCyclesCarryTheirProvenance) {
     EXPECT_TRUE(line.ends_with(",0.5,0.02,1,8,64,0.87,0.1,0.05,2,paper,sllod," + build)) << line;
   }
   EXPECT_EQ(data_lines, 2);
+  // One cycle record: the columns before the provenance are CycleRow's fields in declaration
+  // order (the store's columns come from the same descriptor), and `granrheo run` of the same
+  // job writes the same header and the same rows.
+  std::string fields;
+  const auto* descriptor = v1::CycleRow::descriptor();
+  for (int i = 0; i < descriptor->field_count(); ++i) {
+    fields += (i ? "," : "") + descriptor->field(i)->name();
+  }
+  EXPECT_EQ(header.rfind(fields + ",mu,", 0), 0u) << header;
+  std::vector<std::string> local_run{
+      GRANRHEO_CLI_BINARY, "run", "--mu",     "0.5", "--gamma0", "0.02", "--seed", "8",
+      "--cycles",          "2",   "--format", "csv", "--quiet"};
+  local_run.insert(local_run.end(), kFastProtocol.begin(), kFastProtocol.end());
+  const CommandResult local = run_command(local_run);
+  ASSERT_EQ(local.exit_code, 0) << local.err;
+  std::istringstream local_lines(local.out), service_lines(cycles.out);
+  std::string local_line, service_line;
+  std::getline(local_lines, local_line);
+  EXPECT_EQ(local_line, fields);
+  std::getline(service_lines, service_line);
+  while (std::getline(local_lines, local_line) && std::getline(service_lines, service_line)) {
+    // wall_seconds, the last field, is the one the two runs measure for themselves.
+    EXPECT_EQ(local_line.substr(0, local_line.rfind(',')),
+              service_line.substr(0, service_line.rfind(',', service_line.find(",0.5,0.02,") - 1)))
+        << service_line;
+  }
   // The readable cycles table keeps to the observables.
   const CommandResult table = cli({"cycles", sweep, "--mu", "0.5", "--gamma0", "0.02"});
   EXPECT_EQ(table.out.find("contact_law"), std::string::npos) << table.out;
