@@ -47,3 +47,10 @@ if(TARGET granrheo)
                    ${PROJECT_SOURCE_DIR} $<TARGET_FILE:granrheo>)
   set_tests_properties(reproduction.tiny PROPERTIES LABELS "e2e;reproduction" TIMEOUT 600)
 endif()
+
+# The sweep benchmark (bench/service/sweep_bench.py) on its seconds-long smoke run, so that it
+# keeps working: server, workers and CLI as separate processes, 1 and 2 workers.
+add_test(NAME bench.sweep_quick
+         COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/bench/service/sweep_bench.py
+                 --build ${CMAKE_BINARY_DIR} --quick --workdir ${CMAKE_CURRENT_BINARY_DIR}/sweep_bench)
+set_tests_properties(bench.sweep_quick PROPERTIES LABELS "e2e" TIMEOUT 300)
