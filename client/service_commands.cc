@@ -21,7 +21,11 @@
 #include "client/protocol_options.h"
 #include "client/service_sweep.h"
 #include "common/text.h"
+#include "common/version.h"
+#include "granrheo/engine/errors.h"
 #include "granrheo/engine/limits.h"
+#include "granrheo/engine/packing.h"
+#include "granrheo/engine/simulation.h"
 #include "server/validation.h"
 #include "worker/job_params.h"
 
@@ -187,12 +191,11 @@ void add_sweep_argument(CLI::App* command, CommonFlags* flags, bool required = t
 
 // `submit --dry-run`: the sweep checked as the server checks a submit and expanded into its
 // jobs as the server expands it (server/validation.h), each job checked as the engine checks it
-// on a worker (engine::validate), and listed with its shear cost; then the total with the
+// on a worker (engine::validate_prepared), and listed with its shear cost; then the total with the
 // core-hours it takes at `rate` particle-steps per second. No server is asked, so jobs that
 // other sweeps have already computed are counted too.
+// REQUIRES: server::validate_submit(request) is empty.
 void print_dry_run(const v1::SubmitRequest& request, OutputFormat format, double rate) {
-  const std::vector<server::FieldError> errors = server::validate_submit(request);
-  if (!errors.empty()) throw CommandError(kExitUsage, "submit: " + server::describe(errors));
   Table table({"omega", "phi", "mu", "gamma0", "sample", "seed", "n_particles", "cycles",
                "steps_per_cycle", "shear_particle_steps"});
   const bool readable = format == OutputFormat::kTable;
@@ -214,9 +217,42 @@ void print_dry_run(const v1::SubmitRequest& request, OutputFormat format, double
   write_table(table, format);
   std::fprintf(stderr,
                "dry run: %zu jobs, %.3g shear particle-steps, about %.3g core-hours at %.3g "
-               "particle-steps per second and core (--rate; preparations not counted); nothing "
-               "submitted\n",
+               "particle-steps per second and core (--rate or --measure-rate; preparations not "
+               "counted); nothing submitted\n",
                jobs.size(), total, total / rate / 3600.0, rate);
+}
+
+// This build's shear rate on this machine, in particle-steps per second on one core: the
+// sweep's first job's protocol on a packing of at most kRateParticles disks, sheared for
+// kRateCycles cycles at omega = kRateOmega (a few seconds, preparation included). Printed on
+// stderr.
+double measure_rate(const v1::SubmitRequest& request) {
+  constexpr int kRateParticles = 1000, kRateCycles = 16;
+  constexpr double kRateOmega = 0.1;
+  const std::vector<server::ExpandedJob> jobs = server::expand_sweep(request.spec());
+  engine::Params params = worker::to_engine_params(jobs.front().params);
+  params.n_particles = std::min(params.n_particles, kRateParticles);
+  params.omega = kRateOmega;
+  params.cycles = kRateCycles;
+  params.early_stop.enabled = false;
+  params.linear_response = false;
+  params.trajectory_particles.clear();
+  params.msd_reference_cycle = 0;
+  check_params(params);
+  std::fprintf(stderr, "measuring this build's rate: N %d, %d cycles at omega %g ...\n",
+               params.n_particles, kRateCycles, kRateOmega);
+  engine::JobResult result;
+  try {
+    engine::Simulation simulation(params, engine::prepare_packing(params));
+    simulation.run();
+    result = simulation.result();
+  } catch (const engine::EngineError& error) {
+    throw CommandError(kExitFailed, std::string("--measure-rate: ") + error.what());
+  }
+  const double rate = result.steps_per_second * params.n_particles;
+  std::fprintf(stderr, "measured %.3g particle-steps per second (%lld steps in %.2f s, %s)\n", rate,
+               static_cast<long long>(result.steps), result.wall_seconds, common::version());
+  return rate;
 }
 
 void add_submit(CLI::App& app) {
@@ -238,12 +274,22 @@ void add_submit(CLI::App& app) {
                    "docs/speed.md)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
+  auto measure = std::make_shared<bool>(false);
+  command->add_flag("--measure-rate", *measure,
+                    "With --dry-run: measure this build's rate on this machine first (the "
+                    "sweep's protocol on a packing of at most 1000 disks, 16 cycles at omega "
+                    "0.1: seconds) and estimate with it instead of --rate");
   add_format_option(command, &flags->format);
-  command->callback([flags, sweep, dry_run, rate] {
+  command->callback([flags, sweep, dry_run, rate, measure] {
     v1::SubmitRequest request;
     *request.mutable_spec() = sweep->to_spec();
+    if (*measure && !*dry_run) {
+      throw CommandError(kExitUsage, "--measure-rate: goes with --dry-run (it sizes a sweep)");
+    }
     if (*dry_run) {
-      print_dry_run(request, flags->format, *rate);
+      const std::vector<server::FieldError> errors = server::validate_submit(request);
+      if (!errors.empty()) throw CommandError(kExitUsage, "submit: " + server::describe(errors));
+      print_dry_run(request, flags->format, *measure ? measure_rate(request) : *rate);
       return;
     }
     ServiceConnection connection(flags->connection);

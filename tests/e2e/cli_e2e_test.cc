@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <regex>
 #include <sstream>
 #include <thread>
 
@@ -261,6 +262,21 @@ TEST(Cli, SubmitDryRunListsTheJobsAndTheirCostWithoutAServer) {
   }
   EXPECT_NE(dry.err.find("8 jobs"), std::string::npos) << dry.err;
   EXPECT_NE(dry.err.find("nothing submitted"), std::string::npos) << dry.err;
+  // --measure-rate: this build's rate on this machine, measured first and used for the total.
+  const CommandResult measured =
+      granrheo({"submit", "--dry-run", "--measure-rate", "--mu", "0.1", "--gamma0", "1e-3", "--N",
+                "64", "--omega", "1e-3", "--cycles", "2"});
+  ASSERT_EQ(measured.exit_code, 0) << measured.err;
+  std::smatch rate, used;
+  ASSERT_TRUE(std::regex_search(measured.err, rate,
+                                std::regex("measured ([0-9.e+]+) particle-steps per second")))
+      << measured.err;
+  ASSERT_TRUE(
+      std::regex_search(measured.err, used, std::regex("core-hours at ([0-9.e+]+) particle-steps")))
+      << measured.err;
+  EXPECT_EQ(rate[1], used[1]);
+  EXPECT_GT(std::stod(rate[1]), 1e5);
+  EXPECT_EQ(granrheo({"submit", "--measure-rate", "--mu", "0.1", "--gamma0", "1e-3"}).exit_code, 2);
   // What only the server's check of a sweep refuses (a grid value twice), named as the server
   // names it.
   const CommandResult bad =
