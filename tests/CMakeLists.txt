@@ -1,6 +1,5 @@
-# Tests mirror the source folders; each folder's owner keeps its CMakeLists.txt.
+# Tests mirror the source folders; each folder's owner keeps its CMakeLists.txt. Every folder
+# is required: a missing one fails the configure rather than dropping its tests.
 foreach(dir engine common client server worker e2e deploy faults)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
-    add_subdirectory(${dir})
-  endif()
+  add_subdirectory(${dir})
 endforeach()

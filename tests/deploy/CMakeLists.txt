@@ -4,14 +4,9 @@
 set(GRANRHEO_DEPLOY_TEST_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 set(GRANRHEO_SYSTEM_PYTHON /usr/bin/python3)
 
-# The built binaries' paths; a binary not (yet) defined as a target is passed as a path that
-# does not exist, and the tests that need it skip saying so.
+# The built binaries' paths.
 foreach(binary granrheo granrheo-server granrheo-worker)
-  if(TARGET ${binary})
-    set(path_of_${binary} $<TARGET_FILE:${binary}>)
-  else()
-    set(path_of_${binary} ${CMAKE_BINARY_DIR}/not-built/${binary})
-  endif()
+  set(path_of_${binary} $<TARGET_FILE:${binary}>)
 endforeach()
 
 #   granrheo_add_script_test(NAME COMMAND cmd args... [LABELS l...] [TIMEOUT s])
