@@ -6,6 +6,7 @@ find_package(OpenSSL REQUIRED)
 add_library(granrheo_server_lib
   auth.cc
   db_lock.cc
+  group_commit.cc
   log.cc
   job_queue.cc
   request_errors.cc

@@ -107,86 +107,18 @@ int64_t system_clock_ms() {
 }
 
 JobQueue::JobQueue(const std::string& db_path, QueueOptions options, Clock clock)
-    : options_(options), clock_(std::move(clock)), store_(db_path) {}
+    : options_(options),
+      clock_(std::move(clock)),
+      store_(db_path),
+      commit_(store_.database(), mutex_) {}
 
-// Group commit: concurrent changes share one transaction, so one fsync acknowledges many.
-// The first change of a batch opens it (BEGIN IMMEDIATE) and leads: it waits, with the
-// mutex released, until no other change is on its way in (or the batch is full), then
-// commits and wakes the batch. Each change runs in its own savepoint, so a refused one rolls
-// back alone. Nobody returns before the COMMIT that holds its change succeeded.
+// Every change goes through the group commit (server/group_commit.h); its watchers learn of
+// it once it is committed.
 template <typename Apply>
 auto JobQueue::write(Apply&& apply) -> decltype(apply()) {
-  constexpr int kMaxBatch = 256;
-  arriving_.fetch_add(1);
-  std::unique_lock lock(mutex_);
-  sqlite::Database& db = store_.database();
-  if (!batch_open_) {
-    try {
-      db.execute("BEGIN IMMEDIATE");  // SQLITE_BUSY after the busy timeout, or a full disk
-    } catch (...) {
-      // This change never joined a batch: a leader must not wait for it.
-      arriving_.fetch_sub(1);
-      gathered_.notify_all();
-      throw;
-    }
-    batch_open_ = true;
-    ++batch_;
-  }
-  const uint64_t batch = batch_;
-  std::optional<decltype(apply())> result;
-  try {
-    db.execute("SAVEPOINT change");
-    try {
-      result.emplace(apply());
-      db.execute("RELEASE change");
-    } catch (...) {
-      db.execute("ROLLBACK TO change");
-      db.execute("RELEASE change");
-      throw;
-    }
-  } catch (...) {
-    arriving_.fetch_sub(1);
-    if (batch_size_ == 0 && !leader_) {
-      db.execute("ROLLBACK");  // nothing else in the batch: close it
-      batch_open_ = false;
-    }
-    gathered_.notify_all();
-    throw;
-  }
-  arriving_.fetch_sub(1);
-  ++batch_size_;
-  gathered_.notify_all();
-  if (!leader_) {
-    leader_ = true;
-    gathered_.wait(lock, [&] { return arriving_.load() == 0 || batch_size_ >= kMaxBatch; });
-    std::string failure;
-    try {
-      db.execute("COMMIT");
-    } catch (const std::exception& error) {
-      failure = error.what();
-      sqlite3_exec(db.handle(), "ROLLBACK", nullptr, nullptr, nullptr);
-    }
-    if (!failure.empty()) {
-      // Kept until each of the batch's changes has read it: a member may wake only after
-      // later batches have failed too (a full disk fails them one after another).
-      failed_batches_[batch] = {batch_size_, failure};
-    }
-    batch_open_ = false;
-    batch_size_ = 0;
-    leader_ = false;
-    committed_batch_ = batch;
-    committed_.notify_all();
-  } else {
-    committed_.wait(lock, [&] { return committed_batch_ >= batch; });
-  }
-  if (auto failed = failed_batches_.find(batch); failed != failed_batches_.end()) {
-    const std::string error = failed->second.error;
-    if (--failed->second.unread == 0) failed_batches_.erase(failed);
-    throw std::runtime_error("storage: the commit failed, nothing was stored: " + error);
-  }
-  lock.unlock();
+  auto result = commit_.run(std::forward<Apply>(apply));
   changed();
-  return std::move(*result);
+  return result;
 }
 
 SubmitOutcome JobQueue::submit(const v1::SweepSpec& spec) {

@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "granrheo.pb.h"
+#include "server/group_commit.h"
 #include "server/store.h"
 
 namespace granrheo::server {
@@ -110,9 +111,8 @@ class JobQueue {
   int64_t stored_cycle_count();
 
  private:
-  // Runs `apply` (a change to the store, under mutex_) in the current group-commit batch and
-  // returns its result once the batch is committed; rethrows what `apply` threw, with its
-  // change rolled back.
+  // Runs `apply` (a change to the store, under mutex_) through commit_ (GroupCommit::run),
+  // then tells the watchers.
   template <typename Apply>
   auto write(Apply&& apply) -> decltype(apply());
   SubmitOutcome submit_locked(const v1::SweepSpec& spec);
@@ -146,22 +146,9 @@ class JobQueue {
 
   QueueOptions options_;
   Clock clock_;
-  mutable std::mutex mutex_;  // guards store_ and the batch state below
+  mutable std::mutex mutex_;  // guards store_ (and commit_'s batch state)
   Store store_;
-  std::atomic<int> arriving_{0};  // changes between entering write() and being applied
-  bool batch_open_ = false;
-  bool leader_ = false;
-  int batch_size_ = 0;
-  uint64_t batch_ = 0;            // the open (or last) batch
-  uint64_t committed_batch_ = 0;  // the last batch whose COMMIT finished
-  // Batches whose COMMIT failed, with why and how many of their changes have yet to learn it.
-  struct FailedBatch {
-    int unread = 0;
-    std::string error;
-  };
-  std::map<uint64_t, FailedBatch> failed_batches_;
-  std::condition_variable gathered_;
-  std::condition_variable committed_;
+  GroupCommit commit_;
   // Last contact per worker id (ms), under mutex_: in memory, not in the file, so that a
   // worker polling an empty queue costs no write. Bounded by kMaxWorkersKept.
   std::map<std::string, int64_t> worker_contacts_;

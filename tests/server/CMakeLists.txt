@@ -1,5 +1,7 @@
 granrheo_add_test(server_store_test SOURCES store_test.cc LIBS granrheo_server_lib LABELS server)
 granrheo_add_test(server_job_queue_test SOURCES job_queue_test.cc LIBS granrheo_server_lib LABELS server)
+granrheo_add_test(server_group_commit_test SOURCES group_commit_test.cc LIBS granrheo_server_lib
+                  LABELS server)
 granrheo_add_test(server_validation_test SOURCES validation_test.cc LIBS granrheo_server_lib LABELS server)
 granrheo_add_test(server_results_test SOURCES results_test.cc LIBS granrheo_server_lib LABELS server)
 granrheo_add_test(server_auth_test SOURCES auth_test.cc LIBS granrheo_server_lib LABELS server)
