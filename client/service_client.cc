@@ -13,8 +13,8 @@
 #include <sstream>
 
 #include "client/commands.h"
+#include "common/message_limits.h"
 #include "common/token_file.h"
-#include "proto/message_limits.h"
 
 namespace granrheo::client {
 namespace {
@@ -219,7 +219,7 @@ void ServiceConnection::connect(const std::string& address, const std::string& t
   // raw, what throw_rpc_error explains; GRPC_VERBOSITY in the environment keeps them.
   if (std::getenv("GRPC_VERBOSITY") == nullptr) gpr_set_log_function([](gpr_log_func_args*) {});
   grpc::ChannelArguments arguments;
-  arguments.SetMaxReceiveMessageSize(kMaxMessageBytes);
+  arguments.SetMaxReceiveMessageSize(common::kMaxMessageBytes);
   // A watch over a link that goes dead ends with UNAVAILABLE within ~15 s instead of waiting
   // for ever (the server allows these pings, server.cc).
   arguments.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 10000);

@@ -6,8 +6,8 @@
 #include <random>
 #include <variant>
 
+#include "common/message_limits.h"
 #include "common/text.h"
-#include "proto/message_limits.h"
 #include "server/results.h"
 #include "server/validation.h"
 
@@ -616,7 +616,7 @@ std::variant<v1::LeaseResponse, QueueError> JobQueue::lease_locked(const std::st
     if (auto checkpoint = store_.checkpoint(job.id)) {
       response.set_checkpoint(std::move(checkpoint->state));
       response.set_checkpoint_cycle(checkpoint->cycles_done);
-      if (response.ByteSizeLong() > static_cast<size_t>(kMaxMessageBytes)) {
+      if (response.ByteSizeLong() > static_cast<size_t>(common::kMaxMessageBytes)) {
         // Only a checkpoint stored before uploads were size-checked can get here: a lease
         // that cannot be sent would expire unseen, again and again.
         job.last_error = "its checkpoint (cycle " + std::to_string(checkpoint->cycles_done) + ", " +
@@ -696,10 +696,11 @@ std::variant<v1::ReportAck, QueueError> JobQueue::report_locked(int64_t job_id,
         if (checkpoint.cycles_done() < 0 || checkpoint.cycles_done() > job.cycles_total) {
           throw outside("report.checkpoint.cycles_done", checkpoint.cycles_done(), 0);
         }
-        if (!fits_in_a_message(static_cast<double>(checkpoint.state().size()))) {
+        if (!common::fits_in_a_message(static_cast<double>(checkpoint.state().size()))) {
           throw refused("report.checkpoint.state: " + std::to_string(checkpoint.state().size()) +
                         " bytes would not fit in the lease that hands it out again (at most " +
-                        std::to_string(kMaxMessageBytes - kMessageOverheadBytes) + ")");
+                        std::to_string(common::kMaxMessageBytes - common::kMessageOverheadBytes) +
+                        ")");
         }
         v1::CheckpointState state;
         if (!state.ParseFromString(checkpoint.state())) {

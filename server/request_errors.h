@@ -7,7 +7,7 @@
 // service in the process, so that parser cannot be replaced for our messages alone; a server
 // interceptor sees the failure instead (the parsed request is null after POST_RECV_MESSAGE)
 // and rewrites the status the call then sends. Messages on the Report stream are parsed by
-// proto/request_parsing.h.
+// common/grpc/request_parsing.h.
 #pragma once
 
 #include <grpcpp/support/server_interceptor.h>

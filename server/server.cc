@@ -12,7 +12,7 @@
 #include <stdexcept>
 #include <thread>
 
-#include "proto/message_limits.h"
+#include "common/message_limits.h"
 #include "server/auth.h"
 #include "server/job_queue.h"
 #include "server/log.h"
@@ -150,8 +150,8 @@ void Server::start() {
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   builder.AddListeningPort(options.listen_address, credentials, &impl_->port);
-  builder.SetMaxReceiveMessageSize(kMaxMessageBytes);
-  builder.SetMaxSendMessageSize(kMaxMessageBytes);
+  builder.SetMaxReceiveMessageSize(common::kMaxMessageBytes);
+  builder.SetMaxSendMessageSize(common::kMaxMessageBytes);
   // Workers and clients ping every 10 s to notice a dead link (worker.cc, service_client.cc): allow
   // it, also on an idle connection, instead of answering with GOAWAY "too_many_pings".
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);

@@ -3,7 +3,7 @@
 #include <cmath>
 #include <thread>
 
-#include "proto/request_parsing.h"
+#include "common/grpc/request_parsing.h"
 #include "server/log.h"
 #include "server/validation.h"
 
@@ -228,10 +228,10 @@ grpc::Status WorkerServiceImpl::Report(
   v1::JobReport report;
   uint64_t expected_sequence = 1;
   while (true) {
-    take_unparsed_request();
+    common::take_unparsed_request();
     if (!stream->Read(&report)) {
       // Read() says only "no message": bad bytes or the end of the stream.
-      if (const char* type = take_unparsed_request()) {
+      if (const char* type = common::take_unparsed_request()) {
         return {grpc::StatusCode::INVALID_ARGUMENT,
                 std::string("report: the bytes received are not a valid ") + type + " message"};
       }

@@ -12,10 +12,10 @@
 #include <set>
 #include <stdexcept>
 
+#include "common/message_limits.h"
 #include "common/text.h"
 #include "granrheo/engine/limits.h"
 #include "granrheo/engine/params.h"
-#include "proto/message_limits.h"
 
 namespace granrheo::server {
 
@@ -160,15 +160,17 @@ void check_protocol(const v1::Protocol& given, Checker& check) {
                 limits::kMaxTrajectorySamplesPerCycle);
   // The finished job's summary carries the trajectories in one message.
   const int particles = protocol.trajectory_particles_size();
-  if (particles > 0 &&
-      !fits_in_a_message(trajectory_bytes(particles, protocol.trajectory_samples_per_cycle()))) {
-    const double largest =
-        ((kMaxMessageBytes - kMessageOverheadBytes) / static_cast<double>(particles) - 16.0) / 58.0;
+  if (particles > 0 && !common::fits_in_a_message(common::trajectory_bytes(
+                           particles, protocol.trajectory_samples_per_cycle()))) {
+    const double largest = ((common::kMaxMessageBytes - common::kMessageOverheadBytes) /
+                                static_cast<double>(particles) -
+                            16.0) /
+                           58.0;
     check.fail("protocol.trajectory_samples_per_cycle",
                "must be <= " + number(static_cast<int64_t>(largest)) + " with " +
                    number(int64_t{particles}) +
                    " trajectory particles (their two cycles of samples must fit the summary's " +
-                   number(int64_t{kMaxMessageBytes}) + "-byte message), got " +
+                   number(int64_t{common::kMaxMessageBytes}) + "-byte message), got " +
                    number(int64_t{protocol.trajectory_samples_per_cycle()}));
   }
   // The cost bounds (limits.h), once every quantity they combine passed its own check.

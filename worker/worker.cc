@@ -22,11 +22,11 @@
 #include <utility>
 #include <vector>
 
+#include "common/message_limits.h"
 #include "granrheo.grpc.pb.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/packing.h"
 #include "granrheo/engine/simulation.h"
-#include "proto/message_limits.h"
 #include "worker/job_params.h"
 #include "worker/packing_cache.h"
 
@@ -331,8 +331,8 @@ struct Worker::Impl {
       credentials = grpc::SslCredentials(ssl);
     }
     grpc::ChannelArguments arguments;
-    arguments.SetMaxReceiveMessageSize(kMaxMessageBytes);
-    arguments.SetMaxSendMessageSize(kMaxMessageBytes);
+    arguments.SetMaxReceiveMessageSize(common::kMaxMessageBytes);
+    arguments.SetMaxSendMessageSize(common::kMaxMessageBytes);
     // Notice a dead server (or a dead network) within seconds even on a silent stream.
     arguments.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 10000);
     arguments.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 5000);
@@ -503,12 +503,12 @@ struct Worker::Impl {
       last_checkpoint = Clock::now();
       if (checkpoint_too_large) return;
       std::string state = checkpoint_bytes(lease, sim->cycles_done(), sim->checkpoint());
-      if (!fits_in_a_message(static_cast<double>(state.size()))) {
+      if (!common::fits_in_a_message(static_cast<double>(state.size()))) {
         // The server would refuse it (and the refusal would end the job): run on without.
         spdlog::warn(
             "job {}: checkpoint of {} bytes exceeds the {} byte message cap; the job "
             "runs on without checkpoints and restarts from scratch if interrupted",
-            job_id, state.size(), kMaxMessageBytes);
+            job_id, state.size(), common::kMaxMessageBytes);
         checkpoint_too_large = true;
         return;
       }
@@ -552,11 +552,11 @@ struct Worker::Impl {
       v1::JobReport report;
       *report.mutable_finished() = to_job_summary(sim->result());
       const size_t bytes = report.ByteSizeLong();
-      if (!fits_in_a_message(static_cast<double>(bytes))) {
-        fail("summary_too_large", "the summary is " + std::to_string(bytes) +
-                                      " bytes, more than a message may carry (" +
-                                      std::to_string(kMaxMessageBytes - kMessageOverheadBytes) +
-                                      "): ask for fewer trajectory particles or samples");
+      if (!common::fits_in_a_message(static_cast<double>(bytes))) {
+        fail("summary_too_large",
+             "the summary is " + std::to_string(bytes) + " bytes, more than a message may carry (" +
+                 std::to_string(common::kMaxMessageBytes - common::kMessageOverheadBytes) +
+                 "): ask for fewer trajectory particles or samples");
         return;
       }
       const JobReporter::Outcome outcome = reporter.send(std::move(report));
@@ -573,7 +573,7 @@ struct Worker::Impl {
     std::string state = checkpoint_too_large
                             ? std::string()
                             : checkpoint_bytes(lease, sim->cycles_done(), sim->checkpoint());
-    if (state.empty() || !fits_in_a_message(static_cast<double>(state.size()))) {
+    if (state.empty() || !common::fits_in_a_message(static_cast<double>(state.size()))) {
       // Too large to upload: hand the job back without it (it restarts from scratch).
       reporter.send(release_report("worker stopping"));
     } else {

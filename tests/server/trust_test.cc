@@ -7,7 +7,7 @@
 
 #include <string>
 
-#include "proto/message_limits.h"
+#include "common/message_limits.h"
 #include "server/job_queue.h"
 #include "server/sqlite.h"
 #include "tests/server/grpc_support.h"
@@ -222,19 +222,19 @@ TEST_F(Trust, AStoredCheckpointTooLargeForALeaseIsDroppedNotSentForEver) {
     sqlite::Statement insert(other,
                              "INSERT INTO checkpoints (job_id, cycles_done, state, stored_unix_ms) "
                              "VALUES (?, 1, ?, 0)");
-    insert.bind(1, job_id).bind_blob(2, std::string(kMaxMessageBytes, 'c'));
+    insert.bind(1, job_id).bind_blob(2, std::string(common::kMaxMessageBytes, 'c'));
     insert.run();
   }
   const auto lease = queue_.lease("w");
   ASSERT_TRUE(lease.has_job());
   EXPECT_TRUE(lease.checkpoint().empty());
-  EXPECT_LE(lease.ByteSizeLong(), static_cast<size_t>(kMaxMessageBytes));
+  EXPECT_LE(lease.ByteSizeLong(), static_cast<size_t>(common::kMaxMessageBytes));
   sqlite::Database other(dir_.file("g.db"));
   sqlite::Statement left(other, "SELECT count(*) FROM checkpoints");
   ASSERT_TRUE(left.step());
   EXPECT_EQ(left.column_int(0), 0) << "the unsendable checkpoint was deleted";
   // And an upload that large is refused in the first place.
-  expect_contains(refused(checkpoint_report(lease, 1, std::string(kMaxMessageBytes, 'c'))),
+  expect_contains(refused(checkpoint_report(lease, 1, std::string(common::kMaxMessageBytes, 'c'))),
                   "would not fit in the lease that hands it out again");
 }
 

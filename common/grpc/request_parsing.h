@@ -7,6 +7,8 @@
 // (take_unparsed_request) to end the stream with INVALID_ARGUMENT. Serialising is gRPC's own.
 // (Calls with one request, unary or server-streaming, parse through gRPC's MessageLite
 // traits, which cannot be specialised for one message: server/request_errors.h.)
+// It is common/, not server/, code: every file that includes granrheo.grpc.pb.h (server, worker,
+// CLI) compiles these traits, and one specialisation must hold in all of them.
 #pragma once
 
 #include <grpcpp/impl/codegen/proto_utils.h>
@@ -15,7 +17,7 @@
 
 #include "granrheo.pb.h"
 
-namespace granrheo {
+namespace granrheo::common {
 
 namespace internal {
 // The type of the last streamed message whose bytes did not parse on this thread (a sync
@@ -45,10 +47,10 @@ class StreamedRequestTraits {
   }
 };
 
-}  // namespace granrheo
+}  // namespace granrheo::common
 
 namespace grpc {
 template <>
 class SerializationTraits<::granrheo::v1::JobReport, void>
-    : public ::granrheo::StreamedRequestTraits<::granrheo::v1::JobReport> {};
+    : public ::granrheo::common::StreamedRequestTraits<::granrheo::v1::JobReport> {};
 }  // namespace grpc

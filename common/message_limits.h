@@ -9,7 +9,7 @@
 
 #include <cstddef>
 
-namespace granrheo {
+namespace granrheo::common {
 
 inline constexpr int kMaxMessageBytes = 16 * 1024 * 1024;
 // Room left in a message for everything but its one large payload (a checkpoint's engine
@@ -31,4 +31,4 @@ inline constexpr double trajectory_bytes(double particles, double samples_per_cy
   return particles * (16.0 + 2.0 * samples_per_cycle * 29.0);
 }
 
-}  // namespace granrheo
+}  // namespace granrheo::common
