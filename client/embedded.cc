@@ -9,7 +9,6 @@
 #include <cstdio>
 #include <iostream>
 #include <memory>
-#include <random>
 #include <thread>
 
 #include "client/commands.h"
@@ -17,28 +16,15 @@
 #include "client/service_client.h"
 #include "client/service_commands.h"
 #include "client/service_sweep.h"
+#include "common/random_id.h"
 #include "server/server.h"
 #include "worker/worker.h"
 
 namespace granrheo::client {
-namespace {
-
-// 256 random bits as hex: the in-process server's tokens live only as long as this process.
-std::string random_token() {
-  std::random_device random;
-  std::string token;
-  for (int word = 0; word < 8; ++word) {
-    char hex[9];
-    std::snprintf(hex, sizeof hex, "%08x", static_cast<unsigned>(random()));
-    token += hex;
-  }
-  return token;
-}
-
-}  // namespace
 
 EmbeddedServer::EmbeddedServer(const std::string& db_path)
-    : client_token_(random_token()), worker_token_(random_token()) {
+    // 256 random bits each: the in-process server's tokens live only as long as this process.
+    : client_token_(common::random_hex(32)), worker_token_(common::random_hex(32)) {
   // The in-process server's (and workers') routine logs would tear the progress bar and the
   // table apart; warnings and errors still show, on stderr (spdlog's default logger, which the
   // workers use, would write them into the table on stdout).

@@ -1,7 +1,7 @@
 # What server, worker and CLI share beyond the API: token files, the rules for text that
 # reaches logs and terminals, and the build's version. No gRPC, no SQLite, no logging: each
 # program reports for itself.
-add_library(granrheo_common text.cc token_file.cc version.cc)
+add_library(granrheo_common random_id.cc text.cc token_file.cc version.cc)
 target_include_directories(granrheo_common PUBLIC ${PROJECT_SOURCE_DIR})
 
 # The build version (project version + git commit, common/build_version.cmake), regenerated at

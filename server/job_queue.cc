@@ -3,10 +3,10 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
-#include <random>
 #include <variant>
 
 #include "common/message_limits.h"
+#include "common/random_id.h"
 #include "common/text.h"
 #include "server/results.h"
 #include "server/validation.h"
@@ -20,20 +20,6 @@ constexpr int64_t kRateWindowMs = 60'000;
 constexpr int kErrorsShown = 5;
 // Worker ids whose last contact is kept; past it the longest silent one is forgotten.
 constexpr size_t kMaxWorkersKept = 10'000;
-
-std::string random_hex(int bytes) {
-  static thread_local std::random_device device;
-  static constexpr char kHex[] = "0123456789abcdef";
-  std::string text;
-  for (int i = 0; i < bytes; i += 4) {
-    uint32_t word = device();
-    for (int j = 0; j < 4 && i + j < bytes; ++j, word >>= 8) {
-      text += kHex[(word >> 4) & 15];
-      text += kHex[word & 15];
-    }
-  }
-  return text;
-}
 
 int64_t parse_job_id(const std::string& text) {
   int64_t id = 0;
@@ -197,7 +183,7 @@ SubmitOutcome JobQueue::submit_locked(const v1::SweepSpec& spec) {
   const int64_t now = clock_();
   SweepRow sweep;
   do {
-    sweep.id = random_hex(8);
+    sweep.id = common::random_hex(8);
   } while (store_.find_sweep(sweep.id));
   sweep.name = spec.name();
   sweep.priority = spec.priority();
@@ -602,7 +588,7 @@ std::variant<v1::LeaseResponse, QueueError> JobQueue::lease_locked(const std::st
     JobRow job = *store_.find_job(*next);
     job.state = v1::LEASED;
     job.attempts += 1;
-    job.lease_id = random_hex(16);
+    job.lease_id = common::random_hex(16);
     job.lease_owner = worker_id;
     job.lease_expiry_unix_ms = now + int64_t{options_.lease_seconds} * 1000;
     job.lease_reported = false;

@@ -7,3 +7,6 @@ if(GIT_FOUND)
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/build_version_test.cmake)
   set_tests_properties(common.build_version PROPERTIES LABELS build TIMEOUT 60)
 endif()
+
+# What server, worker and CLI share (common/): ids, token loading, stop signals, channels.
+granrheo_add_test(common_test SOURCES random_id_test.cc LIBS granrheo_common LABELS common)
