@@ -21,8 +21,8 @@
 
 #include "client/commands.h"
 #include "client/dashboard_assets.h"
-#include "client/interrupts.h"
 #include "client/service_commands.h"
+#include "common/stop_signals.h"
 
 namespace granrheo::client {
 namespace {
@@ -201,7 +201,7 @@ void serve(const DashboardFlags& flags) {
                            "machine needs --allow-remote");
   }
   // Before gRPC starts its threads: only the watcher sees Ctrl-C.
-  const sigset_t signals = block_interrupt_signals();
+  const sigset_t signals = common::block_stop_signals();
   ServiceConnection connection(flags.connection);
   httplib::Server http;
   // A page on another site could reach a loopback dashboard through a name that resolves to
@@ -333,7 +333,7 @@ void serve(const DashboardFlags& flags) {
   std::fprintf(stderr, "granrheo dashboard: http://%s:%d/ (Ctrl-C ends it)\n", shown_host.c_str(),
                port);
   std::fflush(stderr);
-  InterruptWatcher watcher(signals, [&http] { http.stop(); });
+  common::StopWatcher watcher(signals, [&http](int) { http.stop(); });
   http.listen_after_bind();
 }
 

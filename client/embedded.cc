@@ -12,11 +12,11 @@
 #include <thread>
 
 #include "client/commands.h"
-#include "client/interrupts.h"
 #include "client/service_client.h"
 #include "client/service_commands.h"
 #include "client/service_sweep.h"
 #include "common/random_id.h"
+#include "common/stop_signals.h"
 #include "server/server.h"
 #include "worker/worker.h"
 
@@ -70,7 +70,7 @@ void add_local_command(CLI::App& app) {
   add_format_option(command, format.get());
   command->callback([=] {
     const v1::SweepSpec spec = sweep->to_spec();
-    const sigset_t interrupt_signals = block_interrupt_signals();
+    const sigset_t interrupt_signals = common::block_stop_signals();
     EmbeddedServer server(*db_path);
     worker::WorkerOptions worker_options;
     worker_options.server_address = server.address();
@@ -84,7 +84,7 @@ void add_local_command(CLI::App& app) {
     {
       // Ctrl-C: the workers checkpoint and hand their jobs back to the queue in the file, so
       // a later run resumes them.
-      InterruptWatcher interrupts(interrupt_signals, [&worker_pool, &watch_context] {
+      common::StopWatcher interrupts(interrupt_signals, [&worker_pool, &watch_context](int) {
         std::fprintf(stderr, "\ninterrupted: checkpointing running jobs into the database\n");
         worker_pool.stop();
         watch_context->TryCancel();
@@ -113,7 +113,7 @@ void add_local_command(CLI::App& app) {
         worker_pool.stop();
         workers_thread.join();
         if (!worker_error.empty()) throw CommandError(kExitFailed, "workers: " + worker_error);
-        if (!interrupts.interrupted()) throw;
+        if (!interrupts.stopped()) throw;
         throw CommandError(kExitFailed, "interrupted; sweep " + sweep_id + " stays in " + *db_path +
                                             " and resumes when run again");
       }

@@ -15,13 +15,13 @@
 #include <vector>
 
 #include "client/commands.h"
-#include "client/interrupts.h"
 #include "client/packing_source.h"
 #include "client/progress_bar.h"
 #include "client/protocol_options.h"
 #include "client/run_report.h"
 #include "client/table.h"
 #include "client/xyz_writer.h"
+#include "common/stop_signals.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/limits.h"
 #include "granrheo/engine/packing.h"
@@ -110,8 +110,8 @@ ShearOutcome shear(const RunOptions& options, const engine::Params& params,
   // cycle is dropped); the cycles finished by then are still printed. Before the shear there
   // is nothing to keep, so the signals' default action (the process ends) stays until here;
   // `granrheo run` has no other thread, so blocking them now covers the whole process.
-  InterruptWatcher interrupts(block_interrupt_signals(),
-                              [&simulation] { simulation.request_stop(); });
+  common::StopWatcher interrupts(common::block_stop_signals(),
+                                 [&simulation](int) { simulation.request_stop(); });
   engine::RunStatus status;
   try {
     status = simulation.run(on_cycle, on_progress);

@@ -1,8 +1,10 @@
-# What server, worker and CLI share beyond the API: token files, the rules for text that
-# reaches logs and terminals, and the build's version. No gRPC, no SQLite, no logging: each
-# program reports for itself.
-add_library(granrheo_common random_id.cc text.cc token_file.cc version.cc)
+# What server, worker and CLI share beyond the API: token files, random ids, stop signals, the
+# message cap, the rules for text that reaches logs and terminals, and the build's version. No
+# gRPC, no SQLite, no logging: each program reports for itself (the CLI's table library links
+# this without gRPC).
+add_library(granrheo_common random_id.cc stop_signals.cc text.cc token_file.cc version.cc)
 target_include_directories(granrheo_common PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(granrheo_common PUBLIC Threads::Threads)
 
 # The build version (project version + git commit, common/build_version.cmake), regenerated at
 # every build so that it never goes stale; the header changes, and version.cc (the one file

@@ -2,10 +2,10 @@
 // Exit codes: 0 after a signal, 1 when it cannot serve (database, address, certificates), 2
 // for bad usage (a bad flag, an unusable token file).
 #include <CLI/CLI.hpp>
-#include <csignal>
 #include <cstdio>
 #include <exception>
 
+#include "common/stop_signals.h"
 #include "common/token_file.h"
 #include "common/version.h"
 #include "server/log.h"
@@ -70,13 +70,9 @@ int main(int argc, char** argv) {
     return 2;
   }
 
-  // Signals are taken by sigwait below, not by a handler, so shutdown runs on a normal
-  // thread; every thread the server starts inherits this mask.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGTERM);
-  sigaddset(&signals, SIGINT);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  // Before the server starts its threads, which inherit the mask: the signals are taken
+  // below, and shutdown runs on this thread.
+  const sigset_t signals = granrheo::common::block_stop_signals();
 
   try {
     granrheo::server::Server server(options);
@@ -84,8 +80,7 @@ int main(int argc, char** argv) {
     // Scripts and tests read the bound port (useful with --listen 127.0.0.1:0) from here.
     std::printf("listening on port %d\n", server.port());
     std::fflush(stdout);
-    int signal_number = 0;
-    sigwait(&signals, &signal_number);
+    const int signal_number = granrheo::common::wait_for_stop_signal(signals);
     granrheo::server::server_log().info("received signal {}", signal_number);
     server.shutdown();
   } catch (const std::exception& error) {

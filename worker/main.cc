@@ -1,6 +1,5 @@
 // granrheo-worker: leases jobs from a granrheo-server and runs them (SERVICE.md "Job life").
 // SIGTERM or SIGINT: running jobs checkpoint, hand their leases back, and the worker exits 0.
-#include <signal.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
@@ -9,8 +8,8 @@
 #include <cstdlib>
 #include <exception>
 #include <string>
-#include <thread>
 
+#include "common/stop_signals.h"
 #include "common/text.h"
 #include "common/token_file.h"
 #include "common/version.h"
@@ -96,18 +95,12 @@ int main(int argc, char** argv) {
   }
   try {
     // Signals go to one thread that turns them into stop(): the jobs' threads never see them.
-    sigset_t stop_signals;
-    sigemptyset(&stop_signals);
-    sigaddset(&stop_signals, SIGTERM);
-    sigaddset(&stop_signals, SIGINT);
-    pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+    const sigset_t stop_signals = granrheo::common::block_stop_signals();
     granrheo::worker::Worker worker(options);
-    std::thread([&worker, stop_signals] {
-      int signal_number = 0;
-      sigwait(&stop_signals, &signal_number);
+    granrheo::common::StopWatcher watcher(stop_signals, [&worker](int signal_number) {
       spdlog::info("signal {}: checkpointing running jobs and handing them back", signal_number);
       worker.stop();
-    }).detach();
+    });
     spdlog::info("granrheo-worker {} leasing from {}", granrheo::common::version(),
                  options.server_address);
     worker.run();
