@@ -8,7 +8,7 @@ target_link_libraries(granrheo_client_table PUBLIC granrheo_common nlohmann_json
 file(GLOB GRANRHEO_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 list(REMOVE_ITEM GRANRHEO_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/table.cc)
 set(GRANRHEO_CLI_LIBS granrheo_client_table granrheo_engine CLI11::CLI11 nlohmann_json::nlohmann_json)
-foreach(lib granrheo_worker_lib granrheo_server_lib granrheo_proto)
+foreach(lib granrheo_worker_lib granrheo_server_lib granrheo_proto granrheo_common_grpc)
   if(TARGET ${lib})
     list(APPEND GRANRHEO_CLI_LIBS ${lib})
   endif()

@@ -8,12 +8,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <optional>
-#include <sstream>
 
 #include "client/commands.h"
-#include "common/message_limits.h"
+#include "common/grpc/connection.h"
 #include "common/token_file.h"
 
 namespace granrheo::client {
@@ -22,15 +20,6 @@ namespace {
 constexpr int kUnaryCallSeconds = 30;
 constexpr auto kUnaryCallTimeout = std::chrono::seconds(kUnaryCallSeconds);
 constexpr const char* kDefaultServer = "127.0.0.1:50051";
-// Results of a big sweep and per-cycle series are larger than gRPC's 4 MiB default.
-
-std::string read_whole_file(const std::string& path, const std::string& flag) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw CommandError(kExitUsage, flag + ": cannot read " + path);
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
 
 // Where the calls of this process go and which token they carry, for the hints of
 // throw_rpc_error: set by the ServiceConnection to a server named by --server or
@@ -207,29 +196,21 @@ ServiceConnection::ServiceConnection(const std::string& address, const std::stri
 ServiceConnection::~ServiceConnection() { call_origin.reset(); }
 
 void ServiceConnection::connect(const std::string& address, const std::string& tls_ca) {
-  std::shared_ptr<grpc::ChannelCredentials> credentials;
-  if (tls_ca.empty()) {
-    credentials = grpc::InsecureChannelCredentials();
-  } else {
-    grpc::SslCredentialsOptions ssl;
-    ssl.pem_root_certs = read_whole_file(tls_ca, "--tls-ca");
-    credentials = grpc::SslCredentials(ssl);
-  }
   // gRPC's own log lines ("Handshake failed with fatal error SSL_ERROR_SSL ...") would repeat,
   // raw, what throw_rpc_error explains; GRPC_VERBOSITY in the environment keeps them.
   if (std::getenv("GRPC_VERBOSITY") == nullptr) gpr_set_log_function([](gpr_log_func_args*) {});
-  grpc::ChannelArguments arguments;
-  arguments.SetMaxReceiveMessageSize(common::kMaxMessageBytes);
-  // A watch over a link that goes dead ends with UNAVAILABLE within ~15 s instead of waiting
-  // for ever (the server allows these pings, server.cc).
-  arguments.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 10000);
-  arguments.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 5000);
-  stub_ = v1::SweepService::NewStub(grpc::CreateCustomChannel(address, credentials, arguments));
+  // A watch over a link that goes dead ends with UNAVAILABLE within ~15 s (make_channel's
+  // keepalive) instead of waiting for ever.
+  try {
+    stub_ = v1::SweepService::NewStub(common::make_channel(address, tls_ca));
+  } catch (const common::ChannelError& error) {
+    throw CommandError(kExitUsage, std::string("--tls-ca: ") + error.what());
+  }
 }
 
 std::unique_ptr<grpc::ClientContext> ServiceConnection::stream_context() const {
   auto context = std::make_unique<grpc::ClientContext>();
-  context->AddMetadata("authorization", "Bearer " + token_);
+  common::add_bearer_token(context.get(), token_);
   return context;
 }
 

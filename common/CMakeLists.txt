@@ -1,10 +1,16 @@
 # What server, worker and CLI share beyond the API: token files, random ids, stop signals, the
 # message cap, the rules for text that reaches logs and terminals, and the build's version. No
 # gRPC, no SQLite, no logging: each program reports for itself (the CLI's table library links
-# this without gRPC).
+# this without gRPC). The gRPC side of it, the channel and the bearer token, is
+# granrheo_common_grpc below.
 add_library(granrheo_common random_id.cc stop_signals.cc text.cc token_file.cc version.cc)
 target_include_directories(granrheo_common PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(granrheo_common PUBLIC Threads::Threads)
+
+# The worker's and the CLI's channel to the server (grpc/connection.h). grpc/request_parsing.h
+# belongs to granrheo_proto: the generated granrheo.grpc.pb.h includes it (proto/CMakeLists.txt).
+add_library(granrheo_common_grpc grpc/connection.cc)
+target_link_libraries(granrheo_common_grpc PUBLIC granrheo_common gRPC::grpc++)
 
 # The build version (project version + git commit, common/build_version.cmake), regenerated at
 # every build so that it never goes stale; the header changes, and version.cc (the one file

@@ -19,6 +19,6 @@ target_include_directories(granrheo_server_lib PUBLIC ${PROJECT_SOURCE_DIR}
                            PRIVATE ${PROJECT_SOURCE_DIR}/engine/include)
 target_link_libraries(granrheo_server_lib
   PUBLIC granrheo_proto granrheo_common gRPC::grpc++ SQLite::SQLite3
-  PRIVATE gRPC::grpc++_reflection spdlog::spdlog OpenSSL::Crypto)
+  PRIVATE granrheo_common_grpc gRPC::grpc++_reflection spdlog::spdlog OpenSSL::Crypto)
 
 granrheo_add_binary(granrheo-server SOURCES main.cc LIBS granrheo_server_lib spdlog::spdlog CLI11::CLI11)

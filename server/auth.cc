@@ -6,6 +6,7 @@
 #include <cctype>
 #include <stdexcept>
 
+#include "common/grpc/connection.h"
 #include "common/text.h"
 #include "common/token_file.h"
 
@@ -45,7 +46,7 @@ Authenticator::Authenticator(const std::string& client_token, const std::string&
 
 grpc::Status Authenticator::check(const grpc::ServerContext& context, Role needed) const {
   const auto& metadata = context.client_metadata();
-  const auto header = metadata.find("authorization");
+  const auto header = metadata.find(common::kAuthorizationMetadata);
   if (header == metadata.end()) {
     return {grpc::StatusCode::UNAUTHENTICATED, "missing 'authorization: Bearer <token>' metadata"};
   }

@@ -4,7 +4,7 @@ add_library(granrheo_worker_lib worker.cc job_params.cc)
 target_include_directories(granrheo_worker_lib PUBLIC ${PROJECT_SOURCE_DIR})
 # spdlog is public: the embedded mode sets the log level of the worker it runs.
 target_link_libraries(granrheo_worker_lib PUBLIC granrheo_engine granrheo_proto gRPC::grpc++
-                      spdlog::spdlog PRIVATE granrheo_common Threads::Threads)
+                      spdlog::spdlog PRIVATE granrheo_common granrheo_common_grpc Threads::Threads)
 
 granrheo_add_binary(granrheo-worker SOURCES main.cc
                     LIBS granrheo_worker_lib granrheo_common CLI11::CLI11 spdlog::spdlog)

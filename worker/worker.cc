@@ -8,7 +8,6 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
-#include <fstream>
 #include <limits>
 #include <list>
 #include <map>
@@ -16,12 +15,12 @@
 #include <optional>
 #include <random>
 #include <set>
-#include <sstream>
 #include <stdexcept>
 #include <thread>
 #include <utility>
 #include <vector>
 
+#include "common/grpc/connection.h"
 #include "common/message_limits.h"
 #include "granrheo.grpc.pb.h"
 #include "granrheo/engine/errors.h"
@@ -44,14 +43,6 @@ int64_t now_unix_ms() {
   return std::chrono::duration_cast<milliseconds>(
              std::chrono::system_clock::now().time_since_epoch())
       .count();
-}
-
-std::string read_file_or_throw(const std::string& path, const char* what) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error(std::string("cannot read ") + what + " file " + path);
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
 }
 
 // Raised from the preparation's progress callback to abandon a preparation whose lease is gone
@@ -226,7 +217,7 @@ class JobReporter {
  private:
   void open() {
     context_ = std::make_unique<grpc::ClientContext>();
-    context_->AddMetadata("authorization", "Bearer " + *token_);
+    common::add_bearer_token(context_.get(), *token_);
     stream_ = stub_->Report(context_.get());
     sequence_ = 0;
   }
@@ -322,24 +313,13 @@ struct Worker::Impl {
       gethostname(host, sizeof(host) - 1);
       options.worker_id = std::string(host) + "-" + std::to_string(getpid());
     }
-    std::shared_ptr<grpc::ChannelCredentials> credentials;
-    if (options.tls_ca_file.empty()) {
-      credentials = grpc::InsecureChannelCredentials();
-    } else {
-      grpc::SslCredentialsOptions ssl;
-      ssl.pem_root_certs = read_file_or_throw(options.tls_ca_file, "TLS CA");
-      credentials = grpc::SslCredentials(ssl);
-    }
     grpc::ChannelArguments arguments;
-    arguments.SetMaxReceiveMessageSize(common::kMaxMessageBytes);
-    arguments.SetMaxSendMessageSize(common::kMaxMessageBytes);
-    // Notice a dead server (or a dead network) within seconds even on a silent stream.
-    arguments.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 10000);
-    arguments.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 5000);
+    // Notice a dead server (or a dead network) within seconds even between calls, and
+    // reconnect soon after it is back.
     arguments.SetInt(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
     arguments.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
     arguments.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 2000);
-    channel = grpc::CreateCustomChannel(options.server_address, credentials, arguments);
+    channel = common::make_channel(options.server_address, options.tls_ca_file, arguments);
     stub = v1::WorkerService::NewStub(channel);
   }
 
@@ -366,7 +346,7 @@ struct Worker::Impl {
       request.set_slots(options.jobs);
       v1::LeaseResponse lease;
       grpc::ClientContext context;
-      context.AddMetadata("authorization", "Bearer " + options.token);
+      common::add_bearer_token(&context, options.token);
       context.set_deadline(std::chrono::system_clock::now() + kLeaseCallTimeout);
       const grpc::Status status = stub->Lease(&context, request, &lease);
       if (!status.ok()) {
