@@ -95,11 +95,7 @@ std::string token_hint(const grpc::Status& status, const CallOrigin& origin) {
 std::string load_client_token(const std::string& token_file) {
   common::LoadedToken loaded;
   try {
-    if (!token_file.empty()) {
-      loaded = common::load_token_file(token_file);
-    } else if (const char* from_environment = std::getenv("GRANRHEO_TOKEN")) {
-      loaded = common::token_from_environment("GRANRHEO_TOKEN", from_environment);
-    }
+    loaded = common::load_token(token_file, {"GRANRHEO_TOKEN"});
   } catch (const common::TokenError& error) {
     throw CommandError(kExitUsage,
                        (token_file.empty() ? "" : "--token-file: ") + std::string(error.what()));

@@ -3,6 +3,7 @@
 #include <sys/stat.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 
 #include "common/text.h"
@@ -84,6 +85,14 @@ LoadedToken load_token_file(const std::string& path) {
 
 LoadedToken token_from_environment(const std::string& variable, std::string_view value) {
   return checked(value, variable);
+}
+
+LoadedToken load_token(const std::string& path, std::initializer_list<const char*> variables) {
+  if (!path.empty()) return load_token_file(path);
+  for (const char* variable : variables) {
+    if (const char* value = std::getenv(variable)) return token_from_environment(variable, value);
+  }
+  return {};
 }
 
 }  // namespace granrheo::common

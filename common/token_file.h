@@ -5,6 +5,7 @@
 // names its source and never shows its content.
 #pragma once
 
+#include <initializer_list>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -44,5 +45,10 @@ LoadedToken load_token_file(const std::string& path);
 // checked as a file's; an empty value gives an empty token (no token given). Throws
 // TokenError naming the variable.
 LoadedToken token_from_environment(const std::string& variable, std::string_view value);
+
+// A program's token, never from its command line (which `ps` shows): from the file `path`
+// when it is not empty (load_token_file), else from the first of the environment `variables`
+// that is set, even to nothing (token_from_environment); an empty token when none is.
+LoadedToken load_token(const std::string& path, std::initializer_list<const char*> variables);
 
 }  // namespace granrheo::common

@@ -15,21 +15,6 @@
 #include "common/version.h"
 #include "worker/worker.h"
 
-namespace {
-
-// The token comes from a file or the environment, never from the command line that `ps` shows.
-granrheo::common::LoadedToken load_token(const std::string& token_file) {
-  if (!token_file.empty()) return granrheo::common::load_token_file(token_file);
-  for (const char* name : {"GRANRHEO_WORKER_TOKEN", "GRANRHEO_TOKEN"}) {
-    if (const char* value = std::getenv(name)) {
-      return granrheo::common::token_from_environment(name, value);
-    }
-  }
-  return {};
-}
-
-}  // namespace
-
 int main(int argc, char** argv) {
   CLI::App app{
       "granrheo-worker: leases granrheo jobs from a server, runs them and streams every "
@@ -80,7 +65,8 @@ int main(int argc, char** argv) {
 
   // A missing, unreadable or malformed token is bad usage (exit 2), like a bad flag.
   try {
-    granrheo::common::LoadedToken loaded = load_token(token_file);
+    granrheo::common::LoadedToken loaded =
+        granrheo::common::load_token(token_file, {"GRANRHEO_WORKER_TOKEN", "GRANRHEO_TOKEN"});
     for (const std::string& warning : loaded.warnings) spdlog::warn("{}", warning);
     options.token = std::move(loaded.token);
   } catch (const granrheo::common::TokenError& error) {

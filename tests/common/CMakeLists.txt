@@ -9,6 +9,6 @@ if(GIT_FOUND)
 endif()
 
 # What server, worker and CLI share (common/): ids, token loading, stop signals, channels.
-granrheo_add_test(common_test SOURCES random_id_test.cc stop_signals_test.cc LIBS granrheo_common LABELS common)
+granrheo_add_test(common_test SOURCES random_id_test.cc stop_signals_test.cc token_file_test.cc LIBS granrheo_common LABELS common)
 granrheo_add_test(common_connection_test SOURCES connection_test.cc
                   LIBS granrheo_common_grpc granrheo_proto LABELS common)
