@@ -1,6 +1,5 @@
 // granrheo-worker: leases jobs from a granrheo-server and runs them (SERVICE.md "Job life").
 // SIGTERM or SIGINT: running jobs checkpoint, hand their leases back, and the worker exits 0.
-#include <signal.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
@@ -9,27 +8,12 @@
 #include <cstdlib>
 #include <exception>
 #include <string>
-#include <thread>
 
+#include "common/stop_signals.h"
 #include "common/text.h"
 #include "common/token_file.h"
 #include "common/version.h"
 #include "worker/worker.h"
-
-namespace {
-
-// The token comes from a file or the environment, never from the command line that `ps` shows.
-granrheo::common::LoadedToken load_token(const std::string& token_file) {
-  if (!token_file.empty()) return granrheo::common::load_token_file(token_file);
-  for (const char* name : {"GRANRHEO_WORKER_TOKEN", "GRANRHEO_TOKEN"}) {
-    if (const char* value = std::getenv(name)) {
-      return granrheo::common::token_from_environment(name, value);
-    }
-  }
-  return {};
-}
-
-}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{
@@ -81,7 +65,8 @@ int main(int argc, char** argv) {
 
   // A missing, unreadable or malformed token is bad usage (exit 2), like a bad flag.
   try {
-    granrheo::common::LoadedToken loaded = load_token(token_file);
+    granrheo::common::LoadedToken loaded =
+        granrheo::common::load_token(token_file, {"GRANRHEO_WORKER_TOKEN", "GRANRHEO_TOKEN"});
     for (const std::string& warning : loaded.warnings) spdlog::warn("{}", warning);
     options.token = std::move(loaded.token);
   } catch (const granrheo::common::TokenError& error) {
@@ -96,18 +81,12 @@ int main(int argc, char** argv) {
   }
   try {
     // Signals go to one thread that turns them into stop(): the jobs' threads never see them.
-    sigset_t stop_signals;
-    sigemptyset(&stop_signals);
-    sigaddset(&stop_signals, SIGTERM);
-    sigaddset(&stop_signals, SIGINT);
-    pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+    const sigset_t stop_signals = granrheo::common::block_stop_signals();
     granrheo::worker::Worker worker(options);
-    std::thread([&worker, stop_signals] {
-      int signal_number = 0;
-      sigwait(&stop_signals, &signal_number);
+    granrheo::common::StopWatcher watcher(stop_signals, [&worker](int signal_number) {
       spdlog::info("signal {}: checkpointing running jobs and handing them back", signal_number);
       worker.stop();
-    }).detach();
+    });
     spdlog::info("granrheo-worker {} leasing from {}", granrheo::common::version(),
                  options.server_address);
     worker.run();
