@@ -70,16 +70,48 @@ int64_t last_contact(const google::protobuf::RepeatedPtrField<v1::WorkerInfo>& w
 
 // One row per sweep; `workers` are those holding its jobs now, `last_contact` the latest
 // contact (UTC) of any of them: both empty when no worker holds one of its jobs.
+// "3s ago", "2m05s ago" for a time in the past; "" for 0 (none).
+std::string time_ago(int64_t unix_ms) {
+  if (unix_ms == 0) return "";
+  const int64_t now = std::chrono::duration_cast<std::chrono::milliseconds>(
+                          std::chrono::system_clock::now().time_since_epoch())
+                          .count();
+  return ProgressBar::format_duration(std::max<int64_t>(0, now - unix_ms) / 1000.0) + " ago";
+}
+
+// "done/total".
+std::string fraction_text(int64_t done, int64_t total) {
+  return std::to_string(done) + "/" + std::to_string(total);
+}
+
+// At most `limit` characters of `text`, "..." marking a cut (the whole text is in CSV/JSON).
+std::string clipped(const std::string& text, size_t limit) {
+  return text.size() <= limit ? text : text.substr(0, limit - 3) + "...";
+}
+
 Table status_table(const std::vector<const v1::SweepStatus*>& sweeps, bool readable) {
+  if (readable) {
+    // For a terminal, within 100 columns: counts as done/total, times as how long ago.
+    Table table({"sweep_id", "name", "state", "jobs_done", "failed", "cycles", "eta", "workers",
+                 "last_contact"});
+    for (const v1::SweepStatus* sweep : sweeps) {
+      const bool eta_known = sweep->eta_seconds() >= 0 && !sweep->finished();
+      table.add_row({sweep->sweep_id(), clipped(sweep->name(), 20), state_name(*sweep),
+                     fraction_text(sweep->jobs_done(), sweep->jobs_total()),
+                     std::to_string(sweep->jobs_failed()),
+                     fraction_text(sweep->cycles_done(), sweep->cycles_total()),
+                     eta_known ? ProgressBar::format_duration(sweep->eta_seconds()) : "",
+                     std::to_string(sweep->workers_size()),
+                     time_ago(last_contact(sweep->workers()))});
+    }
+    return table;
+  }
   Table table({"sweep_id", "name", "priority", "state", "jobs", "queued", "leased", "done",
                "failed", "cancelled", "cycles_done", "cycles_total", "eta_seconds", "workers",
                "last_contact"});
   for (const v1::SweepStatus* sweep : sweeps) {
     std::string eta;
-    if (sweep->eta_seconds() >= 0 && !sweep->finished()) {
-      eta = readable ? ProgressBar::format_duration(sweep->eta_seconds())
-                     : format_exact(sweep->eta_seconds());
-    }
+    if (sweep->eta_seconds() >= 0 && !sweep->finished()) eta = format_exact(sweep->eta_seconds());
     table.add_row({sweep->sweep_id(), sweep->name(), std::to_string(sweep->priority()),
                    state_name(*sweep), std::to_string(sweep->jobs_total()),
                    std::to_string(sweep->jobs_queued()), std::to_string(sweep->jobs_leased()),
@@ -558,15 +590,31 @@ Table jobs_table(const v1::ListJobsResponse& response, bool readable) {
   std::vector<std::string> columns{"job_id"};
   if (omega_varies) columns.push_back("omega");
   if (phi_varies) columns.push_back("phi");
-  for (const char* column : {"mu", "gamma0", "sample", "seed", "state", "attempts", "worker",
-                             "cycles_done", "cycles_total", "last_update", "error"}) {
-    columns.push_back(column);
-  }
+  // For a terminal, within 100 columns: cycles as done/total, the update as how long ago, the
+  // error cut (CSV and JSON have every column in full).
+  const std::vector<const char*> readable_columns{
+      "mu", "gamma0", "sample", "state", "attempts", "worker", "cycles", "updated", "error"};
+  const std::vector<const char*> all_columns{"mu",           "gamma0",      "sample", "seed",
+                                             "state",        "attempts",    "worker", "cycles_done",
+                                             "cycles_total", "last_update", "error"};
+  for (const char* column : readable ? readable_columns : all_columns) columns.push_back(column);
   Table table(columns);
   for (const v1::JobInfo& job : response.jobs()) {
     std::vector<std::string> cells{job.job_id()};
     if (omega_varies) cells.push_back(format_number(job.omega(), readable));
     if (phi_varies) cells.push_back(format_number(job.phi(), readable));
+    if (readable) {
+      for (std::string& cell : std::vector<std::string>{
+               format_number(job.mu(), true), format_number(job.gamma0(), true),
+               std::to_string(job.sample()), job_state_text(job.state()),
+               std::to_string(job.attempts()), clipped(job.worker_id(), 16),
+               fraction_text(job.cycles_done(), job.cycles_total()),
+               time_ago(job.updated_unix_ms()), clipped(common::escape_text(job.error()), 24)}) {
+        cells.push_back(std::move(cell));
+      }
+      table.add_row(std::move(cells));
+      continue;
+    }
     for (std::string& cell : std::vector<std::string>{
              format_number(job.mu(), readable), format_number(job.gamma0(), readable),
              std::to_string(job.sample()), std::to_string(job.seed()), job_state_text(job.state()),

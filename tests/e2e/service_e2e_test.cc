@@ -501,6 +501,12 @@ TEST_F(ServiceEndToEnd, JobsListsEachJobWithItsStateWorkerAndProgress) {
   ASSERT_EQ(table.exit_code, 0) << table.err;
   EXPECT_NE(table.out.find("done"), std::string::npos) << table.out;
   EXPECT_EQ(table.out.find("omega"), std::string::npos) << "one omega: no column\n" << table.out;
+  // The text tables of `jobs` and `status` fit a 100-column terminal.
+  const CommandResult status = cli({"status", sweep});
+  for (const std::string* text : {&table.out, &status.out}) {
+    std::istringstream lines(*text);
+    for (std::string line; std::getline(lines, line);) EXPECT_LE(line.size(), 100u) << line;
+  }
 }
 
 // Every command that takes SWEEP takes its full id, a unique id prefix or its --name; a name two
