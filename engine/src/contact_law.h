@@ -1,7 +1,9 @@
-// The contact law of SPEC.md "Contact forces" as ONE evaluator, used by every path of the
-// force loop (dynamics.cc; its AVX2 loop is tested bit-identical to it), so that the pair law
-// lives in one place (the HOOMD-blue pattern). The O(N^2) reference the loop is tested against
-// (reference_forces.cc) transcribes the laws again on its own, so a slip here shows there.
+// The contact law of SPEC.md "Contact forces" as one scalar evaluator, used by the scalar force
+// loop (force_loop_scalar.cc) for both laws and by the AVX2 loop for the contacts it does not
+// take four at a time. The AVX2 loop evaluates the paper's law with its own vector copy,
+// contact_law_avx2.h, which tests/engine/vector_law_test.cc holds bit-identical to this one
+// field by field. The O(N^2) reference the loops are tested against (reference_forces.cc)
+// transcribes the laws again on its own, so a slip here shows there.
 //
 // REQUIRES of callers: the pair touches (r^2 < d_ij^2); r_ij = r_i - r_j is the minimum-image
 // separation; dv = v_i - v_j is the relative LAB velocity (peculiar difference plus

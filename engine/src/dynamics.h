@@ -44,6 +44,11 @@
 // At every rebuild particles are re-sorted in memory by cell (locality); contact histories
 // are carried across rebuilds keyed by particle ids (i < j), so results depend on memory
 // order only through round-off.
+//
+// Files: dynamics.cc (construction, step, rescale), neighbour_list.cc (rebuild test and
+// rebuild), force_loop_scalar.cc (compute_forces and the scalar loop, over contact_law.h),
+// force_loop_avx2.cc (the AVX2 loop, over contact_law_avx2.h), force_loop.h (the booking both
+// loops share), divergence.cc (check_divergence).
 #pragma once
 
 #include <cstdint>
@@ -79,7 +84,7 @@ struct ForceTotals {
   double max_overlap_ratio = 0.0;
 };
 
-struct LoopArrays;  // the arrays one force evaluation reads and writes (dynamics.cc)
+struct LoopArrays;  // the arrays one force evaluation reads and writes (force_loop.h)
 
 // Whether this CPU runs the AVX2 force loop (x86-64 builds; detected once at run time).
 // GRANRHEO_SCALAR_KERNEL=1 in the environment turns it off, for measuring what it gains.
@@ -174,7 +179,6 @@ class Dynamics {
   void set_owners();
   bool needs_rebuild(double gamma) const;
   void rebuild(double gamma);
-  void sort_by_cell(double gamma);
   void apply_permutation(const std::vector<int>& order);
   void add_newton_term(double gddot);
 

@@ -2,7 +2,8 @@
 // SPEC.md's minimum image: y to the nearest image, x shifted by k gamma L, then x to the
 // nearest image; histories in a map keyed by particle ids; both contact laws transcribed on
 // their own, not through contact_law.h). It is the source of truth the fast Verlet-list path
-// (dynamics.cc) is tested against, field by field (the OpenMM pattern).
+// (neighbour_list.cc, force_loop_scalar.cc, force_loop_avx2.cc) is tested against, field by
+// field (the OpenMM pattern).
 #pragma once
 
 #include <map>

@@ -1,7 +1,7 @@
-// The fast force path (Verlet list in sheared coordinates, dynamics.cc) against the O(N^2)
-// reference that follows SPEC.md literally (reference_forces.cc), field by field; neighbour
-// lists that stay valid under a changing Lees–Edwards offset; image independence; the
-// affinely sheared crystal's analytic stress; Newton's third law.
+// The fast force path (Verlet list in sheared coordinates, neighbour_list.cc, and the force
+// loops) against the O(N^2) reference that follows SPEC.md literally (reference_forces.cc),
+// field by field; neighbour lists that stay valid under a changing Lees–Edwards offset; image
+// independence; the affinely sheared crystal's analytic stress; Newton's third law.
 #include <gtest/gtest.h>
 
 #include <algorithm>

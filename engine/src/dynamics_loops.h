@@ -1,0 +1,36 @@
+// What the files of Dynamics (dynamics.cc, neighbour_list.cc) share: the attribute that
+// compiles a loop twice, for AVX2 and for the baseline, and the four-lane partial sums those
+// loops are written with, and wrapping a coordinate into the box.
+#pragma once
+
+#include <cmath>
+
+#if GRANRHEO_HAVE_AVX2_KERNEL
+// An AVX2 clone next to the baseline one, picked at load time (x86-64 only). Without
+// -ffast-math the compiler keeps every operation's order, so both clones compute the same
+// numbers.
+#define GRANRHEO_AVX2_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define GRANRHEO_AVX2_CLONES
+#endif
+
+namespace granrheo::engine::detail {
+
+// The cloned loops' sums are written as four partial sums (lane i % 4, added as
+// (l0 + l1) + (l2 + l3)) so that the compiler can vectorize them at all.
+inline constexpr int kLanes = 4;
+
+inline double lane_total(const double* partial) {
+  return (partial[0] + partial[1]) + (partial[2] + partial[3]);
+}
+
+// `value` wrapped into [0, length).
+inline double wrap(double value, double length) {
+  double wrapped = value - length * std::floor(value / length);
+  // floor() can leave exactly `length` for tiny negative values.
+  if (wrapped >= length) wrapped -= length;
+  if (wrapped < 0.0) wrapped = 0.0;
+  return wrapped;
+}
+
+}  // namespace granrheo::engine::detail

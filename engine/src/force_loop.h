@@ -1,0 +1,241 @@
+// What both force loops (force_loop_scalar.cc, force_loop_avx2.cc) share: the arrays one
+// evaluation reads and adds into, the booking of one evaluated contact into the particles'
+// sums and the totals, and the scalar evaluation of one list entry, so that the AVX2 loop adds
+// the scalar loop's operands in the scalar loop's order.
+#pragma once
+
+#include <algorithm>
+
+#include "contact_law.h"
+#include "dynamics.h"
+
+namespace granrheo::engine::detail {
+
+// The arrays one force evaluation reads and adds into.
+struct LoopArrays {
+  const double* __restrict s;
+  const double* __restrict y;
+  const double* __restrict vx;
+  const double* __restrict vy;
+  const double* __restrict w;
+  const double* __restrict diameter;
+  double* __restrict fx;
+  double* __restrict fy;
+  double* __restrict torque;
+  double* __restrict damp_nx;
+  double* __restrict damp_ny;
+  double* __restrict damp_tx;
+  double* __restrict damp_ty;
+  double* __restrict damp_tw;
+  const int* __restrict partner;
+  const double* __restrict shift_s;
+  const double* __restrict shift_y;
+  double* __restrict history;
+  const int* __restrict id;
+};
+
+// Inline: a call would hide from the AVX2 loop where the arrays come from, and it then
+// reloads them in its lane loop.
+inline LoopArrays Dynamics::loop_arrays() {
+  return {s.data(),
+          y.data(),
+          vx.data(),
+          vy.data(),
+          spin.data(),
+          diameter.data(),
+          fx.data(),
+          fy.data(),
+          torque.data(),
+          normal_damping_x.data(),
+          normal_damping_y.data(),
+          tangential_damping_x.data(),
+          tangential_damping_y.data(),
+          tangential_damping_torque.data(),
+          partner_.data(),
+          shift_s_.data(),
+          shift_y_.data(),
+          history_.data(),
+          id.data()};
+}
+
+// One evaluated contact as the force loops book it: every product the sums need, so that
+// the AVX2 loop can form them four at a time and both loops then only add.
+struct Booking {
+  double fx, fy;              // force on i
+  double normal_x, normal_y;  // normal dashpot force on i
+  double normal_affine;       // normal_x * dy
+  double torque_i, torque_j;
+  double f_ny, f_nx;         // tangential dissipative force f times n_y, n_x
+  double arm_i_f, arm_j_f;   // torque arms times f
+  double tangential_affine;  // f n_y dy
+  double virial;             // dx F_y + dy F_x
+  bool sliding;
+  double sliding_loss;  // Coulomb sliding with the half-step velocity, times dt
+  double sliding_spring_change;
+};
+
+template <bool kFrictional>
+inline Booking book(const ContactResult& contact, double dx, double dy, double dt) {
+  Booking b;
+  b.fx = contact.fx;
+  b.fy = contact.fy;
+  b.normal_x = contact.normal_damping * contact.nx;
+  b.normal_y = contact.normal_damping * contact.ny;
+  b.normal_affine = b.normal_x * dy;
+  if constexpr (kFrictional) {
+    // t_ij = (-n_y, n_x).
+    const double f = contact.tangential_dissipative;
+    b.torque_i = contact.torque_i;
+    b.torque_j = contact.torque_j;
+    b.f_ny = f * contact.ny;
+    b.f_nx = f * contact.nx;
+    b.arm_i_f = contact.arm_i * f;
+    b.arm_j_f = contact.arm_j * f;
+    b.tangential_affine = b.f_ny * dy;
+    b.sliding = contact.sliding;
+    b.sliding_loss = contact.sliding_loss_rate * dt;
+    b.sliding_spring_change = contact.sliding_spring_change;
+  }
+  b.virial = dx * contact.fy + dy * contact.fx;
+  return b;
+}
+
+// The totals a force evaluation adds up over its contacts, each as four partial sums by list
+// entry (entry e into lane e % 4, the lanes added as (l0 + l1) + (l2 + l3)): the AVX2 loop
+// keeps them as four-wide vector sums, the scalar loop as arrays, and both add the same
+// operands in the same order.
+struct EntryTotals {
+  double normal_affine[4] = {};
+  double tangential_affine[4] = {};
+  double sliding_half_step_loss[4] = {};
+  double sliding_spring_change[4] = {};
+  double frozen_loss[4] = {};
+  double virial_xy[4] = {};
+  int64_t sliding_contacts = 0;  // diagnostics only
+
+  static double total(const double* lanes) { return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]); }
+  void into(ForceTotals& totals) const {
+    totals.normal_affine = total(normal_affine);
+    totals.tangential_affine = total(tangential_affine);
+    totals.sliding_half_step_loss = total(sliding_half_step_loss);
+    totals.sliding_spring_change = total(sliding_spring_change);
+    totals.frozen_loss = total(frozen_loss);
+    totals.virial_xy = total(virial_xy);
+    totals.sliding_contacts = sliding_contacts;
+  }
+};
+
+// What the contacts of one particle i add up, and how one booked contact is added: the
+// scalar loop's way. The AVX2 loop adds the same operands into the same sums in the same
+// order (a lane's "x - y" is this "x -= y"; the contacts it skips here it adds as zeros, a
+// no-op on sums that start at +0), so the two give bit-identical results.
+template <bool kFrictional, bool kDiagnostics>
+struct RowSums {
+  double fx = 0.0, fy = 0.0, torque = 0.0;
+  double dnx = 0.0, dny = 0.0;
+  double dtx = 0.0, dty = 0.0, dtw = 0.0;
+
+  // The contact's forces on i (into the row sums) and on j.
+  void add_particles(const Booking& b, int j, const LoopArrays& a) {
+    fx += b.fx;
+    fy += b.fy;
+    a.fx[j] -= b.fx;
+    a.fy[j] -= b.fy;
+    dnx += b.normal_x;
+    dny += b.normal_y;
+    a.damp_nx[j] -= b.normal_x;
+    a.damp_ny[j] -= b.normal_y;
+    if constexpr (kFrictional) {
+      torque += b.torque_i;
+      a.torque[j] += b.torque_j;
+      dtx -= b.f_ny;
+      dty += b.f_nx;
+      dtw -= b.arm_i_f;
+      a.damp_tx[j] += b.f_ny;
+      a.damp_ty[j] -= b.f_nx;
+      a.damp_tw[j] -= b.arm_j_f;
+    }
+  }
+
+  // The contact's share of the totals, in lane e % 4.
+  static void add_totals(const Booking& b, EntryTotals& totals, int lane) {
+    totals.normal_affine[lane] += b.normal_affine;
+    if constexpr (kFrictional) {
+      totals.tangential_affine[lane] -= b.tangential_affine;
+      if (b.sliding) {
+        totals.sliding_half_step_loss[lane] += b.sliding_loss;
+        totals.sliding_spring_change[lane] += b.sliding_spring_change;
+        if constexpr (kDiagnostics) totals.sliding_contacts += 1;
+      }
+    }
+    totals.virial_xy[lane] += b.virial;
+  }
+
+  void add(const ContactResult& contact, double dx, double dy, int j, const LoopArrays& a,
+           double dt, EntryTotals& entry_totals, int lane, ForceTotals& totals) {
+    const Booking b = book<kFrictional>(contact, dx, dy, dt);
+    add_particles(b, j, a);
+    add_totals(b, entry_totals, lane);
+    if constexpr (kDiagnostics) {
+      totals.virial_trace += dx * contact.fx + dy * contact.fy;
+      totals.spring_energy += contact.spring_energy;
+      totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, contact.overlap_ratio);
+      totals.contacts += 1;
+    }
+  }
+
+  // A listed pair that does not touch: an opening contact forgets u_t and its frozen spring
+  // energy is lost (SPEC.md).
+  static void open(double& ut, const ContactCoefficients& c, EntryTotals& totals, int lane) {
+    if constexpr (kFrictional) {
+      if (ut != 0.0) {
+        totals.frozen_loss[lane] += 0.5 * c.kt * ut * ut;
+        ut = 0.0;
+      }
+    }
+  }
+
+  void flush(int i, const LoopArrays& a) const {
+    a.fx[i] += fx;
+    a.fy[i] += fy;
+    a.damp_nx[i] += dnx;
+    a.damp_ny[i] += dny;
+    if constexpr (kFrictional) {
+      a.torque[i] += torque;
+      a.damp_tx[i] += dtx;
+      a.damp_ty[i] += dty;
+      a.damp_tw[i] += dtw;
+    }
+  }
+};
+
+// Entry e of row i, evaluated by the scalar contact law (both loops use it; the AVX2 loop for
+// groups with coincident centres and for the entries past its last full group).
+template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
+inline void scalar_entry(int i, int e, const LoopArrays& a, const ContactCoefficients& c,
+                         double gamma, double gdot, double dt,
+                         RowSums<kFrictional, kDiagnostics>& sums, EntryTotals& entry_totals,
+                         ForceTotals& totals) {
+  const int j = a.partner[e];
+  const int lane = e % 4;
+  const double dy = a.y[i] - a.y[j] - a.shift_y[e];
+  const double dx = a.s[i] - a.s[j] - a.shift_s[e] + gamma * dy;
+  const double r2 = dx * dx + dy * dy;
+  const double dij = 0.5 * (a.diameter[i] + a.diameter[j]);
+  if (r2 >= dij * dij) {
+    RowSums<kFrictional, kDiagnostics>::open(a.history[e], c, entry_totals, lane);
+    return;
+  }
+  const double dvx = a.vx[i] - a.vx[j] + gdot * dy;
+  const double dvy = a.vy[i] - a.vy[j];
+  // The fixed normal for coincident centres, antisymmetric in the pair's ids.
+  const double orientation = r2 > 0.0 || a.id[i] < a.id[j] ? 1.0 : -1.0;
+  double unused_history = 0.0;
+  double& ut = kFrictional ? a.history[e] : unused_history;
+  const ContactResult contact = evaluate_contact<kFrictional, kLaw>(
+      c, dx, dy, r2, dij, dvx, dvy, a.diameter[i], a.diameter[j], kFrictional ? a.w[i] : 0.0,
+      kFrictional ? a.w[j] : 0.0, orientation, dt, ut);
+  sums.add(contact, dx, dy, j, a, dt, entry_totals, lane, totals);
+}
+
+}  // namespace granrheo::engine::detail

@@ -1,0 +1,213 @@
+// Dynamics' half Verlet list (dynamics.h "Neighbours"): the rebuild test, the rebuild from a
+// cell list in (s, y) with the re-sort of the particles by cell, the contact histories carried
+// across rebuilds by particle ids, and access to one pair's history.
+#include <algorithm>
+#include <cmath>
+
+#include "dynamics.h"
+#include "dynamics_loops.h"
+
+namespace granrheo::engine::detail {
+namespace {
+
+uint64_t pair_key(int id_a, int id_b) {
+  const auto low = static_cast<uint64_t>(std::min(id_a, id_b));
+  const auto high = static_cast<uint64_t>(std::max(id_a, id_b));
+  return (low << 32) | high;
+}
+
+// The largest squared real-space displacement since the list was built. A maximum does not
+// depend on the order it is taken in, so the AVX2 clone gives exactly the baseline's value.
+GRANRHEO_AVX2_CLONES double largest_displacement2(int n, double gamma, const double* __restrict s,
+                                                  const double* __restrict y,
+                                                  const double* __restrict s0,
+                                                  const double* __restrict y0) {
+  double largest[kLanes] = {};
+  auto one = [&](int i, int lane) {
+    const double dy = y[i] - y0[i];
+    const double dx = s[i] - s0[i] + gamma * dy;
+    const double d2 = dx * dx + dy * dy;
+    largest[lane] = largest[lane] < d2 ? d2 : largest[lane];
+  };
+  int i = 0;
+  for (; i + kLanes <= n; i += kLanes) {
+    for (int lane = 0; lane < kLanes; ++lane) one(i + lane, lane);
+  }
+  for (int lane = 0; i < n; ++i, ++lane) one(i, lane);
+  return std::max(std::max(largest[0], largest[1]), std::max(largest[2], largest[3]));
+}
+
+}  // namespace
+
+bool Dynamics::needs_rebuild(double gamma) const {
+  if (force_rebuild_) return true;
+  const double largest = std::sqrt(largest_displacement2(size(), gamma, s.data(), y.data(),
+                                                         s_at_build_.data(), y_at_build_.data()));
+  return 2.0 * largest + std::fabs(gamma - gamma_at_build_) * (max_diameter + 2.0 * largest) >=
+         skin;
+}
+
+void Dynamics::apply_permutation(const std::vector<int>& order) {
+  const int n = size();
+  auto permute = [&](std::vector<double>& values) {
+    scratch_double_.resize(n);
+    for (int k = 0; k < n; ++k) scratch_double_[k] = values[order[k]];
+    values.swap(scratch_double_);
+  };
+  for (std::vector<double>* values :
+       {&s, &y, &vx, &vy, &spin, &ax, &ay, &spin_acceleration, &diameter, &inverse_mass,
+        &inverse_inertia, &mass, &inertia, &fx, &fy, &torque, &loop_s0, &loop_y0, &loop_area}) {
+    permute(*values);
+  }
+  scratch_int_.resize(n);
+  for (int k = 0; k < n; ++k) scratch_int_[k] = id[order[k]];
+  id.swap(scratch_int_);
+  for (int k = 0; k < n; ++k) slot_of_id_[id[k]] = k;
+}
+
+void Dynamics::rebuild(double gamma) {
+  const int n = size();
+  const double length = box_length;
+  // Histories by particle ids, so they survive re-sorting and the new list layout.
+  carried_.clear();
+  if (coefficients.frictional()) {
+    for (int i = 0; i < n && !list_start_.empty(); ++i) {
+      for (int e = list_start_[i]; e < list_start_[i + 1]; ++e) {
+        if (history_[e] != 0.0)
+          carried_.emplace_back(pair_key(id[i], id[partner_[e]]), history_[e]);
+      }
+    }
+    std::sort(carried_.begin(), carried_.end());
+  }
+
+  // Cells in (s, y): wide enough in s for the tilt of the real-space cutoff circle.
+  const double cutoff = max_diameter + skin;
+  const int cells_s = std::max(1, static_cast<int>(length / (cutoff * (1.0 + std::fabs(gamma)))));
+  const int cells_y = std::max(1, static_cast<int>(length / cutoff));
+  const int cell_count = cells_s * cells_y;
+  auto cell_of = [&](double s_value, double y_value) {
+    const int cs =
+        std::min(cells_s - 1, static_cast<int>(wrap(s_value, length) / length * cells_s));
+    const int cy =
+        std::min(cells_y - 1, static_cast<int>(wrap(y_value, length) / length * cells_y));
+    return cy * cells_s + cs;
+  };
+
+  // Counting sort of the particles by cell (stable: ties keep their memory order).
+  cell_of_slot_.resize(n);
+  cell_start_.assign(cell_count + 1, 0);
+  for (int i = 0; i < n; ++i) {
+    cell_of_slot_[i] = cell_of(s[i], y[i]);
+    cell_start_[cell_of_slot_[i] + 1] += 1;
+  }
+  for (int c = 0; c < cell_count; ++c) cell_start_[c + 1] += cell_start_[c];
+  order_.resize(n);
+  {
+    scratch_int_.assign(cell_start_.begin(), cell_start_.end() - 1);
+    for (int i = 0; i < n; ++i) order_[scratch_int_[cell_of_slot_[i]]++] = i;
+  }
+  apply_permutation(order_);
+
+  // The list: for each i, partners j > i in the (deduplicated) 3 x 3 stencil of cells.
+  list_start_.assign(n + 1, 0);
+  partner_.clear();
+  shift_s_.clear();
+  shift_y_.clear();
+  int stencil[9];
+  for (int i = 0; i < n; ++i) {
+    const int cell = cell_of(s[i], y[i]);
+    const int cs = cell % cells_s;
+    const int cy = cell / cells_s;
+    int stencil_size = 0;
+    for (int oy = -1; oy <= 1; ++oy) {
+      for (int os = -1; os <= 1; ++os) {
+        const int neighbour =
+            ((cy + oy + cells_y) % cells_y) * cells_s + (cs + os + cells_s) % cells_s;
+        if (std::find(stencil, stencil + stencil_size, neighbour) == stencil + stencil_size) {
+          stencil[stencil_size++] = neighbour;
+        }
+      }
+    }
+    candidates_.clear();
+    const double si = wrap(s[i], length);
+    const double yi = wrap(y[i], length);
+    for (int k = 0; k < stencil_size; ++k) {
+      for (int j = cell_start_[stencil[k]]; j < cell_start_[stencil[k] + 1]; ++j) {
+        if (j <= i) continue;
+        double dy = yi - wrap(y[j], length);
+        dy -= length * std::round(dy / length);
+        double ds = si - wrap(s[j], length);
+        ds -= length * std::round(ds / length);
+        const double dx = ds + gamma * dy;
+        const double reach = 0.5 * (diameter[i] + diameter[j]) + skin;
+        if (dx * dx + dy * dy >= reach * reach) continue;
+        const double shift_s = length * std::round((s[i] - s[j] - ds) / length);
+        const double shift_y = length * std::round((y[i] - y[j] - dy) / length);
+        candidates_.push_back({j, {shift_s, shift_y}});
+      }
+    }
+    std::sort(candidates_.begin(), candidates_.end(),
+              [](const auto& a, const auto& b) { return a.first < b.first; });
+    for (const auto& candidate : candidates_) {
+      partner_.push_back(candidate.first);
+      shift_s_.push_back(candidate.second.first);
+      shift_y_.push_back(candidate.second.second);
+    }
+    list_start_[i + 1] = static_cast<int>(partner_.size());
+  }
+
+  history_.assign(partner_.size(), 0.0);
+  if (!carried_.empty()) {
+    for (int i = 0; i < n; ++i) {
+      for (int e = list_start_[i]; e < list_start_[i + 1]; ++e) {
+        const uint64_t key = pair_key(id[i], id[partner_[e]]);
+        auto found =
+            std::lower_bound(carried_.begin(), carried_.end(), std::make_pair(key, -HUGE_VAL));
+        if (found != carried_.end() && found->first == key) history_[e] = found->second;
+      }
+    }
+  }
+  set_owners();
+  s_at_build_ = s;
+  y_at_build_ = y;
+  gamma_at_build_ = gamma;
+  force_rebuild_ = false;
+  builds_ += 1;
+}
+
+double Dynamics::tangential_displacement(int id_a, int id_b) const {
+  const int a = slot(id_a);
+  const int b = slot(id_b);
+  const int i = std::min(a, b);
+  const int j = std::max(a, b);
+  if (list_start_.empty()) return 0.0;
+  for (int e = list_start_[i]; e < list_start_[i + 1]; ++e) {
+    if (partner_[e] == j) return history_[e];
+  }
+  return 0.0;
+}
+
+bool Dynamics::set_tangential_displacement(int id_a, int id_b, double value) {
+  const int a = slot(id_a);
+  const int b = slot(id_b);
+  const int i = std::min(a, b);
+  const int j = std::max(a, b);
+  if (list_start_.empty()) return false;
+  for (int e = list_start_[i]; e < list_start_[i + 1]; ++e) {
+    if (partner_[e] == j) {
+      history_[e] = value;
+      return true;
+    }
+  }
+  return false;
+}
+
+void Dynamics::set_owners() {
+  owner_.resize(partner_.size());
+  const int n = size();
+  for (int i = 0; i < n; ++i) {
+    for (int e = list_start_[i]; e < list_start_[i + 1]; ++e) owner_[e] = i;
+  }
+}
+
+}  // namespace granrheo::engine::detail
