@@ -71,9 +71,9 @@ Dynamics::Dynamics(const Packing& packing, const ContactCoefficients& contact_co
   fx.assign(n, 0.0);
   fy.assign(n, 0.0);
   torque.assign(n, 0.0);
-  loop_s0 = s;
-  loop_y0 = y;
-  loop_area.assign(n, 0.0);
+  loop_s0_ = s;
+  loop_y0_ = y;
+  loop_area_.assign(n, 0.0);
 }
 
 void Dynamics::add_newton_term(double gddot) {
@@ -188,8 +188,8 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
                                   bool diagnostics, double gddot_end) {
   const int n = size();
   const double half = 0.5 * dt;
-  drift(n, dt, gamma_mid, track_loop_area, s.data(), y.data(), vx.data(), vy.data(), ax.data(),
-        ay.data(), loop_s0.data(), loop_area.data());
+  drift(n, dt, gamma_mid, track_loop_area_, s.data(), y.data(), vx.data(), vy.data(), ax.data(),
+        ay.data(), loop_s0_.data(), loop_area_.data());
   const bool frictional = coefficients.frictional();
   if (frictional) {
     for (int i = 0; i < n; ++i) spin[i] += half * spin_acceleration[i];
@@ -218,6 +218,12 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
   kinetic_energy_ = kinetic;
   kinetic_sum_ = translational;
   return totals_;
+}
+
+void Dynamics::start_loop_areas() {
+  loop_s0_ = s;
+  loop_y0_ = y;
+  std::fill(loop_area_.begin(), loop_area_.end(), 0.0);
 }
 
 double Dynamics::kinetic_temperature() const { return kinetic_sum_ / size(); }

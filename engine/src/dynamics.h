@@ -51,6 +51,7 @@
 // loops share), divergence.cc (check_divergence).
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -137,6 +138,23 @@ class Dynamics {
   // Sets u_t of a listed pair; returns false if the pair is not on the list.
   bool set_tangential_displacement(int id_a, int id_b, double value);
 
+  // Loop areas (SPEC.md "Observables"): while tracking is on, step() adds to each particle's
+  // trapezoid sum of x~ dy~ relative to its position at the last start_loop_areas() (its
+  // position at construction before the first).
+  void set_loop_area_tracking(bool on) { track_loop_area_ = on; }
+  // The current positions become the loops' origins and the sums start again at 0.
+  void start_loop_areas();
+  // Displacement of the particle in `slot` since its loop's origin (unwrapped, sheared
+  // coordinates; the lab displacement at gamma = 0).
+  double loop_displacement_x(int slot) const { return s[slot] - loop_s0_[slot]; }
+  double loop_displacement_y(int slot) const { return y[slot] - loop_y0_[slot]; }
+  // |A| of its loop closed by the straight segment back to the origin.
+  double closed_loop_area(int slot) const {
+    const double x_end = loop_displacement_x(slot);
+    const double y_end = loop_displacement_y(slot);
+    return std::fabs(loop_area_[slot] - 0.5 * x_end * y_end);
+  }
+
   template <class Archive>
   void visit(Archive& archive);
 
@@ -160,10 +178,6 @@ class Dynamics {
   // Per-particle sums of the dissipative forces of the last evaluation, by channel.
   std::vector<double> normal_damping_x, normal_damping_y;
   std::vector<double> tangential_damping_x, tangential_damping_y, tangential_damping_torque;
-  // Loop areas (SPEC.md "Observables"), accumulated by step() when track_loop_area is set:
-  // the trapezoid sum of x~ dy~ relative to (loop_s0, loop_y0).
-  bool track_loop_area = false;
-  std::vector<double> loop_s0, loop_y0, loop_area;
 
  private:
   template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
@@ -182,6 +196,8 @@ class Dynamics {
   void apply_permutation(const std::vector<int>& order);
   void add_newton_term(double gddot);
 
+  bool track_loop_area_ = false;
+  std::vector<double> loop_s0_, loop_y0_, loop_area_;  // loop origins and trapezoid sums
   // Half Verlet list in CSR form.
   std::vector<int> list_start_;
   std::vector<int> partner_;
@@ -232,10 +248,10 @@ void Dynamics::visit(Archive& archive) {
   archive(fx);
   archive(fy);
   archive(torque);
-  archive(track_loop_area);
-  archive(loop_s0);
-  archive(loop_y0);
-  archive(loop_area);
+  archive(track_loop_area_);
+  archive(loop_s0_);
+  archive(loop_y0_);
+  archive(loop_area_);
   archive(list_start_);
   archive(partner_);
   archive(shift_s_);

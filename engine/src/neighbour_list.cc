@@ -56,7 +56,7 @@ void Dynamics::apply_permutation(const std::vector<int>& order) {
   };
   for (std::vector<double>* values :
        {&s, &y, &vx, &vy, &spin, &ax, &ay, &spin_acceleration, &diameter, &inverse_mass,
-        &inverse_inertia, &mass, &inertia, &fx, &fy, &torque, &loop_s0, &loop_y0, &loop_area}) {
+        &inverse_inertia, &mass, &inertia, &fx, &fy, &torque, &loop_s0_, &loop_y0_, &loop_area_}) {
     permute(*values);
   }
   scratch_int_.resize(n);

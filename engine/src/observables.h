@@ -25,9 +25,9 @@ struct CycleDisplacements {
 // REQUIRES: values not empty.
 double median(std::vector<double> values);
 
-// At a cycle's end, from the unwrapped coordinates relative to each particle's cycle start
-// (Dynamics::loop_s0, loop_y0) and the trapezoid sums (Dynamics::loop_area): each loop closed
-// by the straight segment back to its start. At t = nT gamma = 0, so the sheared coordinates
+// At a cycle's end, from each particle's displacement since its cycle start and its closed
+// loop area (Dynamics::loop_displacement_x, _y, closed_loop_area; the cycle start is
+// Dynamics::start_loop_areas()). At t = nT gamma = 0, so the sheared coordinates
 // are the lab ones and dr is the lab displacement.
 CycleDisplacements cycle_displacements(const Dynamics& dynamics);
 

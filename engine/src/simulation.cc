@@ -265,7 +265,7 @@ void Simulation::State::start(const Packing& packing,
       detail::Dynamics(packing, detail::ContactCoefficients::from(params), detail::kShearSkin);
   detail::check_box_size(packing.box_length, dynamics.max_diameter, params.gamma0,
                          params.n_particles);
-  dynamics.track_loop_area = true;
+  dynamics.set_loop_area_tracking(true);
   dynamics.initialize(0.0, gdot_at(0.0), dt, gddot_at(0.0));
   result.dt_effective = dt;
   // G'_0 of the packing the shear starts from, before any shear (a packing slightly off balance
@@ -281,9 +281,7 @@ void Simulation::State::start(const Packing& packing,
 }
 
 void Simulation::State::begin_cycle() {
-  dynamics.loop_s0 = dynamics.s;
-  dynamics.loop_y0 = dynamics.y;
-  std::fill(dynamics.loop_area.begin(), dynamics.loop_area.end(), 0.0);
+  dynamics.start_loop_areas();
   for (detail::CompensatedSum* sum : {&sigma_sin, &sigma_cos, &work, &loss_normal, &loss_tangential,
                                       &loss_sliding, &loss_frozen, &pressure}) {
     sum->reset();
@@ -439,9 +437,9 @@ CycleDisplacements cycle_displacements(const Dynamics& dynamics) {
   double dr_sum = 0.0;
   std::vector<double> dx(n), dy(n);
   for (int k = 0; k < n; ++k) {
-    const double x_end = dynamics.s[k] - dynamics.loop_s0[k];
-    const double y_end = dynamics.y[k] - dynamics.loop_y0[k];
-    loop_sum += std::fabs(dynamics.loop_area[k] - 0.5 * x_end * y_end);
+    const double x_end = dynamics.loop_displacement_x(k);
+    const double y_end = dynamics.loop_displacement_y(k);
+    loop_sum += dynamics.closed_loop_area(k);
     dr_sum += std::sqrt(x_end * x_end + y_end * y_end);
     dx[k] = x_end;
     dy[k] = y_end;

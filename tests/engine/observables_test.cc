@@ -39,7 +39,7 @@ Packing free_disks(const std::vector<std::array<double, 4>>& disks) {
 // dt times the velocity set before each step), with the loop-area trapezoid sums running.
 void follow(detail::Dynamics& dynamics,
             const std::vector<std::vector<std::array<double, 2>>>& paths, double dt) {
-  dynamics.track_loop_area = true;
+  dynamics.set_loop_area_tracking(true);
   dynamics.initialize(0.0, 0.0, dt);
   for (size_t k = 0; k + 1 < paths[0].size(); ++k) {
     for (size_t id = 0; id < paths.size(); ++id) {
