@@ -44,7 +44,7 @@ void check_packing(const Packing& packing) {
 
 Dynamics::Dynamics(const Packing& packing, const ContactCoefficients& contact_coefficients,
                    double neighbour_skin)
-    : coefficients(contact_coefficients), box_length(packing.box_length), skin(neighbour_skin) {
+    : coefficients_(contact_coefficients), box_length_(packing.box_length), skin(neighbour_skin) {
   check_packing(packing);
   const int n = packing.size();
   id.resize(n);
@@ -63,7 +63,7 @@ Dynamics::Dynamics(const Packing& packing, const ContactCoefficients& contact_co
     inertia.push_back(inertia_i);
     inverse_mass.push_back(1.0 / m);
     inverse_inertia.push_back(1.0 / inertia_i);
-    max_diameter = std::max(max_diameter, d);
+    max_diameter_ = std::max(max_diameter_, d);
   }
   ax.assign(n, 0.0);
   ay.assign(n, 0.0);
@@ -78,7 +78,7 @@ Dynamics::Dynamics(const Packing& packing, const ContactCoefficients& contact_co
 
 void Dynamics::add_newton_term(double gddot) {
   const int n = size();
-  for (int i = 0; i < n; ++i) ax[i] -= gddot * wrap(y[i], box_length);
+  for (int i = 0; i < n; ++i) ax[i] -= gddot * wrap(y[i], box_length_);
 }
 
 void Dynamics::initialize(double gamma, double gdot, double dt, double gddot) {
@@ -92,7 +92,7 @@ void Dynamics::initialize(double gamma, double gdot, double dt, double gddot) {
     const double v2 = mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
     translational += v2;
     kinetic += 0.5 * v2;
-    if (coefficients.frictional()) {
+    if (coefficients_.frictional()) {
       spin_acceleration[i] = torque[i] * inverse_inertia[i];
       kinetic += 0.5 * inertia[i] * spin[i] * spin[i];
     }
@@ -190,14 +190,14 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
   const double half = 0.5 * dt;
   drift(n, dt, gamma_mid, track_loop_area_, s.data(), y.data(), vx.data(), vy.data(), ax.data(),
         ay.data(), loop_s0_.data(), loop_area_.data());
-  const bool frictional = coefficients.frictional();
+  const bool frictional = coefficients_.frictional();
   if (frictional) {
     for (int i = 0; i < n; ++i) spin[i] += half * spin_acceleration[i];
   }
   compute_forces(gamma_end, gdot_end, dt, diagnostics);
   double translational = 0.0;
   double normal_power = 0.0;
-  kick_translation(n, half, gdot_end, gddot_end, box_length, y.data(), fx.data(), fy.data(),
+  kick_translation(n, half, gdot_end, gddot_end, box_length_, y.data(), fx.data(), fy.data(),
                    inverse_mass.data(), mass.data(), normal_damping_x.data(),
                    normal_damping_y.data(), ax.data(), ay.data(), vx.data(), vy.data(),
                    &translational, &normal_power);
@@ -220,6 +220,28 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
   return totals_;
 }
 
+void Dynamics::set_velocity(int slot, double velocity_x, double velocity_y, double spin_value) {
+  vx[slot] = velocity_x;
+  vy[slot] = velocity_y;
+  spin[slot] = spin_value;
+}
+
+void Dynamics::stop_all() {
+  std::fill(vx.begin(), vx.end(), 0.0);
+  std::fill(vy.begin(), vy.end(), 0.0);
+  std::fill(spin.begin(), spin.end(), 0.0);
+}
+
+void Dynamics::set_position(int slot, double position_s, double position_y) {
+  s[slot] = position_s;
+  y[slot] = position_y;
+}
+
+void Dynamics::set_acceleration(int slot, double acceleration_x, double acceleration_y) {
+  ax[slot] = acceleration_x;
+  ay[slot] = acceleration_y;
+}
+
 void Dynamics::start_loop_areas() {
   loop_s0_ = s;
   loop_y0_ = y;
@@ -231,14 +253,14 @@ double Dynamics::kinetic_temperature() const { return kinetic_sum_ / size(); }
 void Dynamics::rescale(double factor) {
   for (double& value : s) value *= factor;
   for (double& value : y) value *= factor;
-  box_length *= factor;
+  box_length_ *= factor;
   force_rebuild_ = true;
 }
 
 Packing Dynamics::packing(double gamma) const {
   const int n = size();
   Packing out;
-  out.box_length = box_length;
+  out.box_length = box_length_;
   out.x.resize(n);
   out.y.resize(n);
   out.vx.resize(n);
@@ -247,8 +269,8 @@ Packing Dynamics::packing(double gamma) const {
   out.diameter.resize(n);
   for (int k = 0; k < n; ++k) {
     const int particle = id[k];
-    const double y_wrapped = wrap(y[k], box_length);
-    out.x[particle] = wrap(s[k] + gamma * y_wrapped, box_length);
+    const double y_wrapped = wrap(y[k], box_length_);
+    out.x[particle] = wrap(s[k] + gamma * y_wrapped, box_length_);
     out.y[particle] = y_wrapped;
     out.vx[particle] = vx[k];
     out.vy[particle] = vy[k];

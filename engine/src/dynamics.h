@@ -124,15 +124,40 @@ class Dynamics {
   const ForceTotals& totals() const { return totals_; }
   int64_t neighbour_builds() const { return builds_; }
 
+  // ---- What its users may read. Particles are in memory order (a slot), which every
+  // rebuild changes; slot() and particle_id() map between slots and the packing's ids. ----
   // The state as a packing in id order: lab positions wrapped into [0, L) at offset gamma.
   Packing packing(double gamma) const;
-  // Memory slot of particle `id`.
+  // Memory slot of particle `id`, and the particle in `slot`.
   int slot(int id) const { return slot_of_id_[id]; }
+  int particle_id(int slot) const { return id[slot]; }
   int size() const { return static_cast<int>(id.size()); }
+  double box_length() const { return box_length_; }
+  double max_diameter() const { return max_diameter_; }
+  const ContactCoefficients& coefficients() const { return coefficients_; }
+  // Unwrapped sheared coordinates (s = x - gamma y, y), velocities (peculiar), spin,
+  // accelerations (SLLOD term included), diameter and mass of the particle in `slot`.
+  double position_s(int slot) const { return s[slot]; }
+  double position_y(int slot) const { return y[slot]; }
+  double velocity_x(int slot) const { return vx[slot]; }
+  double velocity_y(int slot) const { return vy[slot]; }
+  double spin_of(int slot) const { return spin[slot]; }
+  double acceleration_x(int slot) const { return ax[slot]; }
+  double acceleration_y(int slot) const { return ay[slot]; }
+  double diameter_of(int slot) const { return diameter[slot]; }
+  double mass_of(int slot) const { return mass[slot]; }
   // Force and torque on the particle in `slot` from the last evaluation.
   double force_x(int slot) const { return fx[slot]; }
   double force_y(int slot) const { return fy[slot]; }
   double torque_on(int slot) const { return torque[slot]; }
+
+  // ---- What its users may change besides stepping: velocities and spins (a minimiser's
+  // mixing, a test's set-up), positions (tests only: the list is rebuilt only when the
+  // rebuild test sees the move), accelerations (tests only), u_t of listed pairs. ----
+  void set_velocity(int slot, double velocity_x, double velocity_y, double spin);
+  void stop_all();  // every velocity and spin 0
+  void set_position(int slot, double position_s, double position_y);
+  void set_acceleration(int slot, double acceleration_x, double acceleration_y);
   // u_t of the pair (id_a, id_b) if it is on the list, else 0.
   double tangential_displacement(int id_a, int id_b) const;
   // Sets u_t of a listed pair; returns false if the pair is not on the list.
@@ -164,21 +189,6 @@ class Dynamics {
   // not part of the state.
   bool use_vector_kernel = vector_kernel_available();
 
-  // ---- State (memory order; `id` maps a slot to the particle id). ----
-  ContactCoefficients coefficients;
-  double box_length = 0.0;
-  double skin = 0.2;
-  double max_diameter = 0.0;
-  std::vector<int> id;
-  std::vector<double> s, y;  // unwrapped sheared coordinates
-  std::vector<double> vx, vy, spin;
-  std::vector<double> ax, ay, spin_acceleration;  // at the current time (SLLOD term included)
-  std::vector<double> diameter, inverse_mass, inverse_inertia, mass, inertia;
-  std::vector<double> fx, fy, torque;
-  // Per-particle sums of the dissipative forces of the last evaluation, by channel.
-  std::vector<double> normal_damping_x, normal_damping_y;
-  std::vector<double> tangential_damping_x, tangential_damping_y, tangential_damping_torque;
-
  private:
   template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
   void force_loop(double gamma, double gdot, double dt);
@@ -196,6 +206,20 @@ class Dynamics {
   void apply_permutation(const std::vector<int>& order);
   void add_newton_term(double gddot);
 
+  // ---- State (memory order; `id` maps a slot to the particle id). ----
+  ContactCoefficients coefficients_;
+  double box_length_ = 0.0;
+  double skin = 0.2;
+  double max_diameter_ = 0.0;
+  std::vector<int> id;
+  std::vector<double> s, y;  // unwrapped sheared coordinates
+  std::vector<double> vx, vy, spin;
+  std::vector<double> ax, ay, spin_acceleration;  // at the current time (SLLOD term included)
+  std::vector<double> diameter, inverse_mass, inverse_inertia, mass, inertia;
+  std::vector<double> fx, fy, torque;
+  // Per-particle sums of the dissipative forces of the last evaluation, by channel.
+  std::vector<double> normal_damping_x, normal_damping_y;
+  std::vector<double> tangential_damping_x, tangential_damping_y, tangential_damping_torque;
   bool track_loop_area_ = false;
   std::vector<double> loop_s0_, loop_y0_, loop_area_;  // loop origins and trapezoid sums
   // Half Verlet list in CSR form.
@@ -222,15 +246,15 @@ class Dynamics {
 
 template <class Archive>
 void Dynamics::visit(Archive& archive) {
-  archive(coefficients.kn);
-  archive(coefficients.kt);
-  archive(coefficients.eta_n);
-  archive(coefficients.eta_t);
-  archive(coefficients.mu);
-  archive(coefficients.law);
-  archive(box_length);
+  archive(coefficients_.kn);
+  archive(coefficients_.kt);
+  archive(coefficients_.eta_n);
+  archive(coefficients_.eta_t);
+  archive(coefficients_.mu);
+  archive(coefficients_.law);
+  archive(box_length_);
   archive(skin);
-  archive(max_diameter);
+  archive(max_diameter_);
   archive(id);
   archive(s);
   archive(y);

@@ -59,7 +59,7 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
   constexpr bool kDiagnostics = false;
   using Sums = RowSums<kFrictional, kDiagnostics>;
   clear_sums();
-  const ContactCoefficients c = coefficients;
+  const ContactCoefficients c = coefficients_;
   const LoopArrays a = loop_arrays();
   const int entries = static_cast<int>(partner_.size());
   if (static_cast<int>(owner_.size()) != entries) set_owners();

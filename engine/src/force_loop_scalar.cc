@@ -8,8 +8,8 @@ namespace granrheo::engine::detail {
 const ForceTotals& Dynamics::compute_forces(double gamma, double gdot, double dt,
                                             bool diagnostics) {
   if (needs_rebuild(gamma)) rebuild(gamma);
-  const bool frictional = coefficients.frictional();
-  const bool paper = coefficients.law == ContactLaw::kPaper;
+  const bool frictional = coefficients_.frictional();
+  const bool paper = coefficients_.law == ContactLaw::kPaper;
   if (diagnostics) {
     if (!frictional) {
       force_loop<false, ContactLaw::kPaper, true>(gamma, gdot, dt);
@@ -45,7 +45,7 @@ void Dynamics::clear_sums() {
   for (std::vector<double>* values : {&fx, &fy, &normal_damping_x, &normal_damping_y}) {
     values->assign(n, 0.0);
   }
-  if (coefficients.frictional()) {
+  if (coefficients_.frictional()) {
     for (std::vector<double>* values :
          {&torque, &tangential_damping_x, &tangential_damping_y, &tangential_damping_torque}) {
       values->assign(n, 0.0);
@@ -59,7 +59,7 @@ void Dynamics::force_loop(double gamma, double gdot, double dt) {
   clear_sums();
   ForceTotals totals;
   EntryTotals entry_totals;
-  const ContactCoefficients c = coefficients;
+  const ContactCoefficients c = coefficients_;
   const LoopArrays a = loop_arrays();
   for (int i = 0; i < n; ++i) {
     RowSums<kFrictional, kDiagnostics> row;

@@ -237,9 +237,9 @@ Relaxed relax(const Params& params, const Packing& start, const LinearResponseOp
   auto residual = [&] {
     double worst = 0.0;
     for (int k = 0; k < n; ++k) {
-      worst = std::max(worst, std::hypot(dynamics.fx[k], dynamics.fy[k]));
+      worst = std::max(worst, std::hypot(dynamics.force_x(k), dynamics.force_y(k)));
       if (frictional)
-        worst = std::max(worst, std::fabs(dynamics.torque[k]) / (0.5 * dynamics.diameter[k]));
+        worst = std::max(worst, std::fabs(dynamics.torque_on(k)) / (0.5 * dynamics.diameter_of(k)));
     }
     return worst;
   };
@@ -248,9 +248,7 @@ Relaxed relax(const Params& params, const Packing& start, const LinearResponseOp
   // histories match the last forces only at rest: the descent ends with the velocities zeroed
   // and the forces evaluated again, and goes on if that state is still above the tolerance.
   auto stop_and_evaluate = [&] {
-    std::fill(dynamics.vx.begin(), dynamics.vx.end(), 0.0);
-    std::fill(dynamics.vy.begin(), dynamics.vy.end(), 0.0);
-    std::fill(dynamics.spin.begin(), dynamics.spin.end(), 0.0);
+    dynamics.stop_all();
     dynamics.compute_forces(0.0, 0.0, dt, /*diagnostics=*/false);
     return residual() <= tolerance;
   };
@@ -271,22 +269,25 @@ Relaxed relax(const Params& params, const Packing& start, const LinearResponseOp
     if (!fire) continue;
     double power = 0.0, v2 = 0.0, f2 = 0.0;
     for (int k = 0; k < n; ++k) {
-      power += dynamics.fx[k] * dynamics.vx[k] + dynamics.fy[k] * dynamics.vy[k];
-      v2 += dynamics.vx[k] * dynamics.vx[k] + dynamics.vy[k] * dynamics.vy[k];
-      f2 += dynamics.fx[k] * dynamics.fx[k] + dynamics.fy[k] * dynamics.fy[k];
+      power += dynamics.force_x(k) * dynamics.velocity_x(k) +
+               dynamics.force_y(k) * dynamics.velocity_y(k);
+      v2 += dynamics.velocity_x(k) * dynamics.velocity_x(k) +
+            dynamics.velocity_y(k) * dynamics.velocity_y(k);
+      f2 += dynamics.force_x(k) * dynamics.force_x(k) + dynamics.force_y(k) * dynamics.force_y(k);
       if (frictional) {
-        power += dynamics.torque[k] * dynamics.spin[k];
-        v2 += dynamics.spin[k] * dynamics.spin[k];
-        f2 += dynamics.torque[k] * dynamics.torque[k];
+        power += dynamics.torque_on(k) * dynamics.spin_of(k);
+        v2 += dynamics.spin_of(k) * dynamics.spin_of(k);
+        f2 += dynamics.torque_on(k) * dynamics.torque_on(k);
       }
     }
     if (power > 0.0) {
       const double mix = f2 > 0.0 ? alpha * std::sqrt(v2 / f2) : 0.0;
       for (int k = 0; k < n; ++k) {
-        dynamics.vx[k] = (1.0 - alpha) * dynamics.vx[k] + mix * dynamics.fx[k];
-        dynamics.vy[k] = (1.0 - alpha) * dynamics.vy[k] + mix * dynamics.fy[k];
-        if (frictional)
-          dynamics.spin[k] = (1.0 - alpha) * dynamics.spin[k] + mix * dynamics.torque[k];
+        const double spin = dynamics.spin_of(k);
+        dynamics.set_velocity(
+            k, (1.0 - alpha) * dynamics.velocity_x(k) + mix * dynamics.force_x(k),
+            (1.0 - alpha) * dynamics.velocity_y(k) + mix * dynamics.force_y(k),
+            frictional ? (1.0 - alpha) * spin + mix * dynamics.torque_on(k) : spin);
       }
       if (++positive_steps > 5) {
         dt = std::min(dt * 1.1, dt_max);
@@ -296,16 +297,15 @@ Relaxed relax(const Params& params, const Packing& start, const LinearResponseOp
       positive_steps = 0;
       dt *= 0.5;
       alpha = 0.1;
-      std::fill(dynamics.vx.begin(), dynamics.vx.end(), 0.0);
-      std::fill(dynamics.vy.begin(), dynamics.vy.end(), 0.0);
-      std::fill(dynamics.spin.begin(), dynamics.spin.end(), 0.0);
+      dynamics.stop_all();
     }
   }
   report->steps = steps;
   Relaxed out;
   for (int p = 0; p < n; ++p) {
     const int k = dynamics.slot(p);
-    out.moved.push_back(std::hypot(dynamics.s[k] - start.x[p], dynamics.y[k] - start.y[p]));
+    out.moved.push_back(
+        std::hypot(dynamics.position_s(k) - start.x[p], dynamics.position_y(k) - start.y[p]));
   }
   out.packing = dynamics.packing(0.0);
   out.contacts = find_contacts(out.packing);

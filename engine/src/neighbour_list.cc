@@ -43,7 +43,7 @@ bool Dynamics::needs_rebuild(double gamma) const {
   if (force_rebuild_) return true;
   const double largest = std::sqrt(largest_displacement2(size(), gamma, s.data(), y.data(),
                                                          s_at_build_.data(), y_at_build_.data()));
-  return 2.0 * largest + std::fabs(gamma - gamma_at_build_) * (max_diameter + 2.0 * largest) >=
+  return 2.0 * largest + std::fabs(gamma - gamma_at_build_) * (max_diameter_ + 2.0 * largest) >=
          skin;
 }
 
@@ -67,10 +67,10 @@ void Dynamics::apply_permutation(const std::vector<int>& order) {
 
 void Dynamics::rebuild(double gamma) {
   const int n = size();
-  const double length = box_length;
+  const double length = box_length_;
   // Histories by particle ids, so they survive re-sorting and the new list layout.
   carried_.clear();
-  if (coefficients.frictional()) {
+  if (coefficients_.frictional()) {
     for (int i = 0; i < n && !list_start_.empty(); ++i) {
       for (int e = list_start_[i]; e < list_start_[i + 1]; ++e) {
         if (history_[e] != 0.0)
@@ -81,7 +81,7 @@ void Dynamics::rebuild(double gamma) {
   }
 
   // Cells in (s, y): wide enough in s for the tilt of the real-space cutoff circle.
-  const double cutoff = max_diameter + skin;
+  const double cutoff = max_diameter_ + skin;
   const int cells_s = std::max(1, static_cast<int>(length / (cutoff * (1.0 + std::fabs(gamma)))));
   const int cells_y = std::max(1, static_cast<int>(length / cutoff));
   const int cell_count = cells_s * cells_y;

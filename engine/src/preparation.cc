@@ -106,7 +106,7 @@ Packing prepare_packing(const Params& params,
     }
   }
   // The box is rescaled in floating point; fix it to the exact length of phi.
-  dynamics.rescale(detail::box_length_for(diameters, params.phi) / dynamics.box_length);
+  dynamics.rescale(detail::box_length_for(diameters, params.phi) / dynamics.box_length());
 
   report.relaxing = true;
   report.phi = params.phi;

@@ -240,8 +240,8 @@ struct Simulation::State {
     msd_reference_x.assign(n, 0.0);
     msd_reference_y.assign(n, 0.0);
     for (int k = 0; k < n; ++k) {
-      msd_reference_x[dynamics.id[k]] = dynamics.s[k];
-      msd_reference_y[dynamics.id[k]] = dynamics.y[k];
+      msd_reference_x[dynamics.particle_id(k)] = dynamics.position_s(k);
+      msd_reference_y[dynamics.particle_id(k)] = dynamics.position_y(k);
     }
   }
   void begin_cycle();
@@ -263,7 +263,7 @@ void Simulation::State::start(const Packing& packing,
   dt = period / static_cast<double>(steps_per_cycle);
   dynamics =
       detail::Dynamics(packing, detail::ContactCoefficients::from(params), detail::kShearSkin);
-  detail::check_box_size(packing.box_length, dynamics.max_diameter, params.gamma0,
+  detail::check_box_size(packing.box_length, dynamics.max_diameter(), params.gamma0,
                          params.n_particles);
   dynamics.set_loop_area_tracking(true);
   dynamics.initialize(0.0, gdot_at(0.0), dt, gddot_at(0.0));
@@ -303,13 +303,13 @@ void Simulation::State::sample_trajectories(int64_t k) {
   const double t = (static_cast<double>(cycles_done) * steps_per_cycle + k) * dt;
   for (Trajectory& trajectory : trajectory_now) {
     const int slot = dynamics.slot(trajectory.particle);
-    trajectory.samples.push_back({t, dynamics.s[slot], dynamics.y[slot]});
+    trajectory.samples.push_back({t, dynamics.position_s(slot), dynamics.position_y(slot)});
   }
 }
 
 void Simulation::State::finish_cycle(const std::function<void(const CycleObservables&)>& on_cycle) {
   const int n = params.n_particles;
-  const double length = dynamics.box_length;
+  const double length = dynamics.box_length();
   const double area = length * length;
   CycleObservables c;
   c.cycle = cycles_done + 1;
@@ -325,8 +325,8 @@ void Simulation::State::finish_cycle(const std::function<void(const CycleObserva
   if (!msd_reference_x.empty()) {
     double msd = 0.0;
     for (int k = 0; k < n; ++k) {
-      const double dx = dynamics.s[k] - msd_reference_x[dynamics.id[k]];
-      const double dy = dynamics.y[k] - msd_reference_y[dynamics.id[k]];
+      const double dx = dynamics.position_s(k) - msd_reference_x[dynamics.particle_id(k)];
+      const double dy = dynamics.position_y(k) - msd_reference_y[dynamics.particle_id(k)];
       msd += dx * dx + dy * dy;
     }
     c.msd = msd / n;
@@ -487,7 +487,7 @@ Simulation::~Simulation() = default;
 RunStatus Simulation::run(const std::function<void(const CycleObservables&)>& on_cycle,
                           const std::function<void(double fraction)>& on_progress) {
   State& st = *state_;
-  const double area = st.dynamics.box_length * st.dynamics.box_length;
+  const double area = st.dynamics.box_length() * st.dynamics.box_length();
   const double total_steps = static_cast<double>(st.params.cycles) * st.steps_per_cycle;
   auto clock_start = std::chrono::steady_clock::now();
   auto add_wall_time = [&] {

@@ -38,7 +38,7 @@ double restitution(double d_small, double dt) {
   for (int k = 0; k < steps; ++k) dynamics.step(dt, 0.0, 0.0, 0.0);
   const int a = dynamics.slot(0);
   const int b = dynamics.slot(1);
-  return -(dynamics.vx[a] - dynamics.vx[b]);
+  return -(dynamics.velocity_x(a) - dynamics.velocity_x(b));
 }
 
 // The scheme is first order for damped motion (the dashpot sees the half-step velocity), so
@@ -335,7 +335,7 @@ TEST(CoincidentCentres, FixedNormalNoNan) {
   EXPECT_EQ(dynamics.force_y(a), 0.0);
   for (int k = 0; k < 200; ++k) dynamics.step(0.05, 0.0, 0.0, 0.0);
   EXPECT_TRUE(std::isfinite(dynamics.kinetic_energy()));
-  EXPECT_GT(std::fabs(dynamics.s[a] - dynamics.s[b]), 0.9);  // pushed apart
+  EXPECT_GT(std::fabs(dynamics.position_s(a) - dynamics.position_s(b)), 0.9);  // pushed apart
 }
 
 }  // namespace

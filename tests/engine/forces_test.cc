@@ -28,7 +28,7 @@ constexpr double kTolerance = 1e-11;
 ReferenceSystem reference_of(const Dynamics& dynamics, double gamma, double gdot, double dt) {
   ReferenceSystem system;
   const int n = dynamics.size();
-  system.box_length = dynamics.box_length;
+  system.box_length = dynamics.box_length();
   system.gamma = gamma;
   system.gdot = gdot;
   system.dt = dt;
@@ -37,13 +37,13 @@ ReferenceSystem reference_of(const Dynamics& dynamics, double gamma, double gdot
     v->assign(n, 0.0);
   }
   for (int k = 0; k < n; ++k) {
-    const int particle = dynamics.id[k];
-    system.x[particle] = dynamics.s[k] + gamma * dynamics.y[k];
-    system.y[particle] = dynamics.y[k];
-    system.vx[particle] = dynamics.vx[k];
-    system.vy[particle] = dynamics.vy[k];
-    system.spin[particle] = dynamics.spin[k];
-    system.diameter[particle] = dynamics.diameter[k];
+    const int particle = dynamics.particle_id(k);
+    system.x[particle] = dynamics.position_s(k) + gamma * dynamics.position_y(k);
+    system.y[particle] = dynamics.position_y(k);
+    system.vx[particle] = dynamics.velocity_x(k);
+    system.vy[particle] = dynamics.velocity_y(k);
+    system.spin[particle] = dynamics.spin_of(k);
+    system.diameter[particle] = dynamics.diameter_of(k);
   }
   for (int a = 0; a < n; ++a) {
     for (int b = a + 1; b < n; ++b) {
@@ -57,14 +57,14 @@ ReferenceSystem reference_of(const Dynamics& dynamics, double gamma, double gdot
 // Compares one force evaluation of both paths; `dynamics` is evaluated in place.
 void expect_same_forces(Dynamics& dynamics, double gamma, double gdot, double dt) {
   ReferenceSystem system = reference_of(dynamics, gamma, gdot, dt);
-  const ReferenceForces reference = compute_reference_forces(dynamics.coefficients, system);
+  const ReferenceForces reference = compute_reference_forces(dynamics.coefficients(), system);
   const ForceTotals totals = dynamics.compute_forces(gamma, gdot, dt);
   const int n = dynamics.size();
   for (int k = 0; k < n; ++k) {
-    const int particle = dynamics.id[k];
+    const int particle = dynamics.particle_id(k);
     EXPECT_NEAR(dynamics.force_x(k), reference.fx[particle], kTolerance) << "particle " << particle;
     EXPECT_NEAR(dynamics.force_y(k), reference.fy[particle], kTolerance) << "particle " << particle;
-    if (dynamics.coefficients.frictional()) {
+    if (dynamics.coefficients().frictional()) {
       EXPECT_NEAR(dynamics.torque_on(k), reference.torque[particle], kTolerance);
     }
   }
@@ -106,7 +106,10 @@ Dynamics random_system(int n, double mu, ContactLaw law, double gamma, uint64_t 
   coefficients.law = law;
   Dynamics dynamics(packing, coefficients, kNeighbourSkin);
   // Lab positions -> sheared coordinates at this offset.
-  for (int k = 0; k < n; ++k) dynamics.s[k] -= gamma * dynamics.y[k];
+  for (int k = 0; k < n; ++k) {
+    dynamics.set_position(k, dynamics.position_s(k) - gamma * dynamics.position_y(k),
+                          dynamics.position_y(k));
+  }
   dynamics.compute_forces(gamma, 0.0, 0.0);  // builds the list
   if (mu > 0.0) {
     for (int a = 0; a < n; ++a) {
@@ -213,7 +216,10 @@ TEST(LeesEdwards, PairAcrossTheShearedBoundaryFeelsTheSameForce) {
     packing.spin = {0.03, -0.01};
     packing.diameter = {1.0, 1.0};
     Dynamics dynamics(packing, coefficients, kNeighbourSkin);
-    for (int k = 0; k < 2; ++k) dynamics.s[k] -= gamma * dynamics.y[k];
+    for (int k = 0; k < 2; ++k) {
+      dynamics.set_position(k, dynamics.position_s(k) - gamma * dynamics.position_y(k),
+                            dynamics.position_y(k));
+    }
     dynamics.set_tangential_displacement(0, 1, 0.0);
     dynamics.compute_forces(gamma, gdot, 0.05);
     const int i = dynamics.slot(0);
@@ -237,8 +243,8 @@ TEST(LeesEdwards, ReferenceDoesNotDependOnTheImage) {
     moved.x[i] += (a + b * moved.gamma) * moved.box_length;
     moved.y[i] += b * moved.box_length;
   }
-  const ReferenceForces f1 = compute_reference_forces(dynamics.coefficients, base);
-  const ReferenceForces f2 = compute_reference_forces(dynamics.coefficients, moved);
+  const ReferenceForces f1 = compute_reference_forces(dynamics.coefficients(), base);
+  const ReferenceForces f2 = compute_reference_forces(dynamics.coefficients(), moved);
   ASSERT_GT(f1.contacts, 0);
   EXPECT_EQ(f1.contacts, f2.contacts);
   for (size_t i = 0; i < f1.fx.size(); ++i) {
@@ -308,12 +314,9 @@ TEST(VectorKernel, StepsAreBitIdenticalToTheScalarLoop) {
     for (int k = 0; k < 10; ++k) {
       const int a = scalar.slot(2 * k);
       const int b = scalar.slot(2 * k + 1);
-      scalar.s[b] = scalar.s[a];
-      scalar.y[b] = scalar.y[a];
-      scalar.vx[b] = scalar.vx[a];
-      scalar.vy[b] = scalar.vy[a];
-      scalar.ax[b] = scalar.ax[a];
-      scalar.ay[b] = scalar.ay[a];
+      scalar.set_position(b, scalar.position_s(a), scalar.position_y(a));
+      scalar.set_velocity(b, scalar.velocity_x(a), scalar.velocity_y(a), scalar.spin_of(b));
+      scalar.set_acceleration(b, scalar.acceleration_x(a), scalar.acceleration_y(a));
     }
     Dynamics vector = scalar;
     scalar.use_vector_kernel = false;
@@ -335,13 +338,13 @@ TEST(VectorKernel, StepsAreBitIdenticalToTheScalarLoop) {
       sliding += a.sliding_loss;
       frozen += a.frozen_loss;
     }
-    ASSERT_EQ(scalar.id, vector.id);
     for (int k = 0; k < scalar.size(); ++k) {
-      ASSERT_EQ(scalar.s[k], vector.s[k]) << k;
-      ASSERT_EQ(scalar.y[k], vector.y[k]) << k;
-      ASSERT_EQ(scalar.vx[k], vector.vx[k]) << k;
-      ASSERT_EQ(scalar.vy[k], vector.vy[k]) << k;
-      ASSERT_EQ(scalar.spin[k], vector.spin[k]) << k;
+      ASSERT_EQ(scalar.particle_id(k), vector.particle_id(k)) << k;
+      ASSERT_EQ(scalar.position_s(k), vector.position_s(k)) << k;
+      ASSERT_EQ(scalar.position_y(k), vector.position_y(k)) << k;
+      ASSERT_EQ(scalar.velocity_x(k), vector.velocity_x(k)) << k;
+      ASSERT_EQ(scalar.velocity_y(k), vector.velocity_y(k)) << k;
+      ASSERT_EQ(scalar.spin_of(k), vector.spin_of(k)) << k;
       ASSERT_EQ(scalar.force_x(k), vector.force_x(k)) << k;
       ASSERT_EQ(scalar.force_y(k), vector.force_y(k)) << k;
       ASSERT_EQ(scalar.torque_on(k), vector.torque_on(k)) << k;
@@ -364,13 +367,13 @@ TEST(Conservation, NewtonsThirdLawAndZeroMomentumUnderShear) {
   // Remove the random system's mean momentum, then shear it for a while.
   double px = 0.0, py = 0.0, total_mass = 0.0;
   for (int k = 0; k < dynamics.size(); ++k) {
-    px += dynamics.mass[k] * dynamics.vx[k];
-    py += dynamics.mass[k] * dynamics.vy[k];
-    total_mass += dynamics.mass[k];
+    px += dynamics.mass_of(k) * dynamics.velocity_x(k);
+    py += dynamics.mass_of(k) * dynamics.velocity_y(k);
+    total_mass += dynamics.mass_of(k);
   }
   for (int k = 0; k < dynamics.size(); ++k) {
-    dynamics.vx[k] -= px / total_mass;
-    dynamics.vy[k] -= py / total_mass;
+    dynamics.set_velocity(k, dynamics.velocity_x(k) - px / total_mass,
+                          dynamics.velocity_y(k) - py / total_mass, dynamics.spin_of(k));
   }
   const double dt = 0.02, omega = 0.1, gamma0 = 0.1;
   dynamics.initialize(0.0, gamma0 * omega, dt);
@@ -383,8 +386,8 @@ TEST(Conservation, NewtonsThirdLawAndZeroMomentumUnderShear) {
     for (int i = 0; i < dynamics.size(); ++i) {
       fx += dynamics.force_x(i);
       fy += dynamics.force_y(i);
-      px += dynamics.mass[i] * dynamics.vx[i];
-      py += dynamics.mass[i] * dynamics.vy[i];
+      px += dynamics.mass_of(i) * dynamics.velocity_x(i);
+      py += dynamics.mass_of(i) * dynamics.velocity_y(i);
     }
     ASSERT_NEAR(fx, 0.0, 1e-12);
     ASSERT_NEAR(fy, 0.0, 1e-12);

@@ -65,7 +65,7 @@ Trace run(ContactLaw law, double skin, bool rebuild_every_step, int zeroed_step 
   Trace trace;
   std::vector<double> image(dynamics.size());
   for (int k = 0; k < dynamics.size(); ++k) {
-    image[dynamics.id[k]] = std::floor(dynamics.y[k] / dynamics.box_length);
+    image[dynamics.particle_id(k)] = std::floor(dynamics.position_y(k) / dynamics.box_length());
   }
   for (int step = 1; step <= kSteps; ++step) {
     // rescale(1.0) changes no position (x * 1.0 is exact) but forces the next rebuild.
@@ -86,9 +86,9 @@ Trace run(ContactLaw law, double skin, bool rebuild_every_step, int zeroed_step 
     trace.virial.push_back(totals.virial_xy);
     trace.sliding_evaluations += totals.sliding_contacts;
     for (int k = 0; k < dynamics.size(); ++k) {
-      const double now = std::floor(dynamics.y[k] / dynamics.box_length);
-      if (now != image[dynamics.id[k]]) trace.boundary_crossings += 1;
-      image[dynamics.id[k]] = now;
+      const double now = std::floor(dynamics.position_y(k) / dynamics.box_length());
+      if (now != image[dynamics.particle_id(k)]) trace.boundary_crossings += 1;
+      image[dynamics.particle_id(k)] = now;
     }
   }
   trace.builds = dynamics.neighbour_builds();
@@ -173,7 +173,7 @@ TEST(LammpsFreshContact, SlidingOnItsFirstStepGetsTheCapAsInLammps) {
     EXPECT_NEAR(dynamics.force_x(first), expected.fx, 1e-11);
     EXPECT_NEAR(dynamics.force_y(first), expected.fy, 1e-11);
     EXPECT_NEAR(dynamics.torque_on(first), expected.torque, 1e-11);
-    EXPECT_NEAR(dynamics.spin[first], expected.spin, 1e-11);
+    EXPECT_NEAR(dynamics.spin_of(first), expected.spin, 1e-11);
   }
 }
 

@@ -100,8 +100,8 @@ TEST(NewtonsEquations, KeepTheLabVelocityOfFreeDisks) {
       const double wrapped =
           heights[id] - packing.box_length * std::floor(heights[id] / packing.box_length);
       const double expected = newton ? (gdot_at(0.0) - gdot_at(t)) * wrapped : 0.0;
-      EXPECT_NEAR(dynamics.vx[slot], expected, 1e-5 * std::fabs(expected) + 1e-15) << id;
-      EXPECT_EQ(dynamics.vy[slot], 0.0);
+      EXPECT_NEAR(dynamics.velocity_x(slot), expected, 1e-5 * std::fabs(expected) + 1e-15) << id;
+      EXPECT_EQ(dynamics.velocity_y(slot), 0.0);
     }
   }
 }
@@ -150,10 +150,10 @@ TEST(SllodTerm, FreeDisksCrossingTheShearedBoundaryFollowTheAnalyticPath) {
       const double s =
           d.x + d.vx * t - 2.0 * d.vy * kGamma0 * (1.0 - std::cos(kOmega * t)) / kOmega;
       const double y = d.y + d.vy * t;
-      EXPECT_EQ(dynamics.vy[slot], d.vy);
-      worst_v = std::max(worst_v, std::fabs(dynamics.vx[slot] - vx));
-      worst_s = std::max(
-          worst_s, std::max(std::fabs(dynamics.s[slot] - s), std::fabs(dynamics.y[slot] - y)));
+      EXPECT_EQ(dynamics.velocity_y(slot), d.vy);
+      worst_v = std::max(worst_v, std::fabs(dynamics.velocity_x(slot) - vx));
+      worst_s = std::max(worst_s, std::max(std::fabs(dynamics.position_s(slot) - s),
+                                           std::fabs(dynamics.position_y(slot) - y)));
       // The image in the box: y wrapped by -k L, lab x = s + gamma y shifted by -k gamma L.
       const double wraps = std::floor(y / kLength);
       double x_image = s + gamma * y - wraps * gamma * kLength;
@@ -165,7 +165,7 @@ TEST(SllodTerm, FreeDisksCrossingTheShearedBoundaryFollowTheAnalyticPath) {
       const double dy = lab.y[id] - y_image - other * kLength;
       const double dx = std::remainder(lab.x[id] - x_image - other * gamma * kLength, kLength);
       worst_lab = std::max(worst_lab, std::max(std::fabs(dx), std::fabs(dy)));
-      EXPECT_EQ(lab.vx[id], dynamics.vx[slot]);  // peculiar, unchanged by the crossing
+      EXPECT_EQ(lab.vx[id], dynamics.velocity_x(slot));  // peculiar, unchanged by the crossing
       if (std::floor(previous_y[id] / kLength) != wraps) ++crossings;
       previous_y[id] = y;
     }

@@ -44,8 +44,8 @@ void follow(detail::Dynamics& dynamics,
   for (size_t k = 0; k + 1 < paths[0].size(); ++k) {
     for (size_t id = 0; id < paths.size(); ++id) {
       const int slot = dynamics.slot(static_cast<int>(id));
-      dynamics.vx[slot] = (paths[id][k + 1][0] - paths[id][k][0]) / dt;
-      dynamics.vy[slot] = (paths[id][k + 1][1] - paths[id][k][1]) / dt;
+      dynamics.set_velocity(slot, (paths[id][k + 1][0] - paths[id][k][0]) / dt,
+                            (paths[id][k + 1][1] - paths[id][k][1]) / dt, dynamics.spin_of(slot));
     }
     ASSERT_EQ(dynamics.step(dt, 0.0, 0.0, 0.0).contacts, 0);
   }
