@@ -34,8 +34,7 @@ struct LoopArrays {
   const int* __restrict id;
 };
 
-// Inline: a call would hide from the AVX2 loop where the arrays come from, and it then
-// reloads them in its lane loop.
+// Dynamics' arrays as one evaluation uses them (both loops call it once per evaluation).
 inline LoopArrays Dynamics::loop_arrays() {
   return {s.data(),
           y.data(),
