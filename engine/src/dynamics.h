@@ -44,8 +44,14 @@
 // At every rebuild particles are re-sorted in memory by cell (locality); contact histories
 // are carried across rebuilds keyed by particle ids (i < j), so results depend on memory
 // order only through round-off.
+//
+// Files: dynamics.cc (construction, step, rescale), neighbour_list.cc (rebuild test and
+// rebuild), force_loop_scalar.cc (compute_forces and the scalar loop, over contact_law.h),
+// force_loop_avx2.cc (the AVX2 loop, over contact_law_avx2.h), force_loop.h (the booking both
+// loops share), divergence.cc (check_divergence).
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -79,7 +85,7 @@ struct ForceTotals {
   double max_overlap_ratio = 0.0;
 };
 
-struct LoopArrays;  // the arrays one force evaluation reads and writes (dynamics.cc)
+struct LoopArrays;  // the arrays one force evaluation reads and writes (force_loop.h)
 
 // Whether this CPU runs the AVX2 force loop (x86-64 builds; detected once at run time).
 // GRANRHEO_SCALAR_KERNEL=1 in the environment turns it off, for measuring what it gains.
@@ -118,19 +124,61 @@ class Dynamics {
   const ForceTotals& totals() const { return totals_; }
   int64_t neighbour_builds() const { return builds_; }
 
+  // ---- What its users may read. Particles are in memory order (a slot), which every
+  // rebuild changes; slot() and particle_id() map between slots and the packing's ids. ----
   // The state as a packing in id order: lab positions wrapped into [0, L) at offset gamma.
   Packing packing(double gamma) const;
-  // Memory slot of particle `id`.
+  // Memory slot of particle `id`, and the particle in `slot`.
   int slot(int id) const { return slot_of_id_[id]; }
+  int particle_id(int slot) const { return id[slot]; }
   int size() const { return static_cast<int>(id.size()); }
+  double box_length() const { return box_length_; }
+  double max_diameter() const { return max_diameter_; }
+  const ContactCoefficients& coefficients() const { return coefficients_; }
+  // Unwrapped sheared coordinates (s = x - gamma y, y), velocities (peculiar), spin,
+  // accelerations (SLLOD term included), diameter and mass of the particle in `slot`.
+  double position_s(int slot) const { return s[slot]; }
+  double position_y(int slot) const { return y[slot]; }
+  double velocity_x(int slot) const { return vx[slot]; }
+  double velocity_y(int slot) const { return vy[slot]; }
+  double spin_of(int slot) const { return spin[slot]; }
+  double acceleration_x(int slot) const { return ax[slot]; }
+  double acceleration_y(int slot) const { return ay[slot]; }
+  double diameter_of(int slot) const { return diameter[slot]; }
+  double mass_of(int slot) const { return mass[slot]; }
   // Force and torque on the particle in `slot` from the last evaluation.
   double force_x(int slot) const { return fx[slot]; }
   double force_y(int slot) const { return fy[slot]; }
   double torque_on(int slot) const { return torque[slot]; }
+
+  // ---- What its users may change besides stepping: velocities and spins (a minimiser's
+  // mixing, a test's set-up), positions (tests only: the list is rebuilt only when the
+  // rebuild test sees the move), accelerations (tests only), u_t of listed pairs. ----
+  void set_velocity(int slot, double velocity_x, double velocity_y, double spin);
+  void stop_all();  // every velocity and spin 0
+  void set_position(int slot, double position_s, double position_y);
+  void set_acceleration(int slot, double acceleration_x, double acceleration_y);
   // u_t of the pair (id_a, id_b) if it is on the list, else 0.
   double tangential_displacement(int id_a, int id_b) const;
   // Sets u_t of a listed pair; returns false if the pair is not on the list.
   bool set_tangential_displacement(int id_a, int id_b, double value);
+
+  // Loop areas (SPEC.md "Observables"): while tracking is on, step() adds to each particle's
+  // trapezoid sum of x~ dy~ relative to its position at the last start_loop_areas() (its
+  // position at construction before the first).
+  void set_loop_area_tracking(bool on) { track_loop_area_ = on; }
+  // The current positions become the loops' origins and the sums start again at 0.
+  void start_loop_areas();
+  // Displacement of the particle in `slot` since its loop's origin (unwrapped, sheared
+  // coordinates; the lab displacement at gamma = 0).
+  double loop_displacement_x(int slot) const { return s[slot] - loop_s0_[slot]; }
+  double loop_displacement_y(int slot) const { return y[slot] - loop_y0_[slot]; }
+  // |A| of its loop closed by the straight segment back to the origin.
+  double closed_loop_area(int slot) const {
+    const double x_end = loop_displacement_x(slot);
+    const double y_end = loop_displacement_y(slot);
+    return std::fabs(loop_area_[slot] - 0.5 * x_end * y_end);
+  }
 
   template <class Archive>
   void visit(Archive& archive);
@@ -140,25 +188,6 @@ class Dynamics {
   // to the scalar loop's (tests/engine/forces_test.cc), so this is a speed choice only and is
   // not part of the state.
   bool use_vector_kernel = vector_kernel_available();
-
-  // ---- State (memory order; `id` maps a slot to the particle id). ----
-  ContactCoefficients coefficients;
-  double box_length = 0.0;
-  double skin = 0.2;
-  double max_diameter = 0.0;
-  std::vector<int> id;
-  std::vector<double> s, y;  // unwrapped sheared coordinates
-  std::vector<double> vx, vy, spin;
-  std::vector<double> ax, ay, spin_acceleration;  // at the current time (SLLOD term included)
-  std::vector<double> diameter, inverse_mass, inverse_inertia, mass, inertia;
-  std::vector<double> fx, fy, torque;
-  // Per-particle sums of the dissipative forces of the last evaluation, by channel.
-  std::vector<double> normal_damping_x, normal_damping_y;
-  std::vector<double> tangential_damping_x, tangential_damping_y, tangential_damping_torque;
-  // Loop areas (SPEC.md "Observables"), accumulated by step() when track_loop_area is set:
-  // the trapezoid sum of x~ dy~ relative to (loop_s0, loop_y0).
-  bool track_loop_area = false;
-  std::vector<double> loop_s0, loop_y0, loop_area;
 
  private:
   template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
@@ -174,10 +203,25 @@ class Dynamics {
   void set_owners();
   bool needs_rebuild(double gamma) const;
   void rebuild(double gamma);
-  void sort_by_cell(double gamma);
   void apply_permutation(const std::vector<int>& order);
   void add_newton_term(double gddot);
 
+  // ---- State (memory order; `id` maps a slot to the particle id). ----
+  ContactCoefficients coefficients_;
+  double box_length_ = 0.0;
+  double skin = 0.2;
+  double max_diameter_ = 0.0;
+  std::vector<int> id;
+  std::vector<double> s, y;  // unwrapped sheared coordinates
+  std::vector<double> vx, vy, spin;
+  std::vector<double> ax, ay, spin_acceleration;  // at the current time (SLLOD term included)
+  std::vector<double> diameter, inverse_mass, inverse_inertia, mass, inertia;
+  std::vector<double> fx, fy, torque;
+  // Per-particle sums of the dissipative forces of the last evaluation, by channel.
+  std::vector<double> normal_damping_x, normal_damping_y;
+  std::vector<double> tangential_damping_x, tangential_damping_y, tangential_damping_torque;
+  bool track_loop_area_ = false;
+  std::vector<double> loop_s0_, loop_y0_, loop_area_;  // loop origins and trapezoid sums
   // Half Verlet list in CSR form.
   std::vector<int> list_start_;
   std::vector<int> partner_;
@@ -202,15 +246,15 @@ class Dynamics {
 
 template <class Archive>
 void Dynamics::visit(Archive& archive) {
-  archive(coefficients.kn);
-  archive(coefficients.kt);
-  archive(coefficients.eta_n);
-  archive(coefficients.eta_t);
-  archive(coefficients.mu);
-  archive(coefficients.law);
-  archive(box_length);
+  archive(coefficients_.kn);
+  archive(coefficients_.kt);
+  archive(coefficients_.eta_n);
+  archive(coefficients_.eta_t);
+  archive(coefficients_.mu);
+  archive(coefficients_.law);
+  archive(box_length_);
   archive(skin);
-  archive(max_diameter);
+  archive(max_diameter_);
   archive(id);
   archive(s);
   archive(y);
@@ -228,10 +272,10 @@ void Dynamics::visit(Archive& archive) {
   archive(fx);
   archive(fy);
   archive(torque);
-  archive(track_loop_area);
-  archive(loop_s0);
-  archive(loop_y0);
-  archive(loop_area);
+  archive(track_loop_area_);
+  archive(loop_s0_);
+  archive(loop_y0_);
+  archive(loop_area_);
   archive(list_start_);
   archive(partner_);
   archive(shift_s_);

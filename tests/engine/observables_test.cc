@@ -39,13 +39,13 @@ Packing free_disks(const std::vector<std::array<double, 4>>& disks) {
 // dt times the velocity set before each step), with the loop-area trapezoid sums running.
 void follow(detail::Dynamics& dynamics,
             const std::vector<std::vector<std::array<double, 2>>>& paths, double dt) {
-  dynamics.track_loop_area = true;
+  dynamics.set_loop_area_tracking(true);
   dynamics.initialize(0.0, 0.0, dt);
   for (size_t k = 0; k + 1 < paths[0].size(); ++k) {
     for (size_t id = 0; id < paths.size(); ++id) {
       const int slot = dynamics.slot(static_cast<int>(id));
-      dynamics.vx[slot] = (paths[id][k + 1][0] - paths[id][k][0]) / dt;
-      dynamics.vy[slot] = (paths[id][k + 1][1] - paths[id][k][1]) / dt;
+      dynamics.set_velocity(slot, (paths[id][k + 1][0] - paths[id][k][0]) / dt,
+                            (paths[id][k + 1][1] - paths[id][k][1]) / dt, dynamics.spin_of(slot));
     }
     ASSERT_EQ(dynamics.step(dt, 0.0, 0.0, 0.0).contacts, 0);
   }
