@@ -79,6 +79,33 @@ Table cycle_table(const google::protobuf::RepeatedPtrField<v1::CycleRow>& rows, 
   return table;
 }
 
+Table with_provenance(const Table& table, const v1::JobParams& job, const std::string& sample,
+                      const std::string& build_version) {
+  const v1::Protocol& protocol = job.protocol();
+  const std::vector<std::pair<const char*, std::string>> provenance{
+      {"mu", format_exact(job.mu())},
+      {"gamma0", format_exact(job.gamma0())},
+      {"sample", sample},
+      {"seed", std::to_string(job.seed())},
+      {"n_particles", std::to_string(protocol.n_particles())},
+      {"phi", format_exact(protocol.phi())},
+      {"omega", format_exact(protocol.omega())},
+      {"dt", format_exact(protocol.dt())},
+      {"cycles", std::to_string(protocol.cycles())},
+      {"contact_law", protocol.contact_law()},
+      {"equations", protocol.equations()},
+      {"build_version", build_version},
+  };
+  std::vector<std::string> columns = table.columns();
+  for (const auto& [name, value] : provenance) columns.push_back(name);
+  Table out(columns);
+  for (std::vector<std::string> cells : table.rows()) {
+    for (const auto& [name, value] : provenance) cells.push_back(value);
+    out.add_row(std::move(cells));
+  }
+  return out;
+}
+
 nlohmann::json cycle_json(const google::protobuf::RepeatedPtrField<v1::CycleRow>& rows) {
   return cycle_table(rows, /*readable=*/false).to_json();
 }

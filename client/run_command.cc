@@ -160,7 +160,7 @@ void run_command(const RunOptions& options, const CLI::App& command) {
     json["interrupted"] = interrupted;
     std::cout << json.dump(2) << '\n';
   } else if (options.format == "csv") {
-    write_result_csv(std::cout, result);
+    write_result_csv(std::cout, params, result);
   } else {
     write_result_text(std::cout, params, result);
     if (interrupted) std::cout << interruption << ": the summary is of the finished cycles\n";

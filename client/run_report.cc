@@ -181,8 +181,18 @@ void write_result_text(std::ostream& out, const engine::Params& params,
   }
 }
 
-void write_result_csv(std::ostream& out, const engine::JobResult& result) {
-  cycle_table(cycle_rows(result), /*readable=*/false).write_csv(out);
+void write_result_csv(std::ostream& out, const engine::Params& params,
+                      const engine::JobResult& result) {
+  v1::JobParams job;
+  *job.mutable_protocol() = worker::to_protocol(params);
+  job.mutable_protocol()->set_contact_law(engine::to_string(params.contact_law));
+  job.mutable_protocol()->set_equations(engine::to_string(params.equations));
+  job.set_mu(params.mu);
+  job.set_gamma0(params.gamma0);
+  job.set_seed(params.seed);
+  // No sample: a run is one job, not a sweep's.
+  with_provenance(cycle_table(cycle_rows(result), /*readable=*/false), job, "", common::version())
+      .write_csv(out);
 }
 
 }  // namespace granrheo::client

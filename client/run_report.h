@@ -31,8 +31,9 @@ nlohmann::json result_to_json(const engine::Params& params, const engine::JobRes
 // Per-cycle table and summary lines for a terminal.
 void write_result_text(std::ostream& out, const engine::Params& params,
                        const engine::JobResult& result);
-// One CSV row per cycle, with the same columns as the JSON cycle objects and `granrheo
-// cycles --format csv` (client/cycle_table.h).
-void write_result_csv(std::ostream& out, const engine::JobResult& result);
+// One CSV row per cycle: the columns of the JSON cycle objects, then the job's provenance, as
+// `granrheo cycles --format csv` writes them (client/cycle_table.h; sample empty).
+void write_result_csv(std::ostream& out, const engine::Params& params,
+                      const engine::JobResult& result);
 
 }  // namespace granrheo::client

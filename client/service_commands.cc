@@ -158,41 +158,11 @@ void write_workers(const google::protobuf::RepeatedPtrField<v1::WorkerInfo>& wor
   std::cout.flush();
 }
 
-// The provenance columns of the cycles CSV and JSON, and their values for the job
-// (build_version: the build of the worker that finished it, empty until then).
-constexpr const char* kCyclesProvenance[] = {
-    "mu",    "gamma0", "sample", "seed",        "n_particles", "phi",
-    "omega", "dt",     "cycles", "contact_law", "equations",   "build_version"};
-std::vector<std::string> job_provenance(const v1::CyclesResponse& response) {
-  const v1::JobParams& params = response.params();
-  const v1::Protocol& protocol = params.protocol();
-  return {format_exact(params.mu()),
-          format_exact(params.gamma0()),
-          std::to_string(response.sample()),
-          std::to_string(params.seed()),
-          std::to_string(protocol.n_particles()),
-          format_exact(protocol.phi()),
-          format_exact(protocol.omega()),
-          format_exact(protocol.dt()),
-          std::to_string(protocol.cycles()),
-          protocol.contact_law(),
-          protocol.equations(),
-          response.build_version()};
-}
-
 Table cycles_table(const v1::CyclesResponse& response, bool readable) {
   const Table table = cycle_table(response.cycles(), readable);
   if (readable) return table;
-  // Scripts get every row's provenance (the same in each row of a job).
-  const std::vector<std::string> provenance = job_provenance(response);
-  std::vector<std::string> columns = table.columns();
-  columns.insert(columns.end(), std::begin(kCyclesProvenance), std::end(kCyclesProvenance));
-  Table with_provenance(columns);
-  for (std::vector<std::string> cells : table.rows()) {
-    cells.insert(cells.end(), provenance.begin(), provenance.end());
-    with_provenance.add_row(std::move(cells));
-  }
-  return with_provenance;
+  return with_provenance(table, response.params(), std::to_string(response.sample()),
+                         response.build_version());
 }
 
 namespace {

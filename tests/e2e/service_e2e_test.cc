@@ -664,7 +664,7 @@ TEST_F(ServiceEndToEnd, ResultsAndCyclesCarryTheirProvenance) {
   EXPECT_EQ(data_lines, 2);
   // One cycle record: the columns before the provenance are CycleRow's fields in declaration
   // order (the store's columns come from the same descriptor), and `granrheo run` of the same
-  // job writes the same header and the same rows.
+  // job writes the same header and the same rows, provenance included.
   std::string fields;
   const auto* descriptor = v1::CycleRow::descriptor();
   for (int i = 0; i < descriptor->field_count(); ++i) {
@@ -680,14 +680,21 @@ TEST_F(ServiceEndToEnd, ResultsAndCyclesCarryTheirProvenance) {
   std::istringstream local_lines(local.out), service_lines(cycles.out);
   std::string local_line, service_line;
   std::getline(local_lines, local_line);
-  EXPECT_EQ(local_line, fields);
+  EXPECT_EQ(local_line, header) << "the same columns, provenance included";
   std::getline(service_lines, service_line);
+  // The observables before wall_seconds, the one field the two runs measure for themselves.
+  auto observables = [](const std::string& row) {
+    return row.substr(0, row.rfind(',', row.find(",0.5,0.02,") - 1));
+  };
+  int local_rows = 0;
   while (std::getline(local_lines, local_line) && std::getline(service_lines, service_line)) {
-    // wall_seconds, the last field, is the one the two runs measure for themselves.
-    EXPECT_EQ(local_line.substr(0, local_line.rfind(',')),
-              service_line.substr(0, service_line.rfind(',', service_line.find(",0.5,0.02,") - 1)))
-        << service_line;
+    ++local_rows;
+    EXPECT_EQ(observables(local_line), observables(service_line)) << service_line;
+    // A run has no sample; the rest of its provenance is the job's.
+    EXPECT_TRUE(local_line.ends_with(",0.5,0.02,,8,64,0.87,0.1,0.05,2,paper,sllod," + build))
+        << local_line;
   }
+  EXPECT_EQ(local_rows, 2);
   // The readable cycles table keeps to the observables.
   const CommandResult table = cli({"cycles", sweep, "--mu", "0.5", "--gamma0", "0.02"});
   EXPECT_EQ(table.out.find("contact_law"), std::string::npos) << table.out;
