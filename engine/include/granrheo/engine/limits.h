@@ -180,6 +180,12 @@ inline double packing_box_length(int n_particles, double phi) {
 // "" when they are enough. REQUIRES: each argument passed its own range check.
 inline std::string box_problem(int n_particles, double phi, double gamma0) {
   const double needed = minimum_box_length(1.0, std::fabs(gamma0));
+  // The closed form of the disks' area differs from the disk-by-disk sum by round-off only, so
+  // a box clear of the bound by far more than that needs no O(N) sum (a sweep checks every job).
+  const int large = n_particles - n_particles / 2;
+  const double area =
+      std::numbers::pi / 4.0 * (large + (n_particles - large) * kSmallDiameter * kSmallDiameter);
+  if (std::sqrt(area / phi) >= needed * (1.0 + 1e-9)) return "";
   if (packing_box_length(n_particles, phi) >= needed) return "";
   // The fewest disks that are enough: from the area estimate, then step to the exact bound.
   const double mean_area = std::numbers::pi / 8.0 * (1.0 + kSmallDiameter * kSmallDiameter);
