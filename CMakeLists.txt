@@ -76,6 +76,7 @@ endfunction()
 
 include(GoogleTest)
 
+add_subdirectory(contract)
 add_subdirectory(engine)
 add_subdirectory(common)
 add_subdirectory(proto)

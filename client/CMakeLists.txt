@@ -7,7 +7,7 @@ target_link_libraries(granrheo_client_table PUBLIC granrheo_common nlohmann_json
 
 file(GLOB GRANRHEO_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 list(REMOVE_ITEM GRANRHEO_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/table.cc)
-set(GRANRHEO_CLI_LIBS granrheo_client_table granrheo_engine CLI11::CLI11 nlohmann_json::nlohmann_json
+set(GRANRHEO_CLI_LIBS granrheo_client_table granrheo_engine granrheo_contract CLI11::CLI11 nlohmann_json::nlohmann_json
     granrheo_worker_lib granrheo_server_lib granrheo_proto granrheo_common_grpc)
 # `granrheo dashboard` serves its page from the binary: client/dashboard/ as a generated header.
 set(GRANRHEO_DASHBOARD_HTML ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/index.html)

@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include "granrheo/contract/job_params.h"
+
 namespace granrheo::client {
 namespace {
 
@@ -92,8 +94,8 @@ Table with_provenance(const Table& table, const v1::JobParams& job, const std::s
       {"omega", format_exact(protocol.omega())},
       {"dt", format_exact(protocol.dt())},
       {"cycles", std::to_string(protocol.cycles())},
-      {"contact_law", protocol.contact_law()},
-      {"equations", protocol.equations()},
+      {"contact_law", contract::to_string(protocol.contact_law())},
+      {"equations", contract::to_string(protocol.equations())},
       {"build_version", build_version},
   };
   std::vector<std::string> columns = table.columns();

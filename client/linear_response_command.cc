@@ -16,16 +16,16 @@
 #include "client/run_report.h"
 #include "client/table.h"
 #include "client/xyz_writer.h"
+#include "granrheo/contract/params.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/linear_response.h"
 #include "granrheo/engine/packing.h"
-#include "granrheo/engine/params.h"
 
 namespace granrheo::client {
 namespace {
 
 struct LinearResponseCommandOptions {
-  engine::Params params;
+  contract::Params params;
   NamedChoices choices;
   engine::LinearResponseOptions engine_options;
   bool no_relax = false;
@@ -36,7 +36,7 @@ struct LinearResponseCommandOptions {
   bool quiet = false;
 };
 
-nlohmann::json to_json(const engine::Params& params, const std::string& packing_path,
+nlohmann::json to_json(const contract::Params& params, const std::string& packing_path,
                        const std::string& method, const engine::LinearResponse& r) {
   nlohmann::json out;
   out["n_particles"] = params.n_particles;
@@ -85,12 +85,12 @@ void write_table(std::ostream& out, const std::string& method, const engine::Lin
 }
 
 void linear_response_command(const LinearResponseCommandOptions& options, const CLI::App& command) {
-  engine::Params params = with_choices(options.params, options.choices);
+  contract::Params params = with_choices(options.params, options.choices);
   const bool have_packing = !options.packing_path.empty();
   engine::Packing packing;
   if (have_packing) packing = read_packing(options.packing_path, command, &params);
   check_params(params, /*prepared=*/!have_packing);
-  if (params.contact_law != engine::ContactLaw::kPaper) {
+  if (params.contact_law != contract::ContactLaw::kPaper) {
     throw CommandError(kExitUsage,
                        "--contact: the linear response models the paper's law only (\"paper\")");
   }
@@ -130,7 +130,7 @@ void linear_response_command(const LinearResponseCommandOptions& options, const 
 
 void add_linear_response_command(CLI::App& app) {
   auto options = std::make_shared<LinearResponseCommandOptions>();
-  engine::Params& p = options->params;
+  contract::Params& p = options->params;
   CLI::App* command = app.add_subcommand(
       "linear-response",
       "G'_0 = lim G' (gamma0 -> 0) of one packing from its stiffness matrix, without "

@@ -29,7 +29,7 @@ double packing_fraction(const engine::Packing& packing) {
 }
 
 engine::Packing read_packing(const std::string& path, const CLI::App& command,
-                             engine::Params* params) {
+                             contract::Params* params) {
   std::ifstream in(path);
   if (!in) {
     throw CommandError(kExitUsage, "--packing: cannot open '" + path + "'");
@@ -57,8 +57,8 @@ engine::Packing read_packing(const std::string& path, const CLI::App& command,
   return packing;
 }
 
-engine::Packing prepare(const engine::Params& params, bool show_progress) {
-  const engine::PreparationParams& prep = params.preparation;
+engine::Packing prepare(const contract::Params& params, bool show_progress) {
+  const contract::PreparationParams& prep = params.preparation;
   const double compression_steps =
       std::ceil((params.phi - prep.phi_initial) / prep.phi_step) * prep.steps_per_compression;
   ProgressBar compress("compress", std::max(compression_steps, 1.0), "steps", show_progress);

@@ -6,9 +6,9 @@
 #include <string>
 
 #include "client/commands.h"
+#include "granrheo/contract/params.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/packing.h"
-#include "granrheo/engine/params.h"
 
 namespace CLI {
 class App;
@@ -26,10 +26,10 @@ double packing_fraction(const engine::Packing& packing);
 // Reads the LAMMPS data file at `path`; the file fixes N and phi, so --N or --phi given on
 // `command` that disagree with it are refused (kExitUsage). Sets params' n_particles and phi.
 engine::Packing read_packing(const std::string& path, const CLI::App& command,
-                             engine::Params* params);
+                             contract::Params* params);
 
 // The engine's preparation of `params` (SPEC.md "Preparation"), with progress bars on stderr
 // when `show_progress`. Throws CommandError.
-engine::Packing prepare(const engine::Params& params, bool show_progress);
+engine::Packing prepare(const contract::Params& params, bool show_progress);
 
 }  // namespace granrheo::client

@@ -35,8 +35,8 @@ CLI::Option* add_exact_flag(CLI::App* command, const std::string& name, bool& va
   });
 }
 
-void add_protocol_options(CLI::App* command, engine::Params* params, NamedChoices* choices) {
-  engine::Params& p = *params;
+void add_protocol_options(CLI::App* command, contract::Params* params, NamedChoices* choices) {
+  contract::Params& p = *params;
   // Every option shows its default in --help.
   auto option = [command](const std::string& name, auto& variable, const std::string& help) {
     return add_exact_option(command, name, variable, help);
@@ -106,13 +106,13 @@ void add_protocol_options(CLI::App* command, engine::Params* params, NamedChoice
          "Preparation: relax until T_K = sum |p|^2 / (m N) is below this (kn d0^2)");
 }
 
-engine::Params with_choices(engine::Params params, const NamedChoices& choices) {
-  if (!engine::parse_contact_law(choices.contact_law, &params.contact_law)) {
+contract::Params with_choices(contract::Params params, const NamedChoices& choices) {
+  if (!contract::parse_contact_law(choices.contact_law, &params.contact_law)) {
     throw CommandError(kExitUsage,
                        "--contact: contact_law must be \"paper\" or \"lammps\", got \"" +
                            choices.contact_law + "\"");
   }
-  if (!engine::parse_equations(choices.equations, &params.equations)) {
+  if (!contract::parse_equations(choices.equations, &params.equations)) {
     throw CommandError(kExitUsage,
                        "--equations: equations must be \"sllod\" or \"newton\", got \"" +
                            choices.equations + "\"");
@@ -148,16 +148,16 @@ std::string flag_for_field(const std::string& field) {
   return flag;
 }
 
-// engine::validate's verdict on `params`: every rejected field, one line each, named by
+// contract::validate's verdict on `params`: every rejected field, one line each, named by
 // its flag. Throws CommandError(kExitUsage).
-void check_params(const engine::Params& params, bool prepared) {
-  const std::vector<engine::FieldError> errors =
-      prepared ? engine::validate_prepared(params) : engine::validate(params);
+void check_params(const contract::Params& params, bool prepared) {
+  const std::vector<contract::FieldError> errors =
+      prepared ? contract::validate_prepared(params) : contract::validate(params);
   if (errors.empty()) return;
   // main() prefixes the first line with "granrheo: "; the others get the same prefix here so
   // that every rejected field is one line of the same shape.
   std::string message;
-  for (const engine::FieldError& error : errors) {
+  for (const contract::FieldError& error : errors) {
     if (!message.empty()) message += "\ngranrheo: ";
     message += flag_for_field(error.field) + ": " + error.message;
   }

@@ -22,10 +22,10 @@
 #include "client/table.h"
 #include "client/xyz_writer.h"
 #include "common/stop_signals.h"
+#include "granrheo/contract/limits.h"
+#include "granrheo/contract/params.h"
 #include "granrheo/engine/errors.h"
-#include "granrheo/engine/limits.h"
 #include "granrheo/engine/packing.h"
-#include "granrheo/engine/params.h"
 #include "granrheo/engine/simulation.h"
 
 namespace granrheo::client {
@@ -35,7 +35,7 @@ using engine::EngineError;
 using engine::ErrorCode;
 
 struct RunOptions {
-  engine::Params params;
+  contract::Params params;
   NamedChoices choices;
   std::string packing_path;
   std::string write_packing_path;
@@ -61,10 +61,10 @@ struct ShearOutcome {
   bool interrupted = false;
 };
 
-ShearOutcome shear(const RunOptions& options, const engine::Params& params,
+ShearOutcome shear(const RunOptions& options, const contract::Params& params,
                    const engine::Packing& packing, bool show_progress) {
   const double period = 2.0 * std::numbers::pi / params.omega;
-  const double steps_per_cycle = engine::limits::steps_per_cycle(params.omega, params.dt);
+  const double steps_per_cycle = contract::limits::steps_per_cycle(params.omega, params.dt);
   const double total_steps = steps_per_cycle * params.cycles;
   std::unique_ptr<XyzWriter> frames;
   if (!options.trajectory_path.empty()) {
@@ -140,7 +140,7 @@ ShearOutcome shear(const RunOptions& options, const engine::Params& params,
 }
 
 void run_command(const RunOptions& options, const CLI::App& command) {
-  engine::Params params = with_choices(options.params, options.choices);
+  contract::Params params = with_choices(options.params, options.choices);
   const bool have_packing = !options.packing_path.empty();
   engine::Packing packing;
   if (have_packing) packing = read_packing(options.packing_path, command, &params);
@@ -176,7 +176,7 @@ void run_command(const RunOptions& options, const CLI::App& command) {
 
 void add_run_command(CLI::App& app) {
   auto options = std::make_shared<RunOptions>();
-  engine::Params& p = options->params;
+  contract::Params& p = options->params;
   CLI::App* command = app.add_subcommand(
       "run",
       "Run one oscillatory-shear job on this machine (no server). Prepares a packing of N "

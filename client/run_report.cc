@@ -9,7 +9,8 @@
 #include "client/cycle_table.h"
 #include "client/table.h"
 #include "common/version.h"
-#include "worker/job_params.h"
+#include "granrheo/contract/job_params.h"
+#include "worker/job_report.h"
 
 namespace granrheo::client {
 namespace {
@@ -28,15 +29,15 @@ nlohmann::json optional_number(const std::optional<double>& value) {
   return value ? nlohmann::json(*value) : nlohmann::json(nullptr);
 }
 
-double particle_steps_per_second(const engine::Params& params, const engine::JobResult& result) {
+double particle_steps_per_second(const contract::Params& params, const engine::JobResult& result) {
   return result.steps_per_second * params.n_particles;
 }
 
 }  // namespace
 
-nlohmann::json params_to_json(const engine::Params& params) {
-  const engine::PreparationParams& prep = params.preparation;
-  const engine::EarlyStop& early = params.early_stop;
+nlohmann::json params_to_json(const contract::Params& params) {
+  const contract::PreparationParams& prep = params.preparation;
+  const contract::EarlyStop& early = params.early_stop;
   return {
       {"n_particles", params.n_particles},
       {"phi", params.phi},
@@ -46,8 +47,8 @@ nlohmann::json params_to_json(const engine::Params& params) {
       {"kt", params.kt},
       {"eta_n", params.eta_n},
       {"eta_t", params.eta_t},
-      {"contact_law", engine::to_string(params.contact_law)},
-      {"equations", engine::to_string(params.equations)},
+      {"contact_law", contract::to_string(params.contact_law)},
+      {"equations", contract::to_string(params.equations)},
       {"dt", params.dt},
       {"gamma0", params.gamma0},
       {"omega", params.omega},
@@ -93,7 +94,7 @@ nlohmann::json linear_response_to_json(const engine::LinearResponse& r) {
             {"wall_seconds", r.relaxation.wall_seconds}}}};
 }
 
-nlohmann::json result_to_json(const engine::Params& params, const engine::JobResult& result) {
+nlohmann::json result_to_json(const contract::Params& params, const engine::JobResult& result) {
   nlohmann::json trajectories = nlohmann::json::array();
   for (const engine::Trajectory& trajectory : result.trajectories) {
     nlohmann::json t = nlohmann::json::array(), x = nlohmann::json::array(),
@@ -115,7 +116,7 @@ nlohmann::json result_to_json(const engine::Params& params, const engine::JobRes
       {"loop_area", result.loop_area},
       {"diffusion", optional_number(result.diffusion)},
       {"reversible", result.reversible},
-      {"phase", engine::to_string(engine::phase_verdict(result))},
+      {"phase", contract::to_string(engine::phase_verdict(result))},
       {"dr_over_gamma0", result.dr_over_gamma0},
       {"early_stopped", result.early_stopped},
       {"cycles_saved", result.cycles_saved},
@@ -135,7 +136,7 @@ nlohmann::json result_to_json(const engine::Params& params, const engine::JobRes
   return out;
 }
 
-void write_result_text(std::ostream& out, const engine::Params& params,
+void write_result_text(std::ostream& out, const contract::Params& params,
                        const engine::JobResult& result) {
   const Table table = cycle_table(cycle_rows(result), /*readable=*/true);
   table.write_text(out);
@@ -159,9 +160,9 @@ void write_result_text(std::ostream& out, const engine::Params& params,
   line("dr/gamma0 (last cycle)", format_readable(result.dr_over_gamma0) + " d0");
   line("D", result.diffusion ? format_readable(*result.diffusion) + " d0^2 per cycle"
                              : std::string("- (needs MSD up to 100 cycles past --msd-reference)"));
-  const engine::Verdict verdict = engine::phase_verdict(result);
-  line("phase", std::string(engine::to_string(verdict)) +
-                    (verdict == engine::Verdict::kUnknown
+  const contract::Verdict verdict = engine::phase_verdict(result);
+  line("phase", std::string(contract::to_string(verdict)) +
+                    (verdict == contract::Verdict::kUnknown
                          ? " (D needs --cycles >= --msd-reference + 100; dr alone cannot tell a "
                            "periodic state from a transient)"
                          : " (reversible: dr/gamma0 < 0.01 d0 and D < 1e-5)"));
@@ -181,15 +182,9 @@ void write_result_text(std::ostream& out, const engine::Params& params,
   }
 }
 
-void write_result_csv(std::ostream& out, const engine::Params& params,
+void write_result_csv(std::ostream& out, const contract::Params& params,
                       const engine::JobResult& result) {
-  v1::JobParams job;
-  *job.mutable_protocol() = worker::to_protocol(params);
-  job.mutable_protocol()->set_contact_law(engine::to_string(params.contact_law));
-  job.mutable_protocol()->set_equations(engine::to_string(params.equations));
-  job.set_mu(params.mu);
-  job.set_gamma0(params.gamma0);
-  job.set_seed(params.seed);
+  const v1::JobParams job = contract::to_job_params(params);
   // No sample: a run is one job, not a sweep's.
   with_provenance(cycle_table(cycle_rows(result), /*readable=*/false), job, "", common::version())
       .write_csv(out);

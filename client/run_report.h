@@ -7,13 +7,13 @@
 #include <iosfwd>
 #include <nlohmann/json.hpp>
 
-#include "granrheo/engine/params.h"
+#include "granrheo/contract/params.h"
 #include "granrheo/engine/simulation.h"
 
 namespace granrheo::client {
 
 // Every field of Params, under the names the CLI's flags and the API use.
-nlohmann::json params_to_json(const engine::Params& params);
+nlohmann::json params_to_json(const contract::Params& params);
 
 // The linear response's fields as `granrheo linear-response --format json` and a run's JSON
 // report ("linear_response") write them.
@@ -26,14 +26,14 @@ nlohmann::json linear_response_to_json(const engine::LinearResponse& response);
 // steps_per_second, particle_steps_per_second, dt_effective, trajectories[] ({particle, t[],
 // x[], y[]}) and, with --linear-response, linear_response (linear_response_to_json plus
 // storage_ratio = G' / G'_0).
-nlohmann::json result_to_json(const engine::Params& params, const engine::JobResult& result);
+nlohmann::json result_to_json(const contract::Params& params, const engine::JobResult& result);
 
 // Per-cycle table and summary lines for a terminal.
-void write_result_text(std::ostream& out, const engine::Params& params,
+void write_result_text(std::ostream& out, const contract::Params& params,
                        const engine::JobResult& result);
 // One CSV row per cycle: the columns of the JSON cycle objects, then the job's provenance, as
 // `granrheo cycles --format csv` writes them (client/cycle_table.h; sample empty).
-void write_result_csv(std::ostream& out, const engine::Params& params,
+void write_result_csv(std::ostream& out, const contract::Params& params,
                       const engine::JobResult& result);
 
 }  // namespace granrheo::client

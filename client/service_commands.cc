@@ -22,12 +22,12 @@
 #include "client/service_sweep.h"
 #include "common/text.h"
 #include "common/version.h"
+#include "granrheo/contract/job_params.h"
+#include "granrheo/contract/limits.h"
 #include "granrheo/engine/errors.h"
-#include "granrheo/engine/limits.h"
 #include "granrheo/engine/packing.h"
 #include "granrheo/engine/simulation.h"
 #include "server/validation.h"
-#include "worker/job_params.h"
 
 namespace granrheo::client {
 namespace {
@@ -193,8 +193,8 @@ void add_sweep_argument(CLI::App* command, CommonFlags* flags, bool required = t
 
 // `submit --dry-run`: the sweep checked as the server checks a submit and expanded into its
 // jobs as the server expands it (server/validation.h), each job checked as the engine checks it
-// on a worker (engine::validate_prepared), and listed with its shear cost; then the total with the
-// core-hours it takes at `rate` particle-steps per second. No server is asked, so jobs that
+// on a worker (contract::validate_prepared), and listed with its shear cost; then the total with
+// the core-hours it takes at `rate` particle-steps per second. No server is asked, so jobs that
 // other sweeps have already computed are counted too.
 // REQUIRES: server::validate_submit(request) is empty.
 void print_dry_run(const v1::SubmitRequest& request, OutputFormat format, double rate) {
@@ -204,9 +204,9 @@ void print_dry_run(const v1::SubmitRequest& request, OutputFormat format, double
   double total = 0.0;
   const std::vector<server::ExpandedJob> jobs = server::expand_sweep(request.spec());
   for (const server::ExpandedJob& job : jobs) {
-    check_params(worker::to_engine_params(job.params));
+    check_params(contract::to_params(job.params));
     const v1::Protocol& protocol = job.params.protocol();
-    const double cycle_steps = engine::limits::steps_per_cycle(protocol.omega(), protocol.dt());
+    const double cycle_steps = contract::limits::steps_per_cycle(protocol.omega(), protocol.dt());
     const double particle_steps =
         static_cast<double>(protocol.n_particles()) * protocol.cycles() * cycle_steps;
     total += particle_steps;
@@ -232,7 +232,7 @@ double measure_rate(const v1::SubmitRequest& request) {
   constexpr int kRateParticles = 1000, kRateCycles = 16;
   constexpr double kRateOmega = 0.1;
   const std::vector<server::ExpandedJob> jobs = server::expand_sweep(request.spec());
-  engine::Params params = worker::to_engine_params(jobs.front().params);
+  contract::Params params = contract::to_params(jobs.front().params);
   params.n_particles = std::min(params.n_particles, kRateParticles);
   params.omega = kRateOmega;
   params.cycles = kRateCycles;
@@ -757,8 +757,8 @@ Table results_table(const v1::ResultsResponse& results, bool readable) {
     cells.push_back(std::to_string(protocol.n_particles()));
     cells.push_back(format_exact(protocol.dt()));
     cells.push_back(std::to_string(protocol.cycles()));
-    cells.push_back(protocol.contact_law());
-    cells.push_back(protocol.equations());
+    cells.push_back(contract::to_string(protocol.contact_law()));
+    cells.push_back(contract::to_string(protocol.equations()));
     cells.push_back(std::to_string(results.samples()));
     cells.push_back(std::to_string(results.base_seed()));
     add_estimate(&cells,

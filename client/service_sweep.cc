@@ -11,8 +11,8 @@
 #include "client/protocol_options.h"
 #include "client/sweep_file.h"
 #include "client/table.h"
-#include "granrheo/engine/params.h"
-#include "worker/job_params.h"
+#include "granrheo/contract/job_params.h"
+#include "granrheo/contract/params.h"
 
 namespace granrheo::client {
 namespace {
@@ -156,7 +156,7 @@ v1::SweepSpec SweepFlags::to_spec() {
 
   // Every job of the grid goes through the engine's own range checks (the worker will run
   // exactly these parameters), so the first bad field is named before any server is asked.
-  engine::Params params = with_choices(params_, choices_);
+  contract::Params params = with_choices(params_, choices_);
   const std::vector<double> omegas =
       omega_.empty() ? std::vector<double>{params.omega} : parse_grid("omega", omega_);
   const std::vector<double> phis =
@@ -165,7 +165,7 @@ v1::SweepSpec SweepFlags::to_spec() {
   // hashes); several are the spec's lists, with the protocol's field unset.
   if (omegas.size() == 1) params.omega = omegas.front();
   if (phis.size() == 1) params.phi = phis.front();
-  *spec.mutable_protocol() = worker::to_protocol(params);
+  *spec.mutable_protocol() = contract::to_protocol(params);
   if (omegas.size() > 1) {
     spec.mutable_protocol()->clear_omega();
     for (double omega : omegas) spec.add_omega(omega);
@@ -207,10 +207,10 @@ void SweepFlags::set_from(const v1::SweepSpec& spec) {
   seed_ = spec.base_seed() == 0 ? 1 : spec.base_seed();
   mu_ = joined(spec.mu());
   gamma0_ = joined(spec.gamma0());
-  params_ = engine::Params();
-  worker::apply_protocol(spec.protocol(), &params_);
-  choices_.contact_law = engine::to_string(params_.contact_law);
-  choices_.equations = engine::to_string(params_.equations);
+  params_ = contract::Params();
+  contract::apply_protocol(spec.protocol(), &params_);
+  choices_.contact_law = contract::to_string(params_.contact_law);
+  choices_.equations = contract::to_string(params_.equations);
   omega_ = spec.omega().empty() ? format_exact(params_.omega) : joined(spec.omega());
   phi_ = spec.phi().empty() ? format_exact(params_.phi) : joined(spec.phi());
 }

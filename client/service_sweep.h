@@ -8,7 +8,7 @@
 
 #include "client/protocol_options.h"
 #include "granrheo.pb.h"
-#include "granrheo/engine/params.h"
+#include "granrheo/contract/params.h"
 
 namespace CLI {
 class App;
@@ -59,7 +59,7 @@ class SweepFlags {
   std::string name_;
   int priority_ = 0;
   // The protocol, bound to the same flags as `granrheo run` (client/protocol_options.h).
-  engine::Params params_;
+  contract::Params params_;
   NamedChoices choices_;
 };
 

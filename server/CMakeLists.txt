@@ -1,6 +1,6 @@
 # granrheo-server: everything but main.cc is granrheo_server_lib, which tests, the load
-# benchmark and the embedded one-machine mode link. It never links the engine: it includes
-# only the header-only defaults (params.h) and ranges (limits.h).
+# benchmark and the embedded one-machine mode link. It never links the engine: it judges a job
+# by the contract library, as the worker does.
 find_package(OpenSSL REQUIRED)
 
 add_library(granrheo_server_lib
@@ -16,10 +16,9 @@ add_library(granrheo_server_lib
   sqlite.cc
   store.cc
   validation.cc)
-target_include_directories(granrheo_server_lib PUBLIC ${PROJECT_SOURCE_DIR}
-                           PRIVATE ${PROJECT_SOURCE_DIR}/engine/include)
+target_include_directories(granrheo_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(granrheo_server_lib
-  PUBLIC granrheo_proto granrheo_common gRPC::grpc++ SQLite::SQLite3
+  PUBLIC granrheo_contract granrheo_proto granrheo_common gRPC::grpc++ SQLite::SQLite3
   PRIVATE granrheo_common_grpc gRPC::grpc++_reflection spdlog::spdlog OpenSSL::Crypto)
 
 granrheo_add_binary(granrheo-server SOURCES main.cc LIBS granrheo_server_lib spdlog::spdlog CLI11::CLI11)

@@ -342,7 +342,7 @@ v1::ResultsResponse JobQueue::results(const std::string& sweep_id) {
   v1::Protocol protocol = sweep.spec.protocol();
   protocol.set_omega(sweep_omegas(sweep.spec).front());
   protocol.set_phi(sweep_phis(sweep.spec).front());
-  *response.mutable_protocol() = protocol_as_run(canonical_protocol(protocol));
+  *response.mutable_protocol() = contract::canonical_protocol(protocol);
   if (sweep.spec.omega_size() > 1) response.mutable_protocol()->clear_omega();
   if (sweep.spec.phi_size() > 1) response.mutable_protocol()->clear_phi();
   response.set_samples(sweep.spec.samples());
@@ -395,9 +395,7 @@ v1::CyclesResponse JobQueue::cycles(const v1::CyclesRequest& request) {
   response.set_job_id(std::to_string(entry.job.id));
   response.set_state(entry.job.state);
   for (v1::CycleRow& row : store_.cycles(entry.job.id)) *response.add_cycles() = std::move(row);
-  v1::JobParams params = store_.job_params(entry.job.id);
-  *params.mutable_protocol() = protocol_as_run(params.protocol());
-  *response.mutable_params() = std::move(params);
+  *response.mutable_params() = store_.job_params(entry.job.id);
   response.set_sample(entry.sample);
   if (entry.job.state == v1::DONE) {
     if (auto summary = store_.result(entry.job.id)) {

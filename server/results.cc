@@ -7,7 +7,7 @@
 #include <string>
 #include <utility>
 
-#include "granrheo/engine/phase.h"
+#include "granrheo/contract/phase.h"
 #include "server/validation.h"
 
 namespace granrheo::server {
@@ -91,14 +91,14 @@ std::vector<v1::ResultRow> aggregate_results(const v1::SweepSpec& spec,
             if (summary.has_diffusion()) diffusion.push_back(summary.diffusion());
             const std::optional<double> d =
                 summary.has_diffusion() ? std::optional<double>(summary.diffusion()) : std::nullopt;
-            switch (engine::classify_phase(summary.dr_over_gamma0(), d)) {
-              case engine::Verdict::kReversible:
+            switch (contract::classify_phase(summary.dr_over_gamma0(), d)) {
+              case contract::Verdict::kReversible:
                 ++reversible;
                 break;
-              case engine::Verdict::kIrreversible:
+              case contract::Verdict::kIrreversible:
                 ++irreversible;
                 break;
-              case engine::Verdict::kUnknown:
+              case contract::Verdict::kUnknown:
                 ++unknown;
                 break;
             }

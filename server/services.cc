@@ -4,6 +4,7 @@
 #include <thread>
 
 #include "common/grpc/request_parsing.h"
+#include "granrheo/contract/job_params.h"
 #include "server/log.h"
 #include "server/validation.h"
 
@@ -213,6 +214,15 @@ grpc::Status WorkerServiceImpl::Lease(grpc::ServerContext* context, const v1::Le
                                    "] (0 means 1), got " + std::to_string(request->slots())});
   }
   if (!errors.empty()) return invalid(errors);
+  // A worker of another build reads jobs another way: an older one would drop a field it does
+  // not know and run its default.
+  if (request->job_params_revision() != contract::kJobParamsRevision) {
+    return {grpc::StatusCode::FAILED_PRECONDITION,
+            "the worker reads revision " + std::to_string(request->job_params_revision()) +
+                " of the job parameters and this server writes revision " +
+                std::to_string(contract::kJobParamsRevision) +
+                ": install the same granrheo build on the worker as on the server"};
+  }
   return guarded("Lease", [&] {
     *response = queue_.lease(request->worker_id(), std::max(1, request->slots()));
     if (response->has_job()) {

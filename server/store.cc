@@ -1,9 +1,14 @@
 #include "server/store.h"
 
+#include <google/protobuf/struct.pb.h>
 #include <google/protobuf/util/json_util.h>
 
 #include <cstdio>
+#include <map>
 #include <stdexcept>
+
+#include "granrheo/contract/job_params.h"
+#include "server/validation.h"
 
 namespace granrheo::server {
 
@@ -128,7 +133,45 @@ ALTER TABLE results ADD COLUMN linear_response BLOB;
     R"sql(
 ALTER TABLE results ADD COLUMN build_version TEXT NOT NULL DEFAULT '';
 )sql",
+    // 7: contact_law and equations became enums of the API. No column changes: the stored
+    // sweeps and jobs are rewritten in this build's spelling, each job in this build's canonical
+    // form with its new hash, and the checkpoints bound to the new hashes, by
+    // upgrade_stored_jobs() in the same transaction.
+    R"sql(
+-- rows only
+)sql",
 };
+
+// The JSON of a message stored before schema 7, whose protocol spelt its contact law and
+// equations as text ("paper", "newton"), in this build's enum names ("CONTACT_LAW_PAPER");
+// any other JSON unchanged in meaning. Numbers survive exactly: the JSON printer writes every
+// 64-bit integer as a string, and every double as the shortest text that reads back as it.
+std::string upgrade_enum_spelling(const std::string& json) {
+  google::protobuf::Struct tree;
+  if (!google::protobuf::util::JsonStringToMessage(json, &tree).ok()) {
+    throw std::runtime_error("corrupt JSON in the database");
+  }
+  const auto upgrade = [](google::protobuf::Struct* object, auto& self) -> void {
+    for (auto& [key, value] : *object->mutable_fields()) {
+      if (value.has_struct_value()) {
+        self(value.mutable_struct_value(), self);
+      } else if (value.kind_case() == google::protobuf::Value::kStringValue) {
+        const std::string& text = value.string_value();
+        if (key == "contact_law" && (text == "paper" || text == "lammps")) {
+          value.set_string_value(text == "paper" ? "CONTACT_LAW_PAPER" : "CONTACT_LAW_LAMMPS");
+        } else if (key == "equations" && (text == "sllod" || text == "newton")) {
+          value.set_string_value(text == "sllod" ? "EQUATIONS_SLLOD" : "EQUATIONS_NEWTON");
+        }
+      }
+    }
+  };
+  upgrade(&tree, upgrade);
+  std::string upgraded;
+  if (!google::protobuf::util::MessageToJsonString(tree, &upgraded).ok()) {
+    throw std::runtime_error("cannot write upgraded JSON");
+  }
+  return upgraded;
+}
 
 std::string to_json(const google::protobuf::Message& message) {
   google::protobuf::util::JsonPrintOptions options;
@@ -294,6 +337,7 @@ void Store::migrate() {
     sqlite::Transaction transaction(db_);
     db_.execute(kMigrations[version]);
     if (version == 3) fill_grid_axes();
+    if (version == 6) upgrade_stored_jobs();
     // PRAGMA takes no bound parameters; the value is this program's own integer.
     db_.execute("PRAGMA user_version = " + std::to_string(version + 1));
     transaction.commit();
@@ -317,7 +361,7 @@ void Store::fill_grid_axes() {
   std::vector<Link> links;  // read in full before the first update changes the table
   while (rows.step()) {
     links.push_back({rows.column_text(0), rows.column_int64(1), {}});
-    from_json(rows.column_text(2), &links.back().params);
+    from_json(upgrade_enum_spelling(rows.column_text(2)), &links.back().params);
   }
   for (const Link& link : links) {
     update.bind(1, link.params.protocol().omega())
@@ -326,6 +370,63 @@ void Store::fill_grid_axes() {
         .bind(4, link.job_id);
     update.run();
     update.reset();
+  }
+}
+
+void Store::upgrade_stored_jobs() {
+  struct Row {
+    int64_t id;
+    std::string text;
+  };
+  const auto read_all = [this](const char* sql) {
+    std::vector<Row> rows;  // read in full before the first update changes the table
+    sqlite::Statement select(db_, sql);
+    while (select.step()) rows.push_back({select.column_int64(0), select.column_text(1)});
+    return rows;
+  };
+  sqlite::Statement update_sweep(db_, "UPDATE sweeps SET spec_json = ? WHERE rowid = ?");
+  for (const Row& row : read_all("SELECT rowid, spec_json FROM sweeps")) {
+    v1::SweepSpec spec;
+    from_json(upgrade_enum_spelling(row.text), &spec);
+    update_sweep.bind(1, to_json(spec)).bind(2, row.id);
+    update_sweep.run();
+    update_sweep.reset();
+  }
+  // Old hash -> new, for the checkpoints that name it.
+  std::map<std::string, std::string> new_hashes;
+  sqlite::Statement update_job(db_,
+                               "UPDATE jobs SET params_json = ?, params_hash = ? WHERE id = ?");
+  sqlite::Statement old_hash(db_, "SELECT params_hash FROM jobs WHERE id = ?");
+  for (const Row& row : read_all("SELECT id, params_json FROM jobs")) {
+    v1::JobParams stored;
+    from_json(upgrade_enum_spelling(row.text), &stored);
+    const v1::JobParams canonical = contract::to_job_params(contract::to_params(stored));
+    const std::string hash = canonical_hash(canonical);
+    old_hash.bind(1, row.id);
+    old_hash.step();
+    new_hashes[old_hash.column_text(0)] = hash;
+    old_hash.reset();
+    update_job.bind(1, to_json(canonical)).bind(2, hash).bind(3, row.id);
+    update_job.run();
+    update_job.reset();
+  }
+  sqlite::Statement update_checkpoint(db_, "UPDATE checkpoints SET state = ? WHERE job_id = ?");
+  sqlite::Statement checkpoints(db_, "SELECT job_id, state FROM checkpoints");
+  std::vector<std::pair<int64_t, std::string>> states;
+  while (checkpoints.step()) {
+    states.emplace_back(checkpoints.column_int64(0), checkpoints.column_blob(1));
+  }
+  for (auto& [job_id, bytes] : states) {
+    v1::CheckpointState state;
+    // A state that does not parse, or names no known hash, is left to the lease's own check
+    // (the worker then starts the job afresh).
+    if (!state.ParseFromString(bytes)) continue;
+    const auto found = new_hashes.find(state.params_hash());
+    if (found == new_hashes.end()) continue;
+    state.set_params_hash(found->second);
+    update_checkpoint.bind_blob(1, state.SerializeAsString()).bind(2, job_id);
+    update_checkpoint.run();
+    update_checkpoint.reset();
   }
 }
 

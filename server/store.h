@@ -21,7 +21,7 @@
 
 namespace granrheo::server {
 
-inline constexpr int kSchemaVersion = 6;
+inline constexpr int kSchemaVersion = 7;
 
 // CycleRow fields that a migration added to the cycles table, with the schema version that
 // added each: a row stored before it lacks the field, and a worker that resends that cycle
@@ -221,6 +221,7 @@ class Store {
   void migrate();
   // Migration 4's data: each sweep_jobs row's omega and phi, from its job's parameters.
   void fill_grid_axes();
+  void upgrade_stored_jobs();
   JobRow read_job(sqlite::Statement& row, int first_column);
   SweepJob read_sweep_job(sqlite::Statement& row);
   void check_integrity(const std::string& path);

@@ -11,15 +11,13 @@
 #include <limits>
 #include <set>
 #include <stdexcept>
+#include <tuple>
 
 #include "common/message_limits.h"
 #include "common/text.h"
-#include "granrheo/engine/limits.h"
-#include "granrheo/engine/params.h"
+#include "granrheo/contract/job_params.h"
 
 namespace granrheo::server {
-
-namespace limits = engine::limits;
 
 namespace {
 
@@ -41,16 +39,6 @@ class Checker {
     errors_->push_back({prefix_ + field, message});
   }
 
-  // lo < value <= hi (or lo <= value when lo_inclusive), finite.
-  void real(const std::string& field, double value, double lo, bool lo_inclusive, double hi,
-            bool hi_inclusive) {
-    const bool above_lo = lo_inclusive ? value >= lo : value > lo;
-    const bool below_hi = hi_inclusive ? value <= hi : value < hi;
-    if (std::isfinite(value) && above_lo && below_hi) return;
-    fail(field, "must be in " + std::string(lo_inclusive ? "[" : "(") + number(lo) + ", " +
-                    number(hi) + (hi_inclusive ? "]" : ")") + ", got " + number(value));
-  }
-
   size_t count() const { return errors_->size(); }
 
   void integer(const std::string& field, int64_t value, int64_t lo, int64_t hi) {
@@ -63,214 +51,83 @@ class Checker {
   std::string prefix_;
 };
 
-// The API's spelling of a contact law. engine::to_string says the same, but it is compiled in
-// the engine, which the server does not link.
-const char* contact_law_name(engine::ContactLaw law) {
-  switch (law) {
-    case engine::ContactLaw::kPaper:
-      return "paper";
-    case engine::ContactLaw::kLammps:
-      return "lammps";
-  }
-  return "paper";
-}
-
-void check_preparation(const v1::Preparation& preparation, Checker& check) {
-  // A start denser than phi starts at phi (the engine's prepare_packing), as engine::validate
-  // allows.
-  if (preparation.has_phi_initial()) {
-    check.real("protocol.preparation.phi_initial", preparation.phi_initial(),
-               limits::kMinPhiExclusive, false, limits::kMaxPhiExclusive, false);
-  }
-  if (preparation.has_phi_step()) {
-    check.real("protocol.preparation.phi_step", preparation.phi_step(), 0.0, false,
-               limits::kMaxPhiStep, true);
-  }
-  if (preparation.has_steps_per_compression()) {
-    check.integer("protocol.preparation.steps_per_compression", preparation.steps_per_compression(),
-                  1, limits::kMaxStepsPerCompression);
-  }
-  if (preparation.has_relax_max_steps()) {
-    check.integer("protocol.preparation.relax_max_steps", preparation.relax_max_steps(), 1,
-                  limits::kMaxRelaxSteps);
-  }
-  if (preparation.has_relax_temperature()) {
-    check.real("protocol.preparation.relax_temperature", preparation.relax_temperature(), 0.0,
-               false, limits::kMaxRelaxTemperature, true);
-  }
-}
-
-void check_protocol(const v1::Protocol& given, Checker& check) {
-  const size_t errors_before = check.count();
-  const v1::Protocol protocol = canonical_protocol(given);
-  check.integer("protocol.n_particles", protocol.n_particles(), limits::kMinParticles,
-                limits::kMaxParticles);
-  check.real("protocol.phi", protocol.phi(), limits::kMinPhiExclusive, false,
-             limits::kMaxPhiExclusive, false);
-  check.real("protocol.omega", protocol.omega(), 0.0, false, limits::kMaxOmega, true);
-  // The same bound as engine::validate (limits::max_dt), with the same reason.
-  const double max_dt = limits::max_dt(protocol.kn(), protocol.eta_n(), protocol.eta_t());
-  if (!(std::isfinite(protocol.dt()) && protocol.dt() >= limits::kMinDt &&
-        protocol.dt() <= max_dt)) {
-    check.fail("protocol.dt", "must be in [" + number(limits::kMinDt) + ", " + number(max_dt) +
-                                  "] for kn = " + number(protocol.kn()) +
-                                  ", eta_n = " + number(protocol.eta_n()) +
-                                  ", eta_t = " + number(protocol.eta_t()) + " (" +
-                                  limits::kMaxDtReason + "), got " + number(protocol.dt()));
-  }
-  check.integer("protocol.cycles", protocol.cycles(), 1, limits::kMaxCycles);
-  check.real("protocol.kn", protocol.kn(), 0.0, false, limits::kMaxStiffness, true);
-  // kt > 0 as engine::validate asks (a zero tangential spring was accepted here and then
-  // refused by the worker); the dashpots may be 0.
-  check.real("protocol.kt", protocol.kt(), 0.0, false, limits::kMaxStiffness, true);
-  check.real("protocol.eta_n", protocol.eta_n(), 0.0, true, limits::kMaxDamping, true);
-  check.real("protocol.eta_t", protocol.eta_t(), 0.0, true, limits::kMaxDamping, true);
-  if (protocol.contact_law() != contact_law_name(engine::ContactLaw::kPaper) &&
-      protocol.contact_law() != contact_law_name(engine::ContactLaw::kLammps)) {
-    check.fail("protocol.contact_law", "must be \"paper\" or \"lammps\", got \"" +
-                                           common::escape_text(protocol.contact_law()) + "\"");
-  }
-  if (protocol.has_equations() && protocol.equations() != "newton") {
-    check.fail("protocol.equations", "must be \"sllod\" or \"newton\", got \"" +
-                                         common::escape_text(protocol.equations()) + "\"");
-  }
-  if (protocol.linear_response() &&
-      protocol.contact_law() != contact_law_name(engine::ContactLaw::kPaper)) {
-    check.fail("protocol.linear_response",
-               std::string("needs contact_law \"paper\": ") + limits::kLinearResponseLawReason);
-  }
-  check_preparation(given.preparation(), check);
-  check.integer("protocol.msd_reference_cycle", protocol.msd_reference_cycle(), 0,
-                protocol.cycles());
-  if (protocol.trajectory_particles_size() > limits::kMaxTrajectoryParticles) {
-    check.fail("protocol.trajectory_particles",
-               "at most " + number(int64_t{limits::kMaxTrajectoryParticles}) + " particles, got " +
-                   number(int64_t{protocol.trajectory_particles_size()}));
-  } else {
-    std::set<int> seen;
-    for (int i = 0; i < protocol.trajectory_particles_size(); ++i) {
-      const int particle = protocol.trajectory_particles(i);
-      const std::string field = "protocol.trajectory_particles[" + std::to_string(i) + "]";
-      check.integer(field, particle, 0, protocol.n_particles() - 1);
-      if (!seen.insert(particle).second)
-        check.fail(field, "duplicate particle " + number(int64_t{particle}));
-    }
-  }
-  check.integer("protocol.trajectory_samples_per_cycle", protocol.trajectory_samples_per_cycle(), 1,
-                limits::kMaxTrajectorySamplesPerCycle);
-  // The finished job's summary carries the trajectories in one message.
+// The trajectories a finished job's summary carries must fit one message: a cap of the
+// service, not of the engine.
+void check_trajectory_message(const v1::Protocol& protocol, Checker& check) {
   const int particles = protocol.trajectory_particles_size();
-  if (particles > 0 && !common::fits_in_a_message(common::trajectory_bytes(
-                           particles, protocol.trajectory_samples_per_cycle()))) {
-    const double largest = ((common::kMaxMessageBytes - common::kMessageOverheadBytes) /
-                                static_cast<double>(particles) -
-                            16.0) /
-                           58.0;
-    check.fail("protocol.trajectory_samples_per_cycle",
-               "must be <= " + number(static_cast<int64_t>(largest)) + " with " +
-                   number(int64_t{particles}) +
-                   " trajectory particles (their two cycles of samples must fit the summary's " +
-                   number(int64_t{common::kMaxMessageBytes}) + "-byte message), got " +
-                   number(int64_t{protocol.trajectory_samples_per_cycle()}));
+  if (particles == 0 || common::fits_in_a_message(common::trajectory_bytes(
+                            particles, protocol.trajectory_samples_per_cycle()))) {
+    return;
   }
-  // The cost bounds (limits.h), once every quantity they combine passed its own check.
-  if (check.count() == errors_before) {
-    const v1::Preparation& prep = protocol.preparation();
-    for (const limits::CostProblem& problem : limits::cost_problems(
-             protocol.n_particles(), protocol.omega(), protocol.dt(), protocol.cycles(),
-             prep.phi_initial(), protocol.phi(), prep.phi_step(), prep.steps_per_compression(),
-             static_cast<double>(prep.relax_max_steps()))) {
-      check.fail(std::string("protocol.") + problem.field, problem.reason);
-    }
-  }
-  // The tolerances of an early stop that is off mean nothing (the canonical form drops them),
-  // so they are checked only when it is on.
-  // The values the job will run with (the canonical form fills the defaults), as the engine
-  // checks them: a default of 3 cycles in a row needs a job of at least 3 cycles.
-  if (!given.early_stop().enabled()) return;
-  const v1::EarlyStop& early_stop = protocol.early_stop();
-  check.real("protocol.early_stop.dr_tolerance", early_stop.dr_tolerance(), 0.0, false, 1.0, true);
-  check.real("protocol.early_stop.modulus_tolerance", early_stop.modulus_tolerance(), 0.0, false,
-             1.0, true);
-  check.real("protocol.early_stop.area_tolerance", early_stop.area_tolerance(), 0.0, false, 1.0,
-             true);
-  check.integer("protocol.early_stop.consecutive_cycles", early_stop.consecutive_cycles(), 1,
-                protocol.cycles());
+  const double largest =
+      ((common::kMaxMessageBytes - common::kMessageOverheadBytes) / static_cast<double>(particles) -
+       16.0) /
+      58.0;
+  check.fail("protocol.trajectory_samples_per_cycle",
+             "must be <= " + number(static_cast<int64_t>(largest)) + " with " +
+                 number(int64_t{particles}) +
+                 " trajectory particles (their two cycles of samples must fit the summary's " +
+                 number(int64_t{common::kMaxMessageBytes}) + "-byte message), got " +
+                 number(int64_t{protocol.trajectory_samples_per_cycle()}));
 }
 
-// A grid list: non-empty, bounded length, every value in range, no value twice (a repeated
-// value would make one grid point two rows of the same job).
-void check_grid(const std::string& field, const google::protobuf::RepeatedField<double>& values,
-                double lo, bool lo_inclusive, double hi, Checker& check, bool hi_inclusive = true) {
+// A grid list: non-empty (unless `may_be_empty`), bounded length, no value twice (a repeated
+// value would make one grid point two rows of the same job). Its values' ranges are the
+// contract's, judged job by job (check_jobs).
+bool check_list(const std::string& field, const google::protobuf::RepeatedField<double>& values,
+                bool may_be_empty, Checker& check) {
+  const size_t errors_before = check.count();
   if (values.empty()) {
-    check.fail(field, "must list at least one value");
-    return;
+    if (!may_be_empty) check.fail(field, "must list at least one value");
+    return check.count() == errors_before;
   }
   if (values.size() > kMaxGridValues) {
     check.fail(field, "at most " + number(int64_t{kMaxGridValues}) + " values, got " +
                           number(int64_t{values.size()}));
-    return;
+    return false;
   }
   std::set<double> seen;
   for (int i = 0; i < values.size(); ++i) {
-    const std::string item = field + "[" + std::to_string(i) + "]";
-    check.real(item, values[i], lo, lo_inclusive, hi, hi_inclusive);
     // +0.0 and -0.0 compare equal, so they count as one value.
     if (std::isfinite(values[i]) && !seen.insert(values[i]).second) {
-      check.fail(item, "duplicate value " + number(values[i]));
+      check.fail(field + "[" + std::to_string(i) + "]", "duplicate value " + number(values[i]));
     }
   }
+  return check.count() == errors_before;
 }
 
-// An axis list that may be empty (the protocol's single value then): the protocol's own
-// field is left unset when it is given.
-void check_axis(const std::string& field, const google::protobuf::RepeatedField<double>& values,
-                bool protocol_has_it, double lo, double hi, bool hi_inclusive, Checker& check) {
-  if (values.empty()) return;
-  if (protocol_has_it) {
-    check.fail(field,
-               "give " + field + " either as this list or as protocol." + field + ", not both");
-    return;
-  }
-  check_grid(field, values, lo, false, hi, check, hi_inclusive);
+// Where a sweep sets what the contract names `field` (Params' spelling, "gamma0",
+// "preparation.phi_step"), for the job at list positions o, p, m, g.
+std::string sweep_field(const v1::SweepSpec& spec, const std::string& field, int o, int p, int m,
+                        int g) {
+  if (field == "mu") return "spec.mu[" + std::to_string(m) + "]";
+  if (field == "gamma0") return "spec.gamma0[" + std::to_string(g) + "]";
+  if (field == "seed") return "spec.base_seed";
+  if (field == "omega" && !spec.omega().empty()) return "spec.omega[" + std::to_string(o) + "]";
+  if (field == "phi" && !spec.phi().empty()) return "spec.phi[" + std::to_string(p) + "]";
+  return "spec.protocol." + field;
 }
 
-// The protocol and the omega and phi axes: the axis lists range-checked with the protocol
-// fields' own bounds, then the protocol checked at every (omega, phi) of the grid (the cost
-// bounds and phi_initial < phi depend on them). An error the same at several grid points is
-// reported once (those that depend on omega or phi quote the value); one under protocol.omega
-// or protocol.phi is named after its list entry.
-void check_axes(const v1::SweepSpec& spec, std::vector<FieldError>& errors, Checker& check) {
-  const size_t errors_before = check.count();
-  check_axis("omega", spec.omega(), spec.protocol().has_omega(), 0.0, limits::kMaxOmega, true,
-             check);
-  check_axis("phi", spec.phi(), spec.protocol().has_phi(), limits::kMinPhiExclusive,
-             limits::kMaxPhiExclusive, false, check);
-  if (check.count() != errors_before || (spec.omega().empty() && spec.phi().empty())) {
-    check_protocol(spec.protocol(), check);
-    return;
-  }
-  const auto axis = [](const google::protobuf::RepeatedField<double>& list) {
-    return list.empty() ? std::vector<double>{std::nan("")}
-                        : std::vector<double>(list.begin(), list.end());
-  };
-  const std::vector<double> omegas = axis(spec.omega()), phis = axis(spec.phi());
+// Every job of the sweep through contract::validate_job(), the check a worker's job goes
+// through, so that the server accepts exactly what the engine will run. The samples of a grid
+// point differ in their seed only, which no bound reads, so one sample stands for all. An
+// error is reported once, named where the sweep sets the field.
+void check_jobs(const v1::SweepSpec& spec, std::vector<FieldError>& errors) {
+  const std::vector<double> omegas = sweep_omegas(spec), phis = sweep_phis(spec);
   std::set<std::pair<std::string, std::string>> seen;
   for (size_t o = 0; o < omegas.size(); ++o) {
     for (size_t p = 0; p < phis.size(); ++p) {
-      v1::Protocol protocol = spec.protocol();
-      if (!std::isnan(omegas[o])) protocol.set_omega(omegas[o]);
-      if (!std::isnan(phis[p])) protocol.set_phi(phis[p]);
-      std::vector<FieldError> point;
-      Checker point_check(&point, "spec.");
-      check_protocol(protocol, point_check);
-      for (FieldError& error : point) {
-        if (error.field == "spec.protocol.omega" && !spec.omega().empty()) {
-          error.field = "spec.omega[" + std::to_string(o) + "]";
-        } else if (error.field == "spec.protocol.phi" && !spec.phi().empty()) {
-          error.field = "spec.phi[" + std::to_string(p) + "]";
+      for (int m = 0; m < spec.mu_size(); ++m) {
+        for (int g = 0; g < spec.gamma0_size(); ++g) {
+          const v1::JobParams job =
+              sweep_job(spec, omegas[o], phis[p], spec.mu(m), spec.gamma0(g), sample_seed(spec, 0));
+          for (const contract::FieldError& error : contract::validate_job(job)) {
+            FieldError named{
+                sweep_field(spec, error.field, static_cast<int>(o), static_cast<int>(p), m, g),
+                error.message};
+            if (seen.insert({named.field, named.message}).second) errors.push_back(named);
+          }
         }
-        if (seen.insert({error.field, error.message}).second) errors.push_back(error);
       }
     }
   }
@@ -280,30 +137,35 @@ void check_axes(const v1::SweepSpec& spec, std::vector<FieldError>& errors, Chec
 
 std::vector<double> sweep_omegas(const v1::SweepSpec& spec) {
   if (!spec.omega().empty()) return {spec.omega().begin(), spec.omega().end()};
-  return {canonical_protocol(spec.protocol()).omega()};
+  return {contract::canonical_protocol(spec.protocol()).omega()};
 }
 
 std::vector<double> sweep_phis(const v1::SweepSpec& spec) {
   if (!spec.phi().empty()) return {spec.phi().begin(), spec.phi().end()};
-  return {canonical_protocol(spec.protocol()).phi()};
+  return {contract::canonical_protocol(spec.protocol()).phi()};
+}
+
+v1::JobParams sweep_job(const v1::SweepSpec& spec, double omega, double phi, double mu,
+                        double gamma0, uint64_t seed) {
+  contract::Params params;
+  contract::apply_protocol(spec.protocol(), &params);
+  params.omega = omega;
+  params.phi = phi;
+  params.mu = mu;
+  params.gamma0 = gamma0;
+  params.seed = seed;
+  return contract::to_job_params(params);
 }
 
 std::vector<ExpandedJob> expand_sweep(const v1::SweepSpec& spec) {
   std::vector<ExpandedJob> jobs;
-  v1::JobParams params;
   for (double omega : sweep_omegas(spec)) {
     for (double phi : sweep_phis(spec)) {
-      v1::Protocol protocol = spec.protocol();
-      protocol.set_omega(omega);
-      protocol.set_phi(phi);
-      *params.mutable_protocol() = canonical_protocol(protocol);
       for (double mu : spec.mu()) {
         for (double gamma0 : spec.gamma0()) {
           for (int sample = 0; sample < spec.samples(); ++sample) {
-            params.set_mu(mu + 0.0);  // -0.0 and 0.0 are one job
-            params.set_gamma0(gamma0);
-            params.set_seed(sample_seed(spec, sample));
-            jobs.push_back({omega, phi, mu, gamma0, sample, params});
+            jobs.push_back({omega, phi, mu, gamma0, sample,
+                            sweep_job(spec, omega, phi, mu, gamma0, sample_seed(spec, sample))});
           }
         }
       }
@@ -351,20 +213,24 @@ std::vector<FieldError> validate_submit(const v1::SubmitRequest& request) {
       !problem.empty()) {
     check.fail("name", problem);
   }
-  check_axes(spec, errors, check);
-  check_grid("mu", spec.mu(), 0.0, true, limits::kMaxMu, check);
-  check_grid("gamma0", spec.gamma0(), limits::kMinGamma0, true, limits::kMaxGamma0, check);
-  // The box the engine will prepare must fit its neighbour list at every job's gamma0: the
-  // engine's own bound (limits::box_problem), at the sweep's largest phi (the smallest box)
-  // and largest gamma0, once every value passed its own check.
-  if (errors.empty()) {
-    const std::vector<double> phis = sweep_phis(spec);
-    const double phi = *std::max_element(phis.begin(), phis.end());
-    const double gamma0 = *std::max_element(spec.gamma0().begin(), spec.gamma0().end());
-    const std::string box =
-        limits::box_problem(canonical_protocol(spec.protocol()).n_particles(), phi, gamma0);
-    if (!box.empty()) check.fail("protocol.n_particles", box);
+  bool lists_ok = true;
+  for (const auto& [field, values, has_protocol_value] :
+       {std::tuple{"omega", &spec.omega(), spec.protocol().has_omega()},
+        std::tuple{"phi", &spec.phi(), spec.protocol().has_phi()}}) {
+    if (!values->empty() && has_protocol_value) {
+      check.fail(field, std::string("give ") + field + " either as this list or as protocol." +
+                            field + ", not both");
+      lists_ok = false;
+    }
+    lists_ok = check_list(field, *values, true, check) && lists_ok;
   }
+  lists_ok = check_list("mu", spec.mu(), false, check) && lists_ok;
+  lists_ok = check_list("gamma0", spec.gamma0(), false, check) && lists_ok;
+  // The contract's enum values first: a job cannot be formed from a protocol it cannot read.
+  contract::Params scratch;
+  std::vector<contract::FieldError> unread = contract::apply_protocol(spec.protocol(), &scratch);
+  for (const contract::FieldError& error : unread)
+    check.fail("protocol." + error.field, error.message);
   check.integer("samples", spec.samples(), 1, kMaxSamples);
   const uint64_t base_seed = spec.base_seed() == 0 ? 1 : spec.base_seed();
   if (spec.samples() > 0 && base_seed > std::numeric_limits<uint64_t>::max() -
@@ -379,6 +245,10 @@ std::vector<FieldError> validate_submit(const v1::SubmitRequest& request) {
     check.fail(std::string(spec.omega().empty() ? "" : "omega x ") +
                    (spec.phi().empty() ? "" : "phi x ") + "mu x gamma0 x samples",
                "at most " + number(kMaxJobsPerSweep) + " jobs, got " + number(jobs));
+  }
+  if (lists_ok && unread.empty() && jobs <= kMaxJobsPerSweep) {
+    check_trajectory_message(contract::canonical_protocol(spec.protocol()), check);
+    check_jobs(spec, errors);
   }
   return errors;
 }
@@ -478,71 +348,6 @@ std::string describe(const std::vector<FieldError>& errors) {
     text += "; and " + std::to_string(errors.size() - kShown) + " more";
   }
   return text;
-}
-
-v1::Protocol protocol_as_run(const v1::Protocol& canonical) {
-  v1::Protocol protocol = canonical;
-  if (!protocol.has_equations()) protocol.set_equations("sllod");
-  return protocol;
-}
-
-v1::Protocol canonical_protocol(const v1::Protocol& given) {
-  const engine::Params defaults;
-  const engine::PreparationParams& prep = defaults.preparation;
-  // x + 0.0 turns -0.0 into +0.0 and leaves every other value alone.
-  auto normal = [](double value) { return value + 0.0; };
-  v1::Protocol protocol = given;
-  protocol.set_n_particles(given.has_n_particles() ? given.n_particles() : defaults.n_particles);
-  protocol.set_phi(given.has_phi() ? given.phi() : defaults.phi);
-  protocol.set_omega(given.has_omega() ? given.omega() : defaults.omega);
-  protocol.set_dt(given.has_dt() ? given.dt() : defaults.dt);
-  protocol.set_cycles(given.has_cycles() ? given.cycles() : defaults.cycles);
-  protocol.set_kn(given.has_kn() ? given.kn() : defaults.kn);
-  protocol.set_kt(normal(given.has_kt() ? given.kt() : defaults.kt));
-  protocol.set_eta_n(normal(given.has_eta_n() ? given.eta_n() : defaults.eta_n));
-  protocol.set_eta_t(normal(given.has_eta_t() ? given.eta_t() : defaults.eta_t));
-  protocol.set_contact_law(given.has_contact_law() ? given.contact_law()
-                                                   : contact_law_name(defaults.contact_law));
-  // Equations: "sllod" (the default) is left unset so that hashes of jobs from before the
-  // field existed do not change; anything else is kept for the check to judge.
-  if (given.has_equations() && given.equations() == "sllod") protocol.clear_equations();
-  v1::Preparation* p = protocol.mutable_preparation();
-  const v1::Preparation& g = given.preparation();
-  p->set_phi_initial(g.has_phi_initial() ? g.phi_initial() : prep.phi_initial);
-  p->set_phi_step(g.has_phi_step() ? g.phi_step() : prep.phi_step);
-  p->set_steps_per_compression(g.has_steps_per_compression() ? g.steps_per_compression()
-                                                             : prep.steps_per_compression);
-  p->set_relax_max_steps(g.has_relax_max_steps() ? g.relax_max_steps() : prep.relax_max_steps);
-  p->set_relax_temperature(g.has_relax_temperature() ? g.relax_temperature()
-                                                     : prep.relax_temperature);
-  protocol.set_msd_reference_cycle(given.has_msd_reference_cycle() ? given.msd_reference_cycle()
-                                                                   : defaults.msd_reference_cycle);
-  protocol.set_trajectory_samples_per_cycle(given.has_trajectory_samples_per_cycle() &&
-                                                    !given.trajectory_particles().empty()
-                                                ? given.trajectory_samples_per_cycle()
-                                                : defaults.trajectory_samples_per_cycle);
-  v1::EarlyStop* stop = protocol.mutable_early_stop();
-  const v1::EarlyStop& s = given.early_stop();
-  const bool stop_given = s.enabled();
-  stop->set_dr_tolerance(stop_given && s.has_dr_tolerance() ? s.dr_tolerance()
-                                                            : defaults.early_stop.dr_tolerance);
-  stop->set_modulus_tolerance(stop_given && s.has_modulus_tolerance()
-                                  ? s.modulus_tolerance()
-                                  : defaults.early_stop.modulus_tolerance);
-  stop->set_consecutive_cycles(stop_given && s.has_consecutive_cycles()
-                                   ? s.consecutive_cycles()
-                                   : defaults.early_stop.consecutive_cycles);
-  // area_tolerance is spelt out only for an early stop that is on: jobs without one keep the
-  // hashes they had before the field existed, whatever a client sent in it.
-  if (stop_given) {
-    stop->set_area_tolerance(s.has_area_tolerance() ? s.area_tolerance()
-                                                    : defaults.early_stop.area_tolerance);
-  } else {
-    stop->clear_area_tolerance();
-  }
-  // linear_response is spelt out only when on (jobs without it keep their hashes).
-  if (!given.linear_response()) protocol.clear_linear_response();
-  return protocol;
 }
 
 uint64_t sample_seed(const v1::SweepSpec& spec, int sample) {

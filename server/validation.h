@@ -1,5 +1,5 @@
 // Range checks of everything a client submits, against the engine's limits.h (the server
-// never links the engine, so it cannot call engine::validate()), and the canonical form of a
+// never links the engine, so it cannot call contract::validate()), and the canonical form of a
 // job's parameters that identical-job sharing hashes.
 #pragma once
 
@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "granrheo.pb.h"
+#include "granrheo/contract/job_params.h"
 
 namespace granrheo::server {
 
@@ -22,11 +23,7 @@ inline constexpr size_t kMaxBuildVersionLength = 100;
 inline constexpr int kMaxWorkerSlots = 1024;
 
 // One refused field, spelt as in the API ("spec.gamma0[2]") with the allowed range.
-struct FieldError {
-  std::string field;
-  std::string message;  // "must be in (0, 1], got 0"
-  std::string to_string() const { return field + ": " + message; }
-};
+using FieldError = contract::FieldError;
 
 // Every problem of a submission, in field order (empty when acceptable). Unknown fields
 // (a newer or foreign client's) are refused too, so nothing sent is silently ignored.
@@ -51,15 +48,6 @@ void check_sweep_reference(const std::string& field, const std::string& referenc
 // The message of an INVALID_ARGUMENT status: the first few errors, "; "-joined.
 std::string describe(const std::vector<FieldError>& errors);
 
-// The protocol with every optional field set (defaults from engine/params.h) and fields that
-// cannot change a job's result normalised (early-stop tolerances when it is off, trajectory
-// sampling when no particle is traced, -0.0), so equal jobs serialise equally.
-// REQUIRES: the protocol passed validation.
-v1::Protocol canonical_protocol(const v1::Protocol& protocol);
-// A canonical protocol as people read it: the equations named even when they are the default
-// "sllod", which the canonical form leaves unset.
-v1::Protocol protocol_as_run(const v1::Protocol& canonical);
-
 // The values of a sweep's omega (phi) axis: its list, or the canonical protocol's one value
 // when it lists none. REQUIRES: the spec passed validation.
 std::vector<double> sweep_omegas(const v1::SweepSpec& spec);
@@ -67,6 +55,11 @@ std::vector<double> sweep_phis(const v1::SweepSpec& spec);
 
 // The seed of sample `sample` (0-based) of a sweep.
 uint64_t sample_seed(const v1::SweepSpec& spec, int sample);
+
+// The canonical parameters of the sweep's job at one grid point with one seed
+// (contract::to_job_params). REQUIRES: contract::apply_protocol() reads the spec's protocol.
+v1::JobParams sweep_job(const v1::SweepSpec& spec, double omega, double phi, double mu,
+                        double gamma0, uint64_t seed);
 
 // One job of a sweep: its grid point, its sample and its canonical parameters.
 struct ExpandedJob {

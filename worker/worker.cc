@@ -23,10 +23,11 @@
 #include "common/grpc/connection.h"
 #include "common/message_limits.h"
 #include "granrheo.grpc.pb.h"
+#include "granrheo/contract/job_params.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/packing.h"
 #include "granrheo/engine/simulation.h"
-#include "worker/job_params.h"
+#include "worker/job_report.h"
 #include "worker/packing_cache.h"
 
 namespace granrheo::worker {
@@ -344,6 +345,7 @@ struct Worker::Impl {
       v1::LeaseRequest request;
       request.set_worker_id(options.worker_id);
       request.set_slots(options.jobs);
+      request.set_job_params_revision(contract::kJobParamsRevision);
       v1::LeaseResponse lease;
       grpc::ClientContext context;
       common::add_bearer_token(&context, options.token);
@@ -353,6 +355,11 @@ struct Worker::Impl {
         if (status.error_code() == grpc::StatusCode::UNAUTHENTICATED ||
             status.error_code() == grpc::StatusCode::PERMISSION_DENIED) {
           fail_worker("the server refused the worker token: " + status.error_message());
+          return;
+        }
+        // A server of another build: waiting would not help.
+        if (status.error_code() == grpc::StatusCode::FAILED_PRECONDITION) {
+          fail_worker("the server refused the worker: " + status.error_message());
           return;
         }
         const milliseconds wait = unavailable.next();
@@ -385,7 +392,7 @@ struct Worker::Impl {
 
   // Restores the lease's checkpoint, or prepares (or reuses) the packing and starts afresh.
   std::unique_ptr<engine::Simulation> start_simulation(const v1::LeaseResponse& lease,
-                                                       const engine::Params& params,
+                                                       const contract::Params& params,
                                                        JobReporter& reporter,
                                                        std::atomic<bool>& abandoned) {
     if (!lease.checkpoint().empty()) {
@@ -440,13 +447,18 @@ struct Worker::Impl {
       if (outcome == JobReporter::Outcome::kRefused) fail("report_refused", reporter.refusal());
     };
 
-    engine::Params params;
-    try {
-      params = to_engine_params(lease.params());
-    } catch (const std::invalid_argument& error) {
-      fail(engine::to_string(engine::ErrorCode::kInvalidParams), error.what());
+    // The server judged the job with the same contract::validate_job() at submit, so this
+    // refuses only what a server of another build let through.
+    if (const std::vector<contract::FieldError> errors = contract::validate_job(lease.params());
+        !errors.empty()) {
+      std::string message;
+      for (const contract::FieldError& error : errors) {
+        message += (message.empty() ? "" : "; ") + error.to_string();
+      }
+      fail(engine::to_string(engine::ErrorCode::kInvalidParams), message);
       return;
     }
+    const contract::Params params = contract::to_params(lease.params());
     std::unique_ptr<engine::Simulation> simulation;
     try {
       simulation = start_simulation(lease, params, reporter, abandoned);

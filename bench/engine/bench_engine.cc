@@ -19,14 +19,15 @@
 #include <string>
 #include <vector>
 
+#include "granrheo/contract/params.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/packing.h"
-#include "granrheo/engine/params.h"
 #include "granrheo/engine/simulation.h"
 
 namespace {
 
 namespace engine = granrheo::engine;
+namespace contract = granrheo::contract;
 namespace fs = std::filesystem;
 
 struct Options {
@@ -76,8 +77,8 @@ Options parse(int argc, char** argv) {
   return options;
 }
 
-engine::Params paper_system(int n, double omega) {
-  engine::Params params;
+contract::Params paper_system(int n, double omega) {
+  contract::Params params;
   params.n_particles = n;
   params.phi = 0.87;
   params.mu = 1.0;
@@ -88,7 +89,7 @@ engine::Params paper_system(int n, double omega) {
   return params;
 }
 
-engine::Packing cached_packing(const engine::Params& params, const fs::path& cache) {
+engine::Packing cached_packing(const contract::Params& params, const fs::path& cache) {
   char name[64];
   std::snprintf(name, sizeof name, "N%d_phi0.87_mu1_seed1.data", params.n_particles);
   const fs::path file = cache / name;
@@ -125,7 +126,7 @@ int main(int argc, char** argv) {
               "ns/particle-step");
   try {
     for (int n : options.sizes) {
-      const engine::Params params = paper_system(n, options.omega);
+      const contract::Params params = paper_system(n, options.omega);
       const engine::Packing packing = cached_packing(params, options.cache);
       std::vector<double> rates;
       int64_t steps = 0;

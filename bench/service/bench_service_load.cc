@@ -16,6 +16,7 @@
 
 #include "bench/service/service_bench.h"
 #include "granrheo.grpc.pb.h"
+#include "granrheo/contract/job_params.h"
 #include "server/server.h"
 
 namespace {
@@ -65,6 +66,7 @@ void run_worker(int port, int index, const Settings& settings, Totals& totals,
     granrheo::v1::LeaseRequest request;
     request.set_worker_id(worker_id);
     request.set_slots(1);
+    request.set_job_params_revision(granrheo::contract::kJobParamsRevision);
     granrheo::v1::LeaseResponse lease;
     const auto begun = Clock::now();
     const grpc::Status leased = stub->Lease(context_with(kWorkerToken).get(), request, &lease);

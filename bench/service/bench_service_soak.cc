@@ -38,6 +38,7 @@
 
 #include "bench/service/service_bench.h"
 #include "granrheo.grpc.pb.h"
+#include "granrheo/contract/job_params.h"
 #include "server/sqlite.h"
 
 namespace {
@@ -278,6 +279,7 @@ class SimulatedWorker {
       v1::LeaseRequest request;
       request.set_worker_id("soak-" + std::to_string(index_) + "-" + std::to_string(incarnation_));
       request.set_slots(1);
+      request.set_job_params_revision(granrheo::contract::kJobParamsRevision);
       v1::LeaseResponse lease;
       const auto begun = Clock::now();
       const grpc::Status status =

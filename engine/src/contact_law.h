@@ -12,7 +12,7 @@
 
 #include <cmath>
 
-#include "granrheo/engine/params.h"
+#include "granrheo/contract/params.h"
 
 namespace granrheo::engine::detail {
 
@@ -22,9 +22,9 @@ struct ContactCoefficients {
   double eta_n = 1.0;
   double eta_t = 1.0;
   double mu = 0.5;
-  ContactLaw law = ContactLaw::kPaper;
+  contract::ContactLaw law = contract::ContactLaw::kPaper;
 
-  static ContactCoefficients from(const Params& params) {
+  static ContactCoefficients from(const contract::Params& params) {
     return {params.kn, params.kt, params.eta_n, params.eta_t, params.mu, params.contact_law};
   }
   // mu = 0 carries no tangential history and no rotation (the tangential force is zero
@@ -62,7 +62,7 @@ struct ContactResult {
 // advanced as the law says. `coincident_normal_x` (+1 or -1) is the x component of the fixed
 // unit normal used when the centres coincide (r = 0): the caller makes it antisymmetric in
 // (i, j) so that the pair still obeys Newton's third law.
-template <bool kFrictional, ContactLaw kLaw>
+template <bool kFrictional, contract::ContactLaw kLaw>
 inline ContactResult evaluate_contact(const ContactCoefficients& c, double dx, double dy, double r2,
                                       double dij, double dvx, double dvy, double di, double dj,
                                       double wi, double wj, double coincident_normal_x, double dt,
@@ -93,7 +93,7 @@ inline ContactResult evaluate_contact(const ContactCoefficients& c, double dx, d
     double ft = 0.0;
     out.arm_i = 0.5 * di;
     out.arm_j = 0.5 * dj;
-    if constexpr (kLaw == ContactLaw::kPaper) {
+    if constexpr (kLaw == contract::ContactLaw::kPaper) {
       // Paper: Coulomb cap mu F_el on the trial force; the spring is frozen while sliding.
       const double trial = -(c.kt * ut + c.eta_t * vt);
       const double critical = c.mu * elastic;

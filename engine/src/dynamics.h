@@ -56,7 +56,7 @@
 #include <vector>
 
 #include "contact_law.h"
-#include "granrheo/engine/limits.h"
+#include "granrheo/contract/limits.h"
 #include "granrheo/engine/packing.h"
 
 namespace granrheo::engine::detail {
@@ -190,7 +190,7 @@ class Dynamics {
   bool use_vector_kernel = vector_kernel_available();
 
  private:
-  template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
+  template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics>
   void force_loop(double gamma, double gdot, double dt);
   template <bool kFrictional>
 #if defined(__x86_64__)
@@ -299,7 +299,7 @@ namespace granrheo::engine::detail {
 // Verlet skin in d0 for the preparation, where particles move far between rebuilds. Also
 // sets the smallest box the list supports (limits::minimum_box_length, which the parameters'
 // check uses too).
-inline constexpr double kNeighbourSkin = limits::kNeighbourSkin;
+inline constexpr double kNeighbourSkin = contract::limits::kNeighbourSkin;
 // The shear run's skin: under oscillatory shear the list is rebuilt a few times per cycle
 // whatever the skin (the offset term of the rebuild test), so a thinner skin, with fewer
 // listed pairs that do not touch, is cheaper: 7% fewer instructions than 0.3 at gamma0 =
@@ -307,7 +307,7 @@ inline constexpr double kNeighbourSkin = limits::kNeighbourSkin;
 // kNeighbourSkin (the box-size check uses that).
 inline constexpr double kShearSkin = 0.15;
 static_assert(kShearSkin <= kNeighbourSkin);
-using limits::minimum_box_length;
+using contract::limits::minimum_box_length;
 
 // Throws EngineError(kDiverged) naming the step and the symptom when the last step produced a
 // non-finite or runaway kinetic energy, or (check_overlap, on steps with diagnostics) an

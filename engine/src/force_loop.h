@@ -210,7 +210,7 @@ struct RowSums {
 
 // Entry e of row i, evaluated by the scalar contact law (both loops use it; the AVX2 loop for
 // groups with coincident centres and for the entries past its last full group).
-template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
+template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics>
 inline void scalar_entry(int i, int e, const LoopArrays& a, const ContactCoefficients& c,
                          double gamma, double gdot, double dt,
                          RowSums<kFrictional, kDiagnostics>& sums, EntryTotals& entry_totals,

@@ -101,7 +101,7 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
     vector_totals.store(spilled);
     for (int e = begin; e < end; ++e) {
       enter_row(owner[e]);
-      scalar_entry<kFrictional, ContactLaw::kPaper, kDiagnostics>(
+      scalar_entry<kFrictional, contract::ContactLaw::kPaper, kDiagnostics>(
           owner[e], e, a, c, gamma, gdot, dt, sums, spilled, no_diagnostics);
     }
     vector_totals.load(spilled);

@@ -9,14 +9,14 @@ const ForceTotals& Dynamics::compute_forces(double gamma, double gdot, double dt
                                             bool diagnostics) {
   if (needs_rebuild(gamma)) rebuild(gamma);
   const bool frictional = coefficients_.frictional();
-  const bool paper = coefficients_.law == ContactLaw::kPaper;
+  const bool paper = coefficients_.law == contract::ContactLaw::kPaper;
   if (diagnostics) {
     if (!frictional) {
-      force_loop<false, ContactLaw::kPaper, true>(gamma, gdot, dt);
+      force_loop<false, contract::ContactLaw::kPaper, true>(gamma, gdot, dt);
     } else if (paper) {
-      force_loop<true, ContactLaw::kPaper, true>(gamma, gdot, dt);
+      force_loop<true, contract::ContactLaw::kPaper, true>(gamma, gdot, dt);
     } else {
-      force_loop<true, ContactLaw::kLammps, true>(gamma, gdot, dt);
+      force_loop<true, contract::ContactLaw::kLammps, true>(gamma, gdot, dt);
     }
   } else {
 #if GRANRHEO_HAVE_AVX2_KERNEL
@@ -30,11 +30,11 @@ const ForceTotals& Dynamics::compute_forces(double gamma, double gdot, double dt
     }
 #endif
     if (!frictional) {
-      force_loop<false, ContactLaw::kPaper, false>(gamma, gdot, dt);
+      force_loop<false, contract::ContactLaw::kPaper, false>(gamma, gdot, dt);
     } else if (paper) {
-      force_loop<true, ContactLaw::kPaper, false>(gamma, gdot, dt);
+      force_loop<true, contract::ContactLaw::kPaper, false>(gamma, gdot, dt);
     } else {
-      force_loop<true, ContactLaw::kLammps, false>(gamma, gdot, dt);
+      force_loop<true, contract::ContactLaw::kLammps, false>(gamma, gdot, dt);
     }
   }
   return totals_;
@@ -53,7 +53,7 @@ void Dynamics::clear_sums() {
   }
 }
 
-template <bool kFrictional, ContactLaw kLaw, bool kDiagnostics>
+template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics>
 void Dynamics::force_loop(double gamma, double gdot, double dt) {
   const int n = size();
   clear_sums();

@@ -26,8 +26,8 @@
 #include <string>
 #include <vector>
 
+#include "granrheo/contract/limits.h"
 #include "granrheo/engine/errors.h"
-#include "granrheo/engine/limits.h"
 #include "granrheo/engine/packing.h"
 
 namespace granrheo::engine {
@@ -105,10 +105,10 @@ void parse_header_line(const std::vector<std::string>& words, int line_number, H
   };
   if (keyword_is(1, "atoms")) {
     const int64_t atoms = parse_integer(words[0], line_number, "the number of atoms");
-    if (atoms < limits::kMinParticles || atoms > limits::kMaxParticles) {
-      fail(line_number, "number of atoms must be in [" + std::to_string(limits::kMinParticles) +
-                            ", " + std::to_string(limits::kMaxParticles) + "], got " +
-                            std::to_string(atoms));
+    if (atoms < contract::limits::kMinParticles || atoms > contract::limits::kMaxParticles) {
+      fail(line_number,
+           "number of atoms must be in [" + std::to_string(contract::limits::kMinParticles) + ", " +
+               std::to_string(contract::limits::kMaxParticles) + "], got " + std::to_string(atoms));
     }
     header->atoms = atoms;
   } else if (keyword_is(1, "atom types")) {

@@ -10,8 +10,8 @@
 #include <string>
 
 #include "dynamics.h"
+#include "granrheo/contract/limits.h"
 #include "granrheo/engine/errors.h"
-#include "granrheo/engine/limits.h"
 #include "granrheo/engine/linear_response.h"
 #include "preparation.h"
 
@@ -214,8 +214,8 @@ struct Relaxed {
 // history-dependent law, not a minimum of a potential).
 // RelaxationMethod::kDampedMd skips the mixing: the engine's damped dynamics from the
 // packing's own velocities, the path the shear run's first steps take.
-Relaxed relax(const Params& params, const Packing& start, const LinearResponseOptions& options,
-              RelaxationReport* report) {
+Relaxed relax(const contract::Params& params, const Packing& start,
+              const LinearResponseOptions& options, RelaxationReport* report) {
   const ContactCoefficients c = ContactCoefficients::from(params);
   const double tolerance = options.force_tolerance;
   const int64_t max_steps = options.max_relax_steps;
@@ -316,13 +316,13 @@ Relaxed relax(const Params& params, const Packing& start, const LinearResponseOp
 }  // namespace
 }  // namespace detail
 
-LinearResponse linear_response(const Params& params, const Packing& packing,
+LinearResponse linear_response(const contract::Params& params, const Packing& packing,
                                const LinearResponseOptions& options) {
   using namespace detail;
   throw_if_invalid(params);
-  if (params.contact_law != ContactLaw::kPaper) {
+  if (params.contact_law != contract::ContactLaw::kPaper) {
     throw EngineError(ErrorCode::kInvalidParams, std::string("contact_law must be \"paper\": ") +
-                                                     limits::kLinearResponseLawReason);
+                                                     contract::limits::kLinearResponseLawReason);
   }
   if (packing.size() != params.n_particles) {
     throw EngineError(ErrorCode::kBadPacking, "the packing has " + std::to_string(packing.size()) +

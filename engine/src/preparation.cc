@@ -20,7 +20,7 @@ namespace detail {
 std::vector<double> bidisperse_diameters(int n_particles) {
   // Half large (d0), half small (d0/1.4); an odd count gets one more large disk.
   const int large = n_particles - n_particles / 2;
-  std::vector<double> diameters(n_particles, limits::kSmallDiameter);
+  std::vector<double> diameters(n_particles, contract::limits::kSmallDiameter);
   std::fill(diameters.begin(), diameters.begin() + large, 1.0);
   return diameters;
 }
@@ -31,13 +31,14 @@ double box_length_for(const std::vector<double>& diameters, double phi) {
   return std::sqrt(area / phi);
 }
 
-void throw_if_invalid(const Params& params, bool prepared) {
-  const std::vector<FieldError> errors = prepared ? validate_prepared(params) : validate(params);
+void throw_if_invalid(const contract::Params& params, bool prepared) {
+  const std::vector<contract::FieldError> errors =
+      prepared ? contract::validate_prepared(params) : contract::validate(params);
   if (errors.empty()) return;
   std::string message;
-  for (const FieldError& error : errors) {
+  for (const contract::FieldError& error : errors) {
     if (!message.empty()) message += "; ";
-    message += error.message;
+    message += error.to_string();
   }
   throw EngineError(ErrorCode::kInvalidParams, message);
 }
@@ -56,10 +57,10 @@ void check_box_size(double box_length, double max_diameter, double max_abs_gamma
 
 }  // namespace detail
 
-Packing prepare_packing(const Params& params,
+Packing prepare_packing(const contract::Params& params,
                         const std::function<void(const PreparationProgress&)>& progress) {
   detail::throw_if_invalid(params, /*prepared=*/true);
-  const PreparationParams& protocol = params.preparation;
+  const contract::PreparationParams& protocol = params.preparation;
   const int n = params.n_particles;
   // validate_prepared() has checked that the box fits the neighbour list.
   const std::vector<double> diameters = detail::bidisperse_diameters(n);

@@ -3,7 +3,7 @@
 
 #include <vector>
 
-#include "granrheo/engine/params.h"
+#include "granrheo/contract/params.h"
 
 namespace granrheo::engine::detail {
 
@@ -13,7 +13,7 @@ std::vector<double> bidisperse_diameters(int n_particles);
 double box_length_for(const std::vector<double>& diameters, double phi);
 // Throws EngineError(kInvalidParams) with every field's message when validate() objects, or
 // validate_prepared() for `prepared` (the engine makes the packing).
-void throw_if_invalid(const Params& params, bool prepared = false);
+void throw_if_invalid(const contract::Params& params, bool prepared = false);
 // Throws EngineError(kInvalidParams) when the box is too small for the neighbour list.
 void check_box_size(double box_length, double max_diameter, double max_abs_gamma, int n_particles);
 

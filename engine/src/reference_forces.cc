@@ -32,7 +32,7 @@ Contact transcribed_contact(const ContactCoefficients& c, double dx, double dy, 
   double arm_i = d_i / 2, arm_j = d_j / 2;
   if (c.mu > 0.0) {  // mu = 0: no tangential force and no history (contact_law.h)
     const double v_t = dvx * tx + dvy * ty - (d_i * w_i + d_j * w_j) / 2;
-    if (c.law == ContactLaw::kPaper) {
+    if (c.law == contract::ContactLaw::kPaper) {
       // Trial force on the current u_t; sticking below mu F_el, else mu F_el sgn(F~) with
       // u_t frozen.
       const double trial = -(c.kt * u_t + c.eta_t * v_t);

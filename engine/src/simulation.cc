@@ -12,15 +12,16 @@
 
 #include "compensated_sum.h"
 #include "dynamics.h"
+#include "granrheo/contract/limits.h"
 #include "granrheo/engine/errors.h"
-#include "granrheo/engine/limits.h"
 #include "observables.h"
 #include "preparation.h"
 #include "serialization.h"
 
-namespace granrheo::engine {
+// Field lists for checkpoints (serialization.h finds these by argument-dependent lookup, so
+// those of the contract's types live in its namespace).
+namespace granrheo::contract {
 
-// Field lists for checkpoints (serialization.h finds these by argument-dependent lookup).
 template <class Archive>
 void visit_fields(Archive& a, PreparationParams& p) {
   a(p.phi_initial);
@@ -60,6 +61,10 @@ void visit_fields(Archive& a, Params& p) {
   a(p.early_stop);
   a(p.linear_response);
 }
+
+}  // namespace granrheo::contract
+
+namespace granrheo::engine {
 template <class Archive>
 void visit_fields(Archive& a, CycleObservables& c) {
   a(c.cycle);
@@ -165,7 +170,7 @@ uint64_t fnv1a(std::string_view bytes) {
 }  // namespace
 
 struct Simulation::State {
-  Params params;
+  contract::Params params;
   detail::Dynamics dynamics;
   int64_t steps_per_cycle = 0;
   double dt = 0.0;
@@ -229,8 +234,9 @@ struct Simulation::State {
   double gdot_at(double k) const { return params.gamma0 * params.omega * std::cos(phase(k)); }
   // d gdot / dt for Newton's equations; 0 under SLLOD, whose equations lack the term.
   double gddot_at(double k) const {
-    return params.equations == Equations::kNewton ? -params.omega * params.omega * gamma_at(k)
-                                                  : 0.0;
+    return params.equations == contract::Equations::kNewton
+               ? -params.omega * params.omega * gamma_at(k)
+               : 0.0;
   }
 
   void start(const Packing& packing, const std::function<void()>& on_setup_progress = {});
@@ -259,7 +265,8 @@ void Simulation::State::start(const Packing& packing,
   }
   const double period = 2.0 * std::numbers::pi / params.omega;
   // The same operations as limits::steps_per_cycle, so the bound checked is the count run.
-  steps_per_cycle = static_cast<int64_t>(limits::steps_per_cycle(params.omega, params.dt));
+  steps_per_cycle =
+      static_cast<int64_t>(contract::limits::steps_per_cycle(params.omega, params.dt));
   dt = period / static_cast<double>(steps_per_cycle);
   dynamics =
       detail::Dynamics(packing, detail::ContactCoefficients::from(params), detail::kShearSkin);
@@ -404,7 +411,7 @@ void Simulation::State::update_result() {
   result.dr_over_gamma0 = last.dr / params.gamma0;
   // D needs MSD at n0 + 100 cycles; shorter runs report none (docs/engine.md).
   result.diffusion = detail::diffusion_coefficient(result.cycles, params.msd_reference_cycle);
-  result.reversible = phase_verdict(result) == Verdict::kReversible;
+  result.reversible = phase_verdict(result) == contract::Verdict::kReversible;
   result.steps = static_cast<int64_t>(cycles_done) * steps_per_cycle;
   // Once per finished cycle (finish_cycle): a running sum, in the order a full re-sum would add.
   result.wall_seconds += last.wall_seconds;
@@ -462,13 +469,13 @@ std::optional<double> diffusion_coefficient(const std::vector<CycleObservables>&
 
 }  // namespace detail
 
-Verdict phase_verdict(const JobResult& result) {
-  return classify_phase(result.dr_over_gamma0, result.diffusion);
+contract::Verdict phase_verdict(const JobResult& result) {
+  return contract::classify_phase(result.dr_over_gamma0, result.diffusion);
 }
 
 Simulation::Simulation() : state_(std::make_unique<State>()) {}
 
-Simulation::Simulation(const Params& params, const Packing& packing,
+Simulation::Simulation(const contract::Params& params, const Packing& packing,
                        const std::function<void()>& on_setup_progress)
     : state_(std::make_unique<State>()) {
   detail::throw_if_invalid(params);
@@ -476,7 +483,8 @@ Simulation::Simulation(const Params& params, const Packing& packing,
   state_->start(packing, on_setup_progress);
 }
 
-Simulation::Simulation(const Params& params, const Packing& packing, SkipValidationForTesting)
+Simulation::Simulation(const contract::Params& params, const Packing& packing,
+                       SkipValidationForTesting)
     : state_(std::make_unique<State>()) {
   state_->params = params;
   state_->start(packing);
@@ -509,7 +517,7 @@ RunStatus Simulation::run(const std::function<void(const CycleObservables&)>& on
     const double cos_phase = std::cos(phase);
     const double gamma = st.params.gamma0 * sin_phase;
     const double gdot = st.params.gamma0 * st.params.omega * cos_phase;
-    const double gddot = st.params.equations == Equations::kNewton
+    const double gddot = st.params.equations == contract::Equations::kNewton
                              ? -st.params.omega * st.params.omega * gamma
                              : 0.0;
     const bool diagnostics = k % kDiagnosticsInterval == 0 || k == st.steps_per_cycle;
@@ -600,14 +608,14 @@ std::unique_ptr<Simulation> Simulation::restore(std::string_view checkpoint) {
   return simulation;
 }
 
-const Params& Simulation::params() const { return state_->params; }
+const contract::Params& Simulation::params() const { return state_->params; }
 int Simulation::cycles_done() const { return state_->cycles_done; }
 const JobResult& Simulation::result() const { return state_->result; }
 Packing Simulation::packing() const {
   return state_->dynamics.packing(state_->gamma_at(static_cast<double>(state_->step_in_cycle)));
 }
 
-JobResult run_job(const Params& params, const Packing* packing,
+JobResult run_job(const contract::Params& params, const Packing* packing,
                   const std::function<void(const CycleObservables&)>& on_cycle) {
   const Packing prepared = packing != nullptr ? Packing{} : prepare_packing(params);
   Simulation simulation(params, packing != nullptr ? *packing : prepared);

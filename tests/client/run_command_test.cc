@@ -124,7 +124,7 @@ TEST_F(RunCommand, ADtTooLargeForTheSpringsIsRefusedNamingTheBound) {
   // kn = 1e6: a collision of two small disks lasts ~ 1.6e-3 t0; dt must be <= 1.5e-4.
   const Outcome outcome = run(small_job({"--kn", "1e6", "--dt", "0.05"}));
   EXPECT_EQ(outcome.exit_code, 2) << outcome.err;
-  EXPECT_NE(outcome.err.find("--dt: dt must be in [1e-05, 0.000151523] for kn = 1e+06"),
+  EXPECT_NE(outcome.err.find("--dt: must be in [1e-05, 0.000151523] for kn = 1e+06"),
             std::string::npos)
       << outcome.err;
 }

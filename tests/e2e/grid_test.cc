@@ -75,8 +75,8 @@ TEST(SweepAxes, SeveralValuesAreTheSpecsListsWithTheProtocolFieldUnset) {
 TEST(SweepAxes, AValueOutsideTheEnginesRangeIsAUsageErrorNamingTheFlag) {
   for (const auto& [arguments, start] :
        std::vector<std::pair<std::vector<std::string>, std::string>>{
-           {{"--omega", "1e-2,2"}, "--omega: omega must be in (0, 1], got 2"},
-           {{"--phi", "0.87,0.96"}, "--phi: phi must be in (0, 0.95), got 0.96"},
+           {{"--omega", "1e-2,2"}, "--omega: must be in (0, 1], got 2"},
+           {{"--phi", "0.87,0.96"}, "--phi: must be in (0, 0.95), got 0.96"},
            {{"--omega", "abc"}, "omega: \"abc\" is not a finite number"}}) {
     try {
       spec_of(arguments);

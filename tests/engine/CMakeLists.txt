@@ -12,7 +12,7 @@ file(GLOB GRANRHEO_ENGINE_BASELINE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DI
 add_library(granrheo_engine_baseline STATIC ${GRANRHEO_ENGINE_BASELINE_SOURCES})
 target_include_directories(granrheo_engine_baseline PUBLIC ${PROJECT_SOURCE_DIR}/engine/include
                                                     PRIVATE ${PROJECT_SOURCE_DIR}/engine/src)
-target_link_libraries(granrheo_engine_baseline PUBLIC Eigen3::Eigen)
+target_link_libraries(granrheo_engine_baseline PUBLIC granrheo_params Eigen3::Eigen)
 foreach(variant job_bits job_bits_baseline)
   add_executable(${variant} ${CMAKE_CURRENT_SOURCE_DIR}/job_bits_main.cc)
   target_include_directories(${variant} PRIVATE ${PROJECT_SOURCE_DIR})

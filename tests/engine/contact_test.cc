@@ -76,8 +76,8 @@ TEST(Restitution, LargeSmallConvergesTo0p00499) {
 ContactResult static_contact(const ContactCoefficients& c, double& ut, double vt) {
   const double dx = 0.99;
   // Relative velocity along t = (0, 1) is v_y.
-  return evaluate_contact<true, ContactLaw::kPaper>(c, dx, 0.0, dx * dx, 1.0, 0.0, vt, 1.0, 1.0,
-                                                    0.0, 0.0, 1.0, 0.05, ut);
+  return evaluate_contact<true, contract::ContactLaw::kPaper>(c, dx, 0.0, dx * dx, 1.0, 0.0, vt,
+                                                              1.0, 1.0, 0.0, 0.0, 1.0, 0.05, ut);
 }
 
 TEST(StickSlip, SticksBelowCoulombAndSlidesAbove) {
@@ -113,7 +113,7 @@ TEST(StickSlip, DrivenContactCapsAtCoulomb) {
   int sliding_steps = 0;
   for (int k = 0; k < 2000; ++k) {
     const double dx = 0.99;
-    const ContactResult r = evaluate_contact<true, ContactLaw::kPaper>(
+    const ContactResult r = evaluate_contact<true, contract::ContactLaw::kPaper>(
         c, dx, 0.0, dx * dx, 1.0, 0.0, 0.0, 1.0, 1.0, 0.01, 0.0, 1.0, 0.05, ut);
     largest = std::max(largest, std::fabs(r.fy));
     sliding_steps += r.sliding ? 1 : 0;
@@ -128,8 +128,8 @@ TEST(StickSlip, DrivenContactCapsAtCoulomb) {
 ContactResult paper_contact(const ContactCoefficients& c, double overlap, double vn, double vt,
                             double& ut) {
   const double dx = 1.0 - overlap;
-  return evaluate_contact<true, ContactLaw::kPaper>(c, dx, 0.0, dx * dx, 1.0, vn, vt, 1.0, 1.0, 0.0,
-                                                    0.0, 1.0, 0.05, ut);
+  return evaluate_contact<true, contract::ContactLaw::kPaper>(c, dx, 0.0, dx * dx, 1.0, vn, vt, 1.0,
+                                                              1.0, 0.0, 0.0, 1.0, 0.05, ut);
 }
 
 TEST(StickSlip, PaperCapIsMuTimesTheElasticForceWhateverTheNormalDashpot) {
@@ -206,12 +206,12 @@ ContactResult spinning_contact(const ContactCoefficients& c, double dvy, double 
   const double dj = 1.0 / 1.4;
   const double dij = 0.5 * (1.0 + dj);
   const double dx = dij - 1.0 / 128;
-  if (c.law == ContactLaw::kPaper) {
-    return evaluate_contact<true, ContactLaw::kPaper>(c, dx, 0.0, dx * dx, dij, 0.0, dvy, 1.0, dj,
-                                                      wi, wj, 1.0, 0.05, ut);
+  if (c.law == contract::ContactLaw::kPaper) {
+    return evaluate_contact<true, contract::ContactLaw::kPaper>(c, dx, 0.0, dx * dx, dij, 0.0, dvy,
+                                                                1.0, dj, wi, wj, 1.0, 0.05, ut);
   }
-  return evaluate_contact<true, ContactLaw::kLammps>(c, dx, 0.0, dx * dx, dij, 0.0, dvy, 1.0, dj,
-                                                     wi, wj, 1.0, 0.05, ut);
+  return evaluate_contact<true, contract::ContactLaw::kLammps>(c, dx, 0.0, dx * dx, dij, 0.0, dvy,
+                                                               1.0, dj, wi, wj, 1.0, 0.05, ut);
 }
 
 TEST(Rolling, WithoutSlipTheSpringHoldsAndSpinsAloneLoadIt) {
@@ -223,8 +223,8 @@ TEST(Rolling, WithoutSlipTheSpringHoldsAndSpinsAloneLoadIt) {
   const double dj = 1.0 / 1.4;
   const double wi = 0.004, wj = 0.0028;
   const double roll = 0.5 * (1.0 * wi + dj * wj);
-  for (ContactLaw law : {ContactLaw::kPaper, ContactLaw::kLammps}) {
-    SCOPED_TRACE(law == ContactLaw::kPaper ? "paper" : "lammps");
+  for (contract::ContactLaw law : {contract::ContactLaw::kPaper, contract::ContactLaw::kLammps}) {
+    SCOPED_TRACE(law == contract::ContactLaw::kPaper ? "paper" : "lammps");
     ContactCoefficients c;
     c.mu = 0.5;
     c.law = law;
@@ -245,7 +245,7 @@ TEST(Rolling, WithoutSlipTheSpringHoldsAndSpinsAloneLoadIt) {
       EXPECT_FALSE(r.sliding) << k;
       EXPECT_NEAR(ut, before + vt * 0.05, 1e-18) << k;
       // The paper's trial force uses u_t before the step's advance, LAMMPS's after it.
-      const double spring = law == ContactLaw::kPaper ? before : ut;
+      const double spring = law == contract::ContactLaw::kPaper ? before : ut;
       EXPECT_NEAR(r.fy, -(c.kt * spring + c.eta_t * vt), 1e-18) << k;
       EXPECT_GT(r.fy, 0.0) << k;  // i's contact point slides along -t relative to j's
     }
@@ -255,12 +255,12 @@ TEST(Rolling, WithoutSlipTheSpringHoldsAndSpinsAloneLoadIt) {
 TEST(LammpsLaw, ResetsSpringWhenSlidingAndCapsSpringPlusDashpot) {
   ContactCoefficients c;
   c.mu = 0.5;
-  c.law = ContactLaw::kLammps;
+  c.law = contract::ContactLaw::kLammps;
   const double dx = 0.99;
   const double vn = -0.002;  // approaching: F_damp = +eta vn... adds to the cap
   const double vt = 0.003;
   double ut = 0.2;  // far above the cap
-  const ContactResult r = evaluate_contact<true, ContactLaw::kLammps>(
+  const ContactResult r = evaluate_contact<true, contract::ContactLaw::kLammps>(
       c, dx, 0.0, dx * dx, 1.0, vn, vt, 1.0, 1.0, 0.0, 0.0, 1.0, 0.05, ut);
   const double fn = c.kn * 0.01 - c.eta_n * vn;
   const double cap = c.mu * std::fabs(fn);
@@ -272,7 +272,7 @@ TEST(LammpsLaw, ResetsSpringWhenSlidingAndCapsSpringPlusDashpot) {
   // A contact with no history yet that slides on its first evaluation gets the cap too: LAMMPS
   // tests the history after its update (0.05 here), and resets it.
   double fresh = 0.0;
-  const ContactResult first = evaluate_contact<true, ContactLaw::kLammps>(
+  const ContactResult first = evaluate_contact<true, contract::ContactLaw::kLammps>(
       c, dx, 0.0, dx * dx, 1.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.05, fresh);
   const double elastic_cap = c.mu * c.kn * 0.01;
   EXPECT_TRUE(first.sliding);
@@ -286,18 +286,18 @@ TEST(Symmetry, TorquesFollowTheLawAndLammpsConservesAngularMomentum) {
   const double dx = 0.7, dy = 0.5;
   const double r = std::hypot(dx, dy);
   const double dij = 0.5 * (1.0 + 1.0 / 1.4);
-  for (ContactLaw law : {ContactLaw::kPaper, ContactLaw::kLammps}) {
+  for (contract::ContactLaw law : {contract::ContactLaw::kPaper, contract::ContactLaw::kLammps}) {
     double ut = 0.01;
     const ContactResult result =
-        law == ContactLaw::kPaper
-            ? evaluate_contact<true, ContactLaw::kPaper>(c, dx, dy, r * r, dij, 0.01, -0.02, 1.0,
-                                                         1.0 / 1.4, 0.03, -0.01, 1.0, 0.05, ut)
-            : evaluate_contact<true, ContactLaw::kLammps>(c, dx, dy, r * r, dij, 0.01, -0.02, 1.0,
-                                                          1.0 / 1.4, 0.03, -0.01, 1.0, 0.05, ut);
+        law == contract::ContactLaw::kPaper
+            ? evaluate_contact<true, contract::ContactLaw::kPaper>(
+                  c, dx, dy, r * r, dij, 0.01, -0.02, 1.0, 1.0 / 1.4, 0.03, -0.01, 1.0, 0.05, ut)
+            : evaluate_contact<true, contract::ContactLaw::kLammps>(
+                  c, dx, dy, r * r, dij, 0.01, -0.02, 1.0, 1.0 / 1.4, 0.03, -0.01, 1.0, 0.05, ut);
     // Tangential force along t = (-dy, dx)/r.
     const double ft = (-dy * result.fx + dx * result.fy) / r;
     ASSERT_NE(ft, 0.0);
-    if (law == ContactLaw::kPaper) {
+    if (law == contract::ContactLaw::kPaper) {
       EXPECT_NEAR(result.torque_i, -0.5 * ft, 1e-15);
       EXPECT_NEAR(result.torque_j, -0.5 / 1.4 * ft, 1e-15);
     } else {
@@ -312,7 +312,7 @@ TEST(CoincidentCentres, FixedNormalNoNan) {
   ContactCoefficients c;
   c.mu = 0.5;
   double ut = 0.0;
-  const ContactResult r = evaluate_contact<true, ContactLaw::kPaper>(
+  const ContactResult r = evaluate_contact<true, contract::ContactLaw::kPaper>(
       c, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.05, ut);
   EXPECT_EQ(r.fx, c.kn * 1.0);  // full overlap pushes along the fixed normal (1, 0)
   EXPECT_EQ(r.fy, 0.0);

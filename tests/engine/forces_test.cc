@@ -88,7 +88,7 @@ void expect_same_forces(Dynamics& dynamics, double gamma, double gdot, double dt
 // N disks at random (deep overlaps included) with random velocities, spins and, for the
 // pairs on the list, random u_t that make some contacts stick, some slide, and some listed
 // but open pairs carry a history that must be forgotten.
-Dynamics random_system(int n, double mu, ContactLaw law, double gamma, uint64_t seed) {
+Dynamics random_system(int n, double mu, contract::ContactLaw law, double gamma, uint64_t seed) {
   std::mt19937_64 generator(seed);
   auto uniform = [&] { return uniform_unit(generator); };
   Packing packing;
@@ -123,7 +123,7 @@ Dynamics random_system(int n, double mu, ContactLaw law, double gamma, uint64_t 
 
 TEST(FastVsReference, RandomShearedSystemsFieldByField) {
   for (uint64_t seed : {1u, 2u, 3u}) {
-    for (ContactLaw law : {ContactLaw::kPaper, ContactLaw::kLammps}) {
+    for (contract::ContactLaw law : {contract::ContactLaw::kPaper, contract::ContactLaw::kLammps}) {
       for (double mu : {0.0, 0.3, 10.0}) {
         const double gamma = 0.37 * (static_cast<double>(seed) - 2.0);
         Dynamics dynamics = random_system(120, mu, law, gamma, seed);
@@ -138,7 +138,7 @@ TEST(FastVsReference, RandomShearedSystemsFieldByField) {
 TEST(FastVsReference, ListStaysValidThroughAStrongShearCycle) {
   // gamma0 = 0.4: the offset sweeps 1.6 L per cycle and particles rearrange; every 97 steps
   // (so the checks fall at all phases) the fast path must still find every contact.
-  Params params;
+  contract::Params params;
   params.n_particles = 64;
   params.mu = 0.5;
   params.preparation.relax_max_steps = 200000;
@@ -233,7 +233,7 @@ TEST(LeesEdwards, PairAcrossTheShearedBoundaryFeelsTheSameForce) {
 }
 
 TEST(LeesEdwards, ReferenceDoesNotDependOnTheImage) {
-  Dynamics dynamics = random_system(60, 0.5, ContactLaw::kPaper, 0.2, 7);
+  Dynamics dynamics = random_system(60, 0.5, contract::ContactLaw::kPaper, 0.2, 7);
   ReferenceSystem base = reference_of(dynamics, 0.2, 0.01, 0.05);
   ReferenceSystem moved = base;
   // Move every other particle by (a + b gamma) L in x and b L in y.
@@ -308,7 +308,7 @@ TEST(VectorKernel, StepsAreBitIdenticalToTheScalarLoop) {
   }
   for (double mu : {0.0, 0.05, 0.5, 10.0}) {
     SCOPED_TRACE(testing::Message() << "mu " << mu);
-    Dynamics scalar = random_system(150, mu, ContactLaw::kPaper, 0.1, 5);
+    Dynamics scalar = random_system(150, mu, contract::ContactLaw::kPaper, 0.1, 5);
     // Particles 2k + 1 onto particle 2k's centre, moving with it, so that they still coincide
     // when the first step evaluates the forces (ten pairs: some fall in full groups of eight).
     for (int k = 0; k < 10; ++k) {
@@ -363,7 +363,7 @@ TEST(VectorKernel, StepsAreBitIdenticalToTheScalarLoop) {
 }
 
 TEST(Conservation, NewtonsThirdLawAndZeroMomentumUnderShear) {
-  Dynamics dynamics = random_system(100, 0.5, ContactLaw::kPaper, 0.0, 11);
+  Dynamics dynamics = random_system(100, 0.5, contract::ContactLaw::kPaper, 0.0, 11);
   // Remove the random system's mean momentum, then shear it for a while.
   double px = 0.0, py = 0.0, total_mass = 0.0;
   for (int k = 0; k < dynamics.size(); ++k) {

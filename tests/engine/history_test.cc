@@ -55,7 +55,7 @@ struct Trace {
 // The shear run; `rebuild_every_step` forces a rebuild (and re-sort) before each step;
 // `zeroed_step` > 0 zeroes the largest history once, at that step, to show a lost history is
 // seen.
-Trace run(ContactLaw law, double skin, bool rebuild_every_step, int zeroed_step = 0) {
+Trace run(contract::ContactLaw law, double skin, bool rebuild_every_step, int zeroed_step = 0) {
   const Packing packing = agitated_packing();
   ContactCoefficients coefficients;
   coefficients.mu = 0.5;
@@ -105,10 +105,10 @@ double largest_difference(const Trace& a, const Trace& b) {
   return worst / scale;
 }
 
-class HistoryCarry : public testing::TestWithParam<ContactLaw> {};
+class HistoryCarry : public testing::TestWithParam<contract::ContactLaw> {};
 
 TEST_P(HistoryCarry, SurvivesRebuildsResortsAndBoundaryCrossings) {
-  const ContactLaw law = GetParam();
+  const contract::ContactLaw law = GetParam();
   const Trace listed = run(law, kNeighbourSkin, false);
   const Trace every_step = run(law, kNeighbourSkin, true);
   const Trace built_once = run(law, 3.0, false);
@@ -128,9 +128,10 @@ TEST_P(HistoryCarry, SurvivesRebuildsResortsAndBoundaryCrossings) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Laws, HistoryCarry,
-                         testing::Values(ContactLaw::kPaper, ContactLaw::kLammps),
+                         testing::Values(contract::ContactLaw::kPaper,
+                                         contract::ContactLaw::kLammps),
                          [](const auto& info) {
-                           return info.param == ContactLaw::kPaper ? "Paper" : "Lammps";
+                           return info.param == contract::ContactLaw::kPaper ? "Paper" : "Lammps";
                          });
 
 // LAMMPS's `tangential linear_history` (pair_granular.cpp, 29 Sep 2021) caps a sliding
@@ -163,7 +164,7 @@ TEST(LammpsFreshContact, SlidingOnItsFirstStepGetsTheCapAsInLammps) {
   packing.diameter = {1.0, 1.0};
   ContactCoefficients coefficients;
   coefficients.mu = 0.5;
-  coefficients.law = ContactLaw::kLammps;
+  coefficients.law = contract::ContactLaw::kLammps;
   Dynamics dynamics(packing, coefficients, kNeighbourSkin);
   dynamics.initialize(0.0, 0.0, kDt);
   for (const Reference& expected : lammps) {

@@ -13,8 +13,8 @@
 namespace granrheo::engine::testing_support {
 
 // 64 disks, mu 0.5, gamma0 0.02, two cycles at omega 0.1, a trajectory and an MSD.
-inline Params bits_job() {
-  Params params;
+inline contract::Params bits_job() {
+  contract::Params params;
   params.n_particles = 64;
   params.mu = 0.5;
   params.gamma0 = 0.02;
@@ -29,7 +29,7 @@ inline Params bits_job() {
 // Hex of the job's cycle observables (wall times excluded), verdict fields, trajectories and
 // final state, one line per group.
 inline std::string job_bits() {
-  const Params params = bits_job();
+  const contract::Params params = bits_job();
   Simulation simulation(params, prepare_packing(params));
   simulation.run();
   const JobResult& result = simulation.result();

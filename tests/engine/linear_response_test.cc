@@ -275,7 +275,7 @@ Crystal triangular_crystal(double spacing, double d, const ContactCoefficients& 
 }
 
 void expect_crystal_modulus(double mu) {
-  Params params;
+  contract::Params params;
   params.mu = mu;
   params.n_particles = 26 * 30;
   const ContactCoefficients c = ContactCoefficients::from(params);
@@ -315,7 +315,7 @@ TEST(LinearResponseCrystal, TriangularLatticeWithTangentialSprings) { expect_cry
 // without relaxation, relaxed below the tolerance with it, and the modulus is finite
 // and positive with the affine part above it.
 TEST(LinearResponseRelaxation, OffBalancePackingIsRelaxedOrRefused) {
-  Params params;
+  contract::Params params;
   params.n_particles = 64;
   params.mu = 0.5;
   params.seed = 3;
@@ -364,7 +364,7 @@ TEST(LinearResponseRelaxation, OffBalancePackingIsRelaxedOrRefused) {
 // finds at the limit. Hence gamma0 = 1e-7, omega = 3e-4, and 1e-4 allowed.
 TEST(LinearResponseAgainstMd, SlowSmallAmplitudeShearRunApproachesIt) {
   for (const double mu : {0.0, 0.5}) {
-    Params params;
+    contract::Params params;
     params.n_particles = 64;
     params.mu = mu;
     params.seed = 5;

@@ -166,8 +166,8 @@ TEST(Displacements, RobustDrRemovesTheTranslationAndIgnoresAFewOutliers) {
 // per cycle each moves by (v_x0 T, v_y T), and its loop (x~ = s against y) encloses
 // A_i = -2 v_y^2 gamma0 T / omega once closed (without the closing segment it would be off by
 // v_x0 v_y T^2 / 2).
-Params free_job(int cycles, int msd_reference_cycle) {
-  Params params;
+contract::Params free_job(int cycles, int msd_reference_cycle) {
+  contract::Params params;
   params.n_particles = 2;
   params.gamma0 = 0.1;
   params.omega = 1.0;
@@ -178,7 +178,7 @@ Params free_job(int cycles, int msd_reference_cycle) {
 
 TEST(Displacements, FreeDisksThroughBothWrapsGiveTheAnalyticDrAndLoopArea) {
   const double vx = 0.3, vy = 0.45;
-  const Params params = free_job(4, 0);
+  const contract::Params params = free_job(4, 0);
   const double period = 2.0 * kPi / params.omega;
   const double step = std::hypot(vx, vy) * period;  // 3.4 per cycle: both wraps in 4 cycles
   const double area = 2.0 * vy * vy * params.gamma0 * period / params.omega;
@@ -205,7 +205,7 @@ TEST(Displacements, FreeDisksThroughBothWrapsGiveTheAnalyticDrAndLoopArea) {
     std::printf("measured free-disk dr %.12g (exact %.12g), loop area %.12g (exact %.12g)\n",
                 result.cycles.back().dr, step, result.cycles.back().loop_area_raw, area);
     // Four cycles give no D: however large dr is, the phase is unknown, not irreversible.
-    EXPECT_EQ(phase_verdict(result), Verdict::kUnknown);
+    EXPECT_EQ(phase_verdict(result), contract::Verdict::kUnknown);
     EXPECT_FALSE(result.reversible);
   }
 }
@@ -237,20 +237,21 @@ TEST(Diffusion, ScriptedMsdSeriesGivesSpecFormula) {
 TEST(Verdict, ThresholdsAndTheUnknownCase) {
   JobResult result;
   result.dr_over_gamma0 = 0.0099;
-  EXPECT_EQ(phase_verdict(result), Verdict::kUnknown);  // no D: dr alone cannot settle it
+  EXPECT_EQ(phase_verdict(result), contract::Verdict::kUnknown);  // no D: dr alone cannot settle it
   result.diffusion = 0.99e-5;
-  EXPECT_EQ(phase_verdict(result), Verdict::kReversible);
+  EXPECT_EQ(phase_verdict(result), contract::Verdict::kReversible);
   result.diffusion = 1.0e-5;
-  EXPECT_EQ(phase_verdict(result), Verdict::kIrreversible);
+  EXPECT_EQ(phase_verdict(result), contract::Verdict::kIrreversible);
   result.dr_over_gamma0 = 0.01;
   result.diffusion = 0.0;
-  EXPECT_EQ(phase_verdict(result), Verdict::kIrreversible);
+  EXPECT_EQ(phase_verdict(result), contract::Verdict::kIrreversible);
   result.dr_over_gamma0 = 0.5;  // a start-up transient's dr, without D
   result.diffusion.reset();
-  EXPECT_EQ(phase_verdict(result), Verdict::kUnknown);  // a large dr alone settles nothing
-  EXPECT_STREQ(to_string(Verdict::kUnknown), "unknown");
-  EXPECT_STREQ(to_string(Verdict::kReversible), "reversible");
-  EXPECT_STREQ(to_string(Verdict::kIrreversible), "irreversible");
+  EXPECT_EQ(phase_verdict(result),
+            contract::Verdict::kUnknown);  // a large dr alone settles nothing
+  EXPECT_STREQ(to_string(contract::Verdict::kUnknown), "unknown");
+  EXPECT_STREQ(to_string(contract::Verdict::kReversible), "reversible");
+  EXPECT_STREQ(to_string(contract::Verdict::kIrreversible), "irreversible");
 }
 
 TEST(Verdict, SlowFreeDisksAroundTheDiffusionThreshold) {
@@ -271,12 +272,13 @@ TEST(Verdict, SlowFreeDisksAroundTheDiffusionThreshold) {
       EXPECT_NEAR(result.dr_over_gamma0, delta / 0.1, 1e-9);
       if (cycles == n0 + 99) {
         EXPECT_FALSE(result.diffusion.has_value());
-        EXPECT_EQ(phase_verdict(result), Verdict::kUnknown);
+        EXPECT_EQ(phase_verdict(result), contract::Verdict::kUnknown);
         EXPECT_FALSE(result.reversible);  // reversible only when the verdict is
       } else {
         ASSERT_TRUE(result.diffusion.has_value());
         EXPECT_NEAR(*result.diffusion, d, 1e-6 * d);
-        EXPECT_EQ(phase_verdict(result), d < 1e-5 ? Verdict::kReversible : Verdict::kIrreversible);
+        EXPECT_EQ(phase_verdict(result),
+                  d < 1e-5 ? contract::Verdict::kReversible : contract::Verdict::kIrreversible);
         EXPECT_EQ(result.reversible, d < 1e-5);
       }
     }

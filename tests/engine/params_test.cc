@@ -1,7 +1,7 @@
 // validate() and validate_prepared(): every field refused outside its range with a message
 // naming the field and the range; NaN and infinities refused; contact-law names; error-code
 // names.
-#include "granrheo/engine/params.h"
+#include "granrheo/contract/params.h"
 
 #include <gtest/gtest.h>
 
@@ -10,35 +10,36 @@
 #include <string>
 
 #include "engine/src/preparation.h"
+#include "granrheo/contract/limits.h"
 #include "granrheo/engine/errors.h"
-#include "granrheo/engine/limits.h"
 
 namespace granrheo::engine {
 namespace {
 
 // The single error validate() reports for `params`, or a failure.
-FieldError only_error(const Params& params) {
-  const std::vector<FieldError> errors = validate(params);
+contract::FieldError only_error(const contract::Params& params) {
+  const std::vector<contract::FieldError> errors = contract::validate(params);
   EXPECT_EQ(errors.size(), 1u);
-  return errors.empty() ? FieldError{} : errors.front();
+  return errors.empty() ? contract::FieldError{} : errors.front();
 }
 
-TEST(Validate, DefaultsAreAccepted) { EXPECT_TRUE(validate(Params{}).empty()); }
+TEST(Validate, DefaultsAreAccepted) { EXPECT_TRUE(contract::validate(contract::Params{}).empty()); }
 
 TEST(Validate, MessageNamesFieldAndRange) {
-  Params params;
+  contract::Params params;
   params.gamma0 = -0.1;
-  const FieldError error = only_error(params);
+  const contract::FieldError error = only_error(params);
   EXPECT_EQ(error.field, "gamma0");
-  EXPECT_EQ(error.message, "gamma0 must be in [1e-08, 1], got -0.1");
+  EXPECT_EQ(error.message, "must be in [1e-08, 1], got -0.1");
+  EXPECT_EQ(error.to_string(), "gamma0: must be in [1e-08, 1], got -0.1");
 }
 
 TEST(Validate, RefusesNanAndInfinity) {
   for (double bad : {std::nan(""), std::numeric_limits<double>::infinity()}) {
-    Params params;
+    contract::Params params;
     params.mu = bad;
     EXPECT_EQ(only_error(params).field, "mu");
-    params = Params{};
+    params = contract::Params{};
     params.dt = bad;
     EXPECT_EQ(only_error(params).field, "dt");
   }
@@ -47,59 +48,63 @@ TEST(Validate, RefusesNanAndInfinity) {
 TEST(Validate, EveryFieldHasARange) {
   struct Case {
     const char* field;
-    void (*spoil)(Params&);
+    void (*spoil)(contract::Params&);
   };
   const Case cases[] = {
-      {"n_particles", [](Params& p) { p.n_particles = 1; }},
-      {"phi", [](Params& p) { p.phi = 0.95; }},
-      {"mu", [](Params& p) { p.mu = -0.5; }},
-      {"kn", [](Params& p) { p.kn = 0.0; }},
-      {"kt", [](Params& p) { p.kt = 2e6; }},
-      {"eta_n", [](Params& p) { p.eta_n = -1.0; }},
-      {"eta_t", [](Params& p) { p.eta_t = -1.0; }},
-      {"contact_law", [](Params& p) { p.contact_law = static_cast<ContactLaw>(7); }},
-      {"equations", [](Params& p) { p.equations = static_cast<Equations>(3); }},
-      {"dt", [](Params& p) { p.dt = 0.2; }},
-      {"gamma0", [](Params& p) { p.gamma0 = 0.0; }},
-      {"omega", [](Params& p) { p.omega = 2.0; }},
-      {"cycles", [](Params& p) { p.cycles = 0; }},
-      {"preparation.phi_initial", [](Params& p) { p.preparation.phi_initial = 0.0; }},
-      {"preparation.phi_step", [](Params& p) { p.preparation.phi_step = 0.5; }},
+      {"n_particles", [](contract::Params& p) { p.n_particles = 1; }},
+      {"phi", [](contract::Params& p) { p.phi = 0.95; }},
+      {"mu", [](contract::Params& p) { p.mu = -0.5; }},
+      {"kn", [](contract::Params& p) { p.kn = 0.0; }},
+      {"kt", [](contract::Params& p) { p.kt = 2e6; }},
+      {"eta_n", [](contract::Params& p) { p.eta_n = -1.0; }},
+      {"eta_t", [](contract::Params& p) { p.eta_t = -1.0; }},
+      {"contact_law",
+       [](contract::Params& p) { p.contact_law = static_cast<contract::ContactLaw>(7); }},
+      {"equations", [](contract::Params& p) { p.equations = static_cast<contract::Equations>(3); }},
+      {"dt", [](contract::Params& p) { p.dt = 0.2; }},
+      {"gamma0", [](contract::Params& p) { p.gamma0 = 0.0; }},
+      {"omega", [](contract::Params& p) { p.omega = 2.0; }},
+      {"cycles", [](contract::Params& p) { p.cycles = 0; }},
+      {"preparation.phi_initial", [](contract::Params& p) { p.preparation.phi_initial = 0.0; }},
+      {"preparation.phi_step", [](contract::Params& p) { p.preparation.phi_step = 0.5; }},
       {"preparation.steps_per_compression",
-       [](Params& p) { p.preparation.steps_per_compression = -1; }},
-      {"preparation.relax_max_steps", [](Params& p) { p.preparation.relax_max_steps = -5; }},
-      {"preparation.relax_temperature", [](Params& p) { p.preparation.relax_temperature = 0; }},
-      {"msd_reference_cycle", [](Params& p) { p.msd_reference_cycle = 11; }},
-      {"trajectory_particles", [](Params& p) { p.trajectory_particles = {1000}; }},
-      {"trajectory_samples_per_cycle", [](Params& p) { p.trajectory_samples_per_cycle = 0; }},
+       [](contract::Params& p) { p.preparation.steps_per_compression = -1; }},
+      {"preparation.relax_max_steps",
+       [](contract::Params& p) { p.preparation.relax_max_steps = -5; }},
+      {"preparation.relax_temperature",
+       [](contract::Params& p) { p.preparation.relax_temperature = 0; }},
+      {"msd_reference_cycle", [](contract::Params& p) { p.msd_reference_cycle = 11; }},
+      {"trajectory_particles[0]", [](contract::Params& p) { p.trajectory_particles = {1000}; }},
+      {"trajectory_samples_per_cycle",
+       [](contract::Params& p) { p.trajectory_samples_per_cycle = 0; }},
       // The early stop's rule is checked when it is on.
       {"early_stop.dr_tolerance",
-       [](Params& p) {
+       [](contract::Params& p) {
          p.early_stop.enabled = true;
          p.early_stop.dr_tolerance = 0.0;
        }},
       {"early_stop.modulus_tolerance",
-       [](Params& p) {
+       [](contract::Params& p) {
          p.early_stop.enabled = true;
          p.early_stop.modulus_tolerance = 1.5;
        }},
       {"early_stop.area_tolerance",
-       [](Params& p) {
+       [](contract::Params& p) {
          p.early_stop.enabled = true;
          p.early_stop.area_tolerance = -1;
        }},
       {"early_stop.consecutive_cycles",
-       [](Params& p) {
+       [](contract::Params& p) {
          p.early_stop.enabled = true;
          p.early_stop.consecutive_cycles = 11;
        }},
   };
   for (const Case& c : cases) {
-    Params params;
+    contract::Params params;
     c.spoil(params);
-    const FieldError error = only_error(params);
+    const contract::FieldError error = only_error(params);
     EXPECT_EQ(error.field, c.field);
-    EXPECT_NE(error.message.find(c.field), std::string::npos) << error.message;
+    EXPECT_EQ(error.message.rfind("must ", 0), 0u) << error.message;
   }
 }
 
@@ -109,21 +114,21 @@ TEST(Validate, EveryFieldHasARange) {
 TEST(Validate, APreparedPackingNeedsABoxTheNeighbourListSupports) {
   for (double gamma0 : {1e-2, 0.5, 1.0}) {
     SCOPED_TRACE(gamma0);
-    Params params;
+    contract::Params params;
     params.gamma0 = gamma0;
-    const double needed = limits::minimum_box_length(1.0, gamma0);
+    const double needed = contract::limits::minimum_box_length(1.0, gamma0);
     int fewest = 2;
-    while (limits::packing_box_length(fewest, params.phi) < needed) ++fewest;
+    while (contract::limits::packing_box_length(fewest, params.phi) < needed) ++fewest;
     params.n_particles = fewest;
-    EXPECT_TRUE(validate_prepared(params).empty());
+    EXPECT_TRUE(contract::validate_prepared(params).empty());
     params.n_particles = fewest - 1;
-    const std::vector<FieldError> errors = validate_prepared(params);
+    const std::vector<contract::FieldError> errors = contract::validate_prepared(params);
     ASSERT_EQ(errors.size(), 1u);
     EXPECT_EQ(errors[0].field, "n_particles");
-    EXPECT_NE(errors[0].message.find("n_particles must be >= " + std::to_string(fewest) + " "),
+    EXPECT_NE(errors[0].message.find("must be >= " + std::to_string(fewest) + " "),
               std::string::npos)
         << errors[0].message;
-    EXPECT_TRUE(validate(params).empty());
+    EXPECT_TRUE(contract::validate(params).empty());
   }
 }
 
@@ -131,70 +136,75 @@ TEST(Validate, APreparedPackingNeedsABoxTheNeighbourListSupports) {
 TEST(Validate, ThePackingBoxIsThePreparedBox) {
   for (int n : {11, 64, 1000, 1001}) {
     for (double phi : {0.5, 0.87}) {
-      EXPECT_EQ(limits::packing_box_length(n, phi),
+      EXPECT_EQ(contract::limits::packing_box_length(n, phi),
                 detail::box_length_for(detail::bidisperse_diameters(n), phi));
     }
   }
 }
 
 TEST(Validate, TrajectoryParticlesMustBeDistinct) {
-  Params params;
+  contract::Params params;
   params.trajectory_particles = {3, 3};
-  EXPECT_NE(only_error(params).message.find("twice"), std::string::npos);
+  EXPECT_EQ(only_error(params).to_string(), "trajectory_particles[1]: duplicate particle 3");
 }
 
 TEST(Validate, AJobThatCouldNeverFinishIsRefusedNamingWhatToChange) {
-  Params tiny_gamma0;
+  contract::Params tiny_gamma0;
   tiny_gamma0.gamma0 = 5e-324;  // its moduli overflow to infinity
   EXPECT_EQ(only_error(tiny_gamma0).field, "gamma0");
 
-  Params endless_cycle;
+  contract::Params endless_cycle;
   endless_cycle.omega = 1e-300;
-  const FieldError omega = only_error(endless_cycle);
+  const contract::FieldError omega = only_error(endless_cycle);
   EXPECT_EQ(omega.field, "omega");
   EXPECT_EQ(omega.message,
-            "omega must be >= 1.26e-08 at dt = 0.05 (omega = 1e-300 gives 1.26e+302 steps per "
+            "must be >= 1.26e-08 at dt = 0.05 (omega = 1e-300 gives 1.26e+302 steps per "
             "cycle; at most 1e+10)");
   endless_cycle.omega = 1.3e-8;  // just above the bound: accepted
-  EXPECT_TRUE(validate(endless_cycle).empty());
+  EXPECT_TRUE(contract::validate(endless_cycle).empty());
 
-  Params endless_compression;
+  contract::Params endless_compression;
   endless_compression.preparation.phi_step = 1e-300;
-  const FieldError phi_step = only_error(endless_compression);
+  const contract::FieldError phi_step = only_error(endless_compression);
   EXPECT_EQ(phi_step.field, "preparation.phi_step");
   EXPECT_NE(phi_step.message.find("must be >= 2.4e-09 with steps_per_compression = 20"),
             std::string::npos)
       << phi_step.message;
 
-  Params core_years;
+  contract::Params core_years;
   core_years.n_particles = 1'000'000;
   core_years.cycles = 100'000;
-  const FieldError cost = only_error(core_years);
+  const contract::FieldError cost = only_error(core_years);
   EXPECT_EQ(cost.field, "cycles");
   EXPECT_NE(cost.message.find("the job would take 1.26e+17 particle-steps"), std::string::npos)
       << cost.message;
 }
 
 TEST(EquationsNames, RoundTrip) {
-  for (Equations equations : {Equations::kSllod, Equations::kNewton}) {
-    Equations parsed = equations == Equations::kSllod ? Equations::kNewton : Equations::kSllod;
+  for (contract::Equations equations :
+       {contract::Equations::kSllod, contract::Equations::kNewton}) {
+    contract::Equations parsed = equations == contract::Equations::kSllod
+                                     ? contract::Equations::kNewton
+                                     : contract::Equations::kSllod;
     ASSERT_TRUE(parse_equations(to_string(equations), &parsed));
     EXPECT_EQ(parsed, equations);
   }
-  Equations unchanged = Equations::kSllod;
+  contract::Equations unchanged = contract::Equations::kSllod;
   EXPECT_FALSE(parse_equations("langevin", &unchanged));
-  EXPECT_EQ(unchanged, Equations::kSllod);
+  EXPECT_EQ(unchanged, contract::Equations::kSllod);
 }
 
 TEST(ContactLawNames, RoundTrip) {
-  for (ContactLaw law : {ContactLaw::kPaper, ContactLaw::kLammps}) {
-    ContactLaw parsed = law == ContactLaw::kPaper ? ContactLaw::kLammps : ContactLaw::kPaper;
+  for (contract::ContactLaw law : {contract::ContactLaw::kPaper, contract::ContactLaw::kLammps}) {
+    contract::ContactLaw parsed = law == contract::ContactLaw::kPaper
+                                      ? contract::ContactLaw::kLammps
+                                      : contract::ContactLaw::kPaper;
     ASSERT_TRUE(parse_contact_law(to_string(law), &parsed));
     EXPECT_EQ(parsed, law);
   }
-  ContactLaw unchanged = ContactLaw::kPaper;
+  contract::ContactLaw unchanged = contract::ContactLaw::kPaper;
   EXPECT_FALSE(parse_contact_law("hertz", &unchanged));
-  EXPECT_EQ(unchanged, ContactLaw::kPaper);
+  EXPECT_EQ(unchanged, contract::ContactLaw::kPaper);
 }
 
 TEST(ErrorCodes, Names) {

@@ -11,15 +11,15 @@
 #include <numbers>
 #include <string>
 
+#include "granrheo/contract/params.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/packing.h"
-#include "granrheo/engine/params.h"
 
 namespace granrheo::engine {
 namespace {
 
-Params small_job() {
-  Params params;
+contract::Params small_job() {
+  contract::Params params;
   params.n_particles = 64;
   params.mu = 0.5;
   return params;
@@ -30,7 +30,7 @@ bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
 }
 
 TEST(Preparation, ReachesPhiAtRest) {
-  const Params params = small_job();
+  const contract::Params params = small_job();
   const Packing packing = prepare_packing(params);
   ASSERT_EQ(packing.size(), 64);
   double area = 0.0;
@@ -63,7 +63,7 @@ TEST(Preparation, BoxOfThePapersSystem) {
 }
 
 TEST(Preparation, DeterministicInTheSeed) {
-  Params params = small_job();
+  contract::Params params = small_job();
   const Packing a = prepare_packing(params);
   const Packing b = prepare_packing(params);
   EXPECT_TRUE(a.box_length == b.box_length && same_bits(a.x, b.x) && same_bits(a.y, b.y) &&
@@ -75,7 +75,7 @@ TEST(Preparation, DeterministicInTheSeed) {
 }
 
 TEST(Preparation, TooSmallABudgetFailsWithANamedReason) {
-  Params params = small_job();
+  contract::Params params = small_job();
   // The slow compression leaves the packing near rest; ask for far less than that.
   params.preparation.relax_temperature = 1e-20;
   params.preparation.relax_max_steps = 10;
@@ -91,14 +91,14 @@ TEST(Preparation, TooSmallABudgetFailsWithANamedReason) {
 }
 
 TEST(Preparation, InvalidParamsAndTinyBoxesAreRefused) {
-  Params params = small_job();
+  contract::Params params = small_job();
   params.phi = 0.97;
   try {
     prepare_packing(params);
     FAIL();
   } catch (const EngineError& error) {
     EXPECT_EQ(error.code(), ErrorCode::kInvalidParams);
-    EXPECT_NE(std::string(error.what()).find("phi must be in (0, 0.95)"), std::string::npos);
+    EXPECT_NE(std::string(error.what()).find("phi: must be in (0, 0.95)"), std::string::npos);
   }
   params = small_job();
   params.n_particles = 3;
@@ -107,7 +107,7 @@ TEST(Preparation, InvalidParamsAndTinyBoxesAreRefused) {
     FAIL();
   } catch (const EngineError& error) {
     EXPECT_EQ(error.code(), ErrorCode::kInvalidParams);
-    EXPECT_NE(std::string(error.what()).find("n_particles must be >= "), std::string::npos)
+    EXPECT_NE(std::string(error.what()).find("n_particles: must be >= "), std::string::npos)
         << error.what();
   }
 }

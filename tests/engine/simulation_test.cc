@@ -14,14 +14,14 @@
 #include <map>
 #include <string>
 
+#include "granrheo/contract/limits.h"
 #include "granrheo/engine/errors.h"
-#include "granrheo/engine/limits.h"
 
 namespace granrheo::engine {
 namespace {
 
-Params small_job(double mu, double gamma0) {
-  Params params;
+contract::Params small_job(double mu, double gamma0) {
+  contract::Params params;
   params.n_particles = 64;
   params.mu = mu;
   params.gamma0 = gamma0;
@@ -35,14 +35,14 @@ const Packing& packing_for(double mu, double phi = 0.87) {
   static std::map<std::pair<double, double>, Packing> cache;
   auto found = cache.find({mu, phi});
   if (found == cache.end()) {
-    Params params = small_job(mu, 0.01);
+    contract::Params params = small_job(mu, 0.01);
     params.phi = phi;
     found = cache.emplace(std::make_pair(mu, phi), prepare_packing(params)).first;
   }
   return found->second;
 }
 
-JobResult run(const Params& params, const Packing& packing) {
+JobResult run(const contract::Params& params, const Packing& packing) {
   Simulation simulation(params, packing);
   EXPECT_EQ(simulation.run(), RunStatus::kFinished);
   return simulation.result();
@@ -97,7 +97,7 @@ TEST(EnergyBalance, ClosesAtFirstOrderInDt) {
   for (auto [mu, gamma0] : {std::pair{1.0, 0.01}, std::pair{0.1, 0.1}}) {
     double residual[2];
     for (int k = 0; k < 2; ++k) {
-      Params params = small_job(mu, gamma0);
+      contract::Params params = small_job(mu, gamma0);
       params.dt = k == 0 ? 0.05 : 0.025;
       const JobResult result = run(params, packing_for(mu));
       const CycleObservables& last = result.cycles.back();
@@ -137,7 +137,7 @@ TEST(EnergyBalance, QuasiStaticSlidingStateClosesToAFewTimes1e5) {
   // 5.6e-5 on this packing (N = 64, seed 1); at most 8.7e-5 over seeds 1-3 and N = 64 .. 256;
   // 2e-6 .. 6e-6 at omega = 1e-4. At mu = 0.1 the same shear closes only to 1e-4 .. 3.4e-4
   // (sliding takes ~95% there too), which is why the fast test above cannot check it.
-  Params params = small_job(0.01, 0.1);
+  contract::Params params = small_job(0.01, 0.1);
   params.omega = 1e-3;
   params.cycles = 2;
   const JobResult result = run(params, packing_for(0.01));
@@ -179,7 +179,7 @@ TEST(Convergence, ModuliAndLoopAreaConvergeInDt) {
   auto observables = [](const JobResult& result) {
     return std::array<double, 3>{result.storage_modulus, result.loss_modulus, result.loop_area};
   };
-  Params params = small_job(0.1, 0.04);
+  contract::Params params = small_job(0.1, 0.04);
   params.cycles = 1;
   for (int k = 0; k < 4; ++k) {
     params.dt = steps[k];
@@ -218,7 +218,7 @@ TEST(Convergence, ModuliApproachTheQuasiStaticLimitAsOmegaFalls) {
   const double omegas[4] = {0.05, 0.02, 0.01, 0.005};
   double storage[4], loss[4];
   for (int k = 0; k < 4; ++k) {
-    Params params = small_job(1.0, 0.01);
+    contract::Params params = small_job(1.0, 0.01);
     params.omega = omegas[k];
     params.cycles = 2;
     const JobResult result = run(params, packing_for(1.0));
@@ -236,12 +236,12 @@ TEST(Convergence, ModuliApproachTheQuasiStaticLimitAsOmegaFalls) {
   }
 }
 
-class CheckpointOf : public testing::TestWithParam<Equations> {};
+class CheckpointOf : public testing::TestWithParam<contract::Equations> {};
 
 TEST_P(CheckpointOf, ResumeMidCycleIsBitIdentical) {
   // omega = 0.05: 2513 steps per cycle, so the stop checks (every 2048 steps) land in cycle 2
   // and, after the resume, in cycle 3.
-  Params params = small_job(0.5, 0.04);
+  contract::Params params = small_job(0.5, 0.04);
   params.equations = GetParam();
   params.msd_reference_cycle = 1;
   params.trajectory_particles = {0, 17};
@@ -271,7 +271,7 @@ TEST_P(CheckpointOf, ResumeMidCycleIsBitIdentical) {
 // Params::linear_response: the job carries the G'_0 that linear_response() gives for its
 // packing (the same bits), through a checkpoint too, and shears exactly as without it.
 TEST(LinearResponseOption, CarriesTheExactModulusAndLeavesTheShearAlone) {
-  Params params = small_job(0.5, 1e-3);
+  contract::Params params = small_job(0.5, 1e-3);
   const Packing& packing = packing_for(0.5);
   const JobResult plain = run(params, packing);
   EXPECT_FALSE(plain.linear_response);
@@ -301,23 +301,23 @@ TEST(LinearResponseOption, CarriesTheExactModulusAndLeavesTheShearAlone) {
 }
 
 TEST(LinearResponseOption, NeedsThePapersContactLaw) {
-  Params params = small_job(0.5, 1e-3);
+  contract::Params params = small_job(0.5, 1e-3);
   params.linear_response = true;
-  params.contact_law = ContactLaw::kLammps;
-  const std::vector<FieldError> errors = validate(params);
+  params.contact_law = contract::ContactLaw::kLammps;
+  const std::vector<contract::FieldError> errors = contract::validate(params);
   ASSERT_EQ(errors.size(), 1u);
   EXPECT_EQ(errors[0].field, "linear_response");
   EXPECT_NE(errors[0].message.find("paper"), std::string::npos);
 }
 
 INSTANTIATE_TEST_SUITE_P(Equations, CheckpointOf,
-                         testing::Values(Equations::kSllod, Equations::kNewton),
-                         [](const testing::TestParamInfo<Equations>& info) {
+                         testing::Values(contract::Equations::kSllod, contract::Equations::kNewton),
+                         [](const testing::TestParamInfo<contract::Equations>& info) {
                            return std::string(to_string(info.param));
                          });
 
 TEST(Checkpoint, TakenInsideOnCycleResumesAtTheNextCycle) {
-  Params params = small_job(0.5, 0.02);
+  contract::Params params = small_job(0.5, 0.02);
   params.omega = 0.1;
   const Packing& packing = packing_for(0.5);
   const JobResult uninterrupted = run(params, packing);
@@ -333,7 +333,7 @@ TEST(Checkpoint, TakenInsideOnCycleResumesAtTheNextCycle) {
 }
 
 TEST(Checkpoint, CorruptBlobsAreRefused) {
-  Params params = small_job(0.5, 0.01);
+  contract::Params params = small_job(0.5, 0.01);
   Simulation simulation(params, packing_for(0.5));
   const std::string blob = simulation.checkpoint();
   auto expect_refused = [](const std::string& bytes) {
@@ -356,7 +356,7 @@ TEST(Checkpoint, CorruptBlobsAreRefused) {
 }
 
 TEST(Determinism, SameJobSameBits) {
-  Params params = small_job(0.5, 0.02);
+  contract::Params params = small_job(0.5, 0.02);
   params.omega = 0.1;
   params.cycles = 2;
   params.trajectory_particles = {3};
@@ -366,7 +366,7 @@ TEST(Determinism, SameJobSameBits) {
 }
 
 TEST(Resorting, ParticleOrderInMemoryChangesOnlyRoundOff) {
-  Params params = small_job(0.5, 0.02);
+  contract::Params params = small_job(0.5, 0.02);
   params.omega = 0.1;
   params.cycles = 2;
   const Packing& packing = packing_for(0.5);
@@ -386,7 +386,7 @@ TEST(Resorting, ParticleOrderInMemoryChangesOnlyRoundOff) {
 
 TEST(HardCases, FrictionlessAndVeryFrictional) {
   for (double mu : {0.0, 10.0}) {
-    Params params = small_job(mu, 0.01);
+    contract::Params params = small_job(mu, 0.01);
     params.omega = 0.1;
     params.cycles = 2;
     const JobResult result = run(params, packing_for(mu));
@@ -408,11 +408,11 @@ TEST(LammpsLaw, RunsAndClosesTheEnergyBalance) {
   // The cross-checking variant through a whole job: in a sticking-dominated state it differs
   // little from the paper's law (SPEC.md), and its own energy bookkeeping (spring resets
   // counted in the sliding channel) closes like the paper's.
-  Params params = small_job(1.0, 0.01);
+  contract::Params params = small_job(1.0, 0.01);
   params.omega = 0.1;
   params.cycles = 2;
   const JobResult paper = run(params, packing_for(1.0));
-  params.contact_law = ContactLaw::kLammps;
+  params.contact_law = contract::ContactLaw::kLammps;
   const JobResult lammps = run(params, packing_for(1.0));
   EXPECT_NEAR(lammps.storage_modulus, paper.storage_modulus, 0.05 * paper.storage_modulus);
   EXPECT_NE(lammps.storage_modulus, paper.storage_modulus);
@@ -420,8 +420,8 @@ TEST(LammpsLaw, RunsAndClosesTheEnergyBalance) {
 }
 
 TEST(HardCases, LargeAmplitudeYields) {
-  Params small = small_job(0.5, 0.01);
-  Params large = small_job(0.5, 0.4);
+  contract::Params small = small_job(0.5, 0.01);
+  contract::Params large = small_job(0.5, 0.4);
   small.omega = large.omega = 0.1;
   small.cycles = large.cycles = 2;
   const JobResult gentle = run(small, packing_for(0.5));
@@ -435,7 +435,7 @@ TEST(HardCases, LargeAmplitudeYields) {
 }
 
 TEST(HardCases, NearJamming) {
-  Params params = small_job(0.5, 0.01);
+  contract::Params params = small_job(0.5, 0.01);
   params.phi = 0.845;
   params.omega = 0.1;
   params.cycles = 2;
@@ -449,8 +449,8 @@ TEST(HardCases, NearJamming) {
 }
 
 TEST(HardCases, DtPastTheStabilityLimitFailsWithANamedReason) {
-  Params params = small_job(0.5, 0.01);
-  params.dt = 0.5;  // over limits::kMaxDt, through the test hook
+  contract::Params params = small_job(0.5, 0.01);
+  params.dt = 0.5;  // over contract::limits::kMaxDt, through the test hook
   Simulation simulation(params, packing_for(0.5), SkipValidationForTesting{});
   try {
     simulation.run();
@@ -466,7 +466,7 @@ TEST(HardCases, DtPastTheStabilityLimitFailsWithANamedReason) {
 TEST(HardCases, NonFiniteModuliFailTheJobInsteadOfBeingReported) {
   // gamma0 = 5e-324 (below limits::kMinGamma0, through the test hook): G' = 2 <sigma sin> /
   // gamma0 overflows to infinity in the first cycle.
-  Params params = small_job(0.5, 5e-324);
+  contract::Params params = small_job(0.5, 5e-324);
   Simulation simulation(params, packing_for(0.5), SkipValidationForTesting{});
   int reported = 0;
   try {
@@ -489,10 +489,10 @@ TEST(DtGuard, RefusesOverDampingStepsAndTheLargestAllowedStaysAccurate) {
   // states below it (0.7% at dt = 0.0625) of G' at dt = 0.025. Measured on this packing (mu 0.5,
   // gamma0 0.01, two cycles at omega 0.1): 2.4e-4 at dt = 0.058, 5.7% low at 0.075, G' < 0
   // at 0.15.
-  Params params = small_job(0.5, 0.01);
+  contract::Params params = small_job(0.5, 0.01);
   params.omega = 0.1;
   params.cycles = 2;
-  const double largest = limits::max_dt(params.kn, params.eta_n, params.eta_t);
+  const double largest = contract::limits::max_dt(params.kn, params.eta_n, params.eta_t);
   double storage[2];
   for (int k = 0; k < 2; ++k) {
     params.dt = k == 0 ? largest : 0.025;
@@ -508,23 +508,24 @@ TEST(DtGuard, RefusesOverDampingStepsAndTheLargestAllowedStaysAccurate) {
     ADD_FAILURE() << "dt = 0.07 accepted with the default coefficients";
   } catch (const EngineError& error) {
     EXPECT_EQ(error.code(), ErrorCode::kInvalidParams);
-    EXPECT_NE(std::string(error.what()).find("dt must be in [1e-05, 0.0579777]"), std::string::npos)
+    EXPECT_NE(std::string(error.what()).find("dt: must be in [1e-05, 0.0579777]"),
+              std::string::npos)
         << error.what();
   }
-  const std::vector<FieldError> errors = validate(params);
+  const std::vector<contract::FieldError> errors = contract::validate(params);
   ASSERT_EQ(errors.size(), 1u);
   EXPECT_EQ(errors[0].field, "dt");
 }
 
 TEST(Validation, BadParamsAndPackingsAreRefused) {
-  Params params = small_job(0.5, 0.01);
+  contract::Params params = small_job(0.5, 0.01);
   params.dt = 0.5;
   try {
     Simulation simulation(params, packing_for(0.5));
     FAIL();
   } catch (const EngineError& error) {
     EXPECT_EQ(error.code(), ErrorCode::kInvalidParams);
-    EXPECT_NE(std::string(error.what()).find("dt must be in"), std::string::npos);
+    EXPECT_NE(std::string(error.what()).find("dt: must be in"), std::string::npos);
   }
   params = small_job(0.5, 0.01);
   params.n_particles = 65;
@@ -537,7 +538,7 @@ TEST(Validation, BadParamsAndPackingsAreRefused) {
 }
 
 TEST(Observables, MsdTrajectoriesAndVerdict) {
-  Params params = small_job(1.0, 0.01);
+  contract::Params params = small_job(1.0, 0.01);
   params.omega = 0.1;
   params.cycles = 3;
   params.msd_reference_cycle = 1;
@@ -554,7 +555,7 @@ TEST(Observables, MsdTrajectoriesAndVerdict) {
   // Three cycles give no D, and dr / gamma0 (0.2 in these first cycles at omega 0.1) is the
   // start-up transient's: the phase is unknown (observables_test checks the thresholds).
   EXPECT_GT(result.dr_over_gamma0, 0.01);
-  EXPECT_EQ(phase_verdict(result), Verdict::kUnknown);
+  EXPECT_EQ(phase_verdict(result), contract::Verdict::kUnknown);
   EXPECT_FALSE(result.reversible);
   EXPECT_DOUBLE_EQ(result.dr_over_gamma0, result.cycles.back().dr / params.gamma0);
   ASSERT_EQ(result.trajectories.size(), 2u);
@@ -575,7 +576,7 @@ TEST(Observables, MsdTrajectoriesAndVerdict) {
 }
 
 TEST(EarlyStop, EndsAPeriodicRunAndCountsTheSavedCycles) {
-  Params params = small_job(1.0, 0.01);
+  contract::Params params = small_job(1.0, 0.01);
   params.omega = 0.1;
   params.cycles = 30;
   params.early_stop.enabled = true;
@@ -591,9 +592,9 @@ TEST(EarlyStop, EndsAPeriodicRunAndCountsTheSavedCycles) {
 // The cycle (1-based) at which the early stop's rule (params.h EarlyStop), replayed on a run's
 // own cycles, first holds `consecutive_cycles` times in a row; 0 if never. `mean_dr` replays
 // the rule with the mean dr in place of dr_robust.
-int replay_early_stop(const std::vector<CycleObservables>& cycles, const Params& params,
+int replay_early_stop(const std::vector<CycleObservables>& cycles, const contract::Params& params,
                       bool mean_dr) {
-  const EarlyStop& stop = params.early_stop;
+  const contract::EarlyStop& stop = params.early_stop;
   int streak = 0;
   for (std::size_t i = 1; i < cycles.size(); ++i) {
     const CycleObservables& c = cycles[i];
@@ -613,7 +614,7 @@ int replay_early_stop(const std::vector<CycleObservables>& cycles, const Params&
 TEST(EarlyStop, StopsWhereTheRobustDisplacementRuleFirstHolds) {
   // A small-amplitude state whose mean dr stays above the robust one (rattlers, recoil): the
   // stop follows dr_robust and A, and a rule on the mean dr would stop elsewhere (or never).
-  Params params = small_job(1.0, 1e-3);
+  contract::Params params = small_job(1.0, 1e-3);
   params.omega = 0.1;
   params.cycles = 30;
   params.early_stop.modulus_tolerance = 0.02;
@@ -644,7 +645,7 @@ TEST(EarlyStop, StopsWhereTheRobustDisplacementRuleFirstHolds) {
 }
 
 TEST(Stop, RequestBeforeRunStopsAtOnceAndResumes) {
-  Params params = small_job(0.5, 0.01);
+  contract::Params params = small_job(0.5, 0.01);
   params.omega = 0.2;
   params.cycles = 1;
   Simulation simulation(params, packing_for(0.5));

@@ -141,7 +141,7 @@ Counts compare_on_random_contacts(uint64_t seed, int groups) {
     const LaneResults v = evaluate_vector<kFrictional>(c, in, dt);
     for (int lane = 0; lane < 4; ++lane) {
       double ut = in.ut[lane];
-      const ContactResult s = evaluate_contact<kFrictional, ContactLaw::kPaper>(
+      const ContactResult s = evaluate_contact<kFrictional, contract::ContactLaw::kPaper>(
           c, in.dx[lane], in.dy[lane], in.r2[lane], in.dij[lane], in.dvx[lane], in.dvy[lane],
           in.di[lane], in.dj[lane], in.wi[lane], in.wj[lane], 1.0, dt, ut);
       const std::string where = describe(c, in, lane, dt);

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "granrheo.grpc.pb.h"
+#include "granrheo/contract/job_params.h"
 #include "server/server.h"
 #include "tests/server/test_support.h"
 
@@ -59,6 +60,7 @@ class TestClient {
   v1::LeaseResponse lease(const std::string& worker) {
     v1::LeaseRequest request;
     request.set_worker_id(worker);
+    request.set_job_params_revision(contract::kJobParamsRevision);
     v1::LeaseResponse response;
     const auto status = workers->Lease(context_with(kWorkerToken).get(), request, &response);
     EXPECT_TRUE(status.ok()) << status.error_message();

@@ -207,11 +207,31 @@ TEST_F(HardenedServer, AWorkerIdOutsideTheSafeCharactersIsRefusedAndLeasesNothin
        std::vector<std::string>{"w\n[fake] forged", "w\x1b[2J", std::string("w\0x", 3), "w 1"}) {
     v1::LeaseRequest request;
     request.set_worker_id(bad);
+    request.set_job_params_revision(contract::kJobParamsRevision);
     v1::LeaseResponse response;
     const grpc::Status status =
         client_->workers->Lease(context_with(kWorkerToken).get(), request, &response);
     EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << common::escape_text(bad);
     EXPECT_EQ(status.error_message(), "worker_id: character 2 is not one of A-Z a-z 0-9 . _ : @ -");
+  }
+  EXPECT_TRUE(client_->lease("w1").has_job()) << "the refused leases took the job";
+}
+
+// A worker that reads another revision of the job parameters (an older build, which would drop
+// a field it does not know and run its default) is refused, and the job stays queued.
+TEST_F(HardenedServer, AWorkerOfAnotherJobParamsRevisionIsRefusedAndLeasesNothing) {
+  ASSERT_TRUE(submit(testing::small_sweep({0.1}, {0.01}, 1)).ok());
+  for (int revision : {0, contract::kJobParamsRevision - 1, contract::kJobParamsRevision + 1}) {
+    v1::LeaseRequest request;
+    request.set_worker_id("old");
+    request.set_job_params_revision(revision);
+    v1::LeaseResponse response;
+    const grpc::Status status =
+        client_->workers->Lease(context_with(kWorkerToken).get(), request, &response);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << revision;
+    EXPECT_NE(status.error_message().find("install the same granrheo build"), std::string::npos)
+        << status.error_message();
+    EXPECT_FALSE(response.has_job());
   }
   EXPECT_TRUE(client_->lease("w1").has_job()) << "the refused leases took the job";
 }

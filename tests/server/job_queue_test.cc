@@ -77,7 +77,7 @@ TEST_F(JobQueueTest, LeaseCarriesCompleteParametersWithDefaultsFilled) {
   EXPECT_EQ(lease.params().seed(), 1u);
   EXPECT_TRUE(lease.params().protocol().has_phi());
   EXPECT_EQ(lease.params().protocol().phi(), 0.87);
-  EXPECT_EQ(lease.params().protocol().contact_law(), "paper");
+  EXPECT_EQ(lease.params().protocol().contact_law(), v1::CONTACT_LAW_PAPER);
   EXPECT_TRUE(lease.checkpoint().empty());
   EXPECT_FALSE(queue_.lease("w2").has_job()) << "one job, already leased";
 }
@@ -234,7 +234,7 @@ TEST_F(JobQueueTest, IdenticalJobsAreSharedAcrossSweepsAndComputedOnce) {
   // The second sweep spells the defaults out: still the same jobs.
   auto spec = small_sweep({0.5, 1.0}, {0.01}, 1);
   spec.mutable_protocol()->set_phi(0.87);
-  spec.mutable_protocol()->set_contact_law("paper");
+  spec.mutable_protocol()->set_contact_law(v1::CONTACT_LAW_PAPER);
   const auto second = queue_.submit(spec);
   EXPECT_EQ(second.jobs, 2);
   EXPECT_EQ(second.jobs_shared, 1);
@@ -299,7 +299,7 @@ TEST_F(JobQueueTest, AOneValueAxisIsTheSameJobAsTheProtocolFieldWithAnUnchangedH
   ASSERT_TRUE(lease.has_job());
   // Its hash is the canonical protocol's, as before the axes existed.
   v1::JobParams params;
-  *params.mutable_protocol() = canonical_protocol(old_way.protocol());
+  *params.mutable_protocol() = contract::canonical_protocol(old_way.protocol());
   params.set_mu(0.5);
   params.set_gamma0(0.01);
   params.set_seed(1);

@@ -92,10 +92,14 @@ inline const MalformedCase kMalformed[] = {
      "spec.protocol.kt: must be in (0, 1e+06], got 0"},
     {"negative eta_t", [](auto& s) { s.mutable_protocol()->set_eta_t(-1); },
      "spec.protocol.eta_t: must be in [0, 1e+06], got -1"},
-    {"unknown contact law", [](auto& s) { s.mutable_protocol()->set_contact_law("hertz"); },
-     "spec.protocol.contact_law: must be \"paper\" or \"lammps\", got \"hertz\""},
-    {"unknown equations", [](auto& s) { s.mutable_protocol()->set_equations("langevin"); },
-     "spec.protocol.equations: must be \"sllod\" or \"newton\", got \"langevin\""},
+    {"unknown contact law",
+     [](auto& s) { s.mutable_protocol()->set_contact_law(static_cast<v1::ContactLaw>(7)); },
+     "spec.protocol.contact_law: must be CONTACT_LAW_PAPER (\"paper\") or CONTACT_LAW_LAMMPS "
+     "(\"lammps\"), got 7"},
+    {"unknown equations",
+     [](auto& s) { s.mutable_protocol()->set_equations(static_cast<v1::Equations>(5)); },
+     "spec.protocol.equations: must be EQUATIONS_SLLOD (\"sllod\") or EQUATIONS_NEWTON "
+     "(\"newton\"), got 5"},
     // A start denser than phi starts at phi (the engine's rule): only phi's own range binds.
     {"phi_initial at the densest phi",
      [](auto& s) { s.mutable_protocol()->mutable_preparation()->set_phi_initial(0.95); },

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "server/sqlite.h"
+#include "server/validation.h"
 #include "tests/server/test_support.h"
 
 namespace granrheo::server {
@@ -338,6 +339,86 @@ TEST(Store, AVersion5FileGainsBuildVersionAndItsOldResultsReadWithAnEmptyOne) {
   store.put_result(job, summary, 11);
   ASSERT_TRUE(store.result(job));
   EXPECT_EQ(store.result(job)->build_version(), "0.1.0+gcb86743.dirty");
+}
+
+// A job as a version-6 server stored it: the canonical form of the sweep in
+// JobQueue.TheHashOfAJobDoesNotDependOnHowItWasSent, with contact_law as text, and its hash
+// then (checked against that server's proto: protoc --encode of this job gives this SHA-256).
+constexpr const char* kVersion6JobJson =
+    R"({"protocol":{"n_particles":1000,"phi":0.87,"omega":0.01,"dt":0.05,"cycles":40,"kn":1,)"
+    R"("kt":0.2,"eta_n":1,"eta_t":1,"contact_law":"paper","preparation":{"phi_initial":0.75,)"
+    R"("phi_step":0.0001,"steps_per_compression":20,"relax_max_steps":"2000000",)"
+    R"("relax_temperature":1e-08},"msd_reference_cycle":10,)"
+    R"("trajectory_particles":[0,100,200,300,400],"trajectory_samples_per_cycle":200,)"
+    R"("early_stop":{"dr_tolerance":0.001,"modulus_tolerance":0.001,"consecutive_cycles":3}},)"
+    R"("mu":0.01,"gamma0":0.0001,"seed":"1"})";
+constexpr const char* kVersion6JobHash =
+    "c8c808926ae165840dd9fea8937e688790038b250551edb262a4aa02231693a8";
+
+TEST(Store, AVersion6FileGetsEnumSpellingsCanonicalJobsNewHashesAndReboundCheckpoints) {
+  ScratchDir dir;
+  int64_t job_id = 0;
+  {
+    Store store(dir.file("g.db"));
+    SweepRow sweep;
+    sweep.id = "s1";
+    sweep.name = "old";
+    store.insert_sweep(sweep);
+    job_id = store.insert_job(sample_job("placeholder"), sample_params());
+    v1::CheckpointState state;
+    state.set_params_hash(kVersion6JobHash);
+    state.set_cycles_done(3);
+    state.set_engine_state("engine bytes");
+    store.put_checkpoint(job_id, 3, state.SerializeAsString(), 1000);
+  }
+  {
+    sqlite::Database db(dir.file("g.db"));
+    sqlite::Statement job(db, "UPDATE jobs SET params_json = ?, params_hash = ?");
+    job.bind(1, kVersion6JobJson).bind(2, kVersion6JobHash).run();
+    sqlite::Statement sweep(db, "UPDATE sweeps SET spec_json = ?");
+    sweep
+        .bind(1, R"({"name":"old","mu":[0.5],"gamma0":[0.01],"samples":1,)"
+                 R"("protocol":{"contact_law":"lammps","equations":"newton","omega":0.1}})")
+        .run();
+  }
+  rewind_schema(dir.file("g.db"), "SELECT 1", 6);
+  Store store(dir.file("g.db"));
+  EXPECT_EQ(store.schema_version(), kSchemaVersion);
+  // The job is what this build's server makes of the same sweep, so that its result is shared
+  // with the same sweep submitted again.
+  v1::SweepSpec spec;
+  spec.add_mu(0.01);
+  spec.add_gamma0(1e-4);
+  spec.set_samples(1);
+  v1::Protocol& protocol = *spec.mutable_protocol();
+  protocol.set_n_particles(1000);
+  protocol.set_omega(1e-2);
+  protocol.set_cycles(40);
+  protocol.set_msd_reference_cycle(10);
+  for (int particle : {0, 100, 200, 300, 400}) protocol.add_trajectory_particles(particle);
+  const std::vector<ExpandedJob> jobs = expand_sweep(spec);
+  ASSERT_EQ(jobs.size(), 1u);
+  const std::string hash = canonical_hash(jobs[0].params);
+  EXPECT_NE(hash, kVersion6JobHash) << "contact_law's encoding changed, so must the hash";
+  const auto job = store.find_job_by_hash(hash);
+  ASSERT_TRUE(job.has_value()) << "the stored job under its new hash";
+  EXPECT_EQ(job->id, job_id);
+  EXPECT_EQ(store.job_params(job_id).SerializeAsString(), jobs[0].params.SerializeAsString());
+  EXPECT_EQ(store.job_params(job_id).protocol().contact_law(), v1::CONTACT_LAW_PAPER);
+  // Its checkpoint names the new hash, so that a worker resumes it.
+  const auto checkpoint = store.checkpoint(job_id);
+  ASSERT_TRUE(checkpoint.has_value());
+  v1::CheckpointState state;
+  ASSERT_TRUE(state.ParseFromString(checkpoint->state));
+  EXPECT_EQ(state.params_hash(), hash);
+  EXPECT_EQ(state.engine_state(), "engine bytes");
+  // The sweep's text spellings are enum values now.
+  const auto sweep = store.find_sweep("s1");
+  ASSERT_TRUE(sweep.has_value());
+  EXPECT_EQ(sweep->spec.protocol().contact_law(), v1::CONTACT_LAW_LAMMPS);
+  EXPECT_EQ(sweep->spec.protocol().equations(), v1::EQUATIONS_NEWTON);
+  EXPECT_EQ(sweep->spec.protocol().omega(), 0.1);
+  EXPECT_EQ(sweep->spec.mu(0), 0.5);
 }
 
 TEST(Store, ForeignKeysRefuseACycleOfAnUnknownJob) {

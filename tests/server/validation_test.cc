@@ -110,14 +110,8 @@ TEST(Validation, ReportsNeedIdsAndABody) {
   EXPECT_NE(text.find("report.body"), std::string::npos) << text;
 }
 
-v1::JobParams job_of(const v1::SweepSpec& spec) {
-  v1::JobParams params;
-  *params.mutable_protocol() = canonical_protocol(spec.protocol());
-  params.set_mu(spec.mu(0) + 0.0);
-  params.set_gamma0(spec.gamma0(0));
-  params.set_seed(sample_seed(spec, 0));
-  return params;
-}
+// The first job of the sweep, as the server stores it.
+v1::JobParams job_of(const v1::SweepSpec& spec) { return expand_sweep(spec).front().params; }
 
 TEST(CanonicalHash, DefaultsSpeltOutOrLeftUnsetAreTheSameJob) {
   v1::SweepSpec implicit = testing::small_sweep({0.5}, {0.01}, 1);
@@ -129,7 +123,7 @@ TEST(CanonicalHash, DefaultsSpeltOutOrLeftUnsetAreTheSameJob) {
   explicit_spec.mutable_protocol()->mutable_early_stop()->set_dr_tolerance(0.5);  // stop is off
   explicit_spec.set_base_seed(1);
   // SLLOD spelt out is the job that predates the field.
-  explicit_spec.mutable_protocol()->set_equations("sllod");
+  explicit_spec.mutable_protocol()->set_equations(v1::EQUATIONS_SLLOD);
   EXPECT_EQ(canonical_hash(job_of(implicit)), canonical_hash(job_of(explicit_spec)));
 }
 
@@ -150,14 +144,15 @@ TEST(CanonicalHash, AnyParameterThatMattersChangesTheHash) {
   other.mutable_protocol()->mutable_early_stop()->set_enabled(true);
   EXPECT_NE(canonical_hash(job_of(other)), hash);
   other = base;
-  other.mutable_protocol()->set_equations("newton");
+  other.mutable_protocol()->set_equations(v1::EQUATIONS_NEWTON);
   EXPECT_NE(canonical_hash(job_of(other)), hash);
 }
 
-TEST(CanonicalHash, AJobWithoutAnEarlyStopKeepsTheHashItHadBeforeAreaTolerance) {
+TEST(CanonicalHash, IsPinnedAndAnEarlyStopThatIsOffReadsNoTolerance) {
   // mu 0.01, gamma0 1e-4, seed 1 of `submit --N 1000 --omega 1e-2 --cycles 40 --msd-reference 10
-  // --trajectory-particles 0,100,200,300,400`, hashed by the server before
-  // early_stop.area_tolerance existed: stored results stay shared.
+  // --trajectory-particles 0,100,200,300,400`. Its hash is pinned: a change of the canonical form
+  // changes the hash of every stored job, so it needs a store migration that rehashes them (as
+  // schema 7's did: Store.AVersion6FileGetsEnumSpellingsCanonicalJobsNewHashesAndRebound...).
   v1::SweepSpec spec;
   spec.add_mu(0.01);
   spec.add_gamma0(1e-4);
@@ -169,11 +164,12 @@ TEST(CanonicalHash, AJobWithoutAnEarlyStopKeepsTheHashItHadBeforeAreaTolerance) 
   protocol.set_msd_reference_cycle(10);
   for (int particle : {0, 100, 200, 300, 400}) protocol.add_trajectory_particles(particle);
   EXPECT_EQ(canonical_hash(job_of(spec)),
-            "c8c808926ae165840dd9fea8937e688790038b250551edb262a4aa02231693a8");
-  EXPECT_FALSE(job_of(spec).protocol().early_stop().has_area_tolerance());
+            "799fe9092f60b8d71375a819401f6b9727c6a47d23e274f8795e536b992092a5");
+  EXPECT_EQ(job_of(spec).protocol().early_stop().area_tolerance(), 0.05) << "the default";
   protocol.mutable_early_stop()->set_area_tolerance(0.2);  // the stop is off: no matter
+  protocol.mutable_early_stop()->set_consecutive_cycles(7);
   EXPECT_EQ(canonical_hash(job_of(spec)),
-            "c8c808926ae165840dd9fea8937e688790038b250551edb262a4aa02231693a8");
+            "799fe9092f60b8d71375a819401f6b9727c6a47d23e274f8795e536b992092a5");
 }
 
 TEST(CanonicalHash, AnEarlyStopCarriesItsAreaTolerance) {
@@ -195,18 +191,18 @@ TEST(CanonicalHash, AnEarlyStopCarriesItsAreaTolerance) {
       << "area_tolerance must be > 0: " << describe(validate_submit(request));
 }
 
-TEST(CanonicalHash, TheLinearResponseOptionIsPartOfTheJobOnlyWhenOn) {
+TEST(CanonicalHash, TheLinearResponseOptionIsPartOfTheJob) {
   const v1::SweepSpec base = testing::small_sweep({0.5}, {0.01}, 1);
   v1::SweepSpec off = base;
   off.mutable_protocol()->set_linear_response(false);
   EXPECT_EQ(canonical_hash(job_of(off)), canonical_hash(job_of(base)))
-      << "linear_response = false is the job that predates the field";
-  EXPECT_FALSE(job_of(off).protocol().has_linear_response());
+      << "linear_response = false is the default";
+  EXPECT_TRUE(job_of(off).protocol().has_linear_response()) << "spelt out, as every field";
   v1::SweepSpec on = base;
   on.mutable_protocol()->set_linear_response(true);
   EXPECT_NE(canonical_hash(job_of(on)), canonical_hash(job_of(base)));
   // Only the paper's law has a modelled stiffness.
-  on.mutable_protocol()->set_contact_law("lammps");
+  on.mutable_protocol()->set_contact_law(v1::CONTACT_LAW_LAMMPS);
   v1::SubmitRequest request;
   *request.mutable_spec() = on;
   EXPECT_NE(describe(validate_submit(request))

@@ -1,5 +1,5 @@
 // The API <-> engine translation the worker runs every job through (worker/job_params.h).
-#include "worker/job_params.h"
+#include "granrheo/contract/job_params.h"
 
 #include <gtest/gtest.h>
 
@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "common/version.h"
+#include "worker/job_report.h"
 
 namespace granrheo::worker {
 namespace {
@@ -24,8 +25,8 @@ TEST(JobParams, EveryProtocolFieldReachesTheEngine) {
   protocol.set_kt(0.3);
   protocol.set_eta_n(0.5);
   protocol.set_eta_t(0.25);
-  protocol.set_contact_law("lammps");
-  protocol.set_equations("newton");
+  protocol.set_contact_law(v1::CONTACT_LAW_LAMMPS);
+  protocol.set_equations(v1::EQUATIONS_NEWTON);
   protocol.mutable_preparation()->set_phi_initial(0.7);
   protocol.mutable_preparation()->set_phi_step(2e-4);
   protocol.mutable_preparation()->set_steps_per_compression(7);
@@ -44,7 +45,7 @@ TEST(JobParams, EveryProtocolFieldReachesTheEngine) {
   job.set_gamma0(0.04);
   job.set_seed(17);
 
-  const engine::Params params = to_engine_params(job);
+  const contract::Params params = contract::to_params(job);
   EXPECT_EQ(params.n_particles, 64);
   EXPECT_EQ(params.phi, 0.85);
   EXPECT_EQ(params.omega, 1e-2);
@@ -54,8 +55,8 @@ TEST(JobParams, EveryProtocolFieldReachesTheEngine) {
   EXPECT_EQ(params.kt, 0.3);
   EXPECT_EQ(params.eta_n, 0.5);
   EXPECT_EQ(params.eta_t, 0.25);
-  EXPECT_EQ(params.contact_law, engine::ContactLaw::kLammps);
-  EXPECT_EQ(params.equations, engine::Equations::kNewton);
+  EXPECT_EQ(params.contact_law, contract::ContactLaw::kLammps);
+  EXPECT_EQ(params.equations, contract::Equations::kNewton);
   EXPECT_EQ(params.preparation.phi_initial, 0.7);
   EXPECT_EQ(params.preparation.phi_step, 2e-4);
   EXPECT_EQ(params.preparation.steps_per_compression, 7);
@@ -79,8 +80,8 @@ TEST(JobParams, UnsetFieldsKeepTheEngineDefaults) {
   job.set_mu(1.0);
   job.set_gamma0(1e-3);
   job.set_seed(2);
-  const engine::Params params = to_engine_params(job);
-  engine::Params expected;  // the engine's defaults in every protocol field
+  const contract::Params params = contract::to_params(job);
+  contract::Params expected;  // the engine's defaults in every protocol field
   expected.mu = 1.0;
   expected.gamma0 = 1e-3;
   expected.seed = 2;
@@ -88,7 +89,7 @@ TEST(JobParams, UnsetFieldsKeepTheEngineDefaults) {
 }
 
 TEST(JobParams, ToProtocolIsTheInverseOfApplyProtocol) {
-  engine::Params params;
+  contract::Params params;
   params.n_particles = 300;
   params.phi = 0.85;
   params.omega = 2e-3;
@@ -98,8 +99,8 @@ TEST(JobParams, ToProtocolIsTheInverseOfApplyProtocol) {
   params.kt = 0.3;
   params.eta_n = 0.5;
   params.eta_t = 0.25;
-  params.contact_law = engine::ContactLaw::kLammps;
-  params.equations = engine::Equations::kNewton;
+  params.contact_law = contract::ContactLaw::kLammps;
+  params.equations = contract::Equations::kNewton;
   params.preparation.phi_initial = 0.7;
   params.preparation.phi_step = 2e-4;
   params.preparation.steps_per_compression = 9;
@@ -110,17 +111,17 @@ TEST(JobParams, ToProtocolIsTheInverseOfApplyProtocol) {
   params.trajectory_samples_per_cycle = 33;
   params.early_stop = {true, 2e-3, 3e-3, 4};
   params.linear_response = true;
-  engine::Params back;
-  apply_protocol(to_protocol(params), &back);
+  contract::Params back;
+  contract::apply_protocol(contract::to_protocol(params), &back);
   // Every field (mu, gamma0 and seed are not protocol fields and stay at their defaults).
   EXPECT_EQ(back, params);
 }
 
 TEST(JobParams, AnUnknownContactLawIsRefusedByName) {
   v1::JobParams job;
-  job.mutable_protocol()->set_contact_law("hertz");
+  job.mutable_protocol()->set_contact_law(static_cast<v1::ContactLaw>(7));
   try {
-    to_engine_params(job);
+    contract::to_params(job);
     FAIL() << "accepted contact_law \"hertz\"";
   } catch (const std::invalid_argument& error) {
     EXPECT_NE(std::string(error.what()).find("contact_law"), std::string::npos) << error.what();
@@ -223,8 +224,8 @@ TEST(JobParams, SummaryCarriesTheResultAndTrajectories) {
 }
 
 TEST(JobParams, PackingKeyIgnoresTheShearButNotThePreparation) {
-  engine::Params base;
-  engine::Params other_shear = base;
+  contract::Params base;
+  contract::Params other_shear = base;
   other_shear.gamma0 = 0.3;
   other_shear.omega = 1e-2;
   other_shear.cycles = 99;
@@ -237,41 +238,41 @@ TEST(JobParams, PackingKeyIgnoresTheShearButNotThePreparation) {
   // Every field the preparation reads (prepare_packing: size, density, seed, the contact law
   // and its coefficients, dt, the protocol), each changed alone, must change the key: a key
   // without one of them would serve a packing prepared with another value.
-  const std::vector<std::pair<const char*, void (*)(engine::Params*)>> changes = {
-      {"n_particles", [](engine::Params* p) { p->n_particles = 100; }},
-      {"phi", [](engine::Params* p) { p->phi = 0.86; }},
-      {"seed", [](engine::Params* p) { p->seed = 2; }},
-      {"mu", [](engine::Params* p) { p->mu = 0.1; }},
-      {"kn", [](engine::Params* p) { p->kn = 2.0; }},
-      {"kt", [](engine::Params* p) { p->kt = 0.3; }},
-      {"eta_n", [](engine::Params* p) { p->eta_n = 0.5; }},
-      {"eta_t", [](engine::Params* p) { p->eta_t = 0.5; }},
-      {"contact_law", [](engine::Params* p) { p->contact_law = engine::ContactLaw::kLammps; }},
-      {"dt", [](engine::Params* p) { p->dt = 0.025; }},
-      {"phi_initial", [](engine::Params* p) { p->preparation.phi_initial = 0.7; }},
-      {"phi_step", [](engine::Params* p) { p->preparation.phi_step = 2e-4; }},
+  const std::vector<std::pair<const char*, void (*)(contract::Params*)>> changes = {
+      {"n_particles", [](contract::Params* p) { p->n_particles = 100; }},
+      {"phi", [](contract::Params* p) { p->phi = 0.86; }},
+      {"seed", [](contract::Params* p) { p->seed = 2; }},
+      {"mu", [](contract::Params* p) { p->mu = 0.1; }},
+      {"kn", [](contract::Params* p) { p->kn = 2.0; }},
+      {"kt", [](contract::Params* p) { p->kt = 0.3; }},
+      {"eta_n", [](contract::Params* p) { p->eta_n = 0.5; }},
+      {"eta_t", [](contract::Params* p) { p->eta_t = 0.5; }},
+      {"contact_law", [](contract::Params* p) { p->contact_law = contract::ContactLaw::kLammps; }},
+      {"dt", [](contract::Params* p) { p->dt = 0.025; }},
+      {"phi_initial", [](contract::Params* p) { p->preparation.phi_initial = 0.7; }},
+      {"phi_step", [](contract::Params* p) { p->preparation.phi_step = 2e-4; }},
       {"steps_per_compression",
-       [](engine::Params* p) { p->preparation.steps_per_compression = 21; }},
-      {"relax_max_steps", [](engine::Params* p) { p->preparation.relax_max_steps = 3'000'000; }},
-      {"relax_temperature", [](engine::Params* p) { p->preparation.relax_temperature = 2e-8; }}};
+       [](contract::Params* p) { p->preparation.steps_per_compression = 21; }},
+      {"relax_max_steps", [](contract::Params* p) { p->preparation.relax_max_steps = 3'000'000; }},
+      {"relax_temperature", [](contract::Params* p) { p->preparation.relax_temperature = 2e-8; }}};
   for (const auto& [field, change] : changes) {
-    engine::Params changed = base;
+    contract::Params changed = base;
     change(&changed);
     EXPECT_NE(packing_key(base), packing_key(changed)) << field;
   }
   // The preparation does not shear: the equations of the shear run share its packing.
-  engine::Params newton = base;
-  newton.equations = engine::Equations::kNewton;
+  contract::Params newton = base;
+  newton.equations = contract::Equations::kNewton;
   EXPECT_EQ(packing_key(base), packing_key(newton));
 }
 
-TEST(JobParams, SllodIsLeftUnsetAndUnknownEquationsAreRefused) {
-  // Unset means SLLOD, so that job hashes from before the field existed still match.
-  EXPECT_FALSE(to_protocol(engine::Params{}).has_equations());
+TEST(JobParams, SllodIsNamedAndUnknownEquationsAreRefused) {
+  // The canonical form names the equations, SLLOD too.
+  EXPECT_EQ(contract::to_protocol(contract::Params{}).equations(), v1::EQUATIONS_SLLOD);
   v1::JobParams job;
-  job.mutable_protocol()->set_equations("langevin");
+  job.mutable_protocol()->set_equations(static_cast<v1::Equations>(5));
   try {
-    to_engine_params(job);
+    contract::to_params(job);
     FAIL() << "accepted equations \"langevin\"";
   } catch (const std::invalid_argument& error) {
     EXPECT_NE(std::string(error.what()).find("equations"), std::string::npos) << error.what();

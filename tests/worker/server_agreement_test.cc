@@ -1,17 +1,21 @@
-// The server accepts a sweep exactly when the engine accepts each of its jobs as the worker
-// will run them (server::validate_submit against engine::validate_prepared of every expanded job
-// through worker::to_engine_params), for values on both sides of every bound the two check.
-// A sweep the server accepted and a worker then refused would fail only when leased.
+// The server accepts a sweep exactly when the engine takes each of its jobs as the worker will
+// run them, for values on both sides of every bound: a refused sweep is refused with the
+// engine's own message, and every job of an accepted one prepares its packing and constructs a
+// Simulation (the engine's checks after the contract's, the box of the prepared packing among
+// them). A sweep the server accepted and a worker then refused would fail only when leased.
 #include <gtest/gtest.h>
 
 #include <functional>
 #include <string>
 #include <vector>
 
-#include "granrheo/engine/limits.h"
-#include "granrheo/engine/params.h"
+#include "granrheo/contract/job_params.h"
+#include "granrheo/contract/limits.h"
+#include "granrheo/contract/params.h"
+#include "granrheo/engine/errors.h"
+#include "granrheo/engine/packing.h"
+#include "granrheo/engine/simulation.h"
 #include "server/validation.h"
-#include "worker/job_params.h"
 
 namespace granrheo {
 namespace {
@@ -28,20 +32,35 @@ v1::SweepSpec base_sweep() {
   spec.set_samples(1);
   spec.mutable_protocol()->set_n_particles(64);
   spec.mutable_protocol()->set_cycles(4);
+  // A short compression, so that each accepted case prepares its packing in a blink.
+  spec.mutable_protocol()->mutable_preparation()->set_phi_initial(0.86);
   return spec;
 }
 
 // What the engine says of the sweep's jobs: "" when it takes every one.
 std::string engine_verdict(const v1::SweepSpec& spec) {
   for (const server::ExpandedJob& job : server::expand_sweep(spec)) {
-    engine::Params params;
+    contract::Params params;
     try {
-      params = worker::to_engine_params(job.params);
+      params = contract::to_params(job.params);
     } catch (const std::exception& error) {
       return error.what();
     }
-    const std::vector<engine::FieldError> errors = engine::validate_prepared(params);
-    if (!errors.empty()) return errors.front().field + ": " + errors.front().message;
+    const std::vector<contract::FieldError> errors = contract::validate_prepared(params);
+    if (!errors.empty()) return errors.front().message;
+  }
+  return "";
+}
+
+// The engine's objection to running the sweep's first job ("" when it prepares the packing and
+// constructs the Simulation): what a worker does with a leased job.
+std::string engine_run_verdict(const v1::SweepSpec& spec) {
+  const contract::Params params = contract::to_params(server::expand_sweep(spec).front().params);
+  try {
+    const engine::Packing packing = engine::prepare_packing(params);
+    engine::Simulation simulation(params, packing);
+  } catch (const engine::EngineError& error) {
+    if (error.code() == engine::ErrorCode::kInvalidParams) return error.what();
   }
   return "";
 }
@@ -80,7 +99,7 @@ std::vector<Case> cases() {
     all.push_back(
         {"omega " + std::to_string(omega), protocol([omega](auto& p) { p.set_omega(omega); })});
   }
-  for (int cycles : {0, 1, engine::limits::kMaxCycles, engine::limits::kMaxCycles + 1}) {
+  for (int cycles : {0, 1, contract::limits::kMaxCycles, contract::limits::kMaxCycles + 1}) {
     all.push_back({"cycles " + std::to_string(cycles),
                    protocol([cycles](auto& p) { p.set_cycles(cycles); })});
   }
@@ -99,8 +118,8 @@ std::vector<Case> cases() {
     all.push_back({"steps_per_compression " + std::to_string(steps),
                    prep([steps](auto& p) { p.set_steps_per_compression(steps); })});
   }
-  for (int64_t steps : {int64_t{-1}, int64_t{0}, int64_t{1}, engine::limits::kMaxRelaxSteps,
-                        engine::limits::kMaxRelaxSteps + 1}) {
+  for (int64_t steps : {int64_t{-1}, int64_t{0}, int64_t{1}, contract::limits::kMaxRelaxSteps,
+                        contract::limits::kMaxRelaxSteps + 1}) {
     all.push_back({"relax_max_steps " + std::to_string(steps),
                    prep([steps](auto& p) { p.set_relax_max_steps(steps); })});
   }
@@ -112,14 +131,15 @@ std::vector<Case> cases() {
     all.push_back({"msd_reference_cycle " + std::to_string(reference),
                    protocol([reference](auto& p) { p.set_msd_reference_cycle(reference); })});
   }
-  for (int samples : {0, 1, engine::limits::kMaxTrajectorySamplesPerCycle + 1}) {
+  for (int samples : {0, 1, contract::limits::kMaxTrajectorySamplesPerCycle + 1}) {
     all.push_back(
         {"trajectory_samples_per_cycle " + std::to_string(samples), protocol([samples](auto& p) {
            p.add_trajectory_particles(0);
            p.set_trajectory_samples_per_cycle(samples);
          })});
   }
-  for (double kn : {0.0, 1.0, engine::limits::kMaxStiffness, 2 * engine::limits::kMaxStiffness}) {
+  for (double kn :
+       {0.0, 1.0, contract::limits::kMaxStiffness, 2 * contract::limits::kMaxStiffness}) {
     all.push_back({"kn " + std::to_string(kn), protocol([kn](auto& p) { p.set_kn(kn); })});
   }
   for (double step : {0.0, 1e-4, 0.1, 0.2}) {
@@ -144,7 +164,7 @@ std::vector<Case> cases() {
   }
   all.push_back({"linear response with the lammps law", protocol([](auto& p) {
                    p.set_linear_response(true);
-                   p.set_contact_law("lammps");
+                   p.set_contact_law(v1::CONTACT_LAW_LAMMPS);
                  })});
   return all;
 }
@@ -159,7 +179,15 @@ TEST(ServerAndEngine, AcceptTheSameSweeps) {
     const std::string server = server::describe(server::validate_submit(request));
     const std::string engine = engine_verdict(request.spec());
     EXPECT_EQ(server.empty(), engine.empty()) << "server: " << server << "\nengine: " << engine;
-    (server.empty() ? accepted : refused) += 1;
+    if (server.empty()) {
+      EXPECT_EQ(engine_run_verdict(request.spec()), "");
+      ++accepted;
+    } else {
+      // The same words: "spec.protocol.n_particles: " + the engine's message.
+      EXPECT_NE(server.find(": " + engine), std::string::npos)
+          << "server: " << server << "\nengine: " << engine;
+      ++refused;
+    }
   }
   // Both sides of the bounds were tried.
   EXPECT_GT(accepted, 20);

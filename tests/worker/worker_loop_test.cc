@@ -12,8 +12,9 @@
 #include <thread>
 
 #include "granrheo.grpc.pb.h"
+#include "granrheo/contract/job_params.h"
 #include "granrheo/engine/simulation.h"
-#include "worker/job_params.h"
+#include "worker/job_report.h"
 #include "worker/worker.h"
 
 namespace granrheo::worker {
@@ -215,7 +216,7 @@ TEST(WorkerLoop, StreamsEveryCycleThenTheSummaryBitForBitAsTheEngine) {
   worker.run();
 
   const std::vector<v1::JobReport> reports = service.reports_of("job-1");
-  const engine::JobResult expected = engine::run_job(to_engine_params(job));
+  const engine::JobResult expected = engine::run_job(contract::to_params(job));
   std::vector<v1::JobReport> cycles;
   std::vector<v1::JobReport> checkpoints;
   for (const v1::JobReport& report : reports) {
@@ -299,7 +300,7 @@ TEST(WorkerLoop, AReportOnABrokenStreamIsResentOnANewOne) {
   });
   Worker worker(options_for(server.address()));
   worker.run();
-  const engine::JobResult expected = engine::run_job(to_engine_params(job));
+  const engine::JobResult expected = engine::run_job(contract::to_params(job));
   std::vector<StoredReport> cycles;
   for (const StoredReport& stored : service.reports()) {
     if (is_cycle(stored.report)) cycles.push_back(stored);
@@ -338,7 +339,7 @@ TEST(WorkerLoop, StopHandsTheJobBackWithACheckpointThatResumesToTheSameBits) {
   EXPECT_GE(checkpoint.cycles_done(), 1);
   EXPECT_LT(checkpoint.cycles_done(), 6);
 
-  const engine::JobResult expected = engine::run_job(to_engine_params(job));
+  const engine::JobResult expected = engine::run_job(contract::to_params(job));
   auto resumed = engine::Simulation::restore(engine_state_in(checkpoint, "job"));
   ASSERT_EQ(resumed->run(), engine::RunStatus::kFinished);
   EXPECT_EQ(resumed->result().storage_modulus, expected.storage_modulus);
@@ -425,7 +426,7 @@ TEST(WorkerLoop, ACheckpointOfAnotherJobIsNeverResumed) {
   // under B's hash). Either way B runs from its own start and reports B's own numbers.
   v1::JobParams job_b = small_job(3);
   job_b.set_mu(0.7);
-  const engine::JobResult expected = engine::run_job(to_engine_params(job_b));
+  const engine::JobResult expected = engine::run_job(contract::to_params(job_b));
   v1::CheckpointState forged;
   ASSERT_TRUE(forged.ParseFromString(checkpoint_of_a.state()));
   forged.set_params_hash("hash-of-b");

@@ -16,8 +16,8 @@
 #include <functional>
 #include <vector>
 
+#include "granrheo/contract/params.h"
 #include "granrheo/engine/packing.h"
-#include "granrheo/engine/params.h"
 
 namespace granrheo::engine {
 
@@ -83,7 +83,7 @@ struct LinearResponse {
 // for a singular stiffness matrix (a floppy mode the rattler removal left);
 // kPreparationFailed when the relaxation does not reach force_tolerance within
 // max_relax_steps; kDiverged when it blows up.
-LinearResponse linear_response(const Params& params, const Packing& packing,
+LinearResponse linear_response(const contract::Params& params, const Packing& packing,
                                const LinearResponseOptions& options = {});
 
 }  // namespace granrheo::engine

@@ -7,7 +7,7 @@
 #include <iosfwd>
 #include <vector>
 
-#include "granrheo/engine/params.h"
+#include "granrheo/contract/params.h"
 
 namespace granrheo::engine {
 
@@ -30,7 +30,7 @@ struct PreparationProgress {
 // SPEC.md "Preparation", with the job's mu (friction on). Deterministic in params.seed.
 // Throws EngineError(kPreparationFailed) when T_K < relax_temperature is not reached within
 // relax_max_steps, and EngineError(kDiverged) on NaN / blow-up.
-Packing prepare_packing(const Params& params,
+Packing prepare_packing(const contract::Params& params,
                         const std::function<void(const PreparationProgress&)>& progress = {});
 
 // LAMMPS data files (`write_data`, atom_style sphere, 2D): box bounds with or without the

@@ -16,10 +16,10 @@
 #include <string_view>
 #include <vector>
 
+#include "granrheo/contract/params.h"
+#include "granrheo/contract/phase.h"
 #include "granrheo/engine/linear_response.h"
 #include "granrheo/engine/packing.h"
-#include "granrheo/engine/params.h"
-#include "granrheo/engine/phase.h"
 
 namespace granrheo::engine {
 
@@ -83,7 +83,7 @@ struct JobResult {
 };
 
 // classify_phase(dr_over_gamma0, diffusion) of the result (phase.h).
-Verdict phase_verdict(const JobResult& result);
+contract::Verdict phase_verdict(const JobResult& result);
 
 enum class RunStatus {
   kFinished,  // all cycles done (or early stop)
@@ -100,9 +100,9 @@ class Simulation {
   // With Params::linear_response the constructor computes G'_0 first (seconds at N = 1000);
   // on_setup_progress is called about every 1024 steps of that relaxation and may throw to
   // abandon the job.
-  Simulation(const Params& params, const Packing& packing,
+  Simulation(const contract::Params& params, const Packing& packing,
              const std::function<void()>& on_setup_progress = {});
-  Simulation(const Params& params, const Packing& packing, SkipValidationForTesting);
+  Simulation(const contract::Params& params, const Packing& packing, SkipValidationForTesting);
   // Resumes from checkpoint(). Throws EngineError(kBadCheckpoint).
   static std::unique_ptr<Simulation> restore(std::string_view checkpoint);
   ~Simulation();
@@ -129,7 +129,7 @@ class Simulation {
   // counter) as an opaque, versioned byte string.
   std::string checkpoint() const;
 
-  const Params& params() const;
+  const contract::Params& params() const;
   int cycles_done() const;
   // The result so far (final once run() returned kFinished).
   const JobResult& result() const;
@@ -143,7 +143,7 @@ class Simulation {
 };
 
 // Convenience: prepare (or take `packing`) and run a whole job.
-JobResult run_job(const Params& params, const Packing* packing = nullptr,
+JobResult run_job(const contract::Params& params, const Packing* packing = nullptr,
                   const std::function<void(const CycleObservables&)>& on_cycle = {});
 
 }  // namespace granrheo::engine

@@ -1,6 +1,6 @@
-// Range checks of every job parameter against limits.h, with messages that name the field and
-// its allowed range in the words the CLI and the API use.
-#include "granrheo/engine/params.h"
+// Range checks of every job parameter against limits.h: each message says the allowed range
+// and the value given, in the words the CLI and the API use; the field is named beside it.
+#include "granrheo/contract/params.h"
 
 #include <cmath>
 #include <cstdio>
@@ -8,9 +8,9 @@
 #include <string>
 #include <vector>
 
-#include "granrheo/engine/limits.h"
+#include "granrheo/contract/limits.h"
 
-namespace granrheo::engine {
+namespace granrheo::contract {
 namespace {
 
 std::string format_number(double value) {
@@ -28,20 +28,20 @@ class Checker {
     bool ok = std::isfinite(value) && (low_open ? value > low : value >= low) &&
               (high_open ? value < high : value <= high);
     if (!ok) {
-      fail(field, std::string(field) + " must be in " + (low_open ? "(" : "[") +
-                      format_number(low) + ", " + format_number(high) + (high_open ? ")" : "]") +
-                      ", got " + format_number(value));
+      fail(field, std::string("must be in ") + (low_open ? "(" : "[") + format_number(low) + ", " +
+                      format_number(high) + (high_open ? ")" : "]") + ", got " +
+                      format_number(value));
     }
   }
   void positive(const char* field, double value) {
     if (!(std::isfinite(value) && value > 0)) {
-      fail(field, std::string(field) + " must be a finite number > 0, got " + format_number(value));
+      fail(field, "must be a finite number > 0, got " + format_number(value));
     }
   }
   void integer(const char* field, long long value, long long low, long long high) {
     if (value < low || value > high) {
-      fail(field, std::string(field) + " must be in [" + std::to_string(low) + ", " +
-                      std::to_string(high) + "], got " + std::to_string(value));
+      fail(field, "must be in [" + std::to_string(low) + ", " + std::to_string(high) + "], got " +
+                      std::to_string(value));
     }
   }
   void fail(const std::string& field, const std::string& message) {
@@ -66,18 +66,17 @@ std::vector<FieldError> validate(const Params& params) {
   check.real("eta_n", params.eta_n, 0.0, false, limits::kMaxDamping, false);
   check.real("eta_t", params.eta_t, 0.0, false, limits::kMaxDamping, false);
   if (params.contact_law != ContactLaw::kPaper && params.contact_law != ContactLaw::kLammps) {
-    check.fail("contact_law", "contact_law must be \"paper\" or \"lammps\"");
+    check.fail("contact_law", "must be \"paper\" or \"lammps\"");
   }
   if (params.equations != Equations::kSllod && params.equations != Equations::kNewton) {
-    check.fail("equations", "equations must be \"sllod\" or \"newton\"");
+    check.fail("equations", "must be \"sllod\" or \"newton\"");
   }
   const double max_dt = limits::max_dt(params.kn, params.eta_n, params.eta_t);
   if (!(std::isfinite(params.dt) && params.dt >= limits::kMinDt && params.dt <= max_dt)) {
-    check.fail("dt", "dt must be in [" + format_number(limits::kMinDt) + ", " +
-                         format_number(max_dt) + "] for kn = " + format_number(params.kn) +
-                         ", eta_n = " + format_number(params.eta_n) +
-                         ", eta_t = " + format_number(params.eta_t) + " (" + limits::kMaxDtReason +
-                         "), got " + format_number(params.dt));
+    check.fail("dt", "must be in [" + format_number(limits::kMinDt) + ", " + format_number(max_dt) +
+                         "] for kn = " + format_number(params.kn) + ", eta_n = " +
+                         format_number(params.eta_n) + ", eta_t = " + format_number(params.eta_t) +
+                         " (" + limits::kMaxDtReason + "), got " + format_number(params.dt));
   }
   check.real("gamma0", params.gamma0, limits::kMinGamma0, false, limits::kMaxGamma0, false);
   check.real("omega", params.omega, 0.0, true, limits::kMaxOmega, false);
@@ -95,18 +94,21 @@ std::vector<FieldError> validate(const Params& params) {
              limits::kMaxRelaxTemperature, false);
 
   check.integer("msd_reference_cycle", params.msd_reference_cycle, 0, params.cycles);
-  check.integer("trajectory_particles (count)",
-                static_cast<long long>(params.trajectory_particles.size()), 0,
-                limits::kMaxTrajectoryParticles);
-  std::set<int> seen;
-  for (int particle : params.trajectory_particles) {
-    if (particle < 0 || particle >= params.n_particles) {
-      check.fail("trajectory_particles", "trajectory_particles must be particle ids in [0, " +
-                                             std::to_string(params.n_particles - 1) + "], got " +
-                                             std::to_string(particle));
-    } else if (!seen.insert(particle).second) {
-      check.fail("trajectory_particles",
-                 "trajectory_particles lists particle " + std::to_string(particle) + " twice");
+  if (params.trajectory_particles.size() > static_cast<size_t>(limits::kMaxTrajectoryParticles)) {
+    check.fail("trajectory_particles",
+               "at most " + std::to_string(limits::kMaxTrajectoryParticles) + " particles, got " +
+                   std::to_string(params.trajectory_particles.size()));
+  } else {
+    std::set<int> seen;
+    for (size_t i = 0; i < params.trajectory_particles.size(); ++i) {
+      const int particle = params.trajectory_particles[i];
+      const std::string field = "trajectory_particles[" + std::to_string(i) + "]";
+      if (particle < 0 || particle >= params.n_particles) {
+        check.fail(field, "must be in [0, " + std::to_string(params.n_particles - 1) + "], got " +
+                              std::to_string(particle));
+      } else if (!seen.insert(particle).second) {
+        check.fail(field, "duplicate particle " + std::to_string(particle));
+      }
     }
   }
   check.integer("trajectory_samples_per_cycle", params.trajectory_samples_per_cycle, 1,
@@ -118,13 +120,13 @@ std::vector<FieldError> validate(const Params& params) {
              params.n_particles, params.omega, params.dt, params.cycles, prep.phi_initial,
              params.phi, prep.phi_step, prep.steps_per_compression,
              static_cast<double>(prep.relax_max_steps))) {
-      check.fail(problem.field, std::string(problem.field) + " " + problem.reason);
+      check.fail(problem.field, problem.reason);
     }
   }
 
   if (params.linear_response && params.contact_law != ContactLaw::kPaper) {
-    check.fail("linear_response", std::string("linear_response needs contact_law \"paper\": ") +
-                                      limits::kLinearResponseLawReason);
+    check.fail("linear_response",
+               std::string("needs contact_law \"paper\": ") + limits::kLinearResponseLawReason);
   }
 
   // The early stop's rule is checked when it is on (off, nothing reads it).
@@ -174,8 +176,8 @@ std::vector<FieldError> validate_prepared(const Params& params) {
   std::vector<FieldError> errors = validate(params);
   if (!errors.empty()) return errors;
   const std::string box = limits::box_problem(params.n_particles, params.phi, params.gamma0);
-  if (!box.empty()) errors.push_back({"n_particles", "n_particles " + box});
+  if (!box.empty()) errors.push_back({"n_particles", box});
   return errors;
 }
 
-}  // namespace granrheo::engine
+}  // namespace granrheo::contract

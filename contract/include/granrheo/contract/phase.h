@@ -5,7 +5,7 @@
 
 #include <optional>
 
-namespace granrheo::engine {
+namespace granrheo::contract {
 
 // SPEC.md "Reversible phase": dr/gamma0 in the last cycle < 0.01 d0 and D < 1e-5 (d0^2 per
 // cycle, from MSD(n_I = 10) to MSD(n_F = 100) past the reference cycle).
@@ -36,4 +36,4 @@ inline const char* to_string(Verdict verdict) {
   return "unknown";
 }
 
-}  // namespace granrheo::engine
+}  // namespace granrheo::contract

@@ -1,15 +1,16 @@
 // The parameters that fully determine one job (SPEC.md "System", "Preparation", "Shear
 // protocol"). A job is (Params); two jobs with equal Params give bit-identical results.
 //
-// limits.h holds the allowed ranges as constants so that the server can range-check a sweep
-// without linking the engine.
+// The contract library (contract/): these types, their ranges (limits.h) and validate() are
+// what the engine, the worker, the server and the CLI all read a job by, so that each refuses
+// the same jobs with the same words. job_params.h translates them to and from the API.
 #pragma once
 
 #include <cstdint>
 #include <string>
 #include <vector>
 
-namespace granrheo::engine {
+namespace granrheo::contract {
 
 // Which tangential contact law to use. kPaper is the paper's rule (SPEC.md "Contact forces"):
 // Coulomb cap mu F_el on the trial force, spring frozen while sliding. kLammps reproduces
@@ -94,7 +95,8 @@ struct Params {
 // (e.g. "gamma0", "preparation.phi_step"); `message` says the allowed range.
 struct FieldError {
   std::string field;
-  std::string message;
+  std::string message;  // "must be in [1e-08, 1], got 2"
+  std::string to_string() const { return field + ": " + message; }
 };
 
 // Range-checks every field against limits.h. Empty when the parameters are acceptable for a
@@ -102,7 +104,7 @@ struct FieldError {
 std::vector<FieldError> validate(const Params& params);
 // validate(), and for a job whose packing the engine prepares (prepare_packing: every job of
 // the service, `granrheo run` without --packing) that n_particles disks at phi make a box the
-// neighbour list supports at gamma0 (limits::box_problem, the server's bound too).
+// neighbour list supports at gamma0 (limits::box_problem).
 std::vector<FieldError> validate_prepared(const Params& params);
 
 // Name of a contact law as the CLI and API spell it: "paper" or "lammps".
@@ -114,4 +116,4 @@ const char* to_string(Equations equations);
 // Parses "sllod" / "newton"; returns false on anything else.
 bool parse_equations(const std::string& text, Equations* equations);
 
-}  // namespace granrheo::engine
+}  // namespace granrheo::contract

@@ -1,6 +1,6 @@
-// Allowed ranges of every job parameter, as constants with no code behind them, so that the
-// engine, the CLI and the server (which never links the engine) refuse the same inputs with
-// the same words. Header-only on purpose.
+// Allowed ranges of every job parameter, as constants and the closed forms of the bounds that
+// combine several (dt, cost, box), which contract::validate() applies and the CLI's cost
+// estimate reuses.
 #pragma once
 
 #include <algorithm>
@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-namespace granrheo::engine::limits {
+namespace granrheo::contract::limits {
 
 inline constexpr int kMinParticles = 2;
 inline constexpr int kMaxParticles = 1'000'000;
@@ -215,4 +215,4 @@ inline constexpr double kMaxDamping = 1e6;
 inline constexpr double kMaxPhiStep = 0.1;
 inline constexpr double kMaxRelaxTemperature = 1.0;
 
-}  // namespace granrheo::engine::limits
+}  // namespace granrheo::contract::limits
