@@ -42,16 +42,32 @@ pkg_check_modules(YAMLCPP REQUIRED IMPORTED_TARGET yaml-cpp)
 
 enable_testing()
 
+# Include boundaries: a target can include "<dir>/x.h" only for the folders it is given here
+# (or gets from a library it links), never the whole project. Each `path` (a project folder or
+# file, "server", "engine/src", "client/table.h") is linked into a root folder of the target's
+# own, and that root is the include directory, so that an engine test cannot include a server
+# header without linking the server.
+function(granrheo_include_paths target scope)
+  set(root ${PROJECT_BINARY_DIR}/include-roots/${target})
+  foreach(path ${ARGN})
+    get_filename_component(parent ${root}/${path} DIRECTORY)
+    file(MAKE_DIRECTORY ${parent})
+    file(CREATE_LINK ${PROJECT_SOURCE_DIR}/${path} ${root}/${path} SYMBOLIC)
+  endforeach()
+  target_include_directories(${target} ${scope} ${root})
+endfunction()
+
 # One helper per kind of target, so that a new test is one line:
-#   granrheo_add_test(NAME SOURCES a.cc b.cc LIBS lib1 lib2 [LABELS slow])
+#   granrheo_add_test(NAME SOURCES a.cc b.cc LIBS lib1 lib2 [LABELS slow] [INCLUDES engine/src])
+# A test includes the headers of what it links, tests/ (its helpers), and INCLUDES.
 function(granrheo_add_test name)
-  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
+  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS;LABELS;INCLUDES" ${ARGN})
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 600)
   endif()
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main Threads::Threads)
-  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  granrheo_include_paths(${name} PRIVATE tests ${T_INCLUDES})
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${T_TIMEOUT})
   # Labels are set by a script that ctest runs after the discovered tests' own: passed through
   # gtest_discover_tests' PROPERTIES, a list of two labels flattens into "LABELS a b", which
@@ -66,12 +82,14 @@ function(granrheo_add_test name)
   endif()
 endfunction()
 
-#   granrheo_add_binary(NAME SOURCES a.cc LIBS lib1)
+#   granrheo_add_binary(NAME SOURCES a.cc LIBS lib1 [INCLUDES client])
 function(granrheo_add_binary name)
-  cmake_parse_arguments(B "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(B "" "" "SOURCES;LIBS;INCLUDES" ${ARGN})
   add_executable(${name} ${B_SOURCES})
   target_link_libraries(${name} PRIVATE ${B_LIBS} Threads::Threads)
-  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  if(B_INCLUDES)
+    granrheo_include_paths(${name} PRIVATE ${B_INCLUDES})
+  endif()
 endfunction()
 
 include(GoogleTest)

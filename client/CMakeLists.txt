@@ -2,7 +2,7 @@
 # run_command*.cc needs only the engine; the service subcommands and the embedded one-machine
 # mode need the proto, server and worker libraries.
 add_library(granrheo_client_table table.cc)
-target_include_directories(granrheo_client_table PUBLIC ${PROJECT_SOURCE_DIR})
+granrheo_include_paths(granrheo_client_table PUBLIC client/table.h)
 target_link_libraries(granrheo_client_table PUBLIC granrheo_common nlohmann_json::nlohmann_json)
 
 file(GLOB GRANRHEO_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
@@ -21,5 +21,5 @@ add_custom_command(
           ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/embed.cmake
   COMMENT "Embedding the dashboard's page and script")
 granrheo_add_binary(granrheo SOURCES ${GRANRHEO_CLI_SOURCES} ${GRANRHEO_DASHBOARD_HEADER}
-                    LIBS ${GRANRHEO_CLI_LIBS} PkgConfig::HTTPLIB PkgConfig::YAMLCPP)
+                    LIBS ${GRANRHEO_CLI_LIBS} PkgConfig::HTTPLIB PkgConfig::YAMLCPP INCLUDES client)
 target_include_directories(granrheo PRIVATE ${PROJECT_BINARY_DIR}/generated)

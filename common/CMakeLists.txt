@@ -4,7 +4,7 @@
 # this without gRPC). The gRPC side of it, the channel and the bearer token, is
 # granrheo_common_grpc below.
 add_library(granrheo_common random_id.cc stop_signals.cc text.cc token_file.cc version.cc)
-target_include_directories(granrheo_common PUBLIC ${PROJECT_SOURCE_DIR})
+granrheo_include_paths(granrheo_common PUBLIC common)
 target_link_libraries(granrheo_common PUBLIC Threads::Threads)
 
 # The worker's and the CLI's channel to the server (grpc/connection.h). grpc/request_parsing.h

@@ -1,7 +1,8 @@
 # The API's generated code, as one library every service part links.
 add_library(granrheo_proto granrheo.proto)
 target_link_libraries(granrheo_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
-target_include_directories(granrheo_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+target_include_directories(granrheo_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
+granrheo_include_paths(granrheo_proto PUBLIC common/grpc/request_parsing.h)
 protobuf_generate(TARGET granrheo_proto LANGUAGE cpp)
 # The gRPC code by hand rather than protobuf_generate, which passes no plugin options here:
 # additional_header_includes makes granrheo.grpc.pb.h include common/grpc/request_parsing.h

@@ -16,7 +16,7 @@ add_library(granrheo_server_lib
   sqlite.cc
   store.cc
   validation.cc)
-target_include_directories(granrheo_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
+granrheo_include_paths(granrheo_server_lib PUBLIC server)
 target_link_libraries(granrheo_server_lib
   PUBLIC granrheo_contract granrheo_proto granrheo_common gRPC::grpc++ SQLite::SQLite3
   PRIVATE granrheo_common_grpc gRPC::grpc++_reflection spdlog::spdlog OpenSSL::Crypto)

@@ -1,7 +1,7 @@
 # The worker: the lease loop and engine driver as a library (the embedded one-machine mode of
 # the CLI links it too), and the granrheo-worker binary around it.
 add_library(granrheo_worker_lib worker.cc job_report.cc)
-target_include_directories(granrheo_worker_lib PUBLIC ${PROJECT_SOURCE_DIR})
+granrheo_include_paths(granrheo_worker_lib PUBLIC worker)
 # spdlog is public: the embedded mode sets the log level of the worker it runs.
 target_link_libraries(granrheo_worker_lib PUBLIC granrheo_engine granrheo_contract granrheo_proto gRPC::grpc++
                       spdlog::spdlog PRIVATE granrheo_common granrheo_common_grpc Threads::Threads)

@@ -3,11 +3,11 @@ granrheo_add_test(service_grid_test SOURCES grid_test.cc ${PROJECT_SOURCE_DIR}/c
   ${PROJECT_SOURCE_DIR}/client/protocol_options.cc ${PROJECT_SOURCE_DIR}/client/sweep_file.cc
   ${PROJECT_SOURCE_DIR}/client/did_you_mean.cc
                   LIBS granrheo_worker_lib granrheo_client_table CLI11::CLI11 PkgConfig::YAMLCPP
-                  LABELS cli)
+                  LABELS cli INCLUDES client)
 
 # End-to-end tests: real granrheo-server, granrheo-worker and granrheo processes on loopback.
 add_library(granrheo_e2e_harness STATIC harness.cc)
-target_include_directories(granrheo_e2e_harness PUBLIC ${PROJECT_SOURCE_DIR})
+granrheo_include_paths(granrheo_e2e_harness PUBLIC tests)
 # granrheo_proto: tests compare the CLI's tables with the API's descriptors.
 target_link_libraries(granrheo_e2e_harness PUBLIC GTest::gtest SQLite::SQLite3 granrheo_proto)
 target_compile_definitions(granrheo_e2e_harness PUBLIC

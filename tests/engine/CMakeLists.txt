@@ -2,7 +2,8 @@
 file(GLOB GRANRHEO_ENGINE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
 foreach(test_source ${GRANRHEO_ENGINE_TESTS})
   get_filename_component(test_name ${test_source} NAME_WE)
-  granrheo_add_test(engine_${test_name} SOURCES ${test_source} LIBS granrheo_engine)
+  granrheo_add_test(engine_${test_name} SOURCES ${test_source} LIBS granrheo_engine
+                    INCLUDES engine/src)
 endforeach()
 
 # determinism_test compares one job's bits across processes and builds: job_bits under this
@@ -15,7 +16,7 @@ target_include_directories(granrheo_engine_baseline PUBLIC ${PROJECT_SOURCE_DIR}
 target_link_libraries(granrheo_engine_baseline PUBLIC granrheo_params Eigen3::Eigen)
 foreach(variant job_bits job_bits_baseline)
   add_executable(${variant} ${CMAKE_CURRENT_SOURCE_DIR}/job_bits_main.cc)
-  target_include_directories(${variant} PRIVATE ${PROJECT_SOURCE_DIR})
+  granrheo_include_paths(${variant} PRIVATE tests)
 endforeach()
 target_link_libraries(job_bits PRIVATE granrheo_engine)
 target_link_libraries(job_bits_baseline PRIVATE granrheo_engine_baseline)
