@@ -1,5 +1,6 @@
 #include "client/run_report.h"
 
+#include <cctype>
 #include <cmath>
 #include <optional>
 #include <ostream>
@@ -35,41 +36,89 @@ double particle_steps_per_second(const contract::Params& params, const engine::J
 
 }  // namespace
 
+namespace {
+
+// An enum value as the CLI spells it: its name without the enum's prefix, in lower case
+// (CONTACT_LAW_PAPER of ContactLaw is "paper").
+std::string enum_text(const google::protobuf::EnumValueDescriptor* value) {
+  std::string prefix;
+  for (char c : value->type()->name()) {
+    if (std::isupper(static_cast<unsigned char>(c)) && !prefix.empty()) prefix += '_';
+    prefix += static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  }
+  std::string name = value->name();
+  if (name.rfind(prefix + "_", 0) == 0) name = name.substr(prefix.size() + 1);
+  for (char& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return name;
+}
+
+// Every field of `message` through its descriptor (numbers as numbers, enums as the CLI spells
+// them, messages as objects), so that a new protocol field appears here with nothing to add.
+nlohmann::json message_json(const google::protobuf::Message& message) {
+  using google::protobuf::FieldDescriptor;
+  const google::protobuf::Descriptor* descriptor = message.GetDescriptor();
+  const google::protobuf::Reflection* reflection = message.GetReflection();
+  nlohmann::json object = nlohmann::json::object();
+  for (int f = 0; f < descriptor->field_count(); ++f) {
+    const FieldDescriptor* field = descriptor->field(f);
+    const auto value = [&](int index) -> nlohmann::json {
+      const bool repeated = index >= 0;
+      switch (field->cpp_type()) {
+        case FieldDescriptor::CPPTYPE_INT32:
+          return repeated ? reflection->GetRepeatedInt32(message, field, index)
+                          : reflection->GetInt32(message, field);
+        case FieldDescriptor::CPPTYPE_INT64:
+          return repeated ? reflection->GetRepeatedInt64(message, field, index)
+                          : reflection->GetInt64(message, field);
+        case FieldDescriptor::CPPTYPE_UINT32:
+          return repeated ? reflection->GetRepeatedUInt32(message, field, index)
+                          : reflection->GetUInt32(message, field);
+        case FieldDescriptor::CPPTYPE_UINT64:
+          return repeated ? reflection->GetRepeatedUInt64(message, field, index)
+                          : reflection->GetUInt64(message, field);
+        case FieldDescriptor::CPPTYPE_DOUBLE:
+          return repeated ? reflection->GetRepeatedDouble(message, field, index)
+                          : reflection->GetDouble(message, field);
+        case FieldDescriptor::CPPTYPE_FLOAT:
+          return repeated ? reflection->GetRepeatedFloat(message, field, index)
+                          : reflection->GetFloat(message, field);
+        case FieldDescriptor::CPPTYPE_BOOL:
+          return repeated ? reflection->GetRepeatedBool(message, field, index)
+                          : reflection->GetBool(message, field);
+        case FieldDescriptor::CPPTYPE_ENUM:
+          return enum_text(repeated ? reflection->GetRepeatedEnum(message, field, index)
+                                    : reflection->GetEnum(message, field));
+        case FieldDescriptor::CPPTYPE_STRING:
+          return repeated ? reflection->GetRepeatedString(message, field, index)
+                          : reflection->GetString(message, field);
+        case FieldDescriptor::CPPTYPE_MESSAGE:
+          return message_json(repeated ? reflection->GetRepeatedMessage(message, field, index)
+                                       : reflection->GetMessage(message, field));
+      }
+      return nullptr;
+    };
+    if (field->is_repeated()) {
+      nlohmann::json list = nlohmann::json::array();
+      for (int i = 0; i < reflection->FieldSize(message, field); ++i) list.push_back(value(i));
+      object[field->name()] = std::move(list);
+    } else {
+      object[field->name()] = value(-1);
+    }
+  }
+  return object;
+}
+
+}  // namespace
+
 nlohmann::json params_to_json(const contract::Params& params) {
-  const contract::PreparationParams& prep = params.preparation;
-  const contract::EarlyStop& early = params.early_stop;
-  return {
-      {"n_particles", params.n_particles},
-      {"phi", params.phi},
-      {"seed", params.seed},
-      {"mu", params.mu},
-      {"kn", params.kn},
-      {"kt", params.kt},
-      {"eta_n", params.eta_n},
-      {"eta_t", params.eta_t},
-      {"contact_law", contract::to_string(params.contact_law)},
-      {"equations", contract::to_string(params.equations)},
-      {"dt", params.dt},
-      {"gamma0", params.gamma0},
-      {"omega", params.omega},
-      {"cycles", params.cycles},
-      {"preparation",
-       {{"phi_initial", prep.phi_initial},
-        {"phi_step", prep.phi_step},
-        {"steps_per_compression", prep.steps_per_compression},
-        {"relax_max_steps", prep.relax_max_steps},
-        {"relax_temperature", prep.relax_temperature}}},
-      {"msd_reference_cycle", params.msd_reference_cycle},
-      {"trajectory_particles", params.trajectory_particles},
-      {"trajectory_samples_per_cycle", params.trajectory_samples_per_cycle},
-      {"early_stop",
-       {{"enabled", early.enabled},
-        {"dr_tolerance", early.dr_tolerance},
-        {"modulus_tolerance", early.modulus_tolerance},
-        {"area_tolerance", early.area_tolerance},
-        {"consecutive_cycles", early.consecutive_cycles}}},
-      {"linear_response", params.linear_response},
-  };
+  // The job as the service stores it, with the protocol's fields at the top level beside mu,
+  // gamma0 and the seed.
+  const v1::JobParams job = contract::to_job_params(params);
+  nlohmann::json json = message_json(job.protocol());
+  json["mu"] = job.mu();
+  json["gamma0"] = job.gamma0();
+  json["seed"] = job.seed();
+  return json;
 }
 
 nlohmann::json linear_response_to_json(const engine::LinearResponse& r) {

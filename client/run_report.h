@@ -12,7 +12,8 @@
 
 namespace granrheo::client {
 
-// Every field of Params, under the names the CLI's flags and the API use.
+// The job as the service stores it (contract::to_job_params), every field under its API name,
+// the protocol's at the top level beside mu, gamma0 and seed; enums as the CLI spells them.
 nlohmann::json params_to_json(const contract::Params& params);
 
 // The linear response's fields as `granrheo linear-response --format json` and a run's JSON

@@ -1,4 +1,6 @@
-// The API <-> engine translation the worker runs every job through (worker/job_params.h).
+// The API <-> Params translation of the contract library (granrheo/contract/job_params.h) that
+// every job goes through, and the worker's cycle rows, summaries and packing keys
+// (worker/job_report.h).
 #include "granrheo/contract/job_params.h"
 
 #include <gtest/gtest.h>
