@@ -94,6 +94,11 @@ void add_protocol_options(CLI::App* command, contract::Params* params, NamedChoi
                  "`granrheo linear-response` does, seconds): the job reports it, and results "
                  "give G'/G'_0 with each packing's exact value next to the paper's estimate "
                  "from gamma0 = 1e-4");
+  add_exact_flag(command, "--dissipation-channels", p.dissipation_channels,
+                 "Book the four dissipation channels of every cycle (normal and tangential "
+                 "dashpots, Coulomb sliding, springs lost when contacts open), to check the "
+                 "energy balance; off, the columns are empty and a step costs less, and W - dE "
+                 "still gives the total dissipation");
   option("--prep-phi-initial", p.preparation.phi_initial,
          "Preparation: packing fraction of the random start (overlaps allowed)");
   option("--prep-phi-step", p.preparation.phi_step,

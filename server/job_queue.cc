@@ -64,6 +64,11 @@ std::string first_difference(const v1::CycleRow& stored, const v1::CycleRow& sen
                     [&](const AddedCycleField& added) { return added.name == field->name(); })) {
       continue;
     }
+    if (present && !sent_present &&
+        std::find(std::begin(kChannelCycleFields), std::end(kChannelCycleFields), field->name()) !=
+            std::end(kChannelCycleFields)) {
+      continue;
+    }
     if (present != sent_present) return field->name() + " (present in one of them only)";
     if (!present) continue;
     if (field->cpp_type() == google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE) {

@@ -140,6 +140,40 @@ ALTER TABLE results ADD COLUMN build_version TEXT NOT NULL DEFAULT '';
     R"sql(
 -- rows only
 )sql",
+    // 8: the dissipation channels are booked only by jobs that ask for them
+    // (protocol.dissipation_channels), so their five columns may be NULL: the cycles table
+    // rebuilt with the same columns in the same order (SQLite cannot drop a NOT NULL).
+    R"sql(
+CREATE TABLE cycles_8 (
+  job_id                 INTEGER NOT NULL REFERENCES jobs (id),
+  cycle                  INTEGER NOT NULL,
+  storage_modulus        REAL NOT NULL,
+  loss_modulus           REAL NOT NULL,
+  loop_area              REAL NOT NULL,
+  loop_area_raw          REAL NOT NULL,
+  dr                     REAL NOT NULL,
+  msd                    REAL,
+  work                   REAL NOT NULL,
+  dissipation            REAL,
+  dissipation_normal     REAL,
+  dissipation_tangential REAL,
+  dissipation_sliding    REAL,
+  dissipation_frozen     REAL,
+  stored_energy_change   REAL NOT NULL,
+  contacts               REAL NOT NULL,
+  sliding_fraction       REAL NOT NULL,
+  pressure               REAL NOT NULL,
+  kinetic_temperature    REAL NOT NULL,
+  steps                  INTEGER NOT NULL,
+  wall_seconds           REAL NOT NULL,
+  stored_unix_ms         INTEGER NOT NULL,
+  dr_robust              REAL,
+  PRIMARY KEY (job_id, cycle)
+) WITHOUT ROWID;
+INSERT INTO cycles_8 SELECT * FROM cycles;
+DROP TABLE cycles;
+ALTER TABLE cycles_8 RENAME TO cycles;
+)sql",
 };
 
 // The JSON of a message stored before schema 7, whose protocol spelt its contact law and

@@ -21,7 +21,7 @@
 
 namespace granrheo::server {
 
-inline constexpr int kSchemaVersion = 7;
+inline constexpr int kSchemaVersion = 8;
 
 // CycleRow fields that a migration added to the cycles table, with the schema version that
 // added each: a row stored before it lacks the field, and a worker that resends that cycle
@@ -31,6 +31,12 @@ struct AddedCycleField {
   int schema_version;
 };
 inline constexpr AddedCycleField kAddedCycleFields[] = {{"dr_robust", 3}};
+// The CycleRow fields a job books only with protocol.dissipation_channels. Jobs stored before
+// that option existed booked them and are the same jobs as those without it (their other
+// fields are the same bits), so a resent row that lacks them contradicts nothing.
+inline constexpr std::string_view kChannelCycleFields[] = {
+    "dissipation", "dissipation_normal", "dissipation_tangential", "dissipation_sliding",
+    "dissipation_frozen"};
 
 // Text of a job state in the jobs table ("queued", "leased", ...) and back.
 const char* job_state_name(v1::JobState state);

@@ -18,11 +18,11 @@ v1::CycleRow to_cycle_row(const engine::CycleObservables& cycle) {
   row.set_dr_robust(cycle.dr_robust);
   if (cycle.msd) row.set_msd(*cycle.msd);
   row.set_work(cycle.work);
-  row.set_dissipation(cycle.dissipation);
-  row.set_dissipation_normal(cycle.dissipation_normal);
-  row.set_dissipation_tangential(cycle.dissipation_tangential);
-  row.set_dissipation_sliding(cycle.dissipation_sliding);
-  row.set_dissipation_frozen(cycle.dissipation_frozen);
+  if (cycle.dissipation) row.set_dissipation(*cycle.dissipation);
+  if (cycle.dissipation_normal) row.set_dissipation_normal(*cycle.dissipation_normal);
+  if (cycle.dissipation_tangential) row.set_dissipation_tangential(*cycle.dissipation_tangential);
+  if (cycle.dissipation_sliding) row.set_dissipation_sliding(*cycle.dissipation_sliding);
+  if (cycle.dissipation_frozen) row.set_dissipation_frozen(*cycle.dissipation_frozen);
   row.set_stored_energy_change(cycle.stored_energy_change);
   row.set_contacts(cycle.contacts);
   row.set_sliding_fraction(cycle.sliding_fraction);

@@ -139,6 +139,9 @@ std::vector<FieldError> apply_protocol(const v1::Protocol& protocol, Params* par
     }
   }
   if (protocol.has_linear_response()) params->linear_response = protocol.linear_response();
+  if (protocol.has_dissipation_channels()) {
+    params->dissipation_channels = protocol.dissipation_channels();
+  }
   return errors;
 }
 
@@ -176,6 +179,9 @@ v1::Protocol to_protocol(const Params& params) {
   early_stop.set_area_tolerance(normal(stop.area_tolerance));
   early_stop.set_consecutive_cycles(stop.consecutive_cycles);
   protocol.set_linear_response(params.linear_response);
+  // Unset when off: the jobs stored before the field existed booked the channels, and their
+  // other observables are those of the same job without them, so they stay shared.
+  if (params.dissipation_channels) protocol.set_dissipation_channels(true);
   return protocol;
 }
 

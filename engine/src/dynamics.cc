@@ -131,15 +131,16 @@ GRANRHEO_AVX2_CLONES void drift(int n, double dt, double gamma_mid, bool track_l
 }
 
 // The closing kick of the translational velocities (v_y first, then v_x with SLLOD's -gdot v_y
-// term and, when gddot != 0, Newton's -gddot y with y wrapped into [0, L)), with sum m v^2 and
-// the normal dashpots' power at the integer-time velocity.
+// term and, when gddot != 0, Newton's -gddot y with y wrapped into [0, L)), with sum m v^2 and,
+// when `channels`, the normal dashpots' power at the integer-time velocity. (`channels` is the
+// same for every i: the compiler takes the branch out of the loop.)
 GRANRHEO_AVX2_CLONES void kick_translation(
-    int n, double half, double gdot, double gddot, double box_length, const double* __restrict y,
-    const double* __restrict fx, const double* __restrict fy, const double* __restrict inverse_mass,
-    const double* __restrict mass, const double* __restrict damp_nx,
-    const double* __restrict damp_ny, double* __restrict ax, double* __restrict ay,
-    double* __restrict vx, double* __restrict vy, double* __restrict translational,
-    double* __restrict normal_power) {
+    int n, double half, bool channels, double gdot, double gddot, double box_length,
+    const double* __restrict y, const double* __restrict fx, const double* __restrict fy,
+    const double* __restrict inverse_mass, const double* __restrict mass,
+    const double* __restrict damp_nx, const double* __restrict damp_ny, double* __restrict ax,
+    double* __restrict ay, double* __restrict vx, double* __restrict vy,
+    double* __restrict translational, double* __restrict normal_power) {
   double t[kLanes] = {}, p[kLanes] = {};
   auto one = [&](int i, int lane) {
     ay[i] = fy[i] * inverse_mass[i];
@@ -148,7 +149,7 @@ GRANRHEO_AVX2_CLONES void kick_translation(
     if (gddot != 0.0) ax[i] -= gddot * wrap(y[i], box_length);
     vx[i] += half * ax[i];
     t[lane] += mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
-    p[lane] += damp_nx[i] * vx[i] + damp_ny[i] * vy[i];
+    if (channels) p[lane] += damp_nx[i] * vx[i] + damp_ny[i] * vy[i];
   };
   int i = 0;
   for (; i + kLanes <= n; i += kLanes) {
@@ -159,19 +160,21 @@ GRANRHEO_AVX2_CLONES void kick_translation(
   *normal_power = lane_total(p);
 }
 
-// The closing kick of the spins, with sum I w^2 and the tangential channel's power.
+// The closing kick of the spins, with sum I w^2 and, when `channels`, the tangential channel's
+// power.
 GRANRHEO_AVX2_CLONES void kick_rotation(
-    int n, double half, const double* __restrict torque, const double* __restrict inverse_inertia,
-    const double* __restrict inertia, const double* __restrict vx, const double* __restrict vy,
-    const double* __restrict damp_tx, const double* __restrict damp_ty,
-    const double* __restrict damp_tw, double* __restrict spin_acceleration, double* __restrict spin,
-    double* __restrict rotational, double* __restrict tangential_power) {
+    int n, double half, bool channels, const double* __restrict torque,
+    const double* __restrict inverse_inertia, const double* __restrict inertia,
+    const double* __restrict vx, const double* __restrict vy, const double* __restrict damp_tx,
+    const double* __restrict damp_ty, const double* __restrict damp_tw,
+    double* __restrict spin_acceleration, double* __restrict spin, double* __restrict rotational,
+    double* __restrict tangential_power) {
   double r[kLanes] = {}, p[kLanes] = {};
   auto one = [&](int i, int lane) {
     spin_acceleration[i] = torque[i] * inverse_inertia[i];
     spin[i] += half * spin_acceleration[i];
     r[lane] += inertia[i] * spin[i] * spin[i];
-    p[lane] += damp_tx[i] * vx[i] + damp_ty[i] * vy[i] + damp_tw[i] * spin[i];
+    if (channels) p[lane] += damp_tx[i] * vx[i] + damp_ty[i] * vy[i] + damp_tw[i] * spin[i];
   };
   int i = 0;
   for (; i + kLanes <= n; i += kLanes) {
@@ -197,23 +200,28 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
   compute_forces(gamma_end, gdot_end, dt, diagnostics);
   double translational = 0.0;
   double normal_power = 0.0;
-  kick_translation(n, half, gdot_end, gddot_end, box_length_, y.data(), fx.data(), fy.data(),
-                   inverse_mass.data(), mass.data(), normal_damping_x.data(),
+  const bool channels = book_dissipation;
+  kick_translation(n, half, channels, gdot_end, gddot_end, box_length_, y.data(), fx.data(),
+                   fy.data(), inverse_mass.data(), mass.data(), normal_damping_x.data(),
                    normal_damping_y.data(), ax.data(), ay.data(), vx.data(), vy.data(),
                    &translational, &normal_power);
   double kinetic = 0.5 * translational;
-  totals_.normal_dashpot_loss = -dt * (normal_power + gdot_end * totals_.normal_affine);
+  if (channels)
+    totals_.normal_dashpot_loss = -dt * (normal_power + gdot_end * totals_.normal_affine);
   if (frictional) {
     double rotational = 0.0;
     double tangential_power = 0.0;
-    kick_rotation(n, half, torque.data(), inverse_inertia.data(), inertia.data(), vx.data(),
-                  vy.data(), tangential_damping_x.data(), tangential_damping_y.data(),
+    kick_rotation(n, half, channels, torque.data(), inverse_inertia.data(), inertia.data(),
+                  vx.data(), vy.data(), tangential_damping_x.data(), tangential_damping_y.data(),
                   tangential_damping_torque.data(), spin_acceleration.data(), spin.data(),
                   &rotational, &tangential_power);
     kinetic += 0.5 * rotational;
-    const double tangential_total = -dt * (tangential_power + gdot_end * totals_.tangential_affine);
-    totals_.sliding_loss = totals_.sliding_half_step_loss - totals_.sliding_spring_change;
-    totals_.tangential_dashpot_loss = tangential_total - totals_.sliding_half_step_loss;
+    if (channels) {
+      const double tangential_total =
+          -dt * (tangential_power + gdot_end * totals_.tangential_affine);
+      totals_.sliding_loss = totals_.sliding_half_step_loss - totals_.sliding_spring_change;
+      totals_.tangential_dashpot_loss = tangential_total - totals_.sliding_half_step_loss;
+    }
   }
   kinetic_energy_ = kinetic;
   kinetic_sum_ = translational;

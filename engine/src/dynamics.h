@@ -64,7 +64,8 @@ namespace granrheo::engine::detail {
 // What one force evaluation adds up (energies per step, i.e. already multiplied by dt).
 struct ForceTotals {
   double virial_xy = 0.0;  // sum over contacts of x_ij F_y + y_ij F_x
-  // Dissipation in this step (step() only; a bare compute_forces() leaves the first three 0).
+  // Dissipation in this step (step() only; a bare compute_forces() leaves the first three 0;
+  // all of them and the affine parts below stay 0 without Dynamics::book_dissipation).
   double normal_dashpot_loss = 0.0;
   double tangential_dashpot_loss = 0.0;
   double sliding_loss = 0.0;
@@ -188,11 +189,18 @@ class Dynamics {
   // to the scalar loop's (tests/engine/forces_test.cc), so this is a speed choice only and is
   // not part of the state.
   bool use_vector_kernel = vector_kernel_available();
+  // Book the four dissipation channels: ForceTotals' losses and affine parts, and the
+  // per-particle dashpot sums the kicks turn into the channels' power. Off, those stay 0 and
+  // cost nothing; forces, positions, spins, histories and the stress are the same bits
+  // (tests/engine/forces_test.cc), so this is not part of the state either.
+  bool book_dissipation = true;
 
  private:
-  template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics>
+  template <bool kChannels>
+  void evaluate_forces(double gamma, double gdot, double dt, bool diagnostics);
+  template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics, bool kChannels>
   void force_loop(double gamma, double gdot, double dt);
-  template <bool kFrictional>
+  template <bool kFrictional, bool kChannels>
 #if defined(__x86_64__)
   __attribute__((target("avx2"), optimize("no-tree-slp-vectorize")))
 #endif

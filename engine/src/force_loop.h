@@ -127,8 +127,10 @@ struct EntryTotals {
 // What the contacts of one particle i add up, and how one booked contact is added: the
 // scalar loop's way. The AVX2 loop adds the same operands into the same sums in the same
 // order (a lane's "x - y" is this "x -= y"; the contacts it skips here it adds as zeros, a
-// no-op on sums that start at +0), so the two give bit-identical results.
-template <bool kFrictional, bool kDiagnostics>
+// no-op on sums that start at +0), so the two give bit-identical results. Without kChannels
+// (Dynamics::book_dissipation off) only the forces, torques and the stress's virial are added:
+// the dashpot sums and the channels' totals are what the dissipation booking alone reads.
+template <bool kFrictional, bool kDiagnostics, bool kChannels>
 struct RowSums {
   double fx = 0.0, fy = 0.0, torque = 0.0;
   double dnx = 0.0, dny = 0.0;
@@ -140,30 +142,36 @@ struct RowSums {
     fy += b.fy;
     a.fx[j] -= b.fx;
     a.fy[j] -= b.fy;
-    dnx += b.normal_x;
-    dny += b.normal_y;
-    a.damp_nx[j] -= b.normal_x;
-    a.damp_ny[j] -= b.normal_y;
+    if constexpr (kChannels) {
+      dnx += b.normal_x;
+      dny += b.normal_y;
+      a.damp_nx[j] -= b.normal_x;
+      a.damp_ny[j] -= b.normal_y;
+    }
     if constexpr (kFrictional) {
       torque += b.torque_i;
       a.torque[j] += b.torque_j;
-      dtx -= b.f_ny;
-      dty += b.f_nx;
-      dtw -= b.arm_i_f;
-      a.damp_tx[j] += b.f_ny;
-      a.damp_ty[j] -= b.f_nx;
-      a.damp_tw[j] -= b.arm_j_f;
+      if constexpr (kChannels) {
+        dtx -= b.f_ny;
+        dty += b.f_nx;
+        dtw -= b.arm_i_f;
+        a.damp_tx[j] += b.f_ny;
+        a.damp_ty[j] -= b.f_nx;
+        a.damp_tw[j] -= b.arm_j_f;
+      }
     }
   }
 
   // The contact's share of the totals, in lane e % 4.
   static void add_totals(const Booking& b, EntryTotals& totals, int lane) {
-    totals.normal_affine[lane] += b.normal_affine;
+    if constexpr (kChannels) totals.normal_affine[lane] += b.normal_affine;
     if constexpr (kFrictional) {
-      totals.tangential_affine[lane] -= b.tangential_affine;
+      if constexpr (kChannels) totals.tangential_affine[lane] -= b.tangential_affine;
       if (b.sliding) {
-        totals.sliding_half_step_loss[lane] += b.sliding_loss;
-        totals.sliding_spring_change[lane] += b.sliding_spring_change;
+        if constexpr (kChannels) {
+          totals.sliding_half_step_loss[lane] += b.sliding_loss;
+          totals.sliding_spring_change[lane] += b.sliding_spring_change;
+        }
         if constexpr (kDiagnostics) totals.sliding_contacts += 1;
       }
     }
@@ -188,7 +196,7 @@ struct RowSums {
   static void open(double& ut, const ContactCoefficients& c, EntryTotals& totals, int lane) {
     if constexpr (kFrictional) {
       if (ut != 0.0) {
-        totals.frozen_loss[lane] += 0.5 * c.kt * ut * ut;
+        if constexpr (kChannels) totals.frozen_loss[lane] += 0.5 * c.kt * ut * ut;
         ut = 0.0;
       }
     }
@@ -197,24 +205,28 @@ struct RowSums {
   void flush(int i, const LoopArrays& a) const {
     a.fx[i] += fx;
     a.fy[i] += fy;
-    a.damp_nx[i] += dnx;
-    a.damp_ny[i] += dny;
+    if constexpr (kChannels) {
+      a.damp_nx[i] += dnx;
+      a.damp_ny[i] += dny;
+    }
     if constexpr (kFrictional) {
       a.torque[i] += torque;
-      a.damp_tx[i] += dtx;
-      a.damp_ty[i] += dty;
-      a.damp_tw[i] += dtw;
+      if constexpr (kChannels) {
+        a.damp_tx[i] += dtx;
+        a.damp_ty[i] += dty;
+        a.damp_tw[i] += dtw;
+      }
     }
   }
 };
 
 // Entry e of row i, evaluated by the scalar contact law (both loops use it; the AVX2 loop for
 // groups with coincident centres and for the entries past its last full group).
-template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics>
+template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics, bool kChannels>
 inline void scalar_entry(int i, int e, const LoopArrays& a, const ContactCoefficients& c,
                          double gamma, double gdot, double dt,
-                         RowSums<kFrictional, kDiagnostics>& sums, EntryTotals& entry_totals,
-                         ForceTotals& totals) {
+                         RowSums<kFrictional, kDiagnostics, kChannels>& sums,
+                         EntryTotals& entry_totals, ForceTotals& totals) {
   const int j = a.partner[e];
   const int lane = e % 4;
   const double dy = a.y[i] - a.y[j] - a.shift_y[e];
@@ -222,7 +234,7 @@ inline void scalar_entry(int i, int e, const LoopArrays& a, const ContactCoeffic
   const double r2 = dx * dx + dy * dy;
   const double dij = 0.5 * (a.diameter[i] + a.diameter[j]);
   if (r2 >= dij * dij) {
-    RowSums<kFrictional, kDiagnostics>::open(a.history[e], c, entry_totals, lane);
+    RowSums<kFrictional, kDiagnostics, kChannels>::open(a.history[e], c, entry_totals, lane);
     return;
   }
   const double dvx = a.vx[i] - a.vx[j] + gdot * dy;

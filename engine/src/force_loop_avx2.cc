@@ -52,12 +52,12 @@ struct VectorTotals {
 // A listed pair that does not touch is booked as zeros; a group with coincident centres goes
 // to the scalar law whole. (no-tree-slp-vectorize: GCC's SLP pass paired the scalar row
 // sums into 16-byte loads of two 8-byte stores, a store-forwarding stall, in this loop's
-// first form.)
-template <bool kFrictional>
+// first form.) Without kChannels only the forces, torques, histories and the virial are formed.
+template <bool kFrictional, bool kChannels>
 __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics::force_loop_avx2(
     double gamma, double gdot, double dt) {
   constexpr bool kDiagnostics = false;
-  using Sums = RowSums<kFrictional, kDiagnostics>;
+  using Sums = RowSums<kFrictional, kDiagnostics, kChannels>;
   clear_sums();
   const ContactCoefficients c = coefficients_;
   const LoopArrays a = loop_arrays();
@@ -101,7 +101,7 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
     vector_totals.store(spilled);
     for (int e = begin; e < end; ++e) {
       enter_row(owner[e]);
-      scalar_entry<kFrictional, contract::ContactLaw::kPaper, kDiagnostics>(
+      scalar_entry<kFrictional, contract::ContactLaw::kPaper, kDiagnostics, kChannels>(
           owner[e], e, a, c, gamma, gdot, dt, sums, spilled, no_diagnostics);
     }
     vector_totals.load(spilled);
@@ -153,35 +153,39 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       // The lanes booked as book() books a contact, a pair that does not touch as zeros.
       const __m256d fx = _mm256_and_pd(touch, contact.fx);
       const __m256d fy = _mm256_and_pd(touch, contact.fy);
-      const __m256d normal_x =
-          _mm256_and_pd(touch, _mm256_mul_pd(contact.normal_damping, contact.nx));
-      const __m256d normal_y =
-          _mm256_and_pd(touch, _mm256_mul_pd(contact.normal_damping, contact.ny));
       _mm256_store_pd(lane_fx + h, fx);
       _mm256_store_pd(lane_fy + h, fy);
-      _mm256_store_pd(lane_normal_x + h, normal_x);
-      _mm256_store_pd(lane_normal_y + h, normal_y);
-      half_normal_affine[h / 4] = _mm256_and_pd(touch, _mm256_mul_pd(normal_x, dy));
+      if constexpr (kChannels) {
+        const __m256d normal_x =
+            _mm256_and_pd(touch, _mm256_mul_pd(contact.normal_damping, contact.nx));
+        const __m256d normal_y =
+            _mm256_and_pd(touch, _mm256_mul_pd(contact.normal_damping, contact.ny));
+        _mm256_store_pd(lane_normal_x + h, normal_x);
+        _mm256_store_pd(lane_normal_y + h, normal_y);
+        half_normal_affine[h / 4] = _mm256_and_pd(touch, _mm256_mul_pd(normal_x, dy));
+      }
       half_virial[h / 4] =
           _mm256_and_pd(touch, _mm256_add_pd(_mm256_mul_pd(dx, fy), _mm256_mul_pd(dy, fx)));
       if constexpr (kFrictional) {
-        const __m256d f = contact.tangential_dissipative;
-        const __m256d f_ny = _mm256_and_pd(touch, _mm256_mul_pd(f, contact.ny));
         _mm256_store_pd(lane_torque_i + h, _mm256_and_pd(touch, contact.torque_i));
         _mm256_store_pd(lane_torque_j + h, _mm256_and_pd(touch, contact.torque_j));
-        _mm256_store_pd(lane_f_ny + h, f_ny);
-        _mm256_store_pd(lane_f_nx + h, _mm256_and_pd(touch, _mm256_mul_pd(f, contact.nx)));
-        _mm256_store_pd(lane_arm_i_f + h, _mm256_and_pd(touch, _mm256_mul_pd(contact.arm_i, f)));
-        _mm256_store_pd(lane_arm_j_f + h, _mm256_and_pd(touch, _mm256_mul_pd(contact.arm_j, f)));
-        half_tangential_affine[h / 4] = _mm256_and_pd(touch, _mm256_mul_pd(f_ny, dy));
-        half_sliding_loss[h / 4] =
-            _mm256_and_pd(touch, _mm256_mul_pd(contact.sliding_loss_rate, v_dt));
+        if constexpr (kChannels) {
+          const __m256d f = contact.tangential_dissipative;
+          const __m256d f_ny = _mm256_and_pd(touch, _mm256_mul_pd(f, contact.ny));
+          _mm256_store_pd(lane_f_ny + h, f_ny);
+          _mm256_store_pd(lane_f_nx + h, _mm256_and_pd(touch, _mm256_mul_pd(f, contact.nx)));
+          _mm256_store_pd(lane_arm_i_f + h, _mm256_and_pd(touch, _mm256_mul_pd(contact.arm_i, f)));
+          _mm256_store_pd(lane_arm_j_f + h, _mm256_and_pd(touch, _mm256_mul_pd(contact.arm_j, f)));
+          half_tangential_affine[h / 4] = _mm256_and_pd(touch, _mm256_mul_pd(f_ny, dy));
+          half_sliding_loss[h / 4] =
+              _mm256_and_pd(touch, _mm256_mul_pd(contact.sliding_loss_rate, v_dt));
+          half_frozen[h / 4] =
+              _mm256_andnot_pd(touch, _mm256_mul_pd(_mm256_mul_pd(v_half_kt, ut), ut));
+        }
         // u_t: the law's on touching pairs; an opening contact forgets it (its frozen spring
         // energy is lost), becoming +0 only if it was not zero, as in RowSums::open().
         const __m256d opened = _mm256_andnot_pd(_mm256_cmp_pd(ut, v_zero, _CMP_NEQ_UQ), ut);
         _mm256_store_pd(lane_history + h, _mm256_blendv_pd(opened, contact.history, touch));
-        half_frozen[h / 4] =
-            _mm256_andnot_pd(touch, _mm256_mul_pd(_mm256_mul_pd(v_half_kt, ut), ut));
       }
     }
 #undef GRANRHEO_LOAD_I
@@ -193,9 +197,11 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       continue;
     }
     for (int k = 0; k < 2; ++k) {
-      sum.normal_affine = _mm256_add_pd(sum.normal_affine, half_normal_affine[k]);
+      if constexpr (kChannels) {
+        sum.normal_affine = _mm256_add_pd(sum.normal_affine, half_normal_affine[k]);
+      }
       sum.virial_xy = _mm256_add_pd(sum.virial_xy, half_virial[k]);
-      if constexpr (kFrictional) {
+      if constexpr (kFrictional && kChannels) {
         // (x - y is x + (-y): the scalar law's tangential_affine -= ...)
         sum.tangential_affine = _mm256_sub_pd(sum.tangential_affine, half_tangential_affine[k]);
         sum.sliding_half_step_loss =
@@ -213,15 +219,19 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       Booking booking{};
       booking.fx = lane_fx[lane];
       booking.fy = lane_fy[lane];
-      booking.normal_x = lane_normal_x[lane];
-      booking.normal_y = lane_normal_y[lane];
+      if constexpr (kChannels) {
+        booking.normal_x = lane_normal_x[lane];
+        booking.normal_y = lane_normal_y[lane];
+      }
       if constexpr (kFrictional) {
         booking.torque_i = lane_torque_i[lane];
         booking.torque_j = lane_torque_j[lane];
-        booking.f_ny = lane_f_ny[lane];
-        booking.f_nx = lane_f_nx[lane];
-        booking.arm_i_f = lane_arm_i_f[lane];
-        booking.arm_j_f = lane_arm_j_f[lane];
+        if constexpr (kChannels) {
+          booking.f_ny = lane_f_ny[lane];
+          booking.f_nx = lane_f_nx[lane];
+          booking.arm_i_f = lane_arm_i_f[lane];
+          booking.arm_j_f = lane_arm_j_f[lane];
+        }
       }
       sums.add_particles(booking, a.partner[e], a);
     }
@@ -235,8 +245,10 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
   totals_ = totals;
 }
 
-template void Dynamics::force_loop_avx2<false>(double gamma, double gdot, double dt);
-template void Dynamics::force_loop_avx2<true>(double gamma, double gdot, double dt);
+template void Dynamics::force_loop_avx2<false, false>(double gamma, double gdot, double dt);
+template void Dynamics::force_loop_avx2<false, true>(double gamma, double gdot, double dt);
+template void Dynamics::force_loop_avx2<true, false>(double gamma, double gdot, double dt);
+template void Dynamics::force_loop_avx2<true, true>(double gamma, double gdot, double dt);
 
 #endif
 

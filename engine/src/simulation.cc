@@ -60,6 +60,7 @@ void visit_fields(Archive& a, Params& p) {
   a(p.trajectory_samples_per_cycle);
   a(p.early_stop);
   a(p.linear_response);
+  a(p.dissipation_channels);
 }
 
 }  // namespace granrheo::contract
@@ -151,7 +152,7 @@ namespace {
 constexpr char kCheckpointMagic[8] = {'G', 'R', 'R', 'H', 'E', 'O', 'C', 'K'};
 // 2: Params gained `equations`; 3: CycleObservables `dr_robust`, EarlyStop `area_tolerance`;
 // 4: Params `linear_response`, JobResult `linear_response`.
-constexpr uint32_t kCheckpointVersion = 4;
+constexpr uint32_t kCheckpointVersion = 5;
 // Steps between looks at request_stop() and calls of on_progress, unless set_progress_interval.
 constexpr int64_t kStopCheckInterval = 2048;
 // Steps between force evaluations with diagnostics (overlap check); cycle ends always have them
@@ -270,6 +271,7 @@ void Simulation::State::start(const Packing& packing,
   dt = period / static_cast<double>(steps_per_cycle);
   dynamics =
       detail::Dynamics(packing, detail::ContactCoefficients::from(params), detail::kShearSkin);
+  dynamics.book_dissipation = params.dissipation_channels;
   detail::check_box_size(packing.box_length, dynamics.max_diameter(), params.gamma0,
                          params.n_particles);
   dynamics.set_loop_area_tracking(true);
@@ -339,12 +341,14 @@ void Simulation::State::finish_cycle(const std::function<void(const CycleObserva
     c.msd = msd / n;
   }
   c.work = work.value();
-  c.dissipation_normal = loss_normal.value();
-  c.dissipation_tangential = loss_tangential.value();
-  c.dissipation_sliding = loss_sliding.value();
-  c.dissipation_frozen = loss_frozen.value();
-  c.dissipation = c.dissipation_normal + c.dissipation_tangential + c.dissipation_sliding +
-                  c.dissipation_frozen;
+  if (params.dissipation_channels) {
+    c.dissipation_normal = loss_normal.value();
+    c.dissipation_tangential = loss_tangential.value();
+    c.dissipation_sliding = loss_sliding.value();
+    c.dissipation_frozen = loss_frozen.value();
+    c.dissipation = *c.dissipation_normal + *c.dissipation_tangential + *c.dissipation_sliding +
+                    *c.dissipation_frozen;
+  }
   const double stored = stored_energy();
   c.stored_energy_change = stored - stored_energy_at_cycle_start;
   stored_energy_at_cycle_start = stored;
@@ -605,6 +609,7 @@ std::unique_ptr<Simulation> Simulation::restore(std::string_view checkpoint) {
   if (!reader.at_end()) {
     throw EngineError(ErrorCode::kBadCheckpoint, "checkpoint has trailing bytes");
   }
+  simulation->state_->dynamics.book_dissipation = simulation->state_->params.dissipation_channels;
   return simulation;
 }
 

@@ -297,6 +297,28 @@ TEST(Crystal, AffinelyShearedSquareLatticeGivesTheAnalyticStress) {
   }
 }
 
+// Every particle's id, position, velocity, spin, force and torque, and every pair's u_t, the
+// same bits in both systems.
+void expect_same_state(const Dynamics& a, const Dynamics& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (int k = 0; k < a.size(); ++k) {
+    ASSERT_EQ(a.particle_id(k), b.particle_id(k)) << k;
+    ASSERT_EQ(a.position_s(k), b.position_s(k)) << k;
+    ASSERT_EQ(a.position_y(k), b.position_y(k)) << k;
+    ASSERT_EQ(a.velocity_x(k), b.velocity_x(k)) << k;
+    ASSERT_EQ(a.velocity_y(k), b.velocity_y(k)) << k;
+    ASSERT_EQ(a.spin_of(k), b.spin_of(k)) << k;
+    ASSERT_EQ(a.force_x(k), b.force_x(k)) << k;
+    ASSERT_EQ(a.force_y(k), b.force_y(k)) << k;
+    ASSERT_EQ(a.torque_on(k), b.torque_on(k)) << k;
+  }
+  for (int i = 0; i < a.size(); ++i) {
+    for (int j = i + 1; j < a.size(); ++j) {
+      ASSERT_EQ(a.tangential_displacement(i, j), b.tangential_displacement(i, j));
+    }
+  }
+}
+
 // The AVX2 force loop (steps without diagnostics, paper's law and mu = 0) must give exactly
 // the scalar loop's numbers, so that workers with and without AVX2 agree bit for bit
 // (SPEC.md "Determinism"). Random overlapping systems with random u_t exercise sticking,
@@ -338,26 +360,55 @@ TEST(VectorKernel, StepsAreBitIdenticalToTheScalarLoop) {
       sliding += a.sliding_loss;
       frozen += a.frozen_loss;
     }
-    for (int k = 0; k < scalar.size(); ++k) {
-      ASSERT_EQ(scalar.particle_id(k), vector.particle_id(k)) << k;
-      ASSERT_EQ(scalar.position_s(k), vector.position_s(k)) << k;
-      ASSERT_EQ(scalar.position_y(k), vector.position_y(k)) << k;
-      ASSERT_EQ(scalar.velocity_x(k), vector.velocity_x(k)) << k;
-      ASSERT_EQ(scalar.velocity_y(k), vector.velocity_y(k)) << k;
-      ASSERT_EQ(scalar.spin_of(k), vector.spin_of(k)) << k;
-      ASSERT_EQ(scalar.force_x(k), vector.force_x(k)) << k;
-      ASSERT_EQ(scalar.force_y(k), vector.force_y(k)) << k;
-      ASSERT_EQ(scalar.torque_on(k), vector.torque_on(k)) << k;
-    }
-    for (int a = 0; a < scalar.size(); ++a) {
-      for (int b = a + 1; b < scalar.size(); ++b) {
-        ASSERT_EQ(scalar.tangential_displacement(a, b), vector.tangential_displacement(a, b));
-      }
-    }
+    expect_same_state(scalar, vector);
     if (mu > 0.0) {
       // The states the comparison must cover did occur.
       EXPECT_GT(sliding, 0.0);
       EXPECT_GT(frozen, 0.0);
+    }
+  }
+}
+
+// Without the dissipation booking (Dynamics::book_dissipation off, a job without
+// protocol.dissipation_channels) the loops skip the channels' sums and nothing else: forces,
+// torques, positions, velocities, spins, contact histories and the stress stay the same bits,
+// under both laws, in the scalar loop (diagnostics steps and the LAMMPS law) and the AVX2 one,
+// and the channels' losses stay 0.
+TEST(DissipationBooking, OffChangesNothingButTheChannels) {
+  for (contract::ContactLaw law : {contract::ContactLaw::kPaper, contract::ContactLaw::kLammps}) {
+    for (double mu : {0.0, 0.5, 10.0}) {
+      for (bool vector_loop : {false, true}) {
+        SCOPED_TRACE(testing::Message() << "law " << contract::to_string(law) << " mu " << mu
+                                        << (vector_loop ? " AVX2 loop" : " scalar loop"));
+        Dynamics booked = random_system(150, mu, law, 0.1, 7);
+        booked.use_vector_kernel = vector_loop && vector_kernel_available();
+        Dynamics plain = booked;
+        plain.book_dissipation = false;
+        double sliding = 0.0;
+        const double dt = 0.02;
+        for (int k = 1; k <= 200; ++k) {
+          const double gamma_mid = 0.1 + 0.01 * std::sin(0.05 * (k - 0.5));
+          const double gamma_end = 0.1 + 0.01 * std::sin(0.05 * k);
+          const double gdot = 0.01 * 0.05 / dt * std::cos(0.05 * k);
+          const bool diagnostics = k % 16 == 0;
+          const ForceTotals a = booked.step(dt, gamma_mid, gamma_end, gdot, diagnostics);
+          const ForceTotals b = plain.step(dt, gamma_mid, gamma_end, gdot, diagnostics);
+          ASSERT_EQ(a.virial_xy, b.virial_xy) << "step " << k;
+          ASSERT_EQ(a.virial_trace, b.virial_trace) << "step " << k;
+          ASSERT_EQ(a.spring_energy, b.spring_energy) << "step " << k;
+          ASSERT_EQ(a.sliding_contacts, b.sliding_contacts) << "step " << k;
+          ASSERT_EQ(booked.kinetic_energy(), plain.kinetic_energy()) << "step " << k;
+          for (double loss :
+               {b.normal_dashpot_loss, b.tangential_dashpot_loss, b.sliding_loss, b.frozen_loss}) {
+            ASSERT_EQ(loss, 0.0) << "step " << k;
+          }
+          sliding += a.sliding_loss + a.frozen_loss;
+        }
+        expect_same_state(booked, plain);
+        // The booked run's sliding and opening channels were at work (the LAMMPS law's
+        // sliding channel nets its spring resets, so its sign is either).
+        if (mu > 0.0) EXPECT_NE(sliding, 0.0);
+      }
     }
   }
 }

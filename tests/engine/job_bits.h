@@ -12,7 +12,8 @@
 
 namespace granrheo::engine::testing_support {
 
-// 64 disks, mu 0.5, gamma0 0.02, two cycles at omega 0.1, a trajectory and an MSD.
+// 64 disks, mu 0.5, gamma0 0.02, two cycles at omega 0.1, a trajectory and an MSD, with the
+// dissipation channels booked.
 inline contract::Params bits_job() {
   contract::Params params;
   params.n_particles = 64;
@@ -23,13 +24,13 @@ inline contract::Params bits_job() {
   params.msd_reference_cycle = 1;
   params.trajectory_particles = {3};
   params.trajectory_samples_per_cycle = 20;
+  params.dissipation_channels = true;
   return params;
 }
 
-// Hex of the job's cycle observables (wall times excluded), verdict fields, trajectories and
-// final state, one line per group.
-inline std::string job_bits() {
-  const contract::Params params = bits_job();
+// Hex of one job's cycle observables (wall times excluded, an absent value as -1), verdict
+// fields, trajectories and final state, one line per group.
+inline std::string job_bits_of(const contract::Params& params) {
   Simulation simulation(params, prepare_packing(params));
   simulation.run();
   const JobResult& result = simulation.result();
@@ -44,8 +45,9 @@ inline std::string job_bits() {
   for (const CycleObservables& c : result.cycles) {
     for (double value :
          {c.storage_modulus, c.loss_modulus, c.loop_area, c.loop_area_raw, c.dr,
-          c.msd.value_or(-1.0), c.work, c.dissipation_normal, c.dissipation_tangential,
-          c.dissipation_sliding, c.dissipation_frozen, c.stored_energy_change, c.contacts,
+          c.msd.value_or(-1.0), c.work, c.dissipation_normal.value_or(-1.0),
+          c.dissipation_tangential.value_or(-1.0), c.dissipation_sliding.value_or(-1.0),
+          c.dissipation_frozen.value_or(-1.0), c.stored_energy_change, c.contacts,
           c.sliding_fraction, c.pressure, c.kinetic_temperature, static_cast<double>(c.steps)}) {
       word(value);
     }
@@ -69,6 +71,13 @@ inline std::string job_bits() {
     out += "\n";
   }
   return out;
+}
+
+// bits_job() with and without the dissipation channels: the force loops' two forms.
+inline std::string job_bits() {
+  contract::Params without_channels = bits_job();
+  without_channels.dissipation_channels = false;
+  return job_bits_of(bits_job()) + "without channels\n" + job_bits_of(without_channels);
 }
 
 }  // namespace granrheo::engine::testing_support

@@ -27,6 +27,7 @@ contract::Params small_job(double mu, double gamma0) {
   params.gamma0 = gamma0;
   params.omega = 0.05;
   params.cycles = 3;
+  params.dissipation_channels = true;  // the energy balance is checked channel by channel
   return params;
 }
 
@@ -49,7 +50,7 @@ JobResult run(const contract::Params& params, const Packing& packing) {
 }
 
 double balance_residual(const CycleObservables& c) {
-  return (c.work - c.dissipation - c.stored_energy_change) / c.work;
+  return (c.work - c.dissipation.value() - c.stored_energy_change) / c.work;
 }
 
 bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
@@ -64,17 +65,19 @@ void expect_identical(const JobResult& a, const JobResult& b) {
     for (auto field :
          {&CycleObservables::storage_modulus, &CycleObservables::loss_modulus,
           &CycleObservables::loop_area, &CycleObservables::loop_area_raw, &CycleObservables::dr,
-          &CycleObservables::work, &CycleObservables::dissipation,
-          &CycleObservables::dissipation_normal, &CycleObservables::dissipation_tangential,
-          &CycleObservables::dissipation_sliding, &CycleObservables::dissipation_frozen,
-          &CycleObservables::stored_energy_change, &CycleObservables::contacts,
-          &CycleObservables::sliding_fraction, &CycleObservables::pressure,
-          &CycleObservables::kinetic_temperature}) {
+          &CycleObservables::work, &CycleObservables::stored_energy_change,
+          &CycleObservables::contacts, &CycleObservables::sliding_fraction,
+          &CycleObservables::pressure, &CycleObservables::kinetic_temperature}) {
       EXPECT_TRUE(same_bits(x.*field, y.*field)) << x.*field << " vs " << y.*field;
     }
-    EXPECT_EQ(x.msd.has_value(), y.msd.has_value());
-    if (x.msd && y.msd) {
-      EXPECT_TRUE(same_bits(*x.msd, *y.msd));
+    for (auto field :
+         {&CycleObservables::msd, &CycleObservables::dissipation,
+          &CycleObservables::dissipation_normal, &CycleObservables::dissipation_tangential,
+          &CycleObservables::dissipation_sliding, &CycleObservables::dissipation_frozen}) {
+      EXPECT_EQ((x.*field).has_value(), (y.*field).has_value());
+      if ((x.*field).has_value() && (y.*field).has_value()) {
+        EXPECT_TRUE(same_bits(*(x.*field), *(y.*field)));
+      }
     }
     EXPECT_EQ(x.steps, y.steps);
   }
@@ -89,6 +92,34 @@ void expect_identical(const JobResult& a, const JobResult& b) {
   }
   EXPECT_EQ(a.steps, b.steps);
   EXPECT_EQ(a.reversible, b.reversible);
+}
+
+// protocol.dissipation_channels changes what a job books, not what it computes: without
+// them every other observable (G', G'', A, dr, MSD, W, dE, contacts, pressure, trajectories)
+// is the same bits, the channels are absent, and W - dE still gives the total dissipation.
+TEST(DissipationChannels, AJobWithoutThemGivesTheSameBitsOfEveryOtherObservable) {
+  for (double mu : {0.0, 0.5}) {
+    SCOPED_TRACE(testing::Message() << "mu " << mu);
+    contract::Params params = small_job(mu, 0.02);
+    params.msd_reference_cycle = 1;
+    params.trajectory_particles = {5};
+    params.trajectory_samples_per_cycle = 20;
+    JobResult with = run(params, packing_for(mu));
+    params.dissipation_channels = false;
+    const JobResult without = run(params, packing_for(mu));
+    for (CycleObservables& c : with.cycles) {
+      ASSERT_TRUE(c.dissipation.has_value());
+      EXPECT_NEAR(*c.dissipation, c.work - c.stored_energy_change, 0.05 * std::fabs(c.work));
+      c.dissipation = c.dissipation_normal = c.dissipation_tangential = c.dissipation_sliding =
+          c.dissipation_frozen = std::nullopt;
+    }
+    for (const CycleObservables& c : without.cycles) {
+      EXPECT_FALSE(c.dissipation.has_value() || c.dissipation_normal.has_value() ||
+                   c.dissipation_tangential.has_value() || c.dissipation_sliding.has_value() ||
+                   c.dissipation_frozen.has_value());
+    }
+    expect_identical(with, without);
+  }
 }
 
 TEST(EnergyBalance, ClosesAtFirstOrderInDt) {
@@ -380,7 +411,8 @@ TEST(Resorting, ParticleOrderInMemoryChangesOnlyRoundOff) {
     EXPECT_NEAR(a.cycles[k].loss_modulus, b.cycles[k].loss_modulus,
                 1e-8 * std::fabs(a.cycles[k].storage_modulus));
     EXPECT_NEAR(a.cycles[k].loop_area, b.cycles[k].loop_area, 1e-6 * a.cycles[k].loop_area);
-    EXPECT_NEAR(a.cycles[k].dissipation, b.cycles[k].dissipation, 1e-8 * a.cycles[k].work);
+    EXPECT_NEAR(a.cycles[k].dissipation.value(), b.cycles[k].dissipation.value(),
+                1e-8 * a.cycles[k].work);
   }
 }
 

@@ -15,7 +15,7 @@ namespace granrheo::contract {
 // The revision of JobParams that this build reads (LeaseRequest.job_params_revision): raised
 // whenever a field is added to Protocol or JobParams, so that a worker of an older build, which
 // would drop the new field and run its default, is refused a lease.
-inline constexpr int kJobParamsRevision = 2;
+inline constexpr int kJobParamsRevision = 3;
 
 v1::ContactLaw to_proto(ContactLaw law);
 v1::Equations to_proto(Equations equations);

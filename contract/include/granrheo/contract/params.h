@@ -87,6 +87,9 @@ struct Params {
   // Compute G'_0 of the packing from its stiffness matrix before shearing
   // (linear_response.h), so that G'/G'_0 can use the exact value (JobResult::linear_response).
   bool linear_response = false;
+  // Book the four dissipation channels of every cycle (CycleObservables::dissipation_*). Off,
+  // they are absent and the force loop does less; every other observable is the same bits.
+  bool dissipation_channels = false;
   // Field by field (exact doubles): the translation tests compare whole parameter sets.
   bool operator==(const Params&) const = default;
 };

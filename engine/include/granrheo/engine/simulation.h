@@ -36,11 +36,13 @@ struct CycleObservables {
   double dr_robust = 0.0;
   std::optional<double> msd;            // MSD relative to the reference cycle, once past it
   double work = 0.0;                    // L^2 int sigma dgamma over the cycle
-  double dissipation = 0.0;             // sum of the four channels below
-  double dissipation_normal = 0.0;      // normal dashpot
-  double dissipation_tangential = 0.0;  // tangential dashpot (sticking contacts)
-  double dissipation_sliding = 0.0;     // Coulomb sliding
-  double dissipation_frozen = 0.0;      // kt u_t^2 / 2 lost when contacts open
+  // The four dissipation channels and their sum, with Params::dissipation_channels only
+  // (work - stored_energy_change is the total either way).
+  std::optional<double> dissipation;             // sum of the four channels below
+  std::optional<double> dissipation_normal;      // normal dashpot
+  std::optional<double> dissipation_tangential;  // tangential dashpot (sticking contacts)
+  std::optional<double> dissipation_sliding;     // Coulomb sliding
+  std::optional<double> dissipation_frozen;      // kt u_t^2 / 2 lost when contacts open
   double stored_energy_change = 0.0;    // kinetic + spring energies, end minus start
   // Averages over every 16th step of the cycle and its last (docs/engine.md):
   double contacts = 0.0;             // mean contact number per particle
