@@ -120,31 +120,38 @@ int main(int argc, char** argv) {
   const Options options = parse(argc, argv);
   std::printf(
       "# bench_engine: phi 0.87, mu 1, gamma0 0.01, omega %g, dt 0.05, one cycle per "
-      "repeat, %d repeats, median [min, max]\n",
+      "repeat, %d repeats of each form alternating, median [min, max]; channels: "
+      "protocol.dissipation_channels (off is the default)\n",
       options.omega, options.repeats);
-  std::printf("%8s %10s %12s %26s %14s\n", "N", "steps", "steps/s", "particle-steps/s",
-              "ns/particle-step");
+  std::printf("%8s %9s %10s %12s %26s %14s\n", "N", "channels", "steps", "steps/s",
+              "particle-steps/s", "ns/particle-step");
   try {
     for (int n : options.sizes) {
-      const contract::Params params = paper_system(n, options.omega);
+      contract::Params params = paper_system(n, options.omega);
       const engine::Packing packing = cached_packing(params, options.cache);
-      std::vector<double> rates;
+      std::vector<double> rates[2];  // without, with the channels
       int64_t steps = 0;
       for (int repeat = 0; repeat < options.repeats; ++repeat) {
-        engine::Simulation simulation(params, packing);
-        const auto start = std::chrono::steady_clock::now();
-        simulation.run();
-        const double seconds =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-        steps = simulation.result().steps;
-        rates.push_back(steps / seconds);
+        for (int k = 0; k < 2; ++k) {
+          const int form = (repeat + k) % 2;  // alternate which form goes first
+          params.dissipation_channels = form == 1;
+          engine::Simulation simulation(params, packing);
+          const auto start = std::chrono::steady_clock::now();
+          simulation.run();
+          const double seconds =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+          steps = simulation.result().steps;
+          rates[form].push_back(steps / seconds);
+        }
       }
-      const double rate = median(rates);
-      const auto [low, high] = std::minmax_element(rates.begin(), rates.end());
-      char spread[64];
-      std::snprintf(spread, sizeof spread, "%.3e [%.2e, %.2e]", rate * n, *low * n, *high * n);
-      std::printf("%8d %10lld %12.4g %26s %14.2f\n", n, static_cast<long long>(steps), rate, spread,
-                  1e9 / (rate * n));
+      for (int form = 0; form < 2; ++form) {
+        const double rate = median(rates[form]);
+        const auto [low, high] = std::minmax_element(rates[form].begin(), rates[form].end());
+        char spread[64];
+        std::snprintf(spread, sizeof spread, "%.3e [%.2e, %.2e]", rate * n, *low * n, *high * n);
+        std::printf("%8d %9s %10lld %12.4g %26s %14.2f\n", n, form == 1 ? "on" : "off",
+                    static_cast<long long>(steps), rate, spread, 1e9 / (rate * n));
+      }
       std::fflush(stdout);
     }
   } catch (const engine::EngineError& error) {
