@@ -147,8 +147,7 @@ Table workers_table(const v1::ListSweepsResponse& sweeps) {
   std::map<std::string, std::set<std::string>> sweeps_of;
   for (const v1::SweepStatus& sweep : sweeps.sweeps()) {
     for (const v1::WorkerInfo& worker : sweep.workers()) {
-      sweeps_of[worker.worker_id()].insert(sweep.name().empty() ? sweep.sweep_id()
-                                                                : sweep.name());
+      sweeps_of[worker.worker_id()].insert(sweep.name().empty() ? sweep.sweep_id() : sweep.name());
     }
   }
   Table table({"worker", "jobs_leased", "sweeps", "last_contact", "last_contact_unix_ms"});

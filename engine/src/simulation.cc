@@ -353,8 +353,7 @@ void Simulation::State::finish_cycle(const std::function<void(const CycleObserva
   for (const auto& [name, value] :
        {std::pair{"storage_modulus", c.storage_modulus}, std::pair{"loss_modulus", c.loss_modulus},
         std::pair{"loop_area", c.loop_area}, std::pair{"dr", c.dr},
-        std::pair{"dr_robust", c.dr_robust},
-        std::pair{"pressure", c.pressure}}) {
+        std::pair{"dr_robust", c.dr_robust}, std::pair{"pressure", c.pressure}}) {
     if (!std::isfinite(value)) {
       char buffer[160];
       std::snprintf(buffer, sizeof buffer, "non-finite observables at cycle %d: %s = %g", c.cycle,

@@ -239,9 +239,9 @@ TEST(Cli, TheLinearResponseOptionReachesRunAndTheResults) {
 TEST(Cli, SubmitDryRunListsTheJobsAndTheirCostWithoutAServer) {
   const std::string nowhere = "127.0.0.1:" + std::to_string(free_loopback_port());
   const CommandResult dry =
-      granrheo({"submit", "--dry-run", "--mu", "0.1,1", "--gamma0", "1e-3", "--samples", "2",
-                "--omega", "1e-2,1e-3", "--N", "100", "--cycles", "3", "--seed", "5",
-                "--format", "json", "--server", nowhere});
+      granrheo({"submit", "--dry-run", "--mu",      "0.1,1", "--gamma0", "1e-3",     "--samples",
+                "2",      "--omega",   "1e-2,1e-3", "--N",   "100",      "--cycles", "3",
+                "--seed", "5",         "--format",  "json",  "--server", nowhere});
   ASSERT_EQ(dry.exit_code, 0) << dry.err;
   const json jobs = json::parse(dry.out);
   ASSERT_EQ(jobs.size(), 8u);

@@ -305,7 +305,8 @@ TEST(Store, EveryCycleFieldAMigrationAddedIsAnOptionalColumn) {
     EXPECT_TRUE(field->has_presence()) << added.name << " must be optional: old rows lack it";
     EXPECT_GT(added.schema_version, 1);
     EXPECT_LE(added.schema_version, kSchemaVersion);
-    sqlite::Statement columns(db, "SELECT COUNT(*) FROM pragma_table_info('cycles') WHERE name = ?");
+    sqlite::Statement columns(db,
+                              "SELECT COUNT(*) FROM pragma_table_info('cycles') WHERE name = ?");
     columns.bind(1, added.name);
     ASSERT_TRUE(columns.step());
     EXPECT_EQ(columns.column_int(0), 1) << added.name << " is not a column of cycles";

@@ -1,13 +1,12 @@
 // Shared helpers of the server tests: a scratch folder, small valid sweeps and reports.
 #pragma once
 
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <cstdlib>
 #include <filesystem>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "granrheo.pb.h"
 #include "server/job_queue.h"

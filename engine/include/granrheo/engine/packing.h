@@ -14,17 +14,17 @@ namespace granrheo::engine {
 struct Packing {
   double box_length = 0.0;  // L, in d0
   std::vector<double> x, y;
-  std::vector<double> vx, vy;       // peculiar velocities
-  std::vector<double> spin;         // angular velocity w_i
-  std::vector<double> diameter;     // d_i
+  std::vector<double> vx, vy;    // peculiar velocities
+  std::vector<double> spin;      // angular velocity w_i
+  std::vector<double> diameter;  // d_i
   int size() const { return static_cast<int>(x.size()); }
 };
 
 struct PreparationProgress {
-  double phi = 0.0;              // current packing fraction
+  double phi = 0.0;  // current packing fraction
   double kinetic_temperature = 0.0;
   int64_t steps = 0;
-  bool relaxing = false;         // false while compressing
+  bool relaxing = false;  // false while compressing
 };
 
 // SPEC.md "Preparation", with the job's mu (friction on). Deterministic in params.seed.

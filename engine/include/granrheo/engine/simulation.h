@@ -26,11 +26,11 @@ namespace granrheo::engine {
 // Observables of one finished cycle. Cycle n (1-based) runs from t = (n-1)T to nT.
 struct CycleObservables {
   int cycle = 0;
-  double storage_modulus = 0.0;         // G'_n
-  double loss_modulus = 0.0;            // G''_n
-  double loop_area = 0.0;               // A_n / (gamma0 d0)^2
-  double loop_area_raw = 0.0;           // A_n = sum_i |A_i| / N, in d0^2
-  double dr = 0.0;                      // sum_i |r_i(nT) - r_i((n-1)T)| / N
+  double storage_modulus = 0.0;  // G'_n
+  double loss_modulus = 0.0;     // G''_n
+  double loop_area = 0.0;        // A_n / (gamma0 d0)^2
+  double loop_area_raw = 0.0;    // A_n = sum_i |A_i| / N, in d0^2
+  double dr = 0.0;               // sum_i |r_i(nT) - r_i((n-1)T)| / N
   // median_i |dr_i - m|, dr_i = r_i(nT) - r_i((n-1)T), m = (median dx_i, median dy_i): dr with
   // the rigid translation removed and the few rattlers ignored (docs/accuracy.md).
   double dr_robust = 0.0;
