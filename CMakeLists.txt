@@ -19,6 +19,18 @@ if(GRANRHEO_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
 endif()
+# ThreadSanitizer (scripts/test.sh's tsan stage): the server's, worker's and CLI's threads.
+# It cannot share a binary with AddressSanitizer, hence a build folder of its own.
+option(GRANRHEO_TSAN "Build with ThreadSanitizer" OFF)
+if(GRANRHEO_TSAN AND GRANRHEO_SANITIZE)
+  message(FATAL_ERROR "GRANRHEO_TSAN and GRANRHEO_SANITIZE cannot both be ON: ThreadSanitizer "
+                      "and AddressSanitizer do not combine; configure a separate build folder for each")
+endif()
+if(GRANRHEO_TSAN)
+  # -g1: line tables, so that a report names files and lines.
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer -g1)
+  add_link_options(-fsanitize=thread)
+endif()
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
