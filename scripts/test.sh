@@ -2,10 +2,15 @@
 # The second command: builds granrheo and runs its whole test suite; exits non-zero on any
 # failure. CI runs it through .ci/run.
 #
-# Stages: install the missing packages (scripts/install-deps.sh); a Release build in build/
-# running every ctest test; then an AddressSanitizer + UndefinedBehaviorSanitizer build in
-# build-asan running the tests except the slow multi-process ones (labels slurm, e2e, slow,
-# deploy). The last line is the summary: "test.sh: N passed, N failed, N skipped".
+# Stages, in this order:
+# 1. install the missing packages (scripts/install-deps.sh);
+# 2. format: clang-format --dry-run --Werror on every tracked *.cc and *.h
+#    (scripts/check-format.sh); it names the files that drift and the command that fixes them;
+# 3. release: a Release build in build/ running every ctest test;
+# 4. sanitize: an AddressSanitizer + UndefinedBehaviorSanitizer build in build-asan running the
+#    tests except the slow multi-process ones (labels slurm, e2e, slow, deploy).
+# A failing stage does not stop the later ones. The last line is the summary:
+# "test.sh: N passed, N failed, N skipped" (the ctest counts of all stages).
 #
 # Requires: root when packages are missing (the Slurm test also needs root to start its
 # daemons; without root it skips). Environment:
@@ -75,6 +80,12 @@ build_and_test() {
 }
 
 "${source_dir}/scripts/install-deps.sh"
+
+echo "=== test.sh [format]: clang-format --dry-run --Werror on the tracked C++ files"
+if ! "${source_dir}/scripts/check-format.sh" "${source_dir}"; then
+  echo "test.sh [format]: failed" >&2
+  stage_failed=1
+fi
 
 cmake_flags=(-DCMAKE_BUILD_TYPE=Release)
 build_and_test release "${source_dir}/build" || stage_failed=1
