@@ -24,6 +24,8 @@ granrheo_add_script_test(deploy.shell_scripts
   COMMAND bash ${GRANRHEO_DEPLOY_TEST_DIR}/shell_scripts_test.sh ${PROJECT_SOURCE_DIR})
 granrheo_add_script_test(deploy.install_deps
   COMMAND bash ${GRANRHEO_DEPLOY_TEST_DIR}/install_deps_test.sh ${PROJECT_SOURCE_DIR})
+granrheo_add_script_test(deploy.format_check
+  COMMAND bash ${GRANRHEO_DEPLOY_TEST_DIR}/format_check_test.sh ${PROJECT_SOURCE_DIR})
 granrheo_add_script_test(deploy.systemd_units
   COMMAND bash ${GRANRHEO_DEPLOY_TEST_DIR}/systemd_units_test.sh ${PROJECT_SOURCE_DIR}/deploy/systemd
           ${path_of_granrheo-server} ${path_of_granrheo-worker})
