@@ -30,6 +30,12 @@ if(GRANRHEO_TSAN)
   # -g1: line tables, so that a report names files and lines.
   add_compile_options(-fsanitize=thread -fno-omit-frame-pointer -g1)
   add_link_options(-fsanitize=thread)
+  # The engine's target_clones (engine/src/dynamics_loops.h) become ifunc resolvers, which the
+  # loader runs before TSan's runtime starts; GCC 12 instruments them, so every program linking
+  # the engine would crash at load. Without GRANRHEO_HAVE_AVX2_KERNEL (engine/CMakeLists.txt
+  # defines it; -U comes after it on the command line) the engine has no clones and runs its
+  # scalar loops, which give the same bits (SPEC.md "Determinism").
+  add_compile_options(-UGRANRHEO_HAVE_AVX2_KERNEL)
 endif()
 
 find_program(CCACHE_PROGRAM ccache)
