@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <mutex>
 #include <string>
 
 #include "common/message_limits.h"
@@ -24,13 +25,23 @@ class EchoService final : public v1::WorkerService::Service {
     ++calls;
     const auto header = context->client_metadata().find("authorization");
     if (header != context->client_metadata().end()) {
-      authorization = std::string(header->second.data(), header->second.size());
+      std::lock_guard lock(mutex_);
+      authorization_ = std::string(header->second.data(), header->second.size());
     }
     response->set_checkpoint(std::string(std::stoul(request->worker_id()), 'c'));
     return grpc::Status::OK;
   }
+  // The last call's metadata. Calls run on gRPC's threads and the test reads this on its own,
+  // ordered only by the call's round trip through the socket, which ThreadSanitizer cannot see.
+  std::string authorization() {
+    std::lock_guard lock(mutex_);
+    return authorization_;
+  }
   std::atomic<int> calls{0};
-  std::string authorization;
+
+ private:
+  std::mutex mutex_;
+  std::string authorization_;
 };
 
 class Connection : public ::testing::Test {
@@ -66,7 +77,7 @@ class Connection : public ::testing::Test {
 
 TEST_F(Connection, CarriesTheTokenAsBearerMetadata) {
   ASSERT_TRUE(lease(1).ok());
-  EXPECT_EQ(service_.authorization, "Bearer t0ken");
+  EXPECT_EQ(service_.authorization(), "Bearer t0ken");
 }
 
 TEST_F(Connection, ReceivesUpToTheMessageCapAndNoMore) {
