@@ -34,8 +34,8 @@ struct CycleObservables {
   // median_i |dr_i - m|, dr_i = r_i(nT) - r_i((n-1)T), m = (median dx_i, median dy_i): dr with
   // the rigid translation removed and the few rattlers ignored (docs/accuracy.md).
   double dr_robust = 0.0;
-  std::optional<double> msd;            // MSD relative to the reference cycle, once past it
-  double work = 0.0;                    // L^2 int sigma dgamma over the cycle
+  std::optional<double> msd;  // MSD relative to the reference cycle, once past it
+  double work = 0.0;          // L^2 int sigma dgamma over the cycle
   // The four dissipation channels and their sum, with Params::dissipation_channels only
   // (work - stored_energy_change is the total either way).
   std::optional<double> dissipation;             // sum of the four channels below
@@ -43,7 +43,7 @@ struct CycleObservables {
   std::optional<double> dissipation_tangential;  // tangential dashpot (sticking contacts)
   std::optional<double> dissipation_sliding;     // Coulomb sliding
   std::optional<double> dissipation_frozen;      // kt u_t^2 / 2 lost when contacts open
-  double stored_energy_change = 0.0;    // kinetic + spring energies, end minus start
+  double stored_energy_change = 0.0;             // kinetic + spring energies, end minus start
   // Averages over every 16th step of the cycle and its last (docs/engine.md):
   double contacts = 0.0;             // mean contact number per particle
   double sliding_fraction = 0.0;     // fraction of contacts sliding
