@@ -7,6 +7,7 @@
 #include <ctime>
 #include <nlohmann/json.hpp>
 #include <ostream>
+#include <set>
 #include <stdexcept>
 
 #include "common/text.h"
@@ -113,11 +114,22 @@ nlohmann::json json_value(const std::string& cell) {
   return cell;
 }
 
+bool is_text_column(const std::string& column) {
+  static const std::set<std::string> kText = {"sweep_id", "name",  "worker", "job_ids",
+                                              "state",    "phase", "error",  "build_version"};
+  return kText.count(column) > 0;
+}
+
 nlohmann::json Table::to_json() const {
   nlohmann::json array = nlohmann::json::array();
+  std::vector<bool> text(columns_.size());
+  for (size_t c = 0; c < columns_.size(); ++c) text[c] = is_text_column(columns_[c]);
   for (const auto& row : rows_) {
     nlohmann::json object = nlohmann::json::object();
-    for (size_t c = 0; c < row.size(); ++c) object[columns_[c]] = json_value(row[c]);
+    for (size_t c = 0; c < row.size(); ++c) {
+      object[columns_[c]] =
+          text[c] && !row[c].empty() ? nlohmann::json(row[c]) : json_value(row[c]);
+    }
     array.push_back(std::move(object));
   }
   return array;

@@ -20,7 +20,9 @@ class Table {
   void write_text(std::ostream& out) const;
   void write_csv(std::ostream& out) const;
   // Each cell as json_value(): numbers as JSON numbers (whole numbers as integers: "cycle": 1,
-  // not 1.0), "true" / "false" as booleans, empty cells as null, others as strings.
+  // not 1.0), "true" / "false" as booleans, empty cells as null, others as strings; a cell of a
+  // text column (is_text_column) is always a string (or null), so that an id or a name that
+  // happens to read as a number ("8123456789012345", a sweep named "2024") keeps its type.
   void write_json(std::ostream& out) const;
   // The array write_json writes.
   nlohmann::json to_json() const;
@@ -36,6 +38,10 @@ class Table {
 // A cell as JSON: null when empty, an integer or number when it parses fully as one,
 // true/false, else the text.
 nlohmann::json json_value(const std::string& cell);
+
+// The columns of the CLI's tables that hold ids, names and other free text, whatever their
+// characters: sweep_id, name, worker, job_ids, state, phase, error, build_version.
+bool is_text_column(const std::string& column);
 
 // The shortest text that reads back as the same double (std::to_chars: 0.1, not
 // 0.10000000000000001), for CSV/JSON.

@@ -65,6 +65,19 @@ TEST(TableJson, WholeNumbersAreIntegersAndOtherNumbersKeepTheirShortestText) {
   EXPECT_TRUE(std::signbit(rows[1]["huge"].get<double>()));
 }
 
+// An id or a name that reads as a number stays a string in JSON (a random 16-hex-digit sweep
+// id is all decimal digits once in ~1850), and a number column next to it is still a number.
+TEST(TableJson, IdsAndNamesStayStringsWhateverTheirCharacters) {
+  Table table({"sweep_id", "name", "worker", "jobs_done", "state"});
+  table.add_row({"8123456789012345", "2024", "1e5", "3", ""});
+  const nlohmann::json row = table.to_json()[0];
+  EXPECT_EQ(row["sweep_id"], "8123456789012345");
+  EXPECT_EQ(row["name"], "2024");
+  EXPECT_EQ(row["worker"], "1e5");
+  EXPECT_EQ(row["jobs_done"], 3);
+  EXPECT_TRUE(row["state"].is_null()) << "an empty cell is no value, text column or not";
+}
+
 TEST(TableCsv, CellsAreWrittenAsGivenWithEmptyForNoValue) {
   std::ostringstream out;
   sample_table().write_csv(out);
