@@ -6,7 +6,7 @@ target_include_directories(granrheo_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/in
                                            PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 # Eigen (header only) for the linear response's sparse solve; public because the tests use
 # the stiffness terms (engine/src/linear_response.h) directly.
-target_link_libraries(granrheo_engine PUBLIC granrheo_params Eigen3::Eigen)
+target_link_libraries(granrheo_engine PUBLIC granrheo_params Eigen3::Eigen Threads::Threads)
 # The AVX2 code (force_loop_avx2.cc, and the target_clones of dynamics_loops.h) is compiled
 # for x86-64 only, through function attributes rather than per-file flags, and chosen at run
 # time; it is bit-identical to the scalar code, so every worker computes the same numbers

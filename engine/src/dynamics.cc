@@ -7,10 +7,13 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <stdexcept>
 #include <string>
 
 #include "dynamics_loops.h"
+#include "force_loop.h"
 #include "granrheo/engine/errors.h"
+#include "thread_team.h"
 
 namespace granrheo::engine::detail {
 namespace {
@@ -132,15 +135,18 @@ GRANRHEO_AVX2_CLONES void drift(int n, double dt, double gamma_mid, bool track_l
 
 // The closing kick of the translational velocities (v_y first, then v_x with SLLOD's -gdot v_y
 // term and, when gddot != 0, Newton's -gddot y with y wrapped into [0, L)), with sum m v^2 and,
-// when `channels`, the normal dashpots' power at the integer-time velocity. (`channels` is the
-// same for every i: the compiler takes the branch out of the loop.)
+// when `channels`, the normal dashpots' power at the integer-time velocity. With `terms` (the
+// threaded step) each particle's two operands are stored instead, and the sums are left to
+// the caller. (`channels` and `terms` are the same for every i: the compiler
+// takes the branches out of the loop.)
 GRANRHEO_AVX2_CLONES void kick_translation(
     int n, double half, bool channels, double gdot, double gddot, double box_length,
     const double* __restrict y, const double* __restrict fx, const double* __restrict fy,
     const double* __restrict inverse_mass, const double* __restrict mass,
     const double* __restrict damp_nx, const double* __restrict damp_ny, double* __restrict ax,
     double* __restrict ay, double* __restrict vx, double* __restrict vy,
-    double* __restrict translational, double* __restrict normal_power) {
+    double* __restrict translational, double* __restrict normal_power,
+    double* __restrict v2_terms = nullptr, double* __restrict power_terms = nullptr) {
   double t[kLanes] = {}, p[kLanes] = {};
   auto one = [&](int i, int lane) {
     ay[i] = fy[i] * inverse_mass[i];
@@ -148,8 +154,15 @@ GRANRHEO_AVX2_CLONES void kick_translation(
     ax[i] = fx[i] * inverse_mass[i] - gdot * vy[i];
     if (gddot != 0.0) ax[i] -= gddot * wrap(y[i], box_length);
     vx[i] += half * ax[i];
-    t[lane] += mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
-    if (channels) p[lane] += damp_nx[i] * vx[i] + damp_ny[i] * vy[i];
+    const double v2 = mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
+    const double power = channels ? damp_nx[i] * vx[i] + damp_ny[i] * vy[i] : 0.0;
+    if (v2_terms != nullptr) {
+      v2_terms[i] = v2;
+      power_terms[i] = power;
+    } else {
+      t[lane] += v2;
+      if (channels) p[lane] += power;
+    }
   };
   int i = 0;
   for (; i + kLanes <= n; i += kLanes) {
@@ -161,20 +174,29 @@ GRANRHEO_AVX2_CLONES void kick_translation(
 }
 
 // The closing kick of the spins, with sum I w^2 and, when `channels`, the tangential channel's
-// power.
+// power (the terms as for kick_translation).
 GRANRHEO_AVX2_CLONES void kick_rotation(
     int n, double half, bool channels, const double* __restrict torque,
     const double* __restrict inverse_inertia, const double* __restrict inertia,
     const double* __restrict vx, const double* __restrict vy, const double* __restrict damp_tx,
     const double* __restrict damp_ty, const double* __restrict damp_tw,
     double* __restrict spin_acceleration, double* __restrict spin, double* __restrict rotational,
-    double* __restrict tangential_power) {
+    double* __restrict tangential_power, double* __restrict w2_terms = nullptr,
+    double* __restrict power_terms = nullptr) {
   double r[kLanes] = {}, p[kLanes] = {};
   auto one = [&](int i, int lane) {
     spin_acceleration[i] = torque[i] * inverse_inertia[i];
     spin[i] += half * spin_acceleration[i];
-    r[lane] += inertia[i] * spin[i] * spin[i];
-    if (channels) p[lane] += damp_tx[i] * vx[i] + damp_ty[i] * vy[i] + damp_tw[i] * spin[i];
+    const double w2 = inertia[i] * spin[i] * spin[i];
+    const double power =
+        channels ? damp_tx[i] * vx[i] + damp_ty[i] * vy[i] + damp_tw[i] * spin[i] : 0.0;
+    if (w2_terms != nullptr) {
+      w2_terms[i] = w2;
+      power_terms[i] = power;
+    } else {
+      r[lane] += w2;
+      if (channels) p[lane] += power;
+    }
   };
   int i = 0;
   for (; i + kLanes <= n; i += kLanes) {
@@ -189,6 +211,29 @@ GRANRHEO_AVX2_CLONES void kick_rotation(
 
 const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end, double gdot_end,
                                   bool diagnostics, double gddot_end) {
+  const KickSums sums =
+      threads_ > 1 ? step_threaded(dt, gamma_mid, gamma_end, gdot_end, diagnostics, gddot_end)
+                   : step_serial(dt, gamma_mid, gamma_end, gdot_end, diagnostics, gddot_end);
+  const bool channels = book_dissipation;
+  double kinetic = 0.5 * sums.translational;
+  if (channels)
+    totals_.normal_dashpot_loss = -dt * (sums.normal_power + gdot_end * totals_.normal_affine);
+  if (coefficients_.frictional()) {
+    kinetic += 0.5 * sums.rotational;
+    if (channels) {
+      const double tangential_total =
+          -dt * (sums.tangential_power + gdot_end * totals_.tangential_affine);
+      totals_.sliding_loss = totals_.sliding_half_step_loss - totals_.sliding_spring_change;
+      totals_.tangential_dashpot_loss = tangential_total - totals_.sliding_half_step_loss;
+    }
+  }
+  kinetic_energy_ = kinetic;
+  kinetic_sum_ = sums.translational;
+  return totals_;
+}
+
+Dynamics::KickSums Dynamics::step_serial(double dt, double gamma_mid, double gamma_end,
+                                         double gdot_end, bool diagnostics, double gddot_end) {
   const int n = size();
   const double half = 0.5 * dt;
   drift(n, dt, gamma_mid, track_loop_area_, s.data(), y.data(), vx.data(), vy.data(), ax.data(),
@@ -198,34 +243,145 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
     for (int i = 0; i < n; ++i) spin[i] += half * spin_acceleration[i];
   }
   compute_forces(gamma_end, gdot_end, dt, diagnostics);
-  double translational = 0.0;
-  double normal_power = 0.0;
+  KickSums sums;
   const bool channels = book_dissipation;
   kick_translation(n, half, channels, gdot_end, gddot_end, box_length_, y.data(), fx.data(),
                    fy.data(), inverse_mass.data(), mass.data(), normal_damping_x.data(),
                    normal_damping_y.data(), ax.data(), ay.data(), vx.data(), vy.data(),
-                   &translational, &normal_power);
-  double kinetic = 0.5 * translational;
-  if (channels)
-    totals_.normal_dashpot_loss = -dt * (normal_power + gdot_end * totals_.normal_affine);
+                   &sums.translational, &sums.normal_power);
   if (frictional) {
-    double rotational = 0.0;
-    double tangential_power = 0.0;
     kick_rotation(n, half, channels, torque.data(), inverse_inertia.data(), inertia.data(),
                   vx.data(), vy.data(), tangential_damping_x.data(), tangential_damping_y.data(),
                   tangential_damping_torque.data(), spin_acceleration.data(), spin.data(),
-                  &rotational, &tangential_power);
-    kinetic += 0.5 * rotational;
-    if (channels) {
-      const double tangential_total =
-          -dt * (tangential_power + gdot_end * totals_.tangential_affine);
-      totals_.sliding_loss = totals_.sliding_half_step_loss - totals_.sliding_spring_change;
-      totals_.tangential_dashpot_loss = tangential_total - totals_.sliding_half_step_loss;
-    }
+                  &sums.rotational, &sums.tangential_power);
   }
-  kinetic_energy_ = kinetic;
-  kinetic_sum_ = translational;
-  return totals_;
+  return sums;
+}
+
+GRANRHEO_AVX2_CLONES void add_lanes(const double* __restrict values, int n, bool subtract,
+                                    double* __restrict lanes) {
+  double sums[kLanes] = {lanes[0], lanes[1], lanes[2], lanes[3]};
+  // (-x is exact, so "s -= x" is "s += -x"; `subtract` is the same for every i.)
+  const double sign = subtract ? -1.0 : 1.0;
+  int i = 0;
+  for (; i + kLanes <= n; i += kLanes) {
+    for (int lane = 0; lane < kLanes; ++lane) sums[lane] += sign * values[i + lane];
+  }
+  for (int lane = 0; i < n; ++i, ++lane) sums[lane] += sign * values[i];
+  for (int lane = 0; lane < kLanes; ++lane) lanes[lane] = sums[lane];
+}
+
+namespace {
+
+// Particles [begin, end) of n split evenly into `parts`: part t's.
+std::pair<int, int> even_part(int n, int parts, int t) {
+  const auto at = [&](int k) { return static_cast<int>(static_cast<int64_t>(n) * k / parts); };
+  return {at(t), at(t + 1)};
+}
+
+// The four-lane total of values[0 .. n) (lane i % 4, as the serial loops' sums).
+double lane_sum(const double* values, int n) {
+  double lanes[kLanes] = {};
+  add_lanes(values, n, false, lanes);
+  return lane_total(lanes);
+}
+
+}  // namespace
+
+// The threaded step: the serial step's loops, each split over the team. Drift and the rebuild
+// test by even parts; the forces by the rows of row_split_ (evaluate_rows), then each
+// particle's partner sides gathered (gather_forces) and kicked; the sums from the stored
+// operands in the serial loops' order.
+Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double gamma_end,
+                                           double gdot_end, bool diagnostics, double gddot_end) {
+  const int n = size();
+  const int parts = threads_;
+  const double half = 0.5 * dt;
+  const bool frictional = coefficients_.frictional();
+  const bool channels = book_dissipation;
+  if (!team_.team) team_.team = std::make_shared<ThreadTeam>(threads_);
+  thread_largest_.assign(parts, 0.0);
+  team_.team->run([&](int t) {
+    const auto [begin, end] = even_part(n, parts, t);
+    const int count = end - begin;
+    drift(count, dt, gamma_mid, track_loop_area_, s.data() + begin, y.data() + begin,
+          vx.data() + begin, vy.data() + begin, ax.data() + begin, ay.data() + begin,
+          loop_s0_.data() + begin, loop_area_.data() + begin);
+    if (frictional) {
+      for (int i = begin; i < end; ++i) spin[i] += half * spin_acceleration[i];
+    }
+    if (!force_rebuild_) thread_largest_[t] = largest_displacement2(gamma_end, begin, end);
+  });
+  double largest2 = 0.0;  // the serial test's maximum (a maximum in any order is the same)
+  for (double value : thread_largest_) largest2 = largest2 < value ? value : largest2;
+  if (force_rebuild_ || rebuild_due(gamma_end, largest2)) rebuild(gamma_end);
+  prepare_threaded_evaluation();
+
+  thread_totals_.assign(parts, ForceTotals());
+  team_.team->run([&](int t) {
+    EntryTotals entry_totals;  // buffered: only the sliding count is added here
+    ForceTotals& totals = thread_totals_[t];
+    if (channels) {
+      evaluate_rows<true>(gamma_end, gdot_end, dt, diagnostics, row_split_[t], row_split_[t + 1],
+                          entry_totals, totals);
+    } else {
+      evaluate_rows<false>(gamma_end, gdot_end, dt, diagnostics, row_split_[t], row_split_[t + 1],
+                           entry_totals, totals);
+    }
+    totals.sliding_contacts += entry_totals.sliding_contacts;
+  });
+  ForceTotals totals;
+  reduce_entry_totals(diagnostics, totals);
+  for (const ForceTotals& part : thread_totals_) {
+    totals.contacts += part.contacts;
+    totals.sliding_contacts += part.sliding_contacts;
+    totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, part.max_overlap_ratio);
+  }
+  totals.has_diagnostics = diagnostics;
+  totals_ = totals;
+
+  kick_terms_.resize(4 * static_cast<size_t>(n));
+  double* translation_terms = kick_terms_.data();  // m v^2 [0, n), normal power [n, 2n)
+  double* rotation_terms = kick_terms_.data() + 2 * static_cast<size_t>(n);
+  team_.team->run([&](int t) {
+    const int begin = row_split_[t];
+    const int end = row_split_[t + 1];
+    gather_forces(begin, end);
+    const int count = end - begin;
+    double unused[2];
+    // The arrays from `begin` (the channels' arrays are empty without the channels).
+    const auto at = [begin](std::vector<double>& values) {
+      return values.empty() ? nullptr : values.data() + begin;
+    };
+    kick_translation(count, half, channels, gdot_end, gddot_end, box_length_, at(y), at(fx), at(fy),
+                     at(inverse_mass), at(mass), at(normal_damping_x), at(normal_damping_y), at(ax),
+                     at(ay), at(vx), at(vy), &unused[0], &unused[1], translation_terms + begin,
+                     translation_terms + n + begin);
+    if (frictional) {
+      kick_rotation(count, half, channels, at(torque), at(inverse_inertia), at(inertia), at(vx),
+                    at(vy), at(tangential_damping_x), at(tangential_damping_y),
+                    at(tangential_damping_torque), at(spin_acceleration), at(spin), &unused[0],
+                    &unused[1], rotation_terms + begin, rotation_terms + n + begin);
+    }
+  });
+  KickSums sums;
+  sums.translational = lane_sum(translation_terms, n);
+  if (channels) sums.normal_power = lane_sum(translation_terms + n, n);
+  if (frictional) {
+    sums.rotational = lane_sum(rotation_terms, n);
+    if (channels) sums.tangential_power = lane_sum(rotation_terms + n, n);
+  }
+  return sums;
+}
+
+void Dynamics::set_threads(int threads) {
+  if (threads < 1 || threads > contract::limits::kMaxThreads) {
+    throw std::invalid_argument("threads must be in [1, " +
+                                std::to_string(contract::limits::kMaxThreads) + "], got " +
+                                std::to_string(threads));
+  }
+  if (threads != threads_) team_.team.reset();
+  threads_ = threads;
 }
 
 void Dynamics::set_velocity(int slot, double velocity_x, double velocity_y, double spin_value) {

@@ -53,6 +53,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "contact_law.h"
@@ -86,7 +87,31 @@ struct ForceTotals {
   double max_overlap_ratio = 0.0;
 };
 
-struct LoopArrays;  // the arrays one force evaluation reads and writes (force_loop.h)
+struct LoopArrays;   // the arrays one force evaluation reads and writes (force_loop.h)
+struct EntryTotals;  // a force evaluation's totals as four lanes (force_loop.h)
+class ThreadTeam;    // thread_team.h
+
+// Per-entry operands of the threaded step (Dynamics::set_threads > 1): what list entry e adds
+// to its partner j, and to the totals. gather_forces() adds the former into the particles and
+// reduce_entry_totals() the latter into the totals, both in the serial loop's order.
+struct EntryBuffers {
+  double* __restrict fx;                      // scatter: fx[j] -= value
+  double* __restrict fy;                      // fy[j] -= value
+  double* __restrict torque;                  // torque[j] += value
+  double* __restrict damp_nx;                 // damp_nx[j] -= value
+  double* __restrict damp_ny;                 // damp_ny[j] -= value
+  double* __restrict damp_tx;                 // damp_tx[j] += value
+  double* __restrict damp_ty;                 // damp_ty[j] -= value
+  double* __restrict damp_tw;                 // damp_tw[j] -= value
+  double* __restrict virial_xy;               // lane e % 4 += value
+  double* __restrict normal_affine;           // lane += value
+  double* __restrict tangential_affine;       // lane -= value
+  double* __restrict sliding_half_step_loss;  // lane += value
+  double* __restrict sliding_spring_change;   // lane += value
+  double* __restrict frozen_loss;             // lane += value
+  double* __restrict virial_trace;            // diagnostics: sum += value
+  double* __restrict spring_energy;           // diagnostics: sum += value
+};
 
 // Whether this CPU runs the AVX2 force loop (x86-64 builds; detected once at run time).
 // GRANRHEO_SCALAR_KERNEL=1 in the environment turns it off, for measuring what it gains.
@@ -195,20 +220,57 @@ class Dynamics {
   // (tests/engine/forces_test.cc), so this is not part of the state either.
   bool book_dissipation = true;
 
+  // Threads for step(): 1 (the default) runs the serial loops; K > 1 splits every loop of a
+  // step over K threads, the force loop by rows, with each particle's force and every total
+  // added in the serial loop's order (the partners' sides and the totals' operands are stored
+  // per list entry, then gathered), so that the results are bit-identical for every K
+  // (tests/engine/threads_test.cc). The rebuild of the list stays serial. Not part of the
+  // state. Throws std::invalid_argument unless 1 <= threads <= limits::kMaxThreads.
+  void set_threads(int threads);
+  int threads() const { return threads_; }
+
  private:
+  // What the closing kicks add up (step()).
+  struct KickSums {
+    double translational = 0.0;  // sum m v^2
+    double normal_power = 0.0;
+    double rotational = 0.0;  // sum I w^2
+    double tangential_power = 0.0;
+  };
+  KickSums step_serial(double dt, double gamma_mid, double gamma_end, double gdot_end,
+                       bool diagnostics, double gddot_end);
+  KickSums step_threaded(double dt, double gamma_mid, double gamma_end, double gdot_end,
+                         bool diagnostics, double gddot_end);
+  void prepare_threaded_evaluation();
+  void gather_forces(int begin, int end);
+  void reduce_entry_totals(bool diagnostics, ForceTotals& totals) const;
   template <bool kChannels>
   void evaluate_forces(double gamma, double gdot, double dt, bool diagnostics);
+  template <bool kChannels>
+  void evaluate_rows(double gamma, double gdot, double dt, bool diagnostics, int row_begin,
+                     int row_end, EntryTotals& entry_totals, ForceTotals& totals);
   template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics, bool kChannels>
   void force_loop(double gamma, double gdot, double dt);
-  template <bool kFrictional, bool kChannels>
+  template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics, bool kChannels,
+            bool kBuffered>
+  void force_rows(double gamma, double gdot, double dt, int row_begin, int row_end,
+                  const LoopArrays& a, EntryTotals& entry_totals, ForceTotals& totals);
+  template <bool kFrictional, bool kChannels, bool kBuffered>
 #if defined(__x86_64__)
   __attribute__((target("avx2"), optimize("no-tree-slp-vectorize")))
 #endif
   void
-  force_loop_avx2(double gamma, double gdot, double dt);
+  force_loop_avx2(double gamma, double gdot, double dt, int begin, int end, const LoopArrays& a,
+                  EntryTotals& spilled);
   LoopArrays loop_arrays();
   void clear_sums();
+  void size_sums();
+  void clear_sums(int begin, int end);
   void set_owners();
+  // The largest squared real-space displacement since the build among slots [begin, end),
+  // and whether the rebuild test fails with that largest one.
+  double largest_displacement2(double gamma, int begin, int end) const;
+  bool rebuild_due(double gamma, double largest2) const;
   bool needs_rebuild(double gamma) const;
   void rebuild(double gamma);
   void apply_permutation(const std::vector<int>& order);
@@ -250,6 +312,31 @@ class Dynamics {
   std::vector<double> scratch_double_;
   std::vector<int> scratch_int_;
   std::vector<std::pair<int, std::pair<double, double>>> candidates_;
+
+  // ---- The threaded step (not state; derived from the list, or scratch). ----
+  int threads_ = 1;
+  // The team, started on the first threaded step. A copy of the Dynamics starts its own.
+  struct Team {
+    std::shared_ptr<ThreadTeam> team;
+    Team() = default;
+    Team(const Team&) {}
+    Team& operator=(const Team&) {
+      team.reset();
+      return *this;
+    }
+    Team(Team&&) = default;
+    Team& operator=(Team&&) = default;
+  } team_;
+  // Entries whose partner is slot p: partner_entries_[partner_start_[p] ..
+  // partner_start_[p + 1]), in entry order (all of them in rows before p's).
+  std::vector<int> partner_start_, partner_entries_;
+  std::vector<int> row_split_;   // thread t's rows: [row_split_[t], row_split_[t + 1])
+  int64_t prepared_build_ = -1;  // builds_ when the split and the buffers were last set
+  std::vector<std::vector<double>> entry_storage_;
+  EntryBuffers buffers_{};
+  std::vector<double> kick_terms_;  // per particle: m v^2, normal power, I w^2, tangential power
+  std::vector<ForceTotals> thread_totals_;
+  std::vector<double> thread_largest_;
 };
 
 template <class Archive>
@@ -297,7 +384,7 @@ void Dynamics::visit(Archive& archive) {
   archive(slot_of_id_);
   archive(kinetic_energy_);
   archive(kinetic_sum_);
-  owner_.clear();  // derived from list_start_; set again on its next use
+  owner_.clear();  // derived from list_start_ (with partner_start_); set again on its next use
 }
 
 }  // namespace granrheo::engine::detail

@@ -24,6 +24,10 @@ inline double lane_total(const double* partial) {
   return (partial[0] + partial[1]) + (partial[2] + partial[3]);
 }
 
+// lanes[i % 4] += values[i] (or -=, with `subtract`) for i = 0 .. n-1 in order: a cloned loop's
+// four partial sums from its stored operands (the threaded step's reductions).
+void add_lanes(const double* values, int n, bool subtract, double* lanes);
+
 // `value` wrapped into [0, length).
 inline double wrap(double value, double length) {
   double wrapped = value - length * std::floor(value / length);

@@ -32,6 +32,12 @@ struct LoopArrays {
   const double* __restrict shift_y;
   double* __restrict history;
   const int* __restrict id;
+  // The threaded step's per-entry buffers (Dynamics::step with set_threads > 1; null
+  // otherwise): what entry e adds to its partner j (the j side of add_particles, in the
+  // operand the scatter would add or subtract), and what it adds to the totals (the operand
+  // of EntryTotals' lane e % 4 and of ForceTotals' diagnostics sums). A pair that does not
+  // touch stores zeros.
+  EntryBuffers* buffers;
 };
 
 // Dynamics' arrays as one evaluation uses them (both loops call it once per evaluation).
@@ -54,7 +60,8 @@ inline LoopArrays Dynamics::loop_arrays() {
           shift_s_.data(),
           shift_y_.data(),
           history_.data(),
-          id.data()};
+          id.data(),
+          nullptr};
 }
 
 // One evaluated contact as the force loops book it: every product the sums need, so that
@@ -130,40 +137,92 @@ struct EntryTotals {
 // no-op on sums that start at +0), so the two give bit-identical results. Without kChannels
 // (Dynamics::book_dissipation off) only the forces, torques and the stress's virial are added:
 // the dashpot sums and the channels' totals are what the dissipation booking alone reads.
-template <bool kFrictional, bool kDiagnostics, bool kChannels>
+// kBuffered (the threaded step): the row sums are as here, but the partner's side and the
+// totals' operands are stored per entry (LoopArrays::buffers) instead of added, so that rows
+// on different threads never write the same particle; Dynamics then adds them in this order.
+template <bool kFrictional, bool kDiagnostics, bool kChannels, bool kBuffered = false>
 struct RowSums {
   double fx = 0.0, fy = 0.0, torque = 0.0;
   double dnx = 0.0, dny = 0.0;
   double dtx = 0.0, dty = 0.0, dtw = 0.0;
 
-  // The contact's forces on i (into the row sums) and on j.
-  void add_particles(const Booking& b, int j, const LoopArrays& a) {
+  // The contact's forces on i, into the row sums.
+  void add_own(const Booking& b) {
     fx += b.fx;
     fy += b.fy;
-    a.fx[j] -= b.fx;
-    a.fy[j] -= b.fy;
     if constexpr (kChannels) {
       dnx += b.normal_x;
       dny += b.normal_y;
-      a.damp_nx[j] -= b.normal_x;
-      a.damp_ny[j] -= b.normal_y;
     }
     if constexpr (kFrictional) {
       torque += b.torque_i;
-      a.torque[j] += b.torque_j;
       if constexpr (kChannels) {
         dtx -= b.f_ny;
         dty += b.f_nx;
         dtw -= b.arm_i_f;
-        a.damp_tx[j] += b.f_ny;
-        a.damp_ty[j] -= b.f_nx;
-        a.damp_tw[j] -= b.arm_j_f;
       }
     }
   }
 
-  // The contact's share of the totals, in lane e % 4.
-  static void add_totals(const Booking& b, EntryTotals& totals, int lane) {
+  // The contact's forces on its partner j (entry e): added into j, or stored for e.
+  static void add_partner(const Booking& b, int j, int e, const LoopArrays& a) {
+    if constexpr (kBuffered) {
+      EntryBuffers& out = *a.buffers;
+      out.fx[e] = b.fx;
+      out.fy[e] = b.fy;
+      if constexpr (kChannels) {
+        out.damp_nx[e] = b.normal_x;
+        out.damp_ny[e] = b.normal_y;
+      }
+      if constexpr (kFrictional) {
+        out.torque[e] = b.torque_j;
+        if constexpr (kChannels) {
+          out.damp_tx[e] = b.f_ny;
+          out.damp_ty[e] = b.f_nx;
+          out.damp_tw[e] = b.arm_j_f;
+        }
+      }
+    } else {
+      a.fx[j] -= b.fx;
+      a.fy[j] -= b.fy;
+      if constexpr (kChannels) {
+        a.damp_nx[j] -= b.normal_x;
+        a.damp_ny[j] -= b.normal_y;
+      }
+      if constexpr (kFrictional) {
+        a.torque[j] += b.torque_j;
+        if constexpr (kChannels) {
+          a.damp_tx[j] += b.f_ny;
+          a.damp_ty[j] -= b.f_nx;
+          a.damp_tw[j] -= b.arm_j_f;
+        }
+      }
+    }
+  }
+
+  void add_particles(const Booking& b, int j, int e, const LoopArrays& a) {
+    add_own(b);
+    add_partner(b, j, e, a);
+  }
+
+  // The contact's share of the totals, in lane e % 4 (or its operands stored for entry e).
+  static void add_totals(const Booking& b, EntryTotals& totals, int lane, int e,
+                         const LoopArrays& a) {
+    if constexpr (kBuffered) {
+      EntryBuffers& out = *a.buffers;
+      if constexpr (kChannels) out.normal_affine[e] = b.normal_affine;
+      if constexpr (kFrictional && kChannels) {
+        out.tangential_affine[e] = b.tangential_affine;
+        out.sliding_half_step_loss[e] = b.sliding ? b.sliding_loss : 0.0;
+        out.sliding_spring_change[e] = b.sliding ? b.sliding_spring_change : 0.0;
+        out.frozen_loss[e] = 0.0;
+      }
+      if constexpr (kFrictional && kDiagnostics) {
+        if (b.sliding) totals.sliding_contacts += 1;
+      }
+      out.virial_xy[e] = b.virial;
+      return;
+    }
     if constexpr (kChannels) totals.normal_affine[lane] += b.normal_affine;
     if constexpr (kFrictional) {
       if constexpr (kChannels) totals.tangential_affine[lane] -= b.tangential_affine;
@@ -178,26 +237,47 @@ struct RowSums {
     totals.virial_xy[lane] += b.virial;
   }
 
-  void add(const ContactResult& contact, double dx, double dy, int j, const LoopArrays& a,
+  void add(const ContactResult& contact, double dx, double dy, int j, int e, const LoopArrays& a,
            double dt, EntryTotals& entry_totals, int lane, ForceTotals& totals) {
     const Booking b = book<kFrictional>(contact, dx, dy, dt);
-    add_particles(b, j, a);
-    add_totals(b, entry_totals, lane);
+    add_particles(b, j, e, a);
+    add_totals(b, entry_totals, lane, e, a);
     if constexpr (kDiagnostics) {
-      totals.virial_trace += dx * contact.fx + dy * contact.fy;
-      totals.spring_energy += contact.spring_energy;
+      const double trace = dx * contact.fx + dy * contact.fy;
+      if constexpr (kBuffered) {
+        a.buffers->virial_trace[e] = trace;
+        a.buffers->spring_energy[e] = contact.spring_energy;
+      } else {
+        totals.virial_trace += trace;
+        totals.spring_energy += contact.spring_energy;
+      }
       totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, contact.overlap_ratio);
       totals.contacts += 1;
     }
   }
 
   // A listed pair that does not touch: an opening contact forgets u_t and its frozen spring
-  // energy is lost (SPEC.md).
-  static void open(double& ut, const ContactCoefficients& c, EntryTotals& totals, int lane) {
+  // energy is lost (SPEC.md). Buffered, every operand of the entry is stored as zero (the
+  // frozen energy as itself).
+  static void open(double& ut, const ContactCoefficients& c, EntryTotals& totals, int lane, int e,
+                   const LoopArrays& a) {
+    double frozen = 0.0;
     if constexpr (kFrictional) {
       if (ut != 0.0) {
-        if constexpr (kChannels) totals.frozen_loss[lane] += 0.5 * c.kt * ut * ut;
+        if constexpr (kChannels) frozen = 0.5 * c.kt * ut * ut;
+        if constexpr (kChannels && !kBuffered) totals.frozen_loss[lane] += frozen;
         ut = 0.0;
+      }
+    }
+    if constexpr (kBuffered) {
+      Booking zero{};
+      zero.sliding = false;
+      add_partner(zero, 0, e, a);
+      add_totals(zero, totals, lane, e, a);
+      if constexpr (kFrictional && kChannels) a.buffers->frozen_loss[e] = frozen;
+      if constexpr (kDiagnostics) {
+        a.buffers->virial_trace[e] = 0.0;
+        a.buffers->spring_energy[e] = 0.0;
       }
     }
   }
@@ -222,11 +302,13 @@ struct RowSums {
 
 // Entry e of row i, evaluated by the scalar contact law (both loops use it; the AVX2 loop for
 // groups with coincident centres and for the entries past its last full group).
-template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics, bool kChannels>
+template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics, bool kChannels,
+          bool kBuffered = false>
 inline void scalar_entry(int i, int e, const LoopArrays& a, const ContactCoefficients& c,
                          double gamma, double gdot, double dt,
-                         RowSums<kFrictional, kDiagnostics, kChannels>& sums,
+                         RowSums<kFrictional, kDiagnostics, kChannels, kBuffered>& sums,
                          EntryTotals& entry_totals, ForceTotals& totals) {
+  using Sums = RowSums<kFrictional, kDiagnostics, kChannels, kBuffered>;
   const int j = a.partner[e];
   const int lane = e % 4;
   const double dy = a.y[i] - a.y[j] - a.shift_y[e];
@@ -234,7 +316,7 @@ inline void scalar_entry(int i, int e, const LoopArrays& a, const ContactCoeffic
   const double r2 = dx * dx + dy * dy;
   const double dij = 0.5 * (a.diameter[i] + a.diameter[j]);
   if (r2 >= dij * dij) {
-    RowSums<kFrictional, kDiagnostics, kChannels>::open(a.history[e], c, entry_totals, lane);
+    Sums::open(a.history[e], c, entry_totals, lane, e, a);
     return;
   }
   const double dvx = a.vx[i] - a.vx[j] + gdot * dy;
@@ -246,7 +328,7 @@ inline void scalar_entry(int i, int e, const LoopArrays& a, const ContactCoeffic
   const ContactResult contact = evaluate_contact<kFrictional, kLaw>(
       c, dx, dy, r2, dij, dvx, dvy, a.diameter[i], a.diameter[j], kFrictional ? a.w[i] : 0.0,
       kFrictional ? a.w[j] : 0.0, orientation, dt, ut);
-  sums.add(contact, dx, dy, j, a, dt, entry_totals, lane, totals);
+  sums.add(contact, dx, dy, j, e, a, dt, entry_totals, lane, totals);
 }
 
 }  // namespace granrheo::engine::detail

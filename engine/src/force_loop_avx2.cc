@@ -53,16 +53,16 @@ struct VectorTotals {
 // to the scalar law whole. (no-tree-slp-vectorize: GCC's SLP pass paired the scalar row
 // sums into 16-byte loads of two 8-byte stores, a store-forwarding stall, in this loop's
 // first form.) Without kChannels only the forces, torques, histories and the virial are formed.
-template <bool kFrictional, bool kChannels>
+// Entries [begin, end) (whole rows): the serial step passes the whole list; the threaded step
+// (kBuffered) one thread's rows, with the partners' sides and the totals' operands stored per
+// entry (RowSums' kBuffered) rather than added.
+template <bool kFrictional, bool kChannels, bool kBuffered>
 __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics::force_loop_avx2(
-    double gamma, double gdot, double dt) {
+    double gamma, double gdot, double dt, int begin, int entries, const LoopArrays& a,
+    EntryTotals& spilled) {
   constexpr bool kDiagnostics = false;
-  using Sums = RowSums<kFrictional, kDiagnostics, kChannels>;
-  clear_sums();
+  using Sums = RowSums<kFrictional, kDiagnostics, kChannels, kBuffered>;
   const ContactCoefficients c = coefficients_;
-  const LoopArrays a = loop_arrays();
-  const int entries = static_cast<int>(partner_.size());
-  if (static_cast<int>(owner_.size()) != entries) set_owners();
   const int* __restrict owner = owner_.data();
   const __m256d v_gamma = _mm256_set1_pd(gamma);
   const __m256d v_gdot = _mm256_set1_pd(gdot);
@@ -80,11 +80,11 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
   __m256d half_normal_affine[2], half_tangential_affine[2], half_sliding_loss[2], half_frozen[2],
       half_virial[2];
   VectorTotals sum{v_zero, v_zero, v_zero, v_zero, v_zero};
-  EntryTotals spilled;  // the totals while the scalar law adds to them
+  sum.load(spilled);  // `spilled`: the totals while the scalar law adds to them
   ForceTotals no_diagnostics;
 
   Sums sums;
-  int row = entries > 0 ? owner[0] : 0;
+  int row = entries > begin ? owner[begin] : 0;
   // Entry e's row is `i`: flush the finished row's sums first.
   auto enter_row = [&](int i) {
     if (i != row) {
@@ -101,12 +101,12 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
     vector_totals.store(spilled);
     for (int e = begin; e < end; ++e) {
       enter_row(owner[e]);
-      scalar_entry<kFrictional, contract::ContactLaw::kPaper, kDiagnostics, kChannels>(
+      scalar_entry<kFrictional, contract::ContactLaw::kPaper, kDiagnostics, kChannels, kBuffered>(
           owner[e], e, a, c, gamma, gdot, dt, sums, spilled, no_diagnostics);
     }
     vector_totals.load(spilled);
   };
-  int e0 = 0;
+  int e0 = begin;
   // Groups of eight entries, evaluated as two independent groups of four so that the two
   // square roots and divisions overlap, then added lane by lane.
   for (; e0 + 8 <= entries; e0 += 8) {
@@ -196,17 +196,51 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       scalar_entries(e0, e0 + 8, sum);
       continue;
     }
-    for (int k = 0; k < 2; ++k) {
-      if constexpr (kChannels) {
-        sum.normal_affine = _mm256_add_pd(sum.normal_affine, half_normal_affine[k]);
+    if constexpr (kBuffered) {
+      // The totals' operands and the partners' sides, eight entries at a time.
+      EntryBuffers& out = *a.buffers;
+      for (int k = 0; k < 2; ++k) {
+        const int eh = e0 + 4 * k;
+        _mm256_storeu_pd(out.virial_xy + eh, half_virial[k]);
+        if constexpr (kChannels) _mm256_storeu_pd(out.normal_affine + eh, half_normal_affine[k]);
+        if constexpr (kFrictional && kChannels) {
+          _mm256_storeu_pd(out.tangential_affine + eh, half_tangential_affine[k]);
+          _mm256_storeu_pd(out.sliding_half_step_loss + eh, half_sliding_loss[k]);
+          _mm256_storeu_pd(out.sliding_spring_change + eh, v_zero);
+          _mm256_storeu_pd(out.frozen_loss + eh, half_frozen[k]);
+        }
       }
-      sum.virial_xy = _mm256_add_pd(sum.virial_xy, half_virial[k]);
-      if constexpr (kFrictional && kChannels) {
-        // (x - y is x + (-y): the scalar law's tangential_affine -= ...)
-        sum.tangential_affine = _mm256_sub_pd(sum.tangential_affine, half_tangential_affine[k]);
-        sum.sliding_half_step_loss =
-            _mm256_add_pd(sum.sliding_half_step_loss, half_sliding_loss[k]);
-        sum.frozen_loss = _mm256_add_pd(sum.frozen_loss, half_frozen[k]);
+      auto store8 = [&](double* to, const double* lanes) __attribute__((always_inline)) {
+        _mm256_storeu_pd(to + e0, _mm256_load_pd(lanes));
+        _mm256_storeu_pd(to + e0 + 4, _mm256_load_pd(lanes + 4));
+      };
+      store8(out.fx, lane_fx);
+      store8(out.fy, lane_fy);
+      if constexpr (kChannels) {
+        store8(out.damp_nx, lane_normal_x);
+        store8(out.damp_ny, lane_normal_y);
+      }
+      if constexpr (kFrictional) {
+        store8(out.torque, lane_torque_j);
+        if constexpr (kChannels) {
+          store8(out.damp_tx, lane_f_ny);
+          store8(out.damp_ty, lane_f_nx);
+          store8(out.damp_tw, lane_arm_j_f);
+        }
+      }
+    } else {
+      for (int k = 0; k < 2; ++k) {
+        if constexpr (kChannels) {
+          sum.normal_affine = _mm256_add_pd(sum.normal_affine, half_normal_affine[k]);
+        }
+        sum.virial_xy = _mm256_add_pd(sum.virial_xy, half_virial[k]);
+        if constexpr (kFrictional && kChannels) {
+          // (x - y is x + (-y): the scalar law's tangential_affine -= ...)
+          sum.tangential_affine = _mm256_sub_pd(sum.tangential_affine, half_tangential_affine[k]);
+          sum.sliding_half_step_loss =
+              _mm256_add_pd(sum.sliding_half_step_loss, half_sliding_loss[k]);
+          sum.frozen_loss = _mm256_add_pd(sum.frozen_loss, half_frozen[k]);
+        }
       }
     }
     if constexpr (kFrictional) {
@@ -233,22 +267,31 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
           booking.arm_j_f = lane_arm_j_f[lane];
         }
       }
-      sums.add_particles(booking, a.partner[e], a);
+      if constexpr (kBuffered) {
+        sums.add_own(booking);
+      } else {
+        sums.add_particles(booking, a.partner[e], e, a);
+      }
     }
   }
   scalar_entries(e0, entries, sum);  // past the last full group
   sum.store(spilled);
-  if (entries > 0) sums.flush(row, a);
-  ForceTotals totals;
-  spilled.into(totals);
-  totals.has_diagnostics = kDiagnostics;
-  totals_ = totals;
+  if (entries > begin) sums.flush(row, a);
 }
 
-template void Dynamics::force_loop_avx2<false, false>(double gamma, double gdot, double dt);
-template void Dynamics::force_loop_avx2<false, true>(double gamma, double gdot, double dt);
-template void Dynamics::force_loop_avx2<true, false>(double gamma, double gdot, double dt);
-template void Dynamics::force_loop_avx2<true, true>(double gamma, double gdot, double dt);
+#define GRANRHEO_INSTANTIATE(kFrictional, kChannels, kBuffered)                      \
+  template void Dynamics::force_loop_avx2<kFrictional, kChannels, kBuffered>(        \
+      double gamma, double gdot, double dt, int begin, int end, const LoopArrays& a, \
+      EntryTotals& spilled);
+GRANRHEO_INSTANTIATE(false, false, false)
+GRANRHEO_INSTANTIATE(false, true, false)
+GRANRHEO_INSTANTIATE(true, false, false)
+GRANRHEO_INSTANTIATE(true, true, false)
+GRANRHEO_INSTANTIATE(false, false, true)
+GRANRHEO_INSTANTIATE(false, true, true)
+GRANRHEO_INSTANTIATE(true, false, true)
+GRANRHEO_INSTANTIATE(true, true, true)
+#undef GRANRHEO_INSTANTIATE
 
 #endif
 

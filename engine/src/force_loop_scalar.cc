@@ -33,11 +33,18 @@ void Dynamics::evaluate_forces(double gamma, double gdot, double dt, bool diagno
   }
 #if GRANRHEO_HAVE_AVX2_KERNEL
   if (use_vector_kernel && vector_kernel_available() && (!frictional || paper)) {
+    clear_sums();
+    const int entries = static_cast<int>(partner_.size());
+    if (static_cast<int>(owner_.size()) != entries) set_owners();
+    EntryTotals spilled;
     if (frictional) {
-      force_loop_avx2<true, kChannels>(gamma, gdot, dt);
+      force_loop_avx2<true, kChannels, false>(gamma, gdot, dt, 0, entries, loop_arrays(), spilled);
     } else {
-      force_loop_avx2<false, kChannels>(gamma, gdot, dt);
+      force_loop_avx2<false, kChannels, false>(gamma, gdot, dt, 0, entries, loop_arrays(), spilled);
     }
+    ForceTotals totals;
+    spilled.into(totals);
+    totals_ = totals;
     return;
   }
 #endif
@@ -50,42 +57,119 @@ void Dynamics::evaluate_forces(double gamma, double gdot, double dt, bool diagno
   }
 }
 
+// One thread's share of the threaded step's evaluation: rows [row_begin, row_end), their row
+// sums into the particles (zeroed first) and everything else into the entry buffers. The same
+// choice of loop as evaluate_forces(), so that every entry is evaluated by the law the serial
+// step uses.
+template <bool kChannels>
+void Dynamics::evaluate_rows(double gamma, double gdot, double dt, bool diagnostics, int row_begin,
+                             int row_end, EntryTotals& entry_totals, ForceTotals& totals) {
+  using contract::ContactLaw;
+  clear_sums(row_begin, row_end);
+  LoopArrays a = loop_arrays();
+  a.buffers = &buffers_;
+  const bool frictional = coefficients_.frictional();
+  const bool paper = coefficients_.law == ContactLaw::kPaper;
+#if GRANRHEO_HAVE_AVX2_KERNEL
+  if (!diagnostics && use_vector_kernel && vector_kernel_available() && (!frictional || paper)) {
+    const int begin = list_start_[row_begin];
+    const int end = list_start_[row_end];
+    if (frictional) {
+      force_loop_avx2<true, kChannels, true>(gamma, gdot, dt, begin, end, a, entry_totals);
+    } else {
+      force_loop_avx2<false, kChannels, true>(gamma, gdot, dt, begin, end, a, entry_totals);
+    }
+    return;
+  }
+#endif
+  auto rows = [&]<bool kFrictional, ContactLaw kLaw, bool kDiagnostics>() {
+    force_rows<kFrictional, kLaw, kDiagnostics, kChannels, true>(gamma, gdot, dt, row_begin,
+                                                                 row_end, a, entry_totals, totals);
+  };
+  if (diagnostics) {
+    if (!frictional) {
+      rows.template operator()<false, ContactLaw::kPaper, true>();
+    } else if (paper) {
+      rows.template operator()<true, ContactLaw::kPaper, true>();
+    } else {
+      rows.template operator()<true, ContactLaw::kLammps, true>();
+    }
+  } else if (!frictional) {
+    rows.template operator()<false, ContactLaw::kPaper, false>();
+  } else if (paper) {
+    rows.template operator()<true, ContactLaw::kPaper, false>();
+  } else {
+    rows.template operator()<true, ContactLaw::kLammps, false>();
+  }
+}
+
+template void Dynamics::evaluate_rows<false>(double, double, double, bool, int, int, EntryTotals&,
+                                             ForceTotals&);
+template void Dynamics::evaluate_rows<true>(double, double, double, bool, int, int, EntryTotals&,
+                                            ForceTotals&);
+
 void Dynamics::clear_sums() {
-  const int n = size();
-  fx.assign(n, 0.0);
-  fy.assign(n, 0.0);
+  size_sums();
+  clear_sums(0, size());
+}
+
+// The arrays the force loops add into, sized (empty when unused: the channels' without the
+// channels, the torques at mu = 0 keep their size).
+void Dynamics::size_sums() {
+  const size_t n = id.size();
+  for (std::vector<double>* values : {&fx, &fy, &torque}) values->resize(n);
   if (book_dissipation) {
-    normal_damping_x.assign(n, 0.0);
-    normal_damping_y.assign(n, 0.0);
+    for (std::vector<double>* values : {&normal_damping_x, &normal_damping_y, &tangential_damping_x,
+                                        &tangential_damping_y, &tangential_damping_torque}) {
+      values->resize(n);
+    }
+  }
+}
+
+// Zeroes slots [begin, end) of the sums the next evaluation adds into (REQUIRES size_sums()).
+void Dynamics::clear_sums(int begin, int end) {
+  auto zero = [&](std::vector<double>& values) {
+    std::fill(values.begin() + begin, values.begin() + end, 0.0);
+  };
+  zero(fx);
+  zero(fy);
+  if (book_dissipation) {
+    zero(normal_damping_x);
+    zero(normal_damping_y);
   }
   if (coefficients_.frictional()) {
-    torque.assign(n, 0.0);
+    zero(torque);
     if (book_dissipation) {
-      for (std::vector<double>* values :
-           {&tangential_damping_x, &tangential_damping_y, &tangential_damping_torque}) {
-        values->assign(n, 0.0);
-      }
+      zero(tangential_damping_x);
+      zero(tangential_damping_y);
+      zero(tangential_damping_torque);
     }
+  }
+}
+
+template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics, bool kChannels,
+          bool kBuffered>
+void Dynamics::force_rows(double gamma, double gdot, double dt, int row_begin, int row_end,
+                          const LoopArrays& a, EntryTotals& entry_totals, ForceTotals& totals) {
+  const ContactCoefficients c = coefficients_;
+  for (int i = row_begin; i < row_end; ++i) {
+    RowSums<kFrictional, kDiagnostics, kChannels, kBuffered> row;
+    const int end = list_start_[i + 1];
+    for (int e = list_start_[i]; e < end; ++e) {
+      scalar_entry<kFrictional, kLaw, kDiagnostics, kChannels, kBuffered>(
+          i, e, a, c, gamma, gdot, dt, row, entry_totals, totals);
+    }
+    row.flush(i, a);
   }
 }
 
 template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics, bool kChannels>
 void Dynamics::force_loop(double gamma, double gdot, double dt) {
-  const int n = size();
   clear_sums();
   ForceTotals totals;
   EntryTotals entry_totals;
-  const ContactCoefficients c = coefficients_;
-  const LoopArrays a = loop_arrays();
-  for (int i = 0; i < n; ++i) {
-    RowSums<kFrictional, kDiagnostics, kChannels> row;
-    const int end = list_start_[i + 1];
-    for (int e = list_start_[i]; e < end; ++e) {
-      scalar_entry<kFrictional, kLaw, kDiagnostics, kChannels>(i, e, a, c, gamma, gdot, dt, row,
-                                                               entry_totals, totals);
-    }
-    row.flush(i, a);
-  }
+  force_rows<kFrictional, kLaw, kDiagnostics, kChannels, false>(
+      gamma, gdot, dt, 0, size(), loop_arrays(), entry_totals, totals);
   entry_totals.into(totals);
   totals.has_diagnostics = kDiagnostics;
   totals_ = totals;

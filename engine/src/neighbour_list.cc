@@ -18,10 +18,11 @@ uint64_t pair_key(int id_a, int id_b) {
 
 // The largest squared real-space displacement since the list was built. A maximum does not
 // depend on the order it is taken in, so the AVX2 clone gives exactly the baseline's value.
-GRANRHEO_AVX2_CLONES double largest_displacement2(int n, double gamma, const double* __restrict s,
-                                                  const double* __restrict y,
-                                                  const double* __restrict s0,
-                                                  const double* __restrict y0) {
+GRANRHEO_AVX2_CLONES double largest_displacement2_of(int n, double gamma,
+                                                     const double* __restrict s,
+                                                     const double* __restrict y,
+                                                     const double* __restrict s0,
+                                                     const double* __restrict y0) {
   double largest[kLanes] = {};
   auto one = [&](int i, int lane) {
     const double dy = y[i] - y0[i];
@@ -39,12 +40,20 @@ GRANRHEO_AVX2_CLONES double largest_displacement2(int n, double gamma, const dou
 
 }  // namespace
 
-bool Dynamics::needs_rebuild(double gamma) const {
-  if (force_rebuild_) return true;
-  const double largest = std::sqrt(largest_displacement2(size(), gamma, s.data(), y.data(),
-                                                         s_at_build_.data(), y_at_build_.data()));
+double Dynamics::largest_displacement2(double gamma, int begin, int end) const {
+  return largest_displacement2_of(end - begin, gamma, s.data() + begin, y.data() + begin,
+                                  s_at_build_.data() + begin, y_at_build_.data() + begin);
+}
+
+bool Dynamics::rebuild_due(double gamma, double largest2) const {
+  const double largest = std::sqrt(largest2);
   return 2.0 * largest + std::fabs(gamma - gamma_at_build_) * (max_diameter_ + 2.0 * largest) >=
          skin;
+}
+
+bool Dynamics::needs_rebuild(double gamma) const {
+  if (force_rebuild_) return true;
+  return rebuild_due(gamma, largest_displacement2(gamma, 0, size()));
 }
 
 void Dynamics::apply_permutation(const std::vector<int>& order) {
@@ -207,6 +216,15 @@ void Dynamics::set_owners() {
   const int n = size();
   for (int i = 0; i < n; ++i) {
     for (int e = list_start_[i]; e < list_start_[i + 1]; ++e) owner_[e] = i;
+  }
+  // The entries by partner (a counting sort, stable: each partner's in entry order).
+  partner_start_.assign(n + 1, 0);
+  for (int j : partner_) partner_start_[j + 1] += 1;
+  for (int p = 0; p < n; ++p) partner_start_[p + 1] += partner_start_[p];
+  partner_entries_.resize(partner_.size());
+  scratch_int_.assign(partner_start_.begin(), partner_start_.end() - 1);
+  for (int e = 0; e < static_cast<int>(partner_.size()); ++e) {
+    partner_entries_[scratch_int_[partner_[e]]++] = e;
   }
 }
 

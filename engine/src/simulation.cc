@@ -570,6 +570,9 @@ void Simulation::set_progress_interval(int64_t steps) {
   state_->progress_interval = steps;
 }
 
+void Simulation::set_threads(int threads) { state_->dynamics.set_threads(threads); }
+int Simulation::threads() const { return state_->dynamics.threads(); }
+
 std::string Simulation::checkpoint() const {
   detail::Writer body;
   body(state_->params);

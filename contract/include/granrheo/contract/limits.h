@@ -15,6 +15,9 @@ namespace granrheo::contract::limits {
 
 inline constexpr int kMinParticles = 2;
 inline constexpr int kMaxParticles = 1'000'000;
+// Threads one job's step may use (`--threads`, Dynamics::set_threads). Not a job parameter:
+// results are bit-identical for every count, so it is not in the job's hash.
+inline constexpr int kMaxThreads = 256;
 // phi in (0, 0.95): above ~0.95 bidisperse disks cannot be compressed without huge overlaps.
 inline constexpr double kMinPhiExclusive = 0.0;
 inline constexpr double kMaxPhiExclusive = 0.95;

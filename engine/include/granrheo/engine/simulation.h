@@ -124,6 +124,13 @@ class Simulation {
   // std::invalid_argument unless steps >= 1.
   void set_progress_interval(int64_t steps);
 
+  // Threads for the shear's steps (default 1). The results are bit-identical for every count
+  // (SPEC.md "Determinism"), so it is not part of the job and not kept in a checkpoint: a
+  // restored Simulation runs on 1 until told otherwise. The preparation and G'_0 stay serial.
+  // Throws std::invalid_argument unless 1 <= threads <= contract::limits::kMaxThreads.
+  void set_threads(int threads);
+  int threads() const;
+
   // Thread-safe; may be called from a signal-watching thread.
   void request_stop();
 

@@ -1,0 +1,45 @@
+// A fixed team of threads for one job's step (Dynamics::set_threads): run(task) calls
+// task(0) on the calling thread and task(1) .. task(K-1) on K-1 helper threads, and returns
+// once every call has returned (a fork and a join). The helpers live as long as the team and
+// wait between runs: spinning briefly, then yielding, then (after 2 ms) sleeping on a futex
+// (std::atomic::wait), so that an idle team gives its cores back (thread_team.cc).
+//
+// Which thread runs which index is fixed, and the tasks' results must not depend on the
+// thread count: that is the caller's part (Dynamics' fixed-order reductions).
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <thread>
+#include <vector>
+
+namespace granrheo::engine::detail {
+
+class ThreadTeam {
+ public:
+  // REQUIRES: threads >= 1 (1 runs every task on the caller, with no helper thread).
+  explicit ThreadTeam(int threads);
+  ~ThreadTeam();
+  ThreadTeam(const ThreadTeam&) = delete;
+  ThreadTeam& operator=(const ThreadTeam&) = delete;
+
+  int size() const { return size_; }
+
+  // Runs task(t) for t = 0 .. size() - 1 and returns when all have returned. Not reentrant:
+  // one run at a time, from one thread. An exception thrown by a task ends the program (the
+  // engine's tasks only compute).
+  void run(const std::function<void(int thread)>& task);
+
+ private:
+  void helper(int index);
+
+  int size_ = 1;
+  std::vector<std::thread> helpers_;
+  const std::function<void(int)>* task_ = nullptr;
+  std::atomic<uint64_t> generation_{0};  // one more per run; helpers start on a change
+  std::atomic<int> pending_{0};          // helpers not yet done with this run
+  std::atomic<bool> stopping_{false};
+};
+
+}  // namespace granrheo::engine::detail
