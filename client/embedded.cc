@@ -17,6 +17,7 @@
 #include "client/service_sweep.h"
 #include "common/random_id.h"
 #include "common/stop_signals.h"
+#include "granrheo/contract/limits.h"
 #include "server/server.h"
 #include "worker/worker.h"
 
@@ -56,6 +57,7 @@ void add_local_command(CLI::App& app) {
   auto sweep = std::make_shared<SweepFlags>();
   auto db_path = std::make_shared<std::string>("granrheo.db");
   auto workers = std::make_shared<int>(0);
+  auto threads = std::make_shared<int>(1);
   auto format = std::make_shared<OutputFormat>(OutputFormat::kTable);
   CLI::App* command = app.add_subcommand(
       "local",
@@ -64,8 +66,14 @@ void add_local_command(CLI::App& app) {
   sweep->add_to(command);
   command->add_option("--db", *db_path, "SQLite file (kept for status / results --db)")
       ->capture_default_str();
-  command->add_option("--workers", *workers, "jobs run at once (0: the number of cores)")
+  command
+      ->add_option("--workers", *workers, "jobs run at once (0: the number of cores / --threads)")
       ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  command
+      ->add_option("--threads", *threads,
+                   "threads per job (the results are the same bits for every count)")
+      ->check(CLI::Range(1, contract::limits::kMaxThreads))
       ->capture_default_str();
   add_format_option(command, format.get());
   command->callback([=] {
@@ -76,6 +84,7 @@ void add_local_command(CLI::App& app) {
     worker_options.server_address = server.address();
     worker_options.token = server.worker_token();
     worker_options.jobs = *workers;
+    worker_options.threads = *threads;
     worker::Worker worker_pool(worker_options);
     ServiceConnection connection(server.address(), server.client_token());
     const auto watch_context = connection.stream_context();

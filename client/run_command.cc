@@ -43,6 +43,7 @@ struct RunOptions {
   int frames_per_cycle = 0;
   std::string format = "table";
   bool quiet = false;
+  int threads = 1;
 };
 
 void write_packing(const std::string& path, const engine::Packing& packing) {
@@ -72,6 +73,7 @@ ShearOutcome shear(const RunOptions& options, const contract::Params& params,
     frames->write_frame(packing, 0.0, 0.0, 0);
   }
   engine::Simulation simulation(params, packing);
+  simulation.set_threads(options.threads);
   // A progress report every step when frames inside the cycles are asked for, so that each
   // is taken at the first step at or after its time (a report costs far less than a step).
   if (frames && options.frames_per_cycle > 1) simulation.set_progress_interval(1);
@@ -213,6 +215,10 @@ void add_run_command(CLI::App& app) {
          "Output on stdout: 'table' (for people), 'json' (one object, full "
          "precision), 'csv' (one row per cycle)")
       ->check(CLI::IsMember({"table", "json", "csv"}));
+  option("--threads", options->threads,
+         "Threads for the shear (the preparation stays on one); the results are the same "
+         "bits for every count")
+      ->check(CLI::Range(1, contract::limits::kMaxThreads));
   command->add_flag("--quiet,-q", options->quiet, "No progress bar on stderr");
   command->callback([options, command] { run_command(*options, *command); });
 }

@@ -13,6 +13,7 @@
 #include "common/text.h"
 #include "common/token_file.h"
 #include "common/version.h"
+#include "granrheo/contract/limits.h"
 #include "worker/worker.h"
 
 int main(int argc, char** argv) {
@@ -31,8 +32,13 @@ int main(int argc, char** argv) {
                  "path of a file holding the worker token (default: the token itself from "
                  "the environment variable GRANRHEO_WORKER_TOKEN, else GRANRHEO_TOKEN; "
                  "neither holds a path)");
-  app.add_option("--jobs", options.jobs, "jobs run at once (0: the number of cores)")
+  app.add_option("--jobs", options.jobs, "jobs run at once (0: the number of cores / --threads)")
       ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app.add_option("--threads", options.threads,
+                 "threads per job (its results are the same bits for every count); the worker "
+                 "uses --jobs times this many cores")
+      ->check(CLI::Range(1, granrheo::contract::limits::kMaxThreads))
       ->capture_default_str();
   app.add_option("--tls-ca", options.tls_ca_file, "PEM file of the CA that signed the server");
   app.add_option("--checkpoint-every", options.checkpoint_every_cycles,

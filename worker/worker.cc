@@ -24,6 +24,7 @@
 #include "common/message_limits.h"
 #include "granrheo.grpc.pb.h"
 #include "granrheo/contract/job_params.h"
+#include "granrheo/contract/limits.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/packing.h"
 #include "granrheo/engine/simulation.h"
@@ -299,8 +300,15 @@ v1::JobReport release_report(const std::string& reason) {
 
 struct Worker::Impl {
   explicit Impl(WorkerOptions worker_options) : options(std::move(worker_options)) {
+    if (options.threads < 1 || options.threads > contract::limits::kMaxThreads) {
+      throw std::invalid_argument("threads: must be in [1, " +
+                                  std::to_string(contract::limits::kMaxThreads) + "], got " +
+                                  std::to_string(options.threads));
+    }
     if (options.jobs <= 0) {
-      options.jobs = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+      // Every core busy: as many jobs as the cores hold at `threads` each.
+      options.jobs =
+          std::max(1, static_cast<int>(std::thread::hardware_concurrency()) / options.threads);
     }
     if (options.checkpoint_every_cycles < 1) {
       throw std::invalid_argument("checkpoint_every_cycles: must be >= 1, got " +
@@ -471,6 +479,7 @@ struct Worker::Impl {
     }
 
     engine::Simulation* sim = simulation.get();
+    sim->set_threads(options.threads);  // the same bits for every count
     {
       std::lock_guard<std::mutex> lock(mutex);
       running.insert(sim);

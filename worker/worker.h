@@ -10,10 +10,11 @@ namespace granrheo::worker {
 
 struct WorkerOptions {
   std::string server_address = "127.0.0.1:50051";
-  std::string token;                       // worker-role bearer token
-  std::string tls_ca_file;                 // PEM; empty means plaintext (loopback servers)
-  int jobs = 0;                            // concurrent jobs; 0 means the number of cores
-  std::string worker_id;                   // empty: hostname-pid
+  std::string token;        // worker-role bearer token
+  std::string tls_ca_file;  // PEM; empty means plaintext (loopback servers)
+  int jobs = 0;             // concurrent jobs; 0 means the number of cores / threads
+  int threads = 1;        // threads per job (Simulation::set_threads), in [1, limits::kMaxThreads]
+  std::string worker_id;  // empty: hostname-pid
   int checkpoint_every_cycles = 1;         // upload a checkpoint after this many cycles
   double checkpoint_every_seconds = 60.0;  // ... or after this much wall time mid-cycle
   bool exit_when_idle = false;             // return from run() once the queue is empty

@@ -6,6 +6,11 @@
 // stay flat as N grows.
 //
 //   bench_engine [--sizes 1000,4000,16000] [--omega 1e-2] [--repeats 5] [--cache DIR]
+//                [--channels off,on] [--threads 1]
+//
+// Every repeat runs each variant (with and without protocol.dissipation_channels, and each
+// thread count of --threads, Simulation::set_threads) once, rotating which goes first; the
+// `speed-up` column is a row's median rate over the 1-thread row of its form.
 //
 // Preparing N = 16000 takes minutes; the cache makes later runs start at once. Run it pinned
 // to one core (`taskset -c 0 bench_engine`) on an otherwise idle machine.
@@ -19,6 +24,7 @@
 #include <string>
 #include <vector>
 
+#include "granrheo/contract/limits.h"
 #include "granrheo/contract/params.h"
 #include "granrheo/engine/errors.h"
 #include "granrheo/engine/packing.h"
@@ -35,12 +41,25 @@ struct Options {
   double omega = 1e-2;
   int repeats = 5;
   fs::path cache = "bench-packings";
+  std::vector<bool> channels = {false, true};
+  std::vector<int> threads = {1};
 };
+
+std::vector<std::string> split(const std::string& value) {
+  std::vector<std::string> parts;
+  size_t start = 0;
+  while (start <= value.size()) {
+    const size_t comma = std::min(value.find(',', start), value.size());
+    parts.push_back(value.substr(start, comma - start));
+    start = comma + 1;
+  }
+  return parts;
+}
 
 [[noreturn]] void usage(const std::string& problem) {
   std::fprintf(stderr,
                "bench_engine: %s\nusage: bench_engine [--sizes 1000,4000,16000] [--omega 1e-2] "
-               "[--repeats 5] [--cache DIR]\n",
+               "[--repeats 5] [--cache DIR] [--channels off,on] [--threads 1]\n",
                problem.c_str());
   std::exit(2);
 }
@@ -54,11 +73,22 @@ Options parse(int argc, char** argv) {
     try {
       if (flag == "--sizes") {
         options.sizes.clear();
-        size_t start = 0;
-        while (start <= value.size()) {
-          const size_t comma = std::min(value.find(',', start), value.size());
-          options.sizes.push_back(std::stoi(value.substr(start, comma - start)));
-          start = comma + 1;
+        for (const std::string& part : split(value)) options.sizes.push_back(std::stoi(part));
+      } else if (flag == "--threads") {
+        options.threads.clear();
+        for (const std::string& part : split(value)) {
+          const int threads = std::stoi(part);
+          if (threads < 1 || threads > contract::limits::kMaxThreads) {
+            usage("--threads must be in [1, " + std::to_string(contract::limits::kMaxThreads) +
+                  "], got " + part);
+          }
+          options.threads.push_back(threads);
+        }
+      } else if (flag == "--channels") {
+        options.channels.clear();
+        for (const std::string& part : split(value)) {
+          if (part != "off" && part != "on") usage("--channels takes off and/or on, got " + part);
+          options.channels.push_back(part == "on");
         }
       } else if (flag == "--omega") {
         options.omega = std::stod(value);
@@ -120,37 +150,54 @@ int main(int argc, char** argv) {
   const Options options = parse(argc, argv);
   std::printf(
       "# bench_engine: phi 0.87, mu 1, gamma0 0.01, omega %g, dt 0.05, one cycle per "
-      "repeat, %d repeats of each form alternating, median [min, max]; channels: "
-      "protocol.dissipation_channels (off is the default)\n",
+      "repeat, %d repeats of each variant rotating, median [min, max]; channels: "
+      "protocol.dissipation_channels (off is the default); threads: Simulation::set_threads\n",
       options.omega, options.repeats);
-  std::printf("%8s %9s %10s %12s %26s %14s\n", "N", "channels", "steps", "steps/s",
-              "particle-steps/s", "ns/particle-step");
+  std::printf("%8s %9s %8s %10s %12s %26s %14s %9s\n", "N", "channels", "threads", "steps",
+              "steps/s", "particle-steps/s", "ns/particle-step", "speed-up");
+  struct Variant {
+    bool channels;
+    int threads;
+    std::vector<double> rates;
+  };
   try {
     for (int n : options.sizes) {
       contract::Params params = paper_system(n, options.omega);
       const engine::Packing packing = cached_packing(params, options.cache);
-      std::vector<double> rates[2];  // without, with the channels
+      std::vector<Variant> variants;
+      for (bool channels : options.channels) {
+        for (int threads : options.threads) variants.push_back({channels, threads, {}});
+      }
       int64_t steps = 0;
+      const size_t count = variants.size();
       for (int repeat = 0; repeat < options.repeats; ++repeat) {
-        for (int k = 0; k < 2; ++k) {
-          const int form = (repeat + k) % 2;  // alternate which form goes first
-          params.dissipation_channels = form == 1;
+        for (size_t k = 0; k < count; ++k) {
+          Variant& variant = variants[(repeat + k) % count];  // rotate which goes first
+          params.dissipation_channels = variant.channels;
           engine::Simulation simulation(params, packing);
+          simulation.set_threads(variant.threads);
           const auto start = std::chrono::steady_clock::now();
           simulation.run();
           const double seconds =
               std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
           steps = simulation.result().steps;
-          rates[form].push_back(steps / seconds);
+          variant.rates.push_back(steps / seconds);
         }
       }
-      for (int form = 0; form < 2; ++form) {
-        const double rate = median(rates[form]);
-        const auto [low, high] = std::minmax_element(rates[form].begin(), rates[form].end());
+      for (const Variant& variant : variants) {
+        const double rate = median(variant.rates);
+        const auto [low, high] = std::minmax_element(variant.rates.begin(), variant.rates.end());
         char spread[64];
         std::snprintf(spread, sizeof spread, "%.3e [%.2e, %.2e]", rate * n, *low * n, *high * n);
-        std::printf("%8d %9s %10lld %12.4g %26s %14.2f\n", n, form == 1 ? "on" : "off",
-                    static_cast<long long>(steps), rate, spread, 1e9 / (rate * n));
+        char speedup[16] = "-";
+        for (const Variant& one : variants) {
+          if (one.channels == variant.channels && one.threads == 1) {
+            std::snprintf(speedup, sizeof speedup, "%.2f", rate / median(one.rates));
+          }
+        }
+        std::printf("%8d %9s %8d %10lld %12.4g %26s %14.2f %9s\n", n,
+                    variant.channels ? "on" : "off", variant.threads, static_cast<long long>(steps),
+                    rate, spread, 1e9 / (rate * n), speedup);
       }
       std::fflush(stdout);
     }

@@ -399,6 +399,36 @@ TEST(Cli, ASweepFileWithAMistakeIsRefusedNamingTheKey) {
 // Ctrl-C in the middle of a long `granrheo run` prints the cycles finished so far in the format
 // asked for, marked as interrupted, and exits 5 with a message; the rows printed are exactly
 // the cycles whose end frame was written (t = 0 plus one frame per finished cycle).
+// `run --threads K` gives the same G', G'', A, dr, MSD and energy balance to the bit as one
+// thread, and a count outside [1, 256] is refused naming --threads.
+TEST(Cli, RunOnSeveralThreadsGivesTheSameBits) {
+  const std::vector<std::string> job = {"run",      "--N",      "200",     "--mu", "0.5",
+                                        "--gamma0", "0.1",      "--omega", "0.1",  "--cycles",
+                                        "2",        "--format", "json"};
+  std::vector<json> cycles;
+  for (const char* threads : {"1", "2"}) {
+    std::vector<std::string> arguments = job;
+    arguments.insert(arguments.end(), {"--threads", threads});
+    const CommandResult ran = granrheo(arguments);
+    ASSERT_EQ(ran.exit_code, 0) << ran.err;
+    json report = json::parse(ran.out);
+    for (json& cycle : report["cycles"]) {
+      cycle.erase("wall_seconds");
+    }
+    cycles.push_back(report["cycles"]);
+  }
+  ASSERT_EQ(cycles[0].size(), 2u);
+  EXPECT_EQ(cycles[0], cycles[1]);
+  for (const char* threads : {"0", "257"}) {
+    std::vector<std::string> arguments = job;
+    arguments.insert(arguments.end(), {"--threads", threads});
+    const CommandResult refused = granrheo(arguments);
+    EXPECT_EQ(refused.exit_code, 2) << refused.err;
+    EXPECT_NE(refused.err.find("--threads"), std::string::npos) << refused.err;
+    EXPECT_NE(refused.err.find("not in range 1 to 256"), std::string::npos) << refused.err;
+  }
+}
+
 TEST(Cli, InterruptedRunPrintsTheFinishedCyclesAndExits5) {
   char folder_template[] = "/tmp/granrheo-interrupt-XXXXXX";
   ASSERT_NE(mkdtemp(folder_template), nullptr);
