@@ -254,6 +254,32 @@ TEST(WorkerLoop, StreamsEveryCycleThenTheSummaryBitForBitAsTheEngine) {
   }
 }
 
+// A worker running its jobs on two threads each (--threads 2) streams the single-threaded
+// engine's bits; a thread count outside [1, 256] is refused when the worker is made.
+TEST(WorkerLoop, JobsOnTwoThreadsStreamTheEnginesBits) {
+  FakeWorkerService service;
+  FakeServer server(&service);
+  const v1::JobParams job = small_job(2);
+  service.enqueue(lease_of("job-1", job));
+  WorkerOptions options = options_for(server.address());
+  options.threads = 2;
+  Worker worker(options);
+  worker.run();
+  const engine::JobResult expected = engine::run_job(contract::to_params(job));
+  std::vector<v1::JobReport> cycles;
+  for (const v1::JobReport& report : service.reports_of("job-1")) {
+    if (report.has_cycle()) cycles.push_back(report);
+  }
+  ASSERT_EQ(cycles.size(), 2u);
+  for (int i = 0; i < 2; ++i) {
+    expect_same_cycle(cycles[i].cycle(), to_cycle_row(expected.cycles[i]));
+  }
+  for (int threads : {0, 257}) {
+    options.threads = threads;
+    EXPECT_THROW(Worker{options}, std::invalid_argument) << threads;
+  }
+}
+
 TEST(WorkerLoop, ALostLeaseAbandonsTheJobAndTheWorkerMovesOn) {
   FakeWorkerService service;
   FakeServer server(&service);
