@@ -105,6 +105,30 @@ void Dynamics::initialize(double gamma, double gdot, double dt, double gddot) {
   kinetic_sum_ = translational;
 }
 
+// The arrays of the closing kicks, from the first particle of a loop's range (the channels'
+// arrays are empty, so null, without the channels).
+struct KickArrays {
+  const double* __restrict y;
+  const double* __restrict fx;
+  const double* __restrict fy;
+  const double* __restrict torque;
+  const double* __restrict inverse_mass;
+  const double* __restrict mass;
+  const double* __restrict inverse_inertia;
+  const double* __restrict inertia;
+  const double* __restrict damp_nx;
+  const double* __restrict damp_ny;
+  const double* __restrict damp_tx;
+  const double* __restrict damp_ty;
+  const double* __restrict damp_tw;
+  double* __restrict ax;
+  double* __restrict ay;
+  double* __restrict vx;
+  double* __restrict vy;
+  double* __restrict spin_acceleration;
+  double* __restrict spin;
+};
+
 namespace {
 
 // The integration loops of step(), as free functions compiled for AVX2 and the baseline
@@ -133,36 +157,46 @@ GRANRHEO_AVX2_CLONES void drift(int n, double dt, double gamma_mid, bool track_l
   }
 }
 
-// The closing kick of the translational velocities (v_y first, then v_x with SLLOD's -gdot v_y
-// term and, when gddot != 0, Newton's -gddot y with y wrapped into [0, L)), with sum m v^2 and,
-// when `channels`, the normal dashpots' power at the integer-time velocity. With `terms` (the
-// threaded step) each particle's two operands are stored instead, and the sums are left to
-// the caller. (`channels` and `terms` are the same for every i: the compiler
-// takes the branches out of the loop.)
-GRANRHEO_AVX2_CLONES void kick_translation(
-    int n, double half, bool channels, double gdot, double gddot, double box_length,
-    const double* __restrict y, const double* __restrict fx, const double* __restrict fy,
-    const double* __restrict inverse_mass, const double* __restrict mass,
-    const double* __restrict damp_nx, const double* __restrict damp_ny, double* __restrict ax,
-    double* __restrict ay, double* __restrict vx, double* __restrict vy,
-    double* __restrict translational, double* __restrict normal_power,
-    double* __restrict v2_terms = nullptr, double* __restrict power_terms = nullptr) {
+// The closing kick of particle i's translational velocity (v_y first, then v_x with SLLOD's
+// -gdot v_y term and, when gddot != 0, Newton's -gddot y with y wrapped into [0, L)): returns
+// m v^2 and, when `channels`, sets `power` to the normal dashpots' power at the integer-time
+// velocity.
+[[gnu::always_inline]] inline double kick_translation_of(int i, double half, bool channels,
+                                                         double gdot, double gddot,
+                                                         double box_length, const KickArrays& a,
+                                                         double& power) {
+  a.ay[i] = a.fy[i] * a.inverse_mass[i];
+  a.vy[i] += half * a.ay[i];
+  a.ax[i] = a.fx[i] * a.inverse_mass[i] - gdot * a.vy[i];
+  if (gddot != 0.0) a.ax[i] -= gddot * wrap(a.y[i], box_length);
+  a.vx[i] += half * a.ax[i];
+  if (channels) power = a.damp_nx[i] * a.vx[i] + a.damp_ny[i] * a.vy[i];
+  return a.mass[i] * (a.vx[i] * a.vx[i] + a.vy[i] * a.vy[i]);
+}
+
+// The closing kick of particle i's spin: returns I w^2 and, when `channels`, sets `power` to
+// the tangential channel's power.
+[[gnu::always_inline]] inline double kick_rotation_of(int i, double half, bool channels,
+                                                      const KickArrays& a, double& power) {
+  a.spin_acceleration[i] = a.torque[i] * a.inverse_inertia[i];
+  a.spin[i] += half * a.spin_acceleration[i];
+  if (channels) {
+    power = a.damp_tx[i] * a.vx[i] + a.damp_ty[i] * a.vy[i] + a.damp_tw[i] * a.spin[i];
+  }
+  return a.inertia[i] * a.spin[i] * a.spin[i];
+}
+
+// The serial step's closing kicks of n particles, with their sums as four-lane partial sums
+// (`channels` is the same for every i: the compiler takes the branch out of the loop).
+GRANRHEO_AVX2_CLONES void kick_translation(int n, double half, bool channels, double gdot,
+                                           double gddot, double box_length, KickArrays a,
+                                           double* __restrict translational,
+                                           double* __restrict normal_power) {
   double t[kLanes] = {}, p[kLanes] = {};
   auto one = [&](int i, int lane) {
-    ay[i] = fy[i] * inverse_mass[i];
-    vy[i] += half * ay[i];
-    ax[i] = fx[i] * inverse_mass[i] - gdot * vy[i];
-    if (gddot != 0.0) ax[i] -= gddot * wrap(y[i], box_length);
-    vx[i] += half * ax[i];
-    const double v2 = mass[i] * (vx[i] * vx[i] + vy[i] * vy[i]);
-    const double power = channels ? damp_nx[i] * vx[i] + damp_ny[i] * vy[i] : 0.0;
-    if (v2_terms != nullptr) {
-      v2_terms[i] = v2;
-      power_terms[i] = power;
-    } else {
-      t[lane] += v2;
-      if (channels) p[lane] += power;
-    }
+    double power = 0.0;
+    t[lane] += kick_translation_of(i, half, channels, gdot, gddot, box_length, a, power);
+    if (channels) p[lane] += power;
   };
   int i = 0;
   for (; i + kLanes <= n; i += kLanes) {
@@ -173,30 +207,14 @@ GRANRHEO_AVX2_CLONES void kick_translation(
   *normal_power = lane_total(p);
 }
 
-// The closing kick of the spins, with sum I w^2 and, when `channels`, the tangential channel's
-// power (the terms as for kick_translation).
-GRANRHEO_AVX2_CLONES void kick_rotation(
-    int n, double half, bool channels, const double* __restrict torque,
-    const double* __restrict inverse_inertia, const double* __restrict inertia,
-    const double* __restrict vx, const double* __restrict vy, const double* __restrict damp_tx,
-    const double* __restrict damp_ty, const double* __restrict damp_tw,
-    double* __restrict spin_acceleration, double* __restrict spin, double* __restrict rotational,
-    double* __restrict tangential_power, double* __restrict w2_terms = nullptr,
-    double* __restrict power_terms = nullptr) {
+GRANRHEO_AVX2_CLONES void kick_rotation(int n, double half, bool channels, KickArrays a,
+                                        double* __restrict rotational,
+                                        double* __restrict tangential_power) {
   double r[kLanes] = {}, p[kLanes] = {};
   auto one = [&](int i, int lane) {
-    spin_acceleration[i] = torque[i] * inverse_inertia[i];
-    spin[i] += half * spin_acceleration[i];
-    const double w2 = inertia[i] * spin[i] * spin[i];
-    const double power =
-        channels ? damp_tx[i] * vx[i] + damp_ty[i] * vy[i] + damp_tw[i] * spin[i] : 0.0;
-    if (w2_terms != nullptr) {
-      w2_terms[i] = w2;
-      power_terms[i] = power;
-    } else {
-      r[lane] += w2;
-      if (channels) p[lane] += power;
-    }
+    double power = 0.0;
+    r[lane] += kick_rotation_of(i, half, channels, a, power);
+    if (channels) p[lane] += power;
   };
   int i = 0;
   for (; i + kLanes <= n; i += kLanes) {
@@ -205,6 +223,26 @@ GRANRHEO_AVX2_CLONES void kick_rotation(
   for (int lane = 0; i < n; ++i, ++lane) one(i, lane);
   *rotational = lane_total(r);
   *tangential_power = lane_total(p);
+}
+
+// The threaded step's kicks of n particles: each particle's operands of the sums are stored
+// (m v^2 and the normal power; I w^2 and the tangential power), for the caller to add in
+// particle order.
+GRANRHEO_AVX2_CLONES void kick_terms(int n, double half, bool channels, bool frictional,
+                                     double gdot, double gddot, double box_length, KickArrays a,
+                                     double* __restrict v2, double* __restrict normal_power,
+                                     double* __restrict w2, double* __restrict tangential_power) {
+  for (int i = 0; i < n; ++i) {
+    double power = 0.0;
+    v2[i] = kick_translation_of(i, half, channels, gdot, gddot, box_length, a, power);
+    normal_power[i] = power;
+  }
+  if (!frictional) return;
+  for (int i = 0; i < n; ++i) {
+    double power = 0.0;
+    w2[i] = kick_rotation_of(i, half, channels, a, power);
+    tangential_power[i] = power;
+  }
 }
 
 }  // namespace
@@ -232,6 +270,32 @@ const ForceTotals& Dynamics::step(double dt, double gamma_mid, double gamma_end,
   return totals_;
 }
 
+// The kicks' arrays from slot `begin`.
+KickArrays Dynamics::kick_arrays(int begin) {
+  const auto at = [begin](std::vector<double>& values) {
+    return values.empty() ? nullptr : values.data() + begin;
+  };
+  return {at(y),
+          at(fx),
+          at(fy),
+          at(torque),
+          at(inverse_mass),
+          at(mass),
+          at(inverse_inertia),
+          at(inertia),
+          at(normal_damping_x),
+          at(normal_damping_y),
+          at(tangential_damping_x),
+          at(tangential_damping_y),
+          at(tangential_damping_torque),
+          at(ax),
+          at(ay),
+          at(vx),
+          at(vy),
+          at(spin_acceleration),
+          at(spin)};
+}
+
 Dynamics::KickSums Dynamics::step_serial(double dt, double gamma_mid, double gamma_end,
                                          double gdot_end, bool diagnostics, double gddot_end) {
   const int n = size();
@@ -245,15 +309,11 @@ Dynamics::KickSums Dynamics::step_serial(double dt, double gamma_mid, double gam
   compute_forces(gamma_end, gdot_end, dt, diagnostics);
   KickSums sums;
   const bool channels = book_dissipation;
-  kick_translation(n, half, channels, gdot_end, gddot_end, box_length_, y.data(), fx.data(),
-                   fy.data(), inverse_mass.data(), mass.data(), normal_damping_x.data(),
-                   normal_damping_y.data(), ax.data(), ay.data(), vx.data(), vy.data(),
-                   &sums.translational, &sums.normal_power);
+  const KickArrays arrays = kick_arrays(0);
+  kick_translation(n, half, channels, gdot_end, gddot_end, box_length_, arrays, &sums.translational,
+                   &sums.normal_power);
   if (frictional) {
-    kick_rotation(n, half, channels, torque.data(), inverse_inertia.data(), inertia.data(),
-                  vx.data(), vy.data(), tangential_damping_x.data(), tangential_damping_y.data(),
-                  tangential_damping_torque.data(), spin_acceleration.data(), spin.data(),
-                  &sums.rotational, &sums.tangential_power);
+    kick_rotation(n, half, channels, arrays, &sums.rotational, &sums.tangential_power);
   }
   return sums;
 }
@@ -347,22 +407,9 @@ Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double g
     const int begin = row_split_[t];
     const int end = row_split_[t + 1];
     gather_forces(begin, end);
-    const int count = end - begin;
-    double unused[2];
-    // The arrays from `begin` (the channels' arrays are empty without the channels).
-    const auto at = [begin](std::vector<double>& values) {
-      return values.empty() ? nullptr : values.data() + begin;
-    };
-    kick_translation(count, half, channels, gdot_end, gddot_end, box_length_, at(y), at(fx), at(fy),
-                     at(inverse_mass), at(mass), at(normal_damping_x), at(normal_damping_y), at(ax),
-                     at(ay), at(vx), at(vy), &unused[0], &unused[1], translation_terms + begin,
-                     translation_terms + n + begin);
-    if (frictional) {
-      kick_rotation(count, half, channels, at(torque), at(inverse_inertia), at(inertia), at(vx),
-                    at(vy), at(tangential_damping_x), at(tangential_damping_y),
-                    at(tangential_damping_torque), at(spin_acceleration), at(spin), &unused[0],
-                    &unused[1], rotation_terms + begin, rotation_terms + n + begin);
-    }
+    kick_terms(end - begin, half, channels, frictional, gdot_end, gddot_end, box_length_,
+               kick_arrays(begin), translation_terms + begin, translation_terms + n + begin,
+               rotation_terms + begin, rotation_terms + n + begin);
   });
   KickSums sums;
   sums.translational = lane_sum(translation_terms, n);

@@ -88,12 +88,14 @@ struct ForceTotals {
 };
 
 struct LoopArrays;   // the arrays one force evaluation reads and writes (force_loop.h)
+struct KickArrays;   // the arrays the closing kicks read and write (dynamics.cc)
 struct EntryTotals;  // a force evaluation's totals as four lanes (force_loop.h)
 class ThreadTeam;    // thread_team.h
 
 // Per-entry operands of the threaded step (Dynamics::set_threads > 1): what list entry e adds
-// to its partner j, and to the totals. gather_forces() adds the former into the particles and
-// reduce_entry_totals() the latter into the totals, both in the serial loop's order.
+// to its partner j (at e's place in partner order, Dynamics::partner_order_), and to the
+// totals (at e). gather_forces() adds the former into the particles and reduce_entry_totals()
+// the latter into the totals, both in the serial loop's order.
 struct EntryBuffers {
   double* __restrict fx;                      // scatter: fx[j] -= value
   double* __restrict fy;                      // fy[j] -= value
@@ -241,6 +243,7 @@ class Dynamics {
                        bool diagnostics, double gddot_end);
   KickSums step_threaded(double dt, double gamma_mid, double gamma_end, double gdot_end,
                          bool diagnostics, double gddot_end);
+  KickArrays kick_arrays(int begin);
   void prepare_threaded_evaluation();
   void gather_forces(int begin, int end);
   void reduce_entry_totals(bool diagnostics, ForceTotals& totals) const;
@@ -327,9 +330,11 @@ class Dynamics {
     Team(Team&&) = default;
     Team& operator=(Team&&) = default;
   } team_;
-  // Entries whose partner is slot p: partner_entries_[partner_start_[p] ..
-  // partner_start_[p + 1]), in entry order (all of them in rows before p's).
-  std::vector<int> partner_start_, partner_entries_;
+  // The entries by partner: those whose partner is slot p have the places [partner_start_[p],
+  // partner_start_[p + 1]) in entry order (all of them in rows before p's); entry e's place is
+  // partner_order_[e]. The partner sides of EntryBuffers are stored at these places, so that
+  // a particle's are contiguous.
+  std::vector<int> partner_start_, partner_order_;
   std::vector<int> row_split_;   // thread t's rows: [row_split_[t], row_split_[t + 1])
   int64_t prepared_build_ = -1;  // builds_ when the split and the buffers were last set
   std::vector<std::vector<double>> entry_storage_;

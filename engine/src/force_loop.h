@@ -38,6 +38,7 @@ struct LoopArrays {
   // of EntryTotals' lane e % 4 and of ForceTotals' diagnostics sums). A pair that does not
   // touch stores zeros.
   EntryBuffers* buffers;
+  const int* __restrict partner_order;  // entry e's place in partner order (threaded step)
 };
 
 // Dynamics' arrays as one evaluation uses them (both loops call it once per evaluation).
@@ -61,7 +62,8 @@ inline LoopArrays Dynamics::loop_arrays() {
           shift_y_.data(),
           history_.data(),
           id.data(),
-          nullptr};
+          nullptr,
+          partner_order_.data()};
 }
 
 // One evaluated contact as the force loops book it: every product the sums need, so that
@@ -164,22 +166,24 @@ struct RowSums {
     }
   }
 
-  // The contact's forces on its partner j (entry e): added into j, or stored for e.
+  // The contact's forces on its partner j (entry e): added into j, or stored at e's place in
+  // partner order.
   static void add_partner(const Booking& b, int j, int e, const LoopArrays& a) {
     if constexpr (kBuffered) {
       EntryBuffers& out = *a.buffers;
-      out.fx[e] = b.fx;
-      out.fy[e] = b.fy;
+      const int q = a.partner_order[e];
+      out.fx[q] = b.fx;
+      out.fy[q] = b.fy;
       if constexpr (kChannels) {
-        out.damp_nx[e] = b.normal_x;
-        out.damp_ny[e] = b.normal_y;
+        out.damp_nx[q] = b.normal_x;
+        out.damp_ny[q] = b.normal_y;
       }
       if constexpr (kFrictional) {
-        out.torque[e] = b.torque_j;
+        out.torque[q] = b.torque_j;
         if constexpr (kChannels) {
-          out.damp_tx[e] = b.f_ny;
-          out.damp_ty[e] = b.f_nx;
-          out.damp_tw[e] = b.arm_j_f;
+          out.damp_tx[q] = b.f_ny;
+          out.damp_ty[q] = b.f_nx;
+          out.damp_tw[q] = b.arm_j_f;
         }
       }
     } else {

@@ -58,9 +58,10 @@ struct VectorTotals {
 // entry (RowSums' kBuffered) rather than added.
 template <bool kFrictional, bool kChannels, bool kBuffered>
 __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics::force_loop_avx2(
-    double gamma, double gdot, double dt, int begin, int entries, const LoopArrays& a,
+    double gamma, double gdot, double dt, int begin, int entries, const LoopArrays& arrays,
     EntryTotals& spilled) {
   constexpr bool kDiagnostics = false;
+  const LoopArrays a = arrays;  // a local copy: its pointers stay in registers
   using Sums = RowSums<kFrictional, kDiagnostics, kChannels, kBuffered>;
   const ContactCoefficients c = coefficients_;
   const int* __restrict owner = owner_.data();
@@ -210,9 +211,10 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
           _mm256_storeu_pd(out.frozen_loss + eh, half_frozen[k]);
         }
       }
-      auto store8 = [&](double* to, const double* lanes) __attribute__((always_inline)) {
-        _mm256_storeu_pd(to + e0, _mm256_load_pd(lanes));
-        _mm256_storeu_pd(to + e0 + 4, _mm256_load_pd(lanes + 4));
+      // The partner sides at the entries' places in partner order.
+      const int* __restrict place = a.partner_order + e0;
+      auto store8 = [&](double* __restrict to, const double* lanes) __attribute__((always_inline)) {
+        for (int lane = 0; lane < 8; ++lane) to[place[lane]] = lanes[lane];
       };
       store8(out.fx, lane_fx);
       store8(out.fy, lane_fy);

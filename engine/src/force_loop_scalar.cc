@@ -150,7 +150,9 @@ void Dynamics::clear_sums(int begin, int end) {
 template <bool kFrictional, contract::ContactLaw kLaw, bool kDiagnostics, bool kChannels,
           bool kBuffered>
 void Dynamics::force_rows(double gamma, double gdot, double dt, int row_begin, int row_end,
-                          const LoopArrays& a, EntryTotals& entry_totals, ForceTotals& totals) {
+                          const LoopArrays& arrays, EntryTotals& entry_totals,
+                          ForceTotals& totals) {
+  const LoopArrays a = arrays;  // a local copy: its pointers stay in registers
   const ContactCoefficients c = coefficients_;
   for (int i = row_begin; i < row_end; ++i) {
     RowSums<kFrictional, kDiagnostics, kChannels, kBuffered> row;

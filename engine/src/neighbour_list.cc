@@ -221,10 +221,10 @@ void Dynamics::set_owners() {
   partner_start_.assign(n + 1, 0);
   for (int j : partner_) partner_start_[j + 1] += 1;
   for (int p = 0; p < n; ++p) partner_start_[p + 1] += partner_start_[p];
-  partner_entries_.resize(partner_.size());
+  partner_order_.resize(partner_.size());
   scratch_int_.assign(partner_start_.begin(), partner_start_.end() - 1);
   for (int e = 0; e < static_cast<int>(partner_.size()); ++e) {
-    partner_entries_[scratch_int_[partner_[e]]++] = e;
+    partner_order_[e] = scratch_int_[partner_[e]]++;
   }
 }
 

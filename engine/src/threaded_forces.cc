@@ -71,10 +71,9 @@ void Dynamics::gather_forces(int begin, int end) {
     const int last = partner_start_[p + 1];
     double sum_fx = 0.0, sum_fy = 0.0, sum_torque = 0.0;
     for (int k = first; k < last; ++k) {
-      const int e = partner_entries_[k];
-      sum_fx -= in.fx[e];
-      sum_fy -= in.fy[e];
-      if (frictional) sum_torque += in.torque[e];
+      sum_fx -= in.fx[k];
+      sum_fy -= in.fy[k];
+      if (frictional) sum_torque += in.torque[k];
     }
     fx[p] = sum_fx + fx[p];
     fy[p] = sum_fy + fy[p];
@@ -82,13 +81,12 @@ void Dynamics::gather_forces(int begin, int end) {
     if (!channels) continue;
     double nx = 0.0, ny = 0.0, tx = 0.0, ty = 0.0, tw = 0.0;
     for (int k = first; k < last; ++k) {
-      const int e = partner_entries_[k];
-      nx -= in.damp_nx[e];
-      ny -= in.damp_ny[e];
+      nx -= in.damp_nx[k];
+      ny -= in.damp_ny[k];
       if (frictional) {
-        tx += in.damp_tx[e];
-        ty -= in.damp_ty[e];
-        tw -= in.damp_tw[e];
+        tx += in.damp_tx[k];
+        ty -= in.damp_ty[k];
+        tw -= in.damp_tw[k];
       }
     }
     normal_damping_x[p] = nx + normal_damping_x[p];
