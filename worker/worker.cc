@@ -300,10 +300,9 @@ v1::JobReport release_report(const std::string& reason) {
 
 struct Worker::Impl {
   explicit Impl(WorkerOptions worker_options) : options(std::move(worker_options)) {
-    if (options.threads < 1 || options.threads > contract::limits::kMaxThreads) {
-      throw std::invalid_argument("threads: must be in [1, " +
-                                  std::to_string(contract::limits::kMaxThreads) + "], got " +
-                                  std::to_string(options.threads));
+    if (const std::string problem = contract::limits::threads_problem(options.threads);
+        !problem.empty()) {
+      throw std::invalid_argument("threads: " + problem);
     }
     if (options.jobs <= 0) {
       // Every core busy: as many jobs as the cores hold at `threads` each.

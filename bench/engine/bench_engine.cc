@@ -78,10 +78,8 @@ Options parse(int argc, char** argv) {
         options.threads.clear();
         for (const std::string& part : split(value)) {
           const int threads = std::stoi(part);
-          if (threads < 1 || threads > contract::limits::kMaxThreads) {
-            usage("--threads must be in [1, " + std::to_string(contract::limits::kMaxThreads) +
-                  "], got " + part);
-          }
+          const std::string problem = contract::limits::threads_problem(threads);
+          if (!problem.empty()) usage("--threads " + problem);
           options.threads.push_back(threads);
         }
       } else if (flag == "--channels") {

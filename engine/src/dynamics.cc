@@ -422,10 +422,8 @@ Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double g
 }
 
 void Dynamics::set_threads(int threads) {
-  if (threads < 1 || threads > contract::limits::kMaxThreads) {
-    throw std::invalid_argument("threads must be in [1, " +
-                                std::to_string(contract::limits::kMaxThreads) + "], got " +
-                                std::to_string(threads));
+  if (const std::string problem = contract::limits::threads_problem(threads); !problem.empty()) {
+    throw std::invalid_argument("threads " + problem);
   }
   if (threads != threads_) team_.team.reset();
   threads_ = threads;

@@ -32,11 +32,11 @@ struct LoopArrays {
   const double* __restrict shift_y;
   double* __restrict history;
   const int* __restrict id;
-  // The threaded step's per-entry buffers (Dynamics::step with set_threads > 1; null
-  // otherwise): what entry e adds to its partner j (the j side of add_particles, in the
-  // operand the scatter would add or subtract), and what it adds to the totals (the operand
-  // of EntryTotals' lane e % 4 and of ForceTotals' diagnostics sums). A pair that does not
-  // touch stores zeros.
+  // The threaded step's buffers (Dynamics::step with set_threads > 1; null otherwise): what
+  // entry e adds to its partner j (the operand the scatter would add or subtract, at e's
+  // place in partner order), and what it adds to the totals (the operand of EntryTotals' lane
+  // e % 4 and of ForceTotals' diagnostics sums, at e). A pair that does not touch stores
+  // zeros.
   EntryBuffers* buffers;
   const int* __restrict partner_order;  // entry e's place in partner order (threaded step)
 };
@@ -140,7 +140,7 @@ struct EntryTotals {
 // (Dynamics::book_dissipation off) only the forces, torques and the stress's virial are added:
 // the dashpot sums and the channels' totals are what the dissipation booking alone reads.
 // kBuffered (the threaded step): the row sums are as here, but the partner's side and the
-// totals' operands are stored per entry (LoopArrays::buffers) instead of added, so that rows
+// totals' operands are stored (LoopArrays::buffers) instead of added, so that rows
 // on different threads never write the same particle; Dynamics then adds them in this order.
 template <bool kFrictional, bool kDiagnostics, bool kChannels, bool kBuffered = false>
 struct RowSums {

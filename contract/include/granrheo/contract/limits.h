@@ -18,6 +18,11 @@ inline constexpr int kMaxParticles = 1'000'000;
 // Threads one job's step may use (`--threads`, Dynamics::set_threads). Not a job parameter:
 // results are bit-identical for every count, so it is not in the job's hash.
 inline constexpr int kMaxThreads = 256;
+// Empty when `threads` is allowed, else what is wrong with it ("must be in [1, 256], got 0").
+inline std::string threads_problem(int threads) {
+  if (threads >= 1 && threads <= kMaxThreads) return "";
+  return "must be in [1, " + std::to_string(kMaxThreads) + "], got " + std::to_string(threads);
+}
 // phi in (0, 0.95): above ~0.95 bidisperse disks cannot be compressed without huge overlaps.
 inline constexpr double kMinPhiExclusive = 0.0;
 inline constexpr double kMaxPhiExclusive = 0.95;
