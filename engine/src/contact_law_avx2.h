@@ -8,8 +8,8 @@
 // REQUIRES of callers: the CPU has AVX2 (vector_kernel_available()); every lane's pair touches
 // (r2 < dij^2) with r2 > 0: coincident centres need the scalar law's fixed normal, and the
 // force loop masks the lanes that do not touch. What the scalar evaluator computes only for
-// diagnostics (spring_energy, overlap_ratio) and the LAMMPS law are not here: steps with
-// diagnostics and `--contact lammps` use the scalar loop.
+// diagnostics (spring_energy, overlap_ratio) the force loop forms from `un` and `history`; the
+// LAMMPS law is not here: `--contact lammps` uses the scalar loop.
 #pragma once
 
 #if defined(__x86_64__)
@@ -41,6 +41,7 @@ struct VectorContact {
   __m256d sliding_loss_rate;       // -F_t v_t on sliding lanes, +0 on sticking ones
   __m256d sliding;                 // all bits set on sliding lanes
   __m256d history;                 // u_t after this evaluation
+  __m256d un;                      // r - d_ij (< 0 in contact), for the diagnostics
 };
 
 // The lanes' contacts at separation (dx, dy), r2 = dx^2 + dy^2, contact distance dij, relative
@@ -59,6 +60,7 @@ __attribute__((target("avx2"), always_inline)) inline VectorContact evaluate_con
   out.nx = _mm256_mul_pd(dx, inv_r);
   out.ny = _mm256_mul_pd(dy, inv_r);
   const __m256d un = _mm256_sub_pd(r, dij);  // < 0 in contact
+  out.un = un;
   const __m256d vn = _mm256_add_pd(_mm256_mul_pd(dvx, out.nx), _mm256_mul_pd(dvy, out.ny));
   const __m256d elastic = _mm256_mul_pd(c.minus_kn, un);  // F_el > 0
   out.normal_damping = _mm256_mul_pd(c.minus_eta_n, vn);

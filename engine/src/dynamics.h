@@ -258,13 +258,13 @@ class Dynamics {
             bool kBuffered>
   void force_rows(double gamma, double gdot, double dt, int row_begin, int row_end,
                   const LoopArrays& a, EntryTotals& entry_totals, ForceTotals& totals);
-  template <bool kFrictional, bool kChannels, bool kBuffered>
+  template <bool kFrictional, bool kChannels, bool kBuffered, bool kDiagnostics>
 #if defined(__x86_64__)
   __attribute__((target("avx2"), optimize("no-tree-slp-vectorize")))
 #endif
   void
   force_loop_avx2(double gamma, double gdot, double dt, int begin, int end, const LoopArrays& a,
-                  EntryTotals& spilled);
+                  EntryTotals& spilled, ForceTotals& totals);
   LoopArrays loop_arrays();
   void clear_sums();
   void size_sums();

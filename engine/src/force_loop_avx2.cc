@@ -1,6 +1,6 @@
-// Dynamics' AVX2 force loop (x86-64 builds, chosen at run time), for the steps without
-// diagnostics under the paper's law and mu = 0: contact_law_avx2.h's law four contacts at a
-// time, booked as force_loop.h books the scalar loop's contacts.
+// Dynamics' AVX2 force loop (x86-64 builds, chosen at run time), for the steps under the
+// paper's law and mu = 0, with and without diagnostics: contact_law_avx2.h's law four contacts
+// at a time, booked as force_loop.h books the scalar loop's contacts.
 #include <cstdlib>
 #include <string>
 
@@ -55,12 +55,15 @@ struct VectorTotals {
 // first form.) Without kChannels only the forces, torques, histories and the virial are formed.
 // Entries [begin, end) (whole rows): the serial step passes the whole list; the threaded step
 // (kBuffered) one thread's rows, with the partners' sides and the totals' operands stored per
-// entry (RowSums' kBuffered) rather than added.
-template <bool kFrictional, bool kChannels, bool kBuffered>
+// entry (RowSums' kBuffered) rather than added. kDiagnostics (a diagnostics step): each
+// touching lane's pressure virial, spring energy, overlap ratio and sliding flag are formed
+// four at a time too and added into `totals` lane by lane in list order, as RowSums::add adds
+// them (stored per entry when kBuffered, zeros for a pair that does not touch, as
+// RowSums::open stores them).
+template <bool kFrictional, bool kChannels, bool kBuffered, bool kDiagnostics>
 __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics::force_loop_avx2(
     double gamma, double gdot, double dt, int begin, int entries, const LoopArrays& arrays,
-    EntryTotals& spilled) {
-  constexpr bool kDiagnostics = false;
+    EntryTotals& spilled, ForceTotals& totals) {
   const LoopArrays a = arrays;  // a local copy: its pointers stay in registers
   using Sums = RowSums<kFrictional, kDiagnostics, kChannels, kBuffered>;
   const ContactCoefficients c = coefficients_;
@@ -71,6 +74,8 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
   const __m256d v_half = _mm256_set1_pd(0.5);
   const __m256d v_zero = _mm256_setzero_pd();
   const __m256d v_half_kt = _mm256_set1_pd(0.5 * c.kt);
+  const __m256d v_half_kn = _mm256_set1_pd(0.5 * c.kn);
+  const __m256d v_sign = _mm256_set1_pd(-0.0);
   const VectorCoefficients law = VectorCoefficients::from(c);
 
   // Per lane of a group of eight: what its Booking adds to the particles (zeros for a pair
@@ -78,11 +83,13 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
   alignas(64) double lane_fx[8], lane_fy[8], lane_normal_x[8], lane_normal_y[8], lane_torque_i[8],
       lane_torque_j[8], lane_f_ny[8], lane_f_nx[8], lane_arm_i_f[8], lane_arm_j_f[8],
       lane_history[8];
+  // Diagnostics per lane (read only for touching lanes): dx F_x + dy F_y, the spring energy
+  // and -u_n / d_ij.
+  alignas(64) double lane_trace[8], lane_spring[8], lane_overlap[8];
   __m256d half_normal_affine[2], half_tangential_affine[2], half_sliding_loss[2], half_frozen[2],
       half_virial[2];
   VectorTotals sum{v_zero, v_zero, v_zero, v_zero, v_zero};
   sum.load(spilled);  // `spilled`: the totals while the scalar law adds to them
-  ForceTotals no_diagnostics;
 
   Sums sums;
   int row = entries > begin ? owner[begin] : 0;
@@ -103,7 +110,7 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
     for (int e = begin; e < end; ++e) {
       enter_row(owner[e]);
       scalar_entry<kFrictional, contract::ContactLaw::kPaper, kDiagnostics, kChannels, kBuffered>(
-          owner[e], e, a, c, gamma, gdot, dt, sums, spilled, no_diagnostics);
+          owner[e], e, a, c, gamma, gdot, dt, sums, spilled, totals);
     }
     vector_totals.load(spilled);
   };
@@ -112,6 +119,8 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
   // square roots and divisions overlap, then added lane by lane.
   for (; e0 + 8 <= entries; e0 += 8) {
     int scalar_bits = 0;  // halves with coincident centres (the group goes to the scalar law)
+    int touch_bits = 0;   // diagnostics: lane k touches (bit k), and slides
+    int sliding_bits = 0;
     for (int h = 0; h < 8; h += 4) {
       const int eh = e0 + h;
       // Four scalar loads per operand: cheaper than vgatherdpd on the CPUs measured.
@@ -151,6 +160,22 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       }
       const VectorContact contact = evaluate_contacts_avx2<kFrictional>(
           law, dx, dy, r2, dij, dvx, dvy, di, dj, wi, wj, ut, v_dt);
+      if constexpr (kDiagnostics) {
+        // As evaluate_contact forms them: 0.5 kn un un + 0.5 kt ut ut, -un / dij.
+        __m256d spring = _mm256_mul_pd(_mm256_mul_pd(v_half_kn, contact.un), contact.un);
+        if constexpr (kFrictional) {
+          spring = _mm256_add_pd(
+              spring, _mm256_mul_pd(_mm256_mul_pd(v_half_kt, contact.history), contact.history));
+        }
+        _mm256_store_pd(lane_spring + h, spring);
+        _mm256_store_pd(lane_trace + h, _mm256_add_pd(_mm256_mul_pd(dx, contact.fx),
+                                                      _mm256_mul_pd(dy, contact.fy)));
+        _mm256_store_pd(lane_overlap + h, _mm256_div_pd(_mm256_xor_pd(contact.un, v_sign), dij));
+        touch_bits |= _mm256_movemask_pd(touch) << h;
+        if constexpr (kFrictional) {
+          sliding_bits |= _mm256_movemask_pd(_mm256_and_pd(touch, contact.sliding)) << h;
+        }
+      }
       // The lanes booked as book() books a contact, a pair that does not touch as zeros.
       const __m256d fx = _mm256_and_pd(touch, contact.fx);
       const __m256d fy = _mm256_and_pd(touch, contact.fy);
@@ -274,25 +299,42 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       } else {
         sums.add_particles(booking, a.partner[e], e, a);
       }
+      if constexpr (kDiagnostics) {
+        const bool touching = (touch_bits >> lane) & 1;
+        if constexpr (kBuffered) {
+          a.buffers->virial_trace[e] = touching ? lane_trace[lane] : 0.0;
+          a.buffers->spring_energy[e] = touching ? lane_spring[lane] : 0.0;
+        } else if (touching) {
+          totals.virial_trace += lane_trace[lane];
+          totals.spring_energy += lane_spring[lane];
+        }
+        if (touching) {
+          totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, lane_overlap[lane]);
+          totals.contacts += 1;
+        }
+      }
     }
+    if constexpr (kDiagnostics) spilled.sliding_contacts += __builtin_popcount(sliding_bits);
   }
   scalar_entries(e0, entries, sum);  // past the last full group
   sum.store(spilled);
   if (entries > begin) sums.flush(row, a);
 }
 
-#define GRANRHEO_INSTANTIATE(kFrictional, kChannels, kBuffered)                      \
-  template void Dynamics::force_loop_avx2<kFrictional, kChannels, kBuffered>(        \
-      double gamma, double gdot, double dt, int begin, int end, const LoopArrays& a, \
-      EntryTotals& spilled);
-GRANRHEO_INSTANTIATE(false, false, false)
-GRANRHEO_INSTANTIATE(false, true, false)
-GRANRHEO_INSTANTIATE(true, false, false)
-GRANRHEO_INSTANTIATE(true, true, false)
-GRANRHEO_INSTANTIATE(false, false, true)
-GRANRHEO_INSTANTIATE(false, true, true)
-GRANRHEO_INSTANTIATE(true, false, true)
-GRANRHEO_INSTANTIATE(true, true, true)
+#define GRANRHEO_INSTANTIATE(kFrictional, kChannels, kBuffered, kDiagnostics)               \
+  template void Dynamics::force_loop_avx2<kFrictional, kChannels, kBuffered, kDiagnostics>( \
+      double gamma, double gdot, double dt, int begin, int end, const LoopArrays& a,        \
+      EntryTotals& spilled, ForceTotals& totals);
+#define GRANRHEO_INSTANTIATE_ALL(kFrictional, kChannels)     \
+  GRANRHEO_INSTANTIATE(kFrictional, kChannels, false, false) \
+  GRANRHEO_INSTANTIATE(kFrictional, kChannels, false, true)  \
+  GRANRHEO_INSTANTIATE(kFrictional, kChannels, true, false)  \
+  GRANRHEO_INSTANTIATE(kFrictional, kChannels, true, true)
+GRANRHEO_INSTANTIATE_ALL(false, false)
+GRANRHEO_INSTANTIATE_ALL(false, true)
+GRANRHEO_INSTANTIATE_ALL(true, false)
+GRANRHEO_INSTANTIATE_ALL(true, true)
+#undef GRANRHEO_INSTANTIATE_ALL
 #undef GRANRHEO_INSTANTIATE
 
 #endif

@@ -4,6 +4,22 @@
 #include "force_loop.h"
 
 namespace granrheo::engine::detail {
+#if GRANRHEO_HAVE_AVX2_KERNEL
+namespace {
+
+// Calls loop.operator()<kFrictional, kDiagnostics>() with the run-time choice.
+template <class Loop>
+void with_variant(bool frictional, bool diagnostics, Loop& loop) {
+  if (frictional) {
+    diagnostics ? loop.template operator()<true, true>() : loop.template operator()<true, false>();
+  } else {
+    diagnostics ? loop.template operator()<false, true>()
+                : loop.template operator()<false, false>();
+  }
+}
+
+}  // namespace
+#endif
 
 const ForceTotals& Dynamics::compute_forces(double gamma, double gdot, double dt,
                                             bool diagnostics) {
@@ -21,6 +37,24 @@ void Dynamics::evaluate_forces(double gamma, double gdot, double dt, bool diagno
   using contract::ContactLaw;
   const bool frictional = coefficients_.frictional();
   const bool paper = coefficients_.law == ContactLaw::kPaper;
+#if GRANRHEO_HAVE_AVX2_KERNEL
+  if (use_vector_kernel && vector_kernel_available() && (!frictional || paper)) {
+    clear_sums();
+    const int entries = static_cast<int>(partner_.size());
+    if (static_cast<int>(owner_.size()) != entries) set_owners();
+    EntryTotals spilled;
+    ForceTotals totals;
+    auto loop = [&]<bool kFrictional, bool kDiagnostics>() {
+      force_loop_avx2<kFrictional, kChannels, false, kDiagnostics>(gamma, gdot, dt, 0, entries,
+                                                                   loop_arrays(), spilled, totals);
+    };
+    with_variant(frictional, diagnostics, loop);
+    spilled.into(totals);
+    totals.has_diagnostics = diagnostics;
+    totals_ = totals;
+    return;
+  }
+#endif
   if (diagnostics) {
     if (!frictional) {
       force_loop<false, ContactLaw::kPaper, true, kChannels>(gamma, gdot, dt);
@@ -31,23 +65,6 @@ void Dynamics::evaluate_forces(double gamma, double gdot, double dt, bool diagno
     }
     return;
   }
-#if GRANRHEO_HAVE_AVX2_KERNEL
-  if (use_vector_kernel && vector_kernel_available() && (!frictional || paper)) {
-    clear_sums();
-    const int entries = static_cast<int>(partner_.size());
-    if (static_cast<int>(owner_.size()) != entries) set_owners();
-    EntryTotals spilled;
-    if (frictional) {
-      force_loop_avx2<true, kChannels, false>(gamma, gdot, dt, 0, entries, loop_arrays(), spilled);
-    } else {
-      force_loop_avx2<false, kChannels, false>(gamma, gdot, dt, 0, entries, loop_arrays(), spilled);
-    }
-    ForceTotals totals;
-    spilled.into(totals);
-    totals_ = totals;
-    return;
-  }
-#endif
   if (!frictional) {
     force_loop<false, ContactLaw::kPaper, false, kChannels>(gamma, gdot, dt);
   } else if (paper) {
@@ -71,14 +88,14 @@ void Dynamics::evaluate_rows(double gamma, double gdot, double dt, bool diagnost
   const bool frictional = coefficients_.frictional();
   const bool paper = coefficients_.law == ContactLaw::kPaper;
 #if GRANRHEO_HAVE_AVX2_KERNEL
-  if (!diagnostics && use_vector_kernel && vector_kernel_available() && (!frictional || paper)) {
+  if (use_vector_kernel && vector_kernel_available() && (!frictional || paper)) {
     const int begin = list_start_[row_begin];
     const int end = list_start_[row_end];
-    if (frictional) {
-      force_loop_avx2<true, kChannels, true>(gamma, gdot, dt, begin, end, a, entry_totals);
-    } else {
-      force_loop_avx2<false, kChannels, true>(gamma, gdot, dt, begin, end, a, entry_totals);
-    }
+    auto loop = [&]<bool kFrictional, bool kDiagnostics>() {
+      force_loop_avx2<kFrictional, kChannels, true, kDiagnostics>(gamma, gdot, dt, begin, end, a,
+                                                                  entry_totals, totals);
+    };
+    with_variant(frictional, diagnostics, loop);
     return;
   }
 #endif

@@ -262,11 +262,11 @@ TEST(Crystal, AffinelyShearedSquareLatticeGivesTheAnalyticStress) {
   }
 }
 
-// The AVX2 force loop (steps without diagnostics, paper's law and mu = 0) must give exactly
-// the scalar loop's numbers, so that workers with and without AVX2 agree bit for bit
-// (SPEC.md "Determinism"). Random overlapping systems with random u_t exercise sticking,
-// sliding and opening contacts; pairs with coincident centres exercise the scalar fallback
-// (the vector lanes alone would give them NaN normals).
+// The AVX2 force loop (paper's law and mu = 0) must give exactly the scalar loop's numbers,
+// so that workers with and without AVX2 agree bit for bit (SPEC.md "Determinism"), on steps
+// with diagnostics (every third here) as on those without. Random overlapping systems with
+// random u_t exercise sticking, sliding and opening contacts; pairs with coincident centres
+// exercise the scalar fallback (the vector lanes alone would give them NaN normals).
 TEST(VectorKernel, StepsAreBitIdenticalToTheScalarLoop) {
   if (!vector_kernel_available()) {
     GTEST_SKIP() << "no AVX2 loop here (a CPU without AVX2, or GRANRHEO_SCALAR_KERNEL set)";
@@ -287,13 +287,27 @@ TEST(VectorKernel, StepsAreBitIdenticalToTheScalarLoop) {
     scalar.use_vector_kernel = false;
     vector.use_vector_kernel = true;
     double sliding = 0.0, frozen = 0.0;
+    int64_t sliding_contacts = 0;
     const double dt = 0.02;
     for (int k = 1; k <= 200; ++k) {
       const double gamma_mid = 0.1 + 0.01 * std::sin(0.05 * (k - 0.5));
       const double gamma_end = 0.1 + 0.01 * std::sin(0.05 * k);
       const double gdot = 0.01 * 0.05 / dt * std::cos(0.05 * k);
-      const ForceTotals a = scalar.step(dt, gamma_mid, gamma_end, gdot, false);
-      const ForceTotals b = vector.step(dt, gamma_mid, gamma_end, gdot, false);
+      const bool diagnostics = k % 3 == 0;
+      const ForceTotals a = scalar.step(dt, gamma_mid, gamma_end, gdot, diagnostics);
+      const ForceTotals b = vector.step(dt, gamma_mid, gamma_end, gdot, diagnostics);
+      ASSERT_EQ(a.has_diagnostics, diagnostics) << "step " << k;
+      ASSERT_EQ(b.has_diagnostics, diagnostics) << "step " << k;
+      ASSERT_EQ(a.virial_trace, b.virial_trace) << "step " << k;
+      ASSERT_EQ(a.spring_energy, b.spring_energy) << "step " << k;
+      ASSERT_EQ(a.max_overlap_ratio, b.max_overlap_ratio) << "step " << k;
+      ASSERT_EQ(a.contacts, b.contacts) << "step " << k;
+      ASSERT_EQ(a.sliding_contacts, b.sliding_contacts) << "step " << k;
+      sliding_contacts += a.sliding_contacts;
+      if (diagnostics) {
+        ASSERT_GT(a.contacts, 0) << "step " << k;
+        ASSERT_GT(a.spring_energy, 0.0) << "step " << k;
+      }
       ASSERT_EQ(a.virial_xy, b.virial_xy) << "step " << k;
       ASSERT_EQ(a.normal_dashpot_loss, b.normal_dashpot_loss) << "step " << k;
       ASSERT_EQ(a.tangential_dashpot_loss, b.tangential_dashpot_loss) << "step " << k;
@@ -308,6 +322,7 @@ TEST(VectorKernel, StepsAreBitIdenticalToTheScalarLoop) {
       // The states the comparison must cover did occur.
       EXPECT_GT(sliding, 0.0);
       EXPECT_GT(frozen, 0.0);
+      EXPECT_GT(sliding_contacts, 0);
     }
   }
 }
