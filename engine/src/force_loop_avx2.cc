@@ -83,8 +83,9 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
   alignas(64) double lane_fx[8], lane_fy[8], lane_normal_x[8], lane_normal_y[8], lane_torque_i[8],
       lane_torque_j[8], lane_f_ny[8], lane_f_nx[8], lane_arm_i_f[8], lane_arm_j_f[8],
       lane_history[8];
-  // Diagnostics per lane (read only for touching lanes): dx F_x + dy F_y, the spring energy
-  // and -u_n / d_ij.
+  // Diagnostics per lane, +0 for a pair that does not touch (adding +0 to a sum that started
+  // at +0 changes nothing, nor does a maximum with +0 of one that started at 0): dx F_x +
+  // dy F_y, the spring energy and -u_n / d_ij.
   alignas(64) double lane_trace[8], lane_spring[8], lane_overlap[8];
   __m256d half_normal_affine[2], half_tangential_affine[2], half_sliding_loss[2], half_frozen[2],
       half_virial[2];
@@ -167,10 +168,12 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
           spring = _mm256_add_pd(
               spring, _mm256_mul_pd(_mm256_mul_pd(v_half_kt, contact.history), contact.history));
         }
-        _mm256_store_pd(lane_spring + h, spring);
-        _mm256_store_pd(lane_trace + h, _mm256_add_pd(_mm256_mul_pd(dx, contact.fx),
-                                                      _mm256_mul_pd(dy, contact.fy)));
-        _mm256_store_pd(lane_overlap + h, _mm256_div_pd(_mm256_xor_pd(contact.un, v_sign), dij));
+        _mm256_store_pd(lane_spring + h, _mm256_and_pd(touch, spring));
+        _mm256_store_pd(lane_trace + h,
+                        _mm256_and_pd(touch, _mm256_add_pd(_mm256_mul_pd(dx, contact.fx),
+                                                           _mm256_mul_pd(dy, contact.fy))));
+        _mm256_store_pd(lane_overlap + h,
+                        _mm256_and_pd(touch, _mm256_div_pd(_mm256_xor_pd(contact.un, v_sign), dij)));
         touch_bits |= _mm256_movemask_pd(touch) << h;
         if constexpr (kFrictional) {
           sliding_bits |= _mm256_movemask_pd(_mm256_and_pd(touch, contact.sliding)) << h;
@@ -300,21 +303,20 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
         sums.add_particles(booking, a.partner[e], e, a);
       }
       if constexpr (kDiagnostics) {
-        const bool touching = (touch_bits >> lane) & 1;
         if constexpr (kBuffered) {
-          a.buffers->virial_trace[e] = touching ? lane_trace[lane] : 0.0;
-          a.buffers->spring_energy[e] = touching ? lane_spring[lane] : 0.0;
-        } else if (touching) {
+          a.buffers->virial_trace[e] = lane_trace[lane];
+          a.buffers->spring_energy[e] = lane_spring[lane];
+        } else {
           totals.virial_trace += lane_trace[lane];
           totals.spring_energy += lane_spring[lane];
         }
-        if (touching) {
-          totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, lane_overlap[lane]);
-          totals.contacts += 1;
-        }
+        totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, lane_overlap[lane]);
       }
     }
-    if constexpr (kDiagnostics) spilled.sliding_contacts += __builtin_popcount(sliding_bits);
+    if constexpr (kDiagnostics) {
+      totals.contacts += __builtin_popcount(touch_bits);
+      spilled.sliding_contacts += __builtin_popcount(sliding_bits);
+    }
   }
   scalar_entries(e0, entries, sum);  // past the last full group
   sum.store(spilled);
