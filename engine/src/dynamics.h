@@ -42,8 +42,8 @@
 // image offset, but the particles' own affine motion (gamma y) cancels all of it except
 // |gamma - gamma_build| |y_ij|, and |y_ij| < d_max + 2 M for any pair that can touch.
 // At every rebuild particles are re-sorted in memory by cell (locality); contact histories
-// are carried across rebuilds keyed by particle ids (i < j), so results depend on memory
-// order only through round-off.
+// are carried across rebuilds pair by pair (each new entry finds its pair's old entry through
+// the particles' old slots), so results depend on memory order only through round-off.
 //
 // Files: dynamics.cc (construction, step, rescale), neighbour_list.cc (rebuild test and
 // rebuild), force_loop_scalar.cc (compute_forces and the scalar loop, over contact_law.h),
@@ -299,7 +299,10 @@ class Dynamics {
   std::vector<int> list_start_;
   std::vector<int> partner_;
   std::vector<int> owner_;  // the row (particle slot) of each entry, for the AVX2 loop
-  std::vector<double> shift_s_, shift_y_;
+  // Each entry's image shift, (s, y) of i minus those of j's image, in box lengths: the
+  // shift is box_length_ * image (exact: the rebuild forms it so), 2 bytes a component rather
+  // than 8 (the list is most of what a step streams).
+  std::vector<int16_t> image_s_, image_y_;
   std::vector<double> history_;  // u_t per entry
   std::vector<double> s_at_build_, y_at_build_;
   double gamma_at_build_ = 0.0;
@@ -311,10 +314,11 @@ class Dynamics {
   ForceTotals totals_;
   // Scratch reused by rebuilds (no allocation once warmed up).
   std::vector<int> cell_of_slot_, cell_start_, order_;
-  std::vector<std::pair<uint64_t, double>> carried_;
+  std::vector<int> old_list_start_, old_partner_;  // the list before a rebuild
+  std::vector<double> old_history_;
   std::vector<double> scratch_double_;
   std::vector<int> scratch_int_;
-  std::vector<std::pair<int, std::pair<double, double>>> candidates_;
+  std::vector<std::pair<int, std::pair<int16_t, int16_t>>> candidates_;
 
   // ---- The threaded step (not state; derived from the list, or scratch). ----
   int threads_ = 1;
@@ -378,8 +382,8 @@ void Dynamics::visit(Archive& archive) {
   archive(loop_area_);
   archive(list_start_);
   archive(partner_);
-  archive(shift_s_);
-  archive(shift_y_);
+  archive(image_s_);
+  archive(image_y_);
   archive(history_);
   archive(s_at_build_);
   archive(y_at_build_);

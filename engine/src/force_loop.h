@@ -28,8 +28,9 @@ struct LoopArrays {
   double* __restrict damp_ty;
   double* __restrict damp_tw;
   const int* __restrict partner;
-  const double* __restrict shift_s;
-  const double* __restrict shift_y;
+  const int16_t* __restrict image_s;  // entry e's shift is box_length * image
+  const int16_t* __restrict image_y;
+  double box_length;
   double* __restrict history;
   const int* __restrict id;
   // The threaded step's buffers (Dynamics::step with set_threads > 1; null otherwise): what
@@ -58,8 +59,9 @@ inline LoopArrays Dynamics::loop_arrays() {
           tangential_damping_y.data(),
           tangential_damping_torque.data(),
           partner_.data(),
-          shift_s_.data(),
-          shift_y_.data(),
+          image_s_.data(),
+          image_y_.data(),
+          box_length_,
           history_.data(),
           id.data(),
           nullptr,
@@ -315,8 +317,8 @@ inline void scalar_entry(int i, int e, const LoopArrays& a, const ContactCoeffic
   using Sums = RowSums<kFrictional, kDiagnostics, kChannels, kBuffered>;
   const int j = a.partner[e];
   const int lane = e % 4;
-  const double dy = a.y[i] - a.y[j] - a.shift_y[e];
-  const double dx = a.s[i] - a.s[j] - a.shift_s[e] + gamma * dy;
+  const double dy = a.y[i] - a.y[j] - a.box_length * a.image_y[e];
+  const double dx = a.s[i] - a.s[j] - a.box_length * a.image_s[e] + gamma * dy;
   const double r2 = dx * dx + dy * dy;
   const double dij = 0.5 * (a.diameter[i] + a.diameter[j]);
   if (r2 >= dij * dij) {

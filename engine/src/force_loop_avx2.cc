@@ -69,6 +69,7 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
   const ContactCoefficients c = coefficients_;
   const int* __restrict owner = owner_.data();
   const __m256d v_gamma = _mm256_set1_pd(gamma);
+  const __m256d v_length = _mm256_set1_pd(a.box_length);
   const __m256d v_gdot = _mm256_set1_pd(gdot);
   const __m256d v_dt = _mm256_set1_pd(dt);
   const __m256d v_half = _mm256_set1_pd(0.5);
@@ -136,9 +137,15 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       const __m256d sj = GRANRHEO_LOAD_J(a.s);
       const __m256d di = GRANRHEO_LOAD_I(a.diameter);
       const __m256d dj = GRANRHEO_LOAD_J(a.diameter);
-      const __m256d dy = _mm256_sub_pd(_mm256_sub_pd(yi, yj), _mm256_loadu_pd(a.shift_y + eh));
+      const __m256d shift_y = _mm256_mul_pd(
+          v_length, _mm256_cvtepi32_pd(_mm_cvtepi16_epi32(_mm_loadl_epi64(
+                        reinterpret_cast<const __m128i*>(a.image_y + eh)))));
+      const __m256d shift_s = _mm256_mul_pd(
+          v_length, _mm256_cvtepi32_pd(_mm_cvtepi16_epi32(_mm_loadl_epi64(
+                        reinterpret_cast<const __m128i*>(a.image_s + eh)))));
+      const __m256d dy = _mm256_sub_pd(_mm256_sub_pd(yi, yj), shift_y);
       const __m256d dx =
-          _mm256_add_pd(_mm256_sub_pd(_mm256_sub_pd(si, sj), _mm256_loadu_pd(a.shift_s + eh)),
+          _mm256_add_pd(_mm256_sub_pd(_mm256_sub_pd(si, sj), shift_s),
                         _mm256_mul_pd(v_gamma, dy));
       const __m256d r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
       const __m256d dij = _mm256_mul_pd(v_half, _mm256_add_pd(di, dj));

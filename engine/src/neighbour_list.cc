@@ -1,20 +1,20 @@
 // Dynamics' half Verlet list (dynamics.h "Neighbours"): the rebuild test, the rebuild from a
 // cell list in (s, y) with the re-sort of the particles by cell, the contact histories carried
-// across rebuilds by particle ids, and access to one pair's history.
+// across rebuilds through the old list, and access to one pair's history.
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "dynamics.h"
 #include "dynamics_loops.h"
+#include "granrheo/engine/errors.h"
 
 namespace granrheo::engine::detail {
 namespace {
 
-uint64_t pair_key(int id_a, int id_b) {
-  const auto low = static_cast<uint64_t>(std::min(id_a, id_b));
-  const auto high = static_cast<uint64_t>(std::max(id_a, id_b));
-  return (low << 32) | high;
-}
+// The largest image shift an entry stores (int16_t box lengths). Coordinates are unwrapped,
+// but a pair this far apart means particles have crossed the box 32767 times: a blow-up.
+constexpr double kMaxImage = 32767.0;
 
 // The largest squared real-space displacement since the list was built. A maximum does not
 // depend on the order it is taken in, so the AVX2 clone gives exactly the baseline's value.
@@ -77,17 +77,12 @@ void Dynamics::apply_permutation(const std::vector<int>& order) {
 void Dynamics::rebuild(double gamma) {
   const int n = size();
   const double length = box_length_;
-  // Histories by particle ids, so they survive re-sorting and the new list layout.
-  carried_.clear();
-  if (coefficients_.frictional()) {
-    for (int i = 0; i < n && !list_start_.empty(); ++i) {
-      for (int e = list_start_[i]; e < list_start_[i + 1]; ++e) {
-        if (history_[e] != 0.0)
-          carried_.emplace_back(pair_key(id[i], id[partner_[e]]), history_[e]);
-      }
-    }
-    std::sort(carried_.begin(), carried_.end());
-  }
+  // The old list, for the histories (found again through the old slots, so they survive the
+  // re-sorting and the new list layout).
+  const bool carry = coefficients_.frictional() && !list_start_.empty();
+  old_list_start_.swap(list_start_);
+  old_partner_.swap(partner_);
+  old_history_.swap(history_);
 
   // Cells in (s, y): wide enough in s for the tilt of the real-space cutoff circle.
   const double cutoff = max_diameter_ + skin;
@@ -120,8 +115,8 @@ void Dynamics::rebuild(double gamma) {
   // The list: for each i, partners j > i in the (deduplicated) 3 x 3 stencil of cells.
   list_start_.assign(n + 1, 0);
   partner_.clear();
-  shift_s_.clear();
-  shift_y_.clear();
+  image_s_.clear();
+  image_y_.clear();
   int stencil[9];
   for (int i = 0; i < n; ++i) {
     const int cell = cell_of(s[i], y[i]);
@@ -150,29 +145,45 @@ void Dynamics::rebuild(double gamma) {
         const double dx = ds + gamma * dy;
         const double reach = 0.5 * (diameter[i] + diameter[j]) + skin;
         if (dx * dx + dy * dy >= reach * reach) continue;
-        const double shift_s = length * std::round((s[i] - s[j] - ds) / length);
-        const double shift_y = length * std::round((y[i] - y[j] - dy) / length);
-        candidates_.push_back({j, {shift_s, shift_y}});
+        const double image_s = std::round((s[i] - s[j] - ds) / length);
+        const double image_y = std::round((y[i] - y[j] - dy) / length);
+        if (!(std::fabs(image_s) <= kMaxImage && std::fabs(image_y) <= kMaxImage)) {
+          throw EngineError(ErrorCode::kDiverged,
+                            "particles " + std::to_string(id[i]) + " and " +
+                                std::to_string(id[j]) + " are more than " +
+                                std::to_string(kMaxImage) +
+                                " box lengths apart in unwrapped coordinates: the run diverged");
+        }
+        candidates_.push_back(
+            {j, {static_cast<int16_t>(image_s), static_cast<int16_t>(image_y)}});
       }
     }
     std::sort(candidates_.begin(), candidates_.end(),
               [](const auto& a, const auto& b) { return a.first < b.first; });
     for (const auto& candidate : candidates_) {
       partner_.push_back(candidate.first);
-      shift_s_.push_back(candidate.second.first);
-      shift_y_.push_back(candidate.second.second);
+      image_s_.push_back(candidate.second.first);
+      image_y_.push_back(candidate.second.second);
     }
     list_start_[i + 1] = static_cast<int>(partner_.size());
   }
 
+  // Each new entry's u_t from the old list: slot k was slot order_[k], and the pair's old entry
+  // is in the row of its lower old slot.
   history_.assign(partner_.size(), 0.0);
-  if (!carried_.empty()) {
+  if (carry) {
     for (int i = 0; i < n; ++i) {
       for (int e = list_start_[i]; e < list_start_[i + 1]; ++e) {
-        const uint64_t key = pair_key(id[i], id[partner_[e]]);
-        auto found =
-            std::lower_bound(carried_.begin(), carried_.end(), std::make_pair(key, -HUGE_VAL));
-        if (found != carried_.end() && found->first == key) history_[e] = found->second;
+        const int a = order_[i];
+        const int b = order_[partner_[e]];
+        const int low = std::min(a, b);
+        const int high = std::max(a, b);
+        for (int old = old_list_start_[low]; old < old_list_start_[low + 1]; ++old) {
+          if (old_partner_[old] == high) {
+            history_[e] = old_history_[old];
+            break;
+          }
+        }
       }
     }
   }

@@ -151,8 +151,9 @@ namespace {
 
 constexpr char kCheckpointMagic[8] = {'G', 'R', 'R', 'H', 'E', 'O', 'C', 'K'};
 // 2: Params gained `equations`; 3: CycleObservables `dr_robust`, EarlyStop `area_tolerance`;
-// 4: Params `linear_response`, JobResult `linear_response`.
-constexpr uint32_t kCheckpointVersion = 5;
+// 4: Params `linear_response`, JobResult `linear_response`; 6: the list's image shifts as
+// int16 box lengths.
+constexpr uint32_t kCheckpointVersion = 6;
 // Steps between looks at request_stop() and calls of on_progress, unless set_progress_interval.
 constexpr int64_t kStopCheckInterval = 2048;
 // Steps between force evaluations with diagnostics (overlap check); cycle ends always have them

@@ -8,11 +8,13 @@
 #include <cmath>
 #include <numbers>
 #include <random>
+#include <string>
 
 #include "engine/src/dynamics.h"
 #include "engine/src/preparation.h"
 #include "engine/src/random.h"
 #include "engine/src/reference_forces.h"
+#include "granrheo/engine/errors.h"
 #include "granrheo/engine/packing.h"
 #include "tests/engine/dynamics_support.h"
 
@@ -404,6 +406,41 @@ TEST(Conservation, NewtonsThirdLawAndZeroMomentumUnderShear) {
     ASSERT_NEAR(fy, 0.0, 1e-12);
     ASSERT_NEAR(px, 0.0, 1e-12);
     ASSERT_NEAR(py, 0.0, 1e-12);
+  }
+}
+
+// The list stores each entry's image shift as whole box lengths in 16 bits: a pair seen across
+// 30000 boxes of unwrapped coordinates still gets its exact contact force, and one 40000
+// boxes apart (a blow-up) fails the evaluation with kDiverged naming both particles.
+TEST(ImageShifts, FarImagesAreExactAndTooFarOnesFailByName) {
+  auto pair_at = [](double boxes) {
+    Packing packing;
+    packing.box_length = 10.0;
+    packing.diameter = {1.0, 1.0};
+    packing.x = {1.0, 1.9 + boxes * packing.box_length};
+    packing.y = {5.0, 5.0};
+    packing.vx = packing.vy = packing.spin = {0.0, 0.0};
+    return Dynamics(packing, ContactCoefficients(), kNeighbourSkin);
+  };
+  for (double boxes : {0.0, -30000.0, 30000.0}) {
+    SCOPED_TRACE(testing::Message() << boxes << " boxes");
+    Dynamics dynamics = pair_at(boxes);
+    const ForceTotals totals = dynamics.compute_forces(0.0, 0.0, 0.0);
+    EXPECT_EQ(totals.contacts, 1);
+    // kn (d - r) pushes particle 0 (the left one) to -x.
+    const double expected = -ContactCoefficients().kn * (1.0 - 0.9);
+    EXPECT_NEAR(dynamics.force_x(dynamics.slot(0)), expected, 1e-8 * std::fabs(expected));
+  }
+  for (double boxes : {-40000.0, 40000.0}) {
+    Dynamics dynamics = pair_at(boxes);
+    try {
+      dynamics.compute_forces(0.0, 0.0, 0.0);
+      ADD_FAILURE() << boxes << " boxes apart did not fail";
+    } catch (const EngineError& error) {
+      EXPECT_EQ(error.code(), ErrorCode::kDiverged);
+      EXPECT_NE(std::string(error.what()).find("particles 0 and 1"), std::string::npos)
+          << error.what();
+    }
   }
 }
 
