@@ -186,13 +186,18 @@ GRANRHEO_AVX2_CLONES void drift(int n, double dt, double gamma_mid, bool track_l
   return a.inertia[i] * a.spin[i] * a.spin[i];
 }
 
-// The serial step's closing kicks of n particles, with their sums as four-lane partial sums
-// (`channels` is the same for every i: the compiler takes the branch out of the loop).
+// The serial step's closing kicks of n particles, their sums added into four-lane partial
+// sums (lane i % 4 when the particles start at a multiple of 4; `channels` is the same for
+// every i: the compiler takes the branch out of the loop).
 GRANRHEO_AVX2_CLONES void kick_translation(int n, double half, bool channels, double gdot,
                                            double gddot, double box_length, KickArrays a,
                                            double* __restrict translational,
                                            double* __restrict normal_power) {
-  double t[kLanes] = {}, p[kLanes] = {};
+  double t[kLanes], p[kLanes];
+  for (int lane = 0; lane < kLanes; ++lane) {
+    t[lane] = translational[lane];
+    p[lane] = normal_power[lane];
+  }
   auto one = [&](int i, int lane) {
     double power = 0.0;
     t[lane] += kick_translation_of(i, half, channels, gdot, gddot, box_length, a, power);
@@ -203,14 +208,20 @@ GRANRHEO_AVX2_CLONES void kick_translation(int n, double half, bool channels, do
     for (int lane = 0; lane < kLanes; ++lane) one(i + lane, lane);
   }
   for (int lane = 0; i < n; ++i, ++lane) one(i, lane);
-  *translational = lane_total(t);
-  *normal_power = lane_total(p);
+  for (int lane = 0; lane < kLanes; ++lane) {
+    translational[lane] = t[lane];
+    normal_power[lane] = p[lane];
+  }
 }
 
 GRANRHEO_AVX2_CLONES void kick_rotation(int n, double half, bool channels, KickArrays a,
                                         double* __restrict rotational,
                                         double* __restrict tangential_power) {
-  double r[kLanes] = {}, p[kLanes] = {};
+  double r[kLanes], p[kLanes];
+  for (int lane = 0; lane < kLanes; ++lane) {
+    r[lane] = rotational[lane];
+    p[lane] = tangential_power[lane];
+  }
   auto one = [&](int i, int lane) {
     double power = 0.0;
     r[lane] += kick_rotation_of(i, half, channels, a, power);
@@ -221,8 +232,10 @@ GRANRHEO_AVX2_CLONES void kick_rotation(int n, double half, bool channels, KickA
     for (int lane = 0; lane < kLanes; ++lane) one(i + lane, lane);
   }
   for (int lane = 0; i < n; ++i, ++lane) one(i, lane);
-  *rotational = lane_total(r);
-  *tangential_power = lane_total(p);
+  for (int lane = 0; lane < kLanes; ++lane) {
+    rotational[lane] = r[lane];
+    tangential_power[lane] = p[lane];
+  }
 }
 
 // The threaded step's kicks of n particles: each particle's operands of the sums are stored
@@ -300,20 +313,44 @@ Dynamics::KickSums Dynamics::step_serial(double dt, double gamma_mid, double gam
                                          double gdot_end, bool diagnostics, double gddot_end) {
   const int n = size();
   const double half = 0.5 * dt;
-  drift(n, dt, gamma_mid, track_loop_area_, s.data(), y.data(), vx.data(), vy.data(), ax.data(),
-        ay.data(), loop_s0_.data(), loop_area_.data());
   const bool frictional = coefficients_.frictional();
-  if (frictional) {
-    for (int i = 0; i < n; ++i) spin[i] += half * spin_acceleration[i];
+  // The loops before and after the forces go through the particles in chunks, each chunk
+  // through all of them, so that the arrays a chunk shares (s and y: drift and rebuild test;
+  // v and w: the two kicks) are still in cache for the second loop. Every loop is elementwise
+  // and a maximum or a sum of lane i % 4 does not see the chunks, so the bits are those of
+  // whole-array loops.
+  constexpr int kChunk = 2048;  // a multiple of kLanes
+  double largest2 = 0.0;
+  for (int begin = 0; begin < n; begin += kChunk) {
+    const int end = std::min(n, begin + kChunk);
+    drift(end - begin, dt, gamma_mid, track_loop_area_, s.data() + begin, y.data() + begin,
+          vx.data() + begin, vy.data() + begin, ax.data() + begin, ay.data() + begin,
+          loop_s0_.data() + begin, loop_area_.data() + begin);
+    if (frictional) {
+      for (int i = begin; i < end; ++i) spin[i] += half * spin_acceleration[i];
+    }
+    if (!force_rebuild_) largest2 = std::max(largest2, largest_displacement2(gamma_end, begin, end));
   }
-  compute_forces(gamma_end, gdot_end, dt, diagnostics);
-  KickSums sums;
+  if (force_rebuild_ || rebuild_due(gamma_end, largest2)) rebuild(gamma_end);
+  evaluate(gamma_end, gdot_end, dt, diagnostics);
   const bool channels = book_dissipation;
-  const KickArrays arrays = kick_arrays(0);
-  kick_translation(n, half, channels, gdot_end, gddot_end, box_length_, arrays, &sums.translational,
-                   &sums.normal_power);
+  double translational[kLanes] = {}, normal_power[kLanes] = {};
+  double rotational[kLanes] = {}, tangential_power[kLanes] = {};
+  for (int begin = 0; begin < n; begin += kChunk) {
+    const int count = std::min(n, begin + kChunk) - begin;
+    const KickArrays arrays = kick_arrays(begin);
+    kick_translation(count, half, channels, gdot_end, gddot_end, box_length_, arrays,
+                     translational, normal_power);
+    if (frictional) {
+      kick_rotation(count, half, channels, arrays, rotational, tangential_power);
+    }
+  }
+  KickSums sums;
+  sums.translational = lane_total(translational);
+  sums.normal_power = lane_total(normal_power);
   if (frictional) {
-    kick_rotation(n, half, channels, arrays, &sums.rotational, &sums.tangential_power);
+    sums.rotational = lane_total(rotational);
+    sums.tangential_power = lane_total(tangential_power);
   }
   return sums;
 }

@@ -247,6 +247,8 @@ class Dynamics {
   void prepare_threaded_evaluation();
   void gather_forces(int begin, int end);
   void reduce_entry_totals(bool diagnostics, ForceTotals& totals) const;
+  // The force evaluation on the current list (compute_forces less the rebuild test).
+  void evaluate(double gamma, double gdot, double dt, bool diagnostics);
   template <bool kChannels>
   void evaluate_forces(double gamma, double gdot, double dt, bool diagnostics);
   template <bool kChannels>

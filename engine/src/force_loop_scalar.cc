@@ -24,12 +24,16 @@ void with_variant(bool frictional, bool diagnostics, Loop& loop) {
 const ForceTotals& Dynamics::compute_forces(double gamma, double gdot, double dt,
                                             bool diagnostics) {
   if (needs_rebuild(gamma)) rebuild(gamma);
+  evaluate(gamma, gdot, dt, diagnostics);
+  return totals_;
+}
+
+void Dynamics::evaluate(double gamma, double gdot, double dt, bool diagnostics) {
   if (book_dissipation) {
     evaluate_forces<true>(gamma, gdot, dt, diagnostics);
   } else {
     evaluate_forces<false>(gamma, gdot, dt, diagnostics);
   }
-  return totals_;
 }
 
 template <bool kChannels>

@@ -95,6 +95,40 @@ TEST(Threads, StepsAreBitIdenticalForEveryThreadCount) {
   }
 }
 
+// The serial step goes through its drift, rebuild test and kicks in chunks of 2048 particles;
+// the threaded step through each thread's part whole. A system of two chunks and a
+// remainder gives the same bits both ways (loop areas, diagnostics steps and rebuilds
+// included), so neither split shows in the result.
+TEST(Threads, SerialChunksAndThreadPartsGiveTheSameBits) {
+  for (bool channels : {false, true}) {
+    SCOPED_TRACE(testing::Message() << "channels " << channels);
+    Dynamics serial = random_system(2 * 2048 + 6, 0.5, contract::ContactLaw::kPaper, 0.1, 11);
+    serial.book_dissipation = channels;
+    serial.set_loop_area_tracking(true);
+    serial.start_loop_areas();
+    const int64_t builds_before = serial.neighbour_builds();
+    Dynamics threaded = serial;
+    threaded.set_threads(2);
+    const double dt = 0.02;
+    for (int k = 1; k <= 80; ++k) {
+      SCOPED_TRACE(testing::Message() << "step " << k);
+      const double gamma_mid = 0.1 + 0.2 * std::sin(0.05 * (k - 0.5));
+      const double gamma_end = 0.1 + 0.2 * std::sin(0.05 * k);
+      const double gdot = 0.2 * 0.05 / dt * std::cos(0.05 * k);
+      const bool diagnostics = k % 16 == 0;
+      const ForceTotals a = serial.step(dt, gamma_mid, gamma_end, gdot, diagnostics);
+      const ForceTotals b = threaded.step(dt, gamma_mid, gamma_end, gdot, diagnostics);
+      expect_same_totals(a, b);
+      ASSERT_EQ(serial.kinetic_energy(), threaded.kinetic_energy());
+    }
+    expect_same_state(serial, threaded);
+    for (int slot = 0; slot < serial.size(); ++slot) {
+      ASSERT_EQ(serial.closed_loop_area(slot), threaded.closed_loop_area(slot)) << slot;
+    }
+    EXPECT_GT(serial.neighbour_builds(), builds_before + 1);
+  }
+}
+
 TEST(Threads, CountOutsideItsRangeIsRefusedByName) {
   Dynamics dynamics = random_system(20, 0.5, contract::ContactLaw::kPaper, 0.0, 3);
   for (int threads : {0, -1, contract::limits::kMaxThreads + 1}) {
