@@ -329,7 +329,8 @@ Dynamics::KickSums Dynamics::step_serial(double dt, double gamma_mid, double gam
     if (frictional) {
       for (int i = begin; i < end; ++i) spin[i] += half * spin_acceleration[i];
     }
-    if (!force_rebuild_) largest2 = std::max(largest2, largest_displacement2(gamma_end, begin, end));
+    if (!force_rebuild_)
+      largest2 = std::max(largest2, largest_displacement2(gamma_end, begin, end));
   }
   if (force_rebuild_ || rebuild_due(gamma_end, largest2)) rebuild(gamma_end);
   evaluate(gamma_end, gdot_end, dt, diagnostics);
@@ -339,8 +340,8 @@ Dynamics::KickSums Dynamics::step_serial(double dt, double gamma_mid, double gam
   for (int begin = 0; begin < n; begin += kChunk) {
     const int count = std::min(n, begin + kChunk) - begin;
     const KickArrays arrays = kick_arrays(begin);
-    kick_translation(count, half, channels, gdot_end, gddot_end, box_length_, arrays,
-                     translational, normal_power);
+    kick_translation(count, half, channels, gdot_end, gddot_end, box_length_, arrays, translational,
+                     normal_power);
     if (frictional) {
       kick_rotation(count, half, channels, arrays, rotational, tangential_power);
     }

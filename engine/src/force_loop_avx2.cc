@@ -138,15 +138,14 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       const __m256d di = GRANRHEO_LOAD_I(a.diameter);
       const __m256d dj = GRANRHEO_LOAD_J(a.diameter);
       const __m256d shift_y = _mm256_mul_pd(
-          v_length, _mm256_cvtepi32_pd(_mm_cvtepi16_epi32(_mm_loadl_epi64(
-                        reinterpret_cast<const __m128i*>(a.image_y + eh)))));
+          v_length, _mm256_cvtepi32_pd(_mm_cvtepi16_epi32(
+                        _mm_loadl_epi64(reinterpret_cast<const __m128i*>(a.image_y + eh)))));
       const __m256d shift_s = _mm256_mul_pd(
-          v_length, _mm256_cvtepi32_pd(_mm_cvtepi16_epi32(_mm_loadl_epi64(
-                        reinterpret_cast<const __m128i*>(a.image_s + eh)))));
+          v_length, _mm256_cvtepi32_pd(_mm_cvtepi16_epi32(
+                        _mm_loadl_epi64(reinterpret_cast<const __m128i*>(a.image_s + eh)))));
       const __m256d dy = _mm256_sub_pd(_mm256_sub_pd(yi, yj), shift_y);
       const __m256d dx =
-          _mm256_add_pd(_mm256_sub_pd(_mm256_sub_pd(si, sj), shift_s),
-                        _mm256_mul_pd(v_gamma, dy));
+          _mm256_add_pd(_mm256_sub_pd(_mm256_sub_pd(si, sj), shift_s), _mm256_mul_pd(v_gamma, dy));
       const __m256d r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
       const __m256d dij = _mm256_mul_pd(v_half, _mm256_add_pd(di, dj));
       // Touching is !(r2 >= dij^2), as in the scalar test (a NaN counts as touching there too).
@@ -179,8 +178,9 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
         _mm256_store_pd(lane_trace + h,
                         _mm256_and_pd(touch, _mm256_add_pd(_mm256_mul_pd(dx, contact.fx),
                                                            _mm256_mul_pd(dy, contact.fy))));
-        _mm256_store_pd(lane_overlap + h,
-                        _mm256_and_pd(touch, _mm256_div_pd(_mm256_xor_pd(contact.un, v_sign), dij)));
+        _mm256_store_pd(
+            lane_overlap + h,
+            _mm256_and_pd(touch, _mm256_div_pd(_mm256_xor_pd(contact.un, v_sign), dij)));
         touch_bits |= _mm256_movemask_pd(touch) << h;
         if constexpr (kFrictional) {
           sliding_bits |= _mm256_movemask_pd(_mm256_and_pd(touch, contact.sliding)) << h;

@@ -149,13 +149,11 @@ void Dynamics::rebuild(double gamma) {
         const double image_y = std::round((y[i] - y[j] - dy) / length);
         if (!(std::fabs(image_s) <= kMaxImage && std::fabs(image_y) <= kMaxImage)) {
           throw EngineError(ErrorCode::kDiverged,
-                            "particles " + std::to_string(id[i]) + " and " +
-                                std::to_string(id[j]) + " are more than " +
-                                std::to_string(kMaxImage) +
+                            "particles " + std::to_string(id[i]) + " and " + std::to_string(id[j]) +
+                                " are more than " + std::to_string(kMaxImage) +
                                 " box lengths apart in unwrapped coordinates: the run diverged");
         }
-        candidates_.push_back(
-            {j, {static_cast<int16_t>(image_s), static_cast<int16_t>(image_y)}});
+        candidates_.push_back({j, {static_cast<int16_t>(image_s), static_cast<int16_t>(image_y)}});
       }
     }
     std::sort(candidates_.begin(), candidates_.end(),
