@@ -359,8 +359,8 @@ void Dynamics::kick_until(int end) {
   if (end <= begin) return;
   const KickArrays arrays = kick_arrays(begin);
   const bool channels = book_dissipation;
-  kick_translation(end - begin, closing_.half, channels, closing_.gdot, closing_.gddot,
-                   box_length_, arrays, closing_.translational, closing_.normal_power);
+  kick_translation(end - begin, closing_.half, channels, closing_.gdot, closing_.gddot, box_length_,
+                   arrays, closing_.translational, closing_.normal_power);
   if (coefficients_.frictional()) {
     kick_rotation(end - begin, closing_.half, channels, arrays, closing_.rotational,
                   closing_.tangential_power);
