@@ -314,9 +314,10 @@ Dynamics::KickSums Dynamics::step_serial(double dt, double gamma_mid, double gam
   const int n = size();
   const double half = 0.5 * dt;
   const bool frictional = coefficients_.frictional();
-  // Drift, spin half-kick and the rebuild test go through the particles in chunks, each chunk
-  // through all three, so that the test reads the s and y the drift wrote from cache. Every
-  // loop is elementwise and a maximum does not see the chunks, so the bits are those of
+  // The loops before and after the forces go through the particles in chunks, each chunk
+  // through all of them, so that the arrays a chunk shares (s and y: drift and rebuild test;
+  // v and w: the two kicks) are still in cache for the second loop. Every loop is elementwise
+  // and a maximum or a sum of lane i % 4 does not see the chunks, so the bits are those of
   // whole-array loops.
   constexpr int kChunk = 2048;  // a multiple of kLanes
   double largest2 = 0.0;
@@ -332,40 +333,27 @@ Dynamics::KickSums Dynamics::step_serial(double dt, double gamma_mid, double gam
       largest2 = std::max(largest2, largest_displacement2(gamma_end, begin, end));
   }
   if (force_rebuild_ || rebuild_due(gamma_end, largest2)) rebuild(gamma_end);
-  // The closing kicks run inside the force loop (ClosingKick), the last block after it.
-  closing_ = ClosingKick();
-  closing_.half = half;
-  closing_.gdot = gdot_end;
-  closing_.gddot = gddot_end;
-  closing_.active = true;
-  struct Deactivate {
-    ClosingKick& kick;
-    ~Deactivate() { kick.active = false; }
-  } deactivate{closing_};
   evaluate(gamma_end, gdot_end, dt, diagnostics);
-  kick_until(n);
+  const bool channels = book_dissipation;
+  double translational[kLanes] = {}, normal_power[kLanes] = {};
+  double rotational[kLanes] = {}, tangential_power[kLanes] = {};
+  for (int begin = 0; begin < n; begin += kChunk) {
+    const int count = std::min(n, begin + kChunk) - begin;
+    const KickArrays arrays = kick_arrays(begin);
+    kick_translation(count, half, channels, gdot_end, gddot_end, box_length_, arrays, translational,
+                     normal_power);
+    if (frictional) {
+      kick_rotation(count, half, channels, arrays, rotational, tangential_power);
+    }
+  }
   KickSums sums;
-  sums.translational = lane_total(closing_.translational);
-  sums.normal_power = lane_total(closing_.normal_power);
+  sums.translational = lane_total(translational);
+  sums.normal_power = lane_total(normal_power);
   if (frictional) {
-    sums.rotational = lane_total(closing_.rotational);
-    sums.tangential_power = lane_total(closing_.tangential_power);
+    sums.rotational = lane_total(rotational);
+    sums.tangential_power = lane_total(tangential_power);
   }
   return sums;
-}
-
-void Dynamics::kick_until(int end) {
-  const int begin = closing_.done;
-  if (end <= begin) return;
-  const KickArrays arrays = kick_arrays(begin);
-  const bool channels = book_dissipation;
-  kick_translation(end - begin, closing_.half, channels, closing_.gdot, closing_.gddot, box_length_,
-                   arrays, closing_.translational, closing_.normal_power);
-  if (coefficients_.frictional()) {
-    kick_rotation(end - begin, closing_.half, channels, arrays, closing_.rotational,
-                  closing_.tangential_power);
-  }
-  closing_.done = end;
 }
 
 GRANRHEO_AVX2_CLONES void add_lanes(const double* __restrict values, int n, bool subtract,

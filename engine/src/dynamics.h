@@ -244,25 +244,6 @@ class Dynamics {
   KickSums step_threaded(double dt, double gamma_mid, double gamma_end, double gdot_end,
                          bool diagnostics, double gddot_end);
   KickArrays kick_arrays(int begin);
-  // The serial step's closing kicks, done by the force loop as it passes rows: the force on
-  // particle i is complete once row i is done (the half list holds only partners j > i), and
-  // no later row reads the velocity or spin of a particle before it, so kicking [0, i) there
-  // gives the bits of a kick loop after the forces, while i's forces and velocities are still
-  // in cache.
-  struct ClosingKick {
-    bool active = false;
-    int done = 0;  // particles [0, done) kicked: a multiple of 4 until the last block
-    double half = 0.0, gdot = 0.0, gddot = 0.0;
-    double translational[4] = {}, normal_power[4] = {};  // lane i % 4 partial sums
-    double rotational[4] = {}, tangential_power[4] = {};
-  };
-  static constexpr int kKickBlock = 256;
-  // Kicks particles [closing_.done, end).
-  void kick_until(int end);
-  // Rows [0, row) are done: kicks what waits, in blocks of at least kKickBlock.
-  void passed_rows(int row) {
-    if (closing_.active && row - closing_.done >= kKickBlock) kick_until(row & ~3);
-  }
   void prepare_threaded_evaluation();
   void gather_forces(int begin, int end);
   void reduce_entry_totals(bool diagnostics, ForceTotals& totals) const;
@@ -333,7 +314,6 @@ class Dynamics {
   double kinetic_energy_ = 0.0;
   double kinetic_sum_ = 0.0;  // sum m v^2
   ForceTotals totals_;
-  ClosingKick closing_;  // scratch of step_serial, not state
   // Scratch reused by rebuilds (no allocation once warmed up).
   std::vector<int> cell_of_slot_, cell_start_, order_;
   std::vector<int> old_list_start_, old_partner_;  // the list before a rebuild

@@ -101,7 +101,6 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       sums.flush(row, a);
       sums = Sums();
       row = i;
-      if constexpr (!kBuffered) passed_rows(i);
     }
   };
   // Entries [begin, end) by the scalar law, the vector totals handed over and back. Inlined:

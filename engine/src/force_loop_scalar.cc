@@ -183,7 +183,6 @@ void Dynamics::force_rows(double gamma, double gdot, double dt, int row_begin, i
           i, e, a, c, gamma, gdot, dt, row, entry_totals, totals);
     }
     row.flush(i, a);
-    if constexpr (!kBuffered) passed_rows(i + 1);
   }
 }
 
