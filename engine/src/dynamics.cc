@@ -309,6 +309,17 @@ KickArrays Dynamics::kick_arrays(int begin) {
           at(spin)};
 }
 
+double Dynamics::drift_part(int begin, int end, double dt, double gamma_mid, double gamma_end) {
+  drift(end - begin, dt, gamma_mid, track_loop_area_, s.data() + begin, y.data() + begin,
+        vx.data() + begin, vy.data() + begin, ax.data() + begin, ay.data() + begin,
+        loop_s0_.data() + begin, loop_area_.data() + begin);
+  if (coefficients_.frictional()) {
+    const double half = 0.5 * dt;
+    for (int i = begin; i < end; ++i) spin[i] += half * spin_acceleration[i];
+  }
+  return force_rebuild_ ? 0.0 : largest_displacement2(gamma_end, begin, end);
+}
+
 Dynamics::KickSums Dynamics::step_serial(double dt, double gamma_mid, double gamma_end,
                                          double gdot_end, bool diagnostics, double gddot_end) {
   const int n = size();
@@ -322,15 +333,8 @@ Dynamics::KickSums Dynamics::step_serial(double dt, double gamma_mid, double gam
   constexpr int kChunk = 2048;  // a multiple of kLanes
   double largest2 = 0.0;
   for (int begin = 0; begin < n; begin += kChunk) {
-    const int end = std::min(n, begin + kChunk);
-    drift(end - begin, dt, gamma_mid, track_loop_area_, s.data() + begin, y.data() + begin,
-          vx.data() + begin, vy.data() + begin, ax.data() + begin, ay.data() + begin,
-          loop_s0_.data() + begin, loop_area_.data() + begin);
-    if (frictional) {
-      for (int i = begin; i < end; ++i) spin[i] += half * spin_acceleration[i];
-    }
-    if (!force_rebuild_)
-      largest2 = std::max(largest2, largest_displacement2(gamma_end, begin, end));
+    largest2 = std::max(largest2,
+                        drift_part(begin, std::min(n, begin + kChunk), dt, gamma_mid, gamma_end));
   }
   if (force_rebuild_ || rebuild_due(gamma_end, largest2)) rebuild(gamma_end);
   evaluate(gamma_end, gdot_end, dt, diagnostics);
@@ -401,14 +405,7 @@ Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double g
   thread_largest_.assign(parts, 0.0);
   team_.team->run([&](int t) {
     const auto [begin, end] = even_part(n, parts, t);
-    const int count = end - begin;
-    drift(count, dt, gamma_mid, track_loop_area_, s.data() + begin, y.data() + begin,
-          vx.data() + begin, vy.data() + begin, ax.data() + begin, ay.data() + begin,
-          loop_s0_.data() + begin, loop_area_.data() + begin);
-    if (frictional) {
-      for (int i = begin; i < end; ++i) spin[i] += half * spin_acceleration[i];
-    }
-    if (!force_rebuild_) thread_largest_[t] = largest_displacement2(gamma_end, begin, end);
+    thread_largest_[t] = drift_part(begin, end, dt, gamma_mid, gamma_end);
   });
   double largest2 = 0.0;  // the serial test's maximum (a maximum in any order is the same)
   for (double value : thread_largest_) largest2 = largest2 < value ? value : largest2;

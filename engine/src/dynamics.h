@@ -244,6 +244,9 @@ class Dynamics {
   KickSums step_threaded(double dt, double gamma_mid, double gamma_end, double gdot_end,
                          bool diagnostics, double gddot_end);
   KickArrays kick_arrays(int begin);
+  // Drift and spin half-kick of slots [begin, end), and their largest squared displacement
+  // since the build (0 when a rebuild is forced anyway).
+  double drift_part(int begin, int end, double dt, double gamma_mid, double gamma_end);
   void prepare_threaded_evaluation();
   void gather_forces(int begin, int end);
   void reduce_entry_totals(bool diagnostics, ForceTotals& totals) const;

@@ -14,7 +14,7 @@ namespace {
 
 // The largest image shift an entry stores (int16_t box lengths). Coordinates are unwrapped,
 // but a pair this far apart means particles have crossed the box 32767 times: a blow-up.
-constexpr double kMaxImage = 32767.0;
+constexpr int kMaxImage = 32767;
 
 // The largest squared real-space displacement since the list was built. A maximum does not
 // depend on the order it is taken in, so the AVX2 clone gives exactly the baseline's value.
