@@ -10,7 +10,9 @@
 //
 // Every repeat runs each variant (with and without protocol.dissipation_channels, and each
 // thread count of --threads, Simulation::set_threads) once, rotating which goes first; the
-// `speed-up` column is a row's median rate over the 1-thread row of its form.
+// `speed-up` column is the median over the repeats of a row's rate over the 1-thread row's
+// rate of the same form in the same repeat (a pair run back to back, so that a slow stretch
+// of a shared host slows both), with the smallest and largest of those ratios.
 //
 // Preparing N = 16000 takes minutes; the cache makes later runs start at once. Run it pinned
 // to one core (`taskset -c 0 bench_engine`) on an otherwise idle machine.
@@ -151,7 +153,7 @@ int main(int argc, char** argv) {
       "repeat, %d repeats of each variant rotating, median [min, max]; channels: "
       "protocol.dissipation_channels (off is the default); threads: Simulation::set_threads\n",
       options.omega, options.repeats);
-  std::printf("%8s %9s %8s %10s %12s %26s %14s %9s\n", "N", "channels", "threads", "steps",
+  std::printf("%8s %9s %8s %10s %12s %26s %14s %19s\n", "N", "channels", "threads", "steps",
               "steps/s", "particle-steps/s", "ns/particle-step", "speed-up");
   struct Variant {
     bool channels;
@@ -187,13 +189,19 @@ int main(int argc, char** argv) {
         const auto [low, high] = std::minmax_element(variant.rates.begin(), variant.rates.end());
         char spread[64];
         std::snprintf(spread, sizeof spread, "%.3e [%.2e, %.2e]", rate * n, *low * n, *high * n);
-        char speedup[16] = "-";
+        char speedup[32] = "-";
         for (const Variant& one : variants) {
           if (one.channels == variant.channels && one.threads == 1) {
-            std::snprintf(speedup, sizeof speedup, "%.2f", rate / median(one.rates));
+            std::vector<double> ratios;
+            for (size_t r = 0; r < variant.rates.size(); ++r) {
+              ratios.push_back(variant.rates[r] / one.rates[r]);
+            }
+            const auto [least, most] = std::minmax_element(ratios.begin(), ratios.end());
+            std::snprintf(speedup, sizeof speedup, "%.2f [%.2f, %.2f]", median(ratios), *least,
+                          *most);
           }
         }
-        std::printf("%8d %9s %8d %10lld %12.4g %26s %14.2f %9s\n", n,
+        std::printf("%8d %9s %8d %10lld %12.4g %26s %14.2f %19s\n", n,
                     variant.channels ? "on" : "off", variant.threads, static_cast<long long>(steps),
                     rate, spread, 1e9 / (rate * n), speedup);
       }

@@ -390,10 +390,10 @@ double lane_sum(const double* values, int n) {
 
 }  // namespace
 
-// The threaded step: the serial step's loops, each split over the team. Drift and the rebuild
-// test by even parts; the forces by the rows of row_split_ (evaluate_rows), then each
-// particle's partner sides gathered (gather_forces) and kicked; the sums from the stored
-// operands in the serial loops' order.
+// The threaded step: the serial step's loops, each split over the team. Drift, the rebuild
+// test and the zeroing of the force sums by even parts; the forces by the rows of row_split_
+// (evaluate_rows), then the shared particles' stored sides added (add_shared_sides) and every
+// particle kicked; the sums from the stored operands in the serial loops' order.
 Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double gamma_end,
                                            double gdot_end, bool diagnostics, double gddot_end) {
   const int n = size();
@@ -403,9 +403,12 @@ Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double g
   const bool channels = book_dissipation;
   if (!team_.team) team_.team = std::make_shared<ThreadTeam>(threads_);
   thread_largest_.assign(parts, 0.0);
+  size_sums();
   team_.team->run([&](int t) {
     const auto [begin, end] = even_part(n, parts, t);
     thread_largest_[t] = drift_part(begin, end, dt, gamma_mid, gamma_end);
+    // (Zeroed here, not by each thread's rows: a thread may add into a later one's particles.)
+    clear_sums(begin, end);
   });
   double largest2 = 0.0;  // the serial test's maximum (a maximum in any order is the same)
   for (double value : thread_largest_) largest2 = largest2 < value ? value : largest2;
@@ -441,7 +444,7 @@ Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double g
   team_.team->run([&](int t) {
     const int begin = row_split_[t];
     const int end = row_split_[t + 1];
-    gather_forces(begin, end);
+    add_shared_sides(t);
     kick_terms(end - begin, half, channels, frictional, gdot_end, gddot_end, box_length_,
                kick_arrays(begin), translation_terms + begin, translation_terms + n + begin,
                rotation_terms + begin, rotation_terms + n + begin);

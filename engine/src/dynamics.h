@@ -92,20 +92,36 @@ struct KickArrays;   // the arrays the closing kicks read and write (dynamics.cc
 struct EntryTotals;  // a force evaluation's totals as four lanes (force_loop.h)
 class ThreadTeam;    // thread_team.h
 
-// Per-entry operands of the threaded step (Dynamics::set_threads > 1): what list entry e adds
-// to its partner j (at e's place in partner order, Dynamics::partner_order_), and to the
-// totals (at e). gather_forces() adds the former into the particles and reduce_entry_totals()
-// the latter into the totals, both in the serial loop's order.
+// The eight sums a contact adds into each of its two particles (force, torque, and the
+// dashpot sums of the dissipation channels), as arrays: Dynamics' per-slot arrays, or the
+// threaded step's buffers (EntryBuffers).
+struct SideArrays {
+  double* __restrict fx;
+  double* __restrict fy;
+  double* __restrict torque;
+  double* __restrict damp_nx;
+  double* __restrict damp_ny;
+  double* __restrict damp_tx;
+  double* __restrict damp_ty;
+  double* __restrict damp_tw;
+};
+
+// The threaded step's buffers (Dynamics::set_threads > 1). Rows on different threads may add
+// into the same particle only near the split of the rows (and across the periodic boundary):
+// such a shared particle is added into directly only by the first thread whose rows reach it
+// (its lowest), and the later threads store what they would add, to be added after the loop
+// in the serial loop's order (Dynamics::add_shared_sides). Every other particle is added into
+// directly, as in the serial loop.
 struct EntryBuffers {
-  double* __restrict fx;                      // scatter: fx[j] -= value
-  double* __restrict fy;                      // fy[j] -= value
-  double* __restrict torque;                  // torque[j] += value
-  double* __restrict damp_nx;                 // damp_nx[j] -= value
-  double* __restrict damp_ny;                 // damp_ny[j] -= value
-  double* __restrict damp_tx;                 // damp_tx[j] += value
-  double* __restrict damp_ty;                 // damp_ty[j] -= value
-  double* __restrict damp_tw;                 // damp_tw[j] -= value
-  double* __restrict virial_xy;               // lane e % 4 += value
+  // What a shared particle's entries from its later threads add to it (the operand of the
+  // serial scatter: fx[j] -= value, torque[j] += value, ...), at the entry's place in partner
+  // order (Dynamics::partner_order_).
+  SideArrays partner;
+  // A shared particle's own row sums, per slot (from -0.0, which adding leaves unchanged).
+  SideArrays rows;
+  // The totals' operands, per entry: EntryTotals' lane e % 4 and the diagnostics' sums are
+  // added from these in entry order (Dynamics::reduce_entry_totals).
+  double* __restrict virial_xy;               // lane += value
   double* __restrict normal_affine;           // lane += value
   double* __restrict tangential_affine;       // lane -= value
   double* __restrict sliding_half_step_loss;  // lane += value
@@ -224,8 +240,9 @@ class Dynamics {
 
   // Threads for step(): 1 (the default) runs the serial loops; K > 1 splits every loop of a
   // step over K threads, the force loop by rows, with each particle's force and every total
-  // added in the serial loop's order (the partners' sides and the totals' operands are stored
-  // per list entry, then gathered), so that the results are bit-identical for every K
+  // added in the serial loop's order (the totals' operands are stored per list entry, and so
+  // is what a thread adds to a particle an earlier thread adds into, EntryBuffers; both are
+  // added after the loop), so that the results are bit-identical for every K
   // (tests/engine/threads_test.cc). The rebuild of the list stays serial. Not part of the
   // state. Throws std::invalid_argument unless 1 <= threads <= limits::kMaxThreads.
   void set_threads(int threads);
@@ -248,7 +265,8 @@ class Dynamics {
   // since the build (0 when a rebuild is forced anyway).
   double drift_part(int begin, int end, double dt, double gamma_mid, double gamma_end);
   void prepare_threaded_evaluation();
-  void gather_forces(int begin, int end);
+  // Adds into thread t's shared particles what the later threads stored (EntryBuffers).
+  void add_shared_sides(int t);
   void reduce_entry_totals(bool diagnostics, ForceTotals& totals) const;
   // The force evaluation on the current list (compute_forces less the rebuild test).
   void evaluate(double gamma, double gdot, double dt, bool diagnostics);
@@ -341,11 +359,16 @@ class Dynamics {
   } team_;
   // The entries by partner: those whose partner is slot p have the places [partner_start_[p],
   // partner_start_[p + 1]) in entry order (all of them in rows before p's); entry e's place is
-  // partner_order_[e]. The partner sides of EntryBuffers are stored at these places, so that
-  // a particle's are contiguous.
+  // partner_order_[e].
   std::vector<int> partner_start_, partner_order_;
   std::vector<int> row_split_;   // thread t's rows: [row_split_[t], row_split_[t + 1])
   int64_t prepared_build_ = -1;  // builds_ when the split and the buffers were last set
+  // Shared particles (EntryBuffers): entry e's place in partner order if it stores what it
+  // adds to its partner, else -1 (added directly); per slot, the first place that
+  // add_shared_sides adds (after those its first thread added directly) if the particle is
+  // shared, else -1; and thread t's shared particles, [shared_start_[t], shared_start_[t + 1])
+  // of shared_slots_.
+  std::vector<int> shared_place_, shared_first_place_, shared_start_, shared_slots_;
   std::vector<std::vector<double>> entry_storage_;
   EntryBuffers buffers_{};
   std::vector<double> kick_terms_;  // per particle: m v^2, normal power, I w^2, tangential power

@@ -19,53 +19,40 @@ struct LoopArrays {
   const double* __restrict vy;
   const double* __restrict w;
   const double* __restrict diameter;
-  double* __restrict fx;
-  double* __restrict fy;
-  double* __restrict torque;
-  double* __restrict damp_nx;
-  double* __restrict damp_ny;
-  double* __restrict damp_tx;
-  double* __restrict damp_ty;
-  double* __restrict damp_tw;
+  SideArrays sums;  // what the contacts add into the particles (per slot)
   const int* __restrict partner;
   const int16_t* __restrict image_s;  // entry e's shift is box_length * image
   const int16_t* __restrict image_y;
   double box_length;
   double* __restrict history;
   const int* __restrict id;
-  // The threaded step's buffers (Dynamics::step with set_threads > 1; null otherwise): what
-  // entry e adds to its partner j (the operand the scatter would add or subtract, at e's
-  // place in partner order), and what it adds to the totals (the operand of EntryTotals' lane
-  // e % 4 and of ForceTotals' diagnostics sums, at e). A pair that does not touch stores
-  // zeros.
+  // The threaded step's buffers (Dynamics::step with set_threads > 1; null otherwise) and
+  // which entries and rows store into them (Dynamics::shared_place_, shared_first_place_).
   EntryBuffers* buffers;
-  const int* __restrict partner_order;  // entry e's place in partner order (threaded step)
+  const int* __restrict shared_place;
+  const int* __restrict shared_first_place;
 };
 
 // Dynamics' arrays as one evaluation uses them (both loops call it once per evaluation).
 inline LoopArrays Dynamics::loop_arrays() {
-  return {s.data(),
-          y.data(),
-          vx.data(),
-          vy.data(),
-          spin.data(),
-          diameter.data(),
-          fx.data(),
-          fy.data(),
-          torque.data(),
-          normal_damping_x.data(),
-          normal_damping_y.data(),
-          tangential_damping_x.data(),
-          tangential_damping_y.data(),
-          tangential_damping_torque.data(),
-          partner_.data(),
-          image_s_.data(),
-          image_y_.data(),
-          box_length_,
-          history_.data(),
-          id.data(),
-          nullptr,
-          partner_order_.data()};
+  return {
+      s.data(),
+      y.data(),
+      vx.data(),
+      vy.data(),
+      spin.data(),
+      diameter.data(),
+      {fx.data(), fy.data(), torque.data(), normal_damping_x.data(), normal_damping_y.data(),
+       tangential_damping_x.data(), tangential_damping_y.data(), tangential_damping_torque.data()},
+      partner_.data(),
+      image_s_.data(),
+      image_y_.data(),
+      box_length_,
+      history_.data(),
+      id.data(),
+      nullptr,
+      shared_place_.data(),
+      shared_first_place_.data()};
 }
 
 // One evaluated contact as the force loops book it: every product the sums need, so that
@@ -141,9 +128,9 @@ struct EntryTotals {
 // no-op on sums that start at +0), so the two give bit-identical results. Without kChannels
 // (Dynamics::book_dissipation off) only the forces, torques and the stress's virial are added:
 // the dashpot sums and the channels' totals are what the dissipation booking alone reads.
-// kBuffered (the threaded step): the row sums are as here, but the partner's side and the
-// totals' operands are stored (LoopArrays::buffers) instead of added, so that rows
-// on different threads never write the same particle; Dynamics then adds them in this order.
+// kBuffered (the threaded step): the totals' operands are stored per entry, and so are the
+// partner sides and row sums of the shared particles (EntryBuffers: a particle that an
+// earlier thread adds into), instead of added; Dynamics then adds them in this order.
 template <bool kFrictional, bool kDiagnostics, bool kChannels, bool kBuffered = false>
 struct RowSums {
   double fx = 0.0, fy = 0.0, torque = 0.0;
@@ -168,42 +155,52 @@ struct RowSums {
     }
   }
 
-  // The contact's forces on its partner j (entry e): added into j, or stored at e's place in
-  // partner order.
-  static void add_partner(const Booking& b, int j, int e, const LoopArrays& a) {
-    if constexpr (kBuffered) {
-      EntryBuffers& out = *a.buffers;
-      const int q = a.partner_order[e];
-      out.fx[q] = b.fx;
-      out.fy[q] = b.fy;
+  // The contact's forces on its partner j, as the serial loop adds them into `to` at j.
+  static void scatter(const Booking& b, const SideArrays& to, int j) {
+    to.fx[j] -= b.fx;
+    to.fy[j] -= b.fy;
+    if constexpr (kChannels) {
+      to.damp_nx[j] -= b.normal_x;
+      to.damp_ny[j] -= b.normal_y;
+    }
+    if constexpr (kFrictional) {
+      to.torque[j] += b.torque_j;
       if constexpr (kChannels) {
-        out.damp_nx[q] = b.normal_x;
-        out.damp_ny[q] = b.normal_y;
-      }
-      if constexpr (kFrictional) {
-        out.torque[q] = b.torque_j;
-        if constexpr (kChannels) {
-          out.damp_tx[q] = b.f_ny;
-          out.damp_ty[q] = b.f_nx;
-          out.damp_tw[q] = b.arm_j_f;
-        }
-      }
-    } else {
-      a.fx[j] -= b.fx;
-      a.fy[j] -= b.fy;
-      if constexpr (kChannels) {
-        a.damp_nx[j] -= b.normal_x;
-        a.damp_ny[j] -= b.normal_y;
-      }
-      if constexpr (kFrictional) {
-        a.torque[j] += b.torque_j;
-        if constexpr (kChannels) {
-          a.damp_tx[j] += b.f_ny;
-          a.damp_ty[j] -= b.f_nx;
-          a.damp_tw[j] -= b.arm_j_f;
-        }
+        to.damp_tx[j] += b.f_ny;
+        to.damp_ty[j] -= b.f_nx;
+        to.damp_tw[j] -= b.arm_j_f;
       }
     }
+  }
+
+  // The operands of scatter() stored at place q of `to` (a shared particle's side).
+  static void store(const Booking& b, const SideArrays& to, int q) {
+    to.fx[q] = b.fx;
+    to.fy[q] = b.fy;
+    if constexpr (kChannels) {
+      to.damp_nx[q] = b.normal_x;
+      to.damp_ny[q] = b.normal_y;
+    }
+    if constexpr (kFrictional) {
+      to.torque[q] = b.torque_j;
+      if constexpr (kChannels) {
+        to.damp_tx[q] = b.f_ny;
+        to.damp_ty[q] = b.f_nx;
+        to.damp_tw[q] = b.arm_j_f;
+      }
+    }
+  }
+
+  // The contact's forces on its partner j (entry e): added into j, or (threaded, j shared)
+  // stored at e's place in partner order.
+  static void add_partner(const Booking& b, int j, int e, const LoopArrays& a) {
+    if constexpr (kBuffered) {
+      if (const int q = a.shared_place[e]; q >= 0) {
+        store(b, a.buffers->partner, q);
+        return;
+      }
+    }
+    scatter(b, a.sums, j);
   }
 
   void add_particles(const Booking& b, int j, int e, const LoopArrays& a) {
@@ -276,9 +273,13 @@ struct RowSums {
       }
     }
     if constexpr (kBuffered) {
+      // Operands that leave the sums unchanged, as the serial loop leaves them (x - +0 and
+      // x + -0 are x for every x).
       Booking zero{};
       zero.sliding = false;
-      add_partner(zero, 0, e, a);
+      zero.torque_j = -0.0;
+      zero.f_ny = -0.0;
+      if (const int q = a.shared_place[e]; q >= 0) store(zero, a.buffers->partner, q);
       add_totals(zero, totals, lane, e, a);
       if constexpr (kFrictional && kChannels) a.buffers->frozen_loss[e] = frozen;
       if constexpr (kDiagnostics) {
@@ -288,19 +289,30 @@ struct RowSums {
     }
   }
 
+  // The row sums into particle i (threaded, i shared: into its row buffers).
   void flush(int i, const LoopArrays& a) const {
-    a.fx[i] += fx;
-    a.fy[i] += fy;
+    if constexpr (kBuffered) {
+      if (a.shared_first_place[i] >= 0) {
+        add_into(a.buffers->rows, i);
+        return;
+      }
+    }
+    add_into(a.sums, i);
+  }
+
+  void add_into(const SideArrays& to, int i) const {
+    to.fx[i] += fx;
+    to.fy[i] += fy;
     if constexpr (kChannels) {
-      a.damp_nx[i] += dnx;
-      a.damp_ny[i] += dny;
+      to.damp_nx[i] += dnx;
+      to.damp_ny[i] += dny;
     }
     if constexpr (kFrictional) {
-      a.torque[i] += torque;
+      to.torque[i] += torque;
       if constexpr (kChannels) {
-        a.damp_tx[i] += dtx;
-        a.damp_ty[i] += dty;
-        a.damp_tw[i] += dtw;
+        to.damp_tx[i] += dtx;
+        to.damp_ty[i] += dty;
+        to.damp_tw[i] += dtw;
       }
     }
   }

@@ -54,8 +54,8 @@ struct VectorTotals {
 // sums into 16-byte loads of two 8-byte stores, a store-forwarding stall, in this loop's
 // first form.) Without kChannels only the forces, torques, histories and the virial are formed.
 // Entries [begin, end) (whole rows): the serial step passes the whole list; the threaded step
-// (kBuffered) one thread's rows, with the partners' sides and the totals' operands stored per
-// entry (RowSums' kBuffered) rather than added. kDiagnostics (a diagnostics step): each
+// (kBuffered) one thread's rows, with the totals' operands and the shared particles' sides
+// stored (RowSums' kBuffered) rather than added. kDiagnostics (a diagnostics step): each
 // touching lane's pressure virial, spring energy, overlap ratio and sliding flag are formed
 // four at a time too and added into `totals` lane by lane in list order, as RowSums::add adds
 // them (stored per entry when kBuffered, zeros for a pair that does not touch, as
@@ -233,7 +233,7 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       continue;
     }
     if constexpr (kBuffered) {
-      // The totals' operands and the partners' sides, eight entries at a time.
+      // The totals' operands, eight entries at a time.
       EntryBuffers& out = *a.buffers;
       for (int k = 0; k < 2; ++k) {
         const int eh = e0 + 4 * k;
@@ -244,25 +244,6 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
           _mm256_storeu_pd(out.sliding_half_step_loss + eh, half_sliding_loss[k]);
           _mm256_storeu_pd(out.sliding_spring_change + eh, v_zero);
           _mm256_storeu_pd(out.frozen_loss + eh, half_frozen[k]);
-        }
-      }
-      // The partner sides at the entries' places in partner order.
-      const int* __restrict place = a.partner_order + e0;
-      auto store8 = [&](double* __restrict to, const double* lanes) __attribute__((always_inline)) {
-        for (int lane = 0; lane < 8; ++lane) to[place[lane]] = lanes[lane];
-      };
-      store8(out.fx, lane_fx);
-      store8(out.fy, lane_fy);
-      if constexpr (kChannels) {
-        store8(out.damp_nx, lane_normal_x);
-        store8(out.damp_ny, lane_normal_y);
-      }
-      if constexpr (kFrictional) {
-        store8(out.torque, lane_torque_j);
-        if constexpr (kChannels) {
-          store8(out.damp_tx, lane_f_ny);
-          store8(out.damp_ty, lane_f_nx);
-          store8(out.damp_tw, lane_arm_j_f);
         }
       }
     } else {
@@ -284,41 +265,57 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       _mm256_storeu_pd(a.history + e0, _mm256_load_pd(lane_history));
       _mm256_storeu_pd(a.history + e0 + 4, _mm256_load_pd(lane_history + 4));
     }
-    for (int lane = 0; lane < 8; ++lane) {
-      const int e = e0 + lane;
-      enter_row(owner[e]);
-      Booking booking{};
-      booking.fx = lane_fx[lane];
-      booking.fy = lane_fy[lane];
-      if constexpr (kChannels) {
-        booking.normal_x = lane_normal_x[lane];
-        booking.normal_y = lane_normal_y[lane];
-      }
-      if constexpr (kFrictional) {
-        booking.torque_i = lane_torque_i[lane];
-        booking.torque_j = lane_torque_j[lane];
+    // The lanes into the particles; kStored: some lane's partner is a shared particle that
+    // this thread stores for (threaded only; RowSums::add_partner), else every lane adds.
+    auto book_lanes = [&]<bool kStored>() __attribute__((always_inline)) {
+      for (int lane = 0; lane < 8; ++lane) {
+        const int e = e0 + lane;
+        enter_row(owner[e]);
+        Booking booking{};
+        booking.fx = lane_fx[lane];
+        booking.fy = lane_fy[lane];
         if constexpr (kChannels) {
-          booking.f_ny = lane_f_ny[lane];
-          booking.f_nx = lane_f_nx[lane];
-          booking.arm_i_f = lane_arm_i_f[lane];
-          booking.arm_j_f = lane_arm_j_f[lane];
+          booking.normal_x = lane_normal_x[lane];
+          booking.normal_y = lane_normal_y[lane];
         }
-      }
-      if constexpr (kBuffered) {
-        sums.add_own(booking);
-      } else {
-        sums.add_particles(booking, a.partner[e], e, a);
-      }
-      if constexpr (kDiagnostics) {
-        if constexpr (kBuffered) {
-          a.buffers->virial_trace[e] = lane_trace[lane];
-          a.buffers->spring_energy[e] = lane_spring[lane];
+        if constexpr (kFrictional) {
+          booking.torque_i = lane_torque_i[lane];
+          booking.torque_j = lane_torque_j[lane];
+          if constexpr (kChannels) {
+            booking.f_ny = lane_f_ny[lane];
+            booking.f_nx = lane_f_nx[lane];
+            booking.arm_i_f = lane_arm_i_f[lane];
+            booking.arm_j_f = lane_arm_j_f[lane];
+          }
+        }
+        if constexpr (kStored) {
+          sums.add_particles(booking, a.partner[e], e, a);
         } else {
-          totals.virial_trace += lane_trace[lane];
-          totals.spring_energy += lane_spring[lane];
+          sums.add_own(booking);
+          Sums::scatter(booking, a.sums, a.partner[e]);
         }
-        totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, lane_overlap[lane]);
+        if constexpr (kDiagnostics) {
+          if constexpr (kBuffered) {
+            a.buffers->virial_trace[e] = lane_trace[lane];
+            a.buffers->spring_energy[e] = lane_spring[lane];
+          } else {
+            totals.virial_trace += lane_trace[lane];
+            totals.spring_energy += lane_spring[lane];
+          }
+          totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, lane_overlap[lane]);
+        }
       }
+    };
+    bool stored = false;
+    if constexpr (kBuffered) {
+      // (shared_place is -1, sign bit set, for an entry that adds directly.)
+      stored = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_loadu_si256(
+                   reinterpret_cast<const __m256i*>(a.shared_place + e0)))) != 0xff;
+    }
+    if (stored) {
+      book_lanes.template operator()<true>();
+    } else {
+      book_lanes.template operator()<false>();
     }
     if constexpr (kDiagnostics) {
       totals.contacts += __builtin_popcount(touch_bits);

@@ -78,15 +78,15 @@ void Dynamics::evaluate_forces(double gamma, double gdot, double dt, bool diagno
   }
 }
 
-// One thread's share of the threaded step's evaluation: rows [row_begin, row_end), their row
-// sums into the particles (zeroed first) and everything else into the entry buffers. The same
+// One thread's share of the threaded step's evaluation: rows [row_begin, row_end), added into
+// the particles (zeroed before, by step_threaded) except for what the entry buffers take
+// (EntryBuffers: the totals' operands and the shared particles' sides). The same
 // choice of loop as evaluate_forces(), so that every entry is evaluated by the law the serial
 // step uses.
 template <bool kChannels>
 void Dynamics::evaluate_rows(double gamma, double gdot, double dt, bool diagnostics, int row_begin,
                              int row_end, EntryTotals& entry_totals, ForceTotals& totals) {
   using contract::ContactLaw;
-  clear_sums(row_begin, row_end);
   LoopArrays a = loop_arrays();
   a.buffers = &buffers_;
   const bool frictional = coefficients_.frictional();

@@ -1,5 +1,5 @@
 // The threaded step's force bookkeeping (Dynamics::set_threads > 1, dynamics.h): the row split
-// and the per-entry buffers, the gather of the partners' sides into the particles, and the
+// and its shared particles (EntryBuffers), the adding of their stored sides, and the
 // reduction of the totals' operands, each in the serial loop's order so that the sums are the
 // serial step's bits.
 #include <algorithm>
@@ -14,37 +14,51 @@ void Dynamics::prepare_threaded_evaluation() {
   const int n = size();
   const int entries = static_cast<int>(partner_.size());
   size_sums();
-  // The buffers, pointed at every step (a copy of the Dynamics has its own storage).
-  using Member = double* __restrict EntryBuffers::*;
-  static constexpr Member kMembers[] = {&EntryBuffers::fx,
-                                        &EntryBuffers::fy,
-                                        &EntryBuffers::torque,
-                                        &EntryBuffers::damp_nx,
-                                        &EntryBuffers::damp_ny,
-                                        &EntryBuffers::damp_tx,
-                                        &EntryBuffers::damp_ty,
-                                        &EntryBuffers::damp_tw,
-                                        &EntryBuffers::virial_xy,
-                                        &EntryBuffers::normal_affine,
-                                        &EntryBuffers::tangential_affine,
-                                        &EntryBuffers::sliding_half_step_loss,
-                                        &EntryBuffers::sliding_spring_change,
-                                        &EntryBuffers::frozen_loss,
-                                        &EntryBuffers::virial_trace,
-                                        &EntryBuffers::spring_energy};
-  constexpr size_t kCount = sizeof kMembers / sizeof kMembers[0];
-  static_assert(kCount * sizeof(double*) == sizeof(EntryBuffers), "every buffer listed");
-  entry_storage_.resize(kCount);
-  for (size_t k = 0; k < kCount; ++k) {
-    entry_storage_[k].resize(entries);
-    buffers_.*kMembers[k] = entry_storage_[k].data();
-  }
+  // The buffers, pointed at every step (a copy of the Dynamics has its own storage): the
+  // partner sides and the totals' operands per entry, the row sums per slot.
+  using Slot = double* __restrict*;
+  Slot const per_entry[] = {&buffers_.partner.fx,
+                            &buffers_.partner.fy,
+                            &buffers_.partner.torque,
+                            &buffers_.partner.damp_nx,
+                            &buffers_.partner.damp_ny,
+                            &buffers_.partner.damp_tx,
+                            &buffers_.partner.damp_ty,
+                            &buffers_.partner.damp_tw,
+                            &buffers_.virial_xy,
+                            &buffers_.normal_affine,
+                            &buffers_.tangential_affine,
+                            &buffers_.sliding_half_step_loss,
+                            &buffers_.sliding_spring_change,
+                            &buffers_.frozen_loss,
+                            &buffers_.virial_trace,
+                            &buffers_.spring_energy};
+  Slot const per_slot[] = {&buffers_.rows.fx,      &buffers_.rows.fy,      &buffers_.rows.torque,
+                           &buffers_.rows.damp_nx, &buffers_.rows.damp_ny, &buffers_.rows.damp_tx,
+                           &buffers_.rows.damp_ty, &buffers_.rows.damp_tw};
+  constexpr size_t kEntryCount = sizeof per_entry / sizeof per_entry[0];
+  constexpr size_t kSlotCount = sizeof per_slot / sizeof per_slot[0];
+  static_assert((kEntryCount + kSlotCount) * sizeof(double*) == sizeof(EntryBuffers),
+                "every buffer listed");
   const bool derived = static_cast<int>(owner_.size()) == entries &&
                        static_cast<int>(partner_start_.size()) == n + 1;
-  if (derived && prepared_build_ == builds_ &&
-      static_cast<int>(row_split_.size()) == threads_ + 1) {
-    return;  // the same list as the last step's: the same split
+  const bool same = derived && prepared_build_ == builds_ &&
+                    static_cast<int>(row_split_.size()) == threads_ + 1 &&
+                    entry_storage_.size() == kEntryCount + kSlotCount;
+  entry_storage_.resize(kEntryCount + kSlotCount);
+  for (size_t k = 0; k < kEntryCount + kSlotCount; ++k) {
+    std::vector<double>& storage = entry_storage_[k];
+    if (k < kEntryCount) {
+      storage.resize(entries);
+      *per_entry[k] = storage.data();
+    } else {
+      // A shared particle's row sums start from -0.0 (x + -0.0 is x for every x, so a row
+      // without entries adds nothing); add_shared_sides sets them back after use.
+      if (!same) storage.assign(n, -0.0);
+      *per_slot[k - kEntryCount] = storage.data();
+    }
   }
+  if (same) return;  // the same list as the last step's: the same split
   if (!derived) set_owners();
   prepared_build_ = builds_;
   // Rows split so that each thread has about as many entries plus particles (the kicks).
@@ -57,44 +71,89 @@ void Dynamics::prepare_threaded_evaluation() {
     while (row < n && static_cast<int64_t>(list_start_[row]) + row < target) ++row;
     row_split_[t] = row;
   }
+  // Each particle's first thread: the lowest whose rows add into it (its own row's thread,
+  // or an earlier one with an entry naming it).
+  std::vector<int>& first = scratch_int_;
+  first.resize(n);
+  for (int t = 0; t < threads_; ++t) {
+    for (int p = row_split_[t]; p < row_split_[t + 1]; ++p) first[p] = t;
+  }
+  for (int t = 0; t < threads_; ++t) {
+    for (int e = list_start_[row_split_[t]]; e < list_start_[row_split_[t + 1]]; ++e) {
+      first[partner_[e]] = std::min(first[partner_[e]], t);
+    }
+  }
+  // The entries from a later thread than their partner's first store; a shared particle's
+  // places from its first stored one on are added by add_shared_sides (a particle's places
+  // are in entry order, so those of its first thread come first).
+  shared_place_.assign(entries, -1);
+  shared_first_place_.assign(n, -1);
+  for (int t = 0; t < threads_; ++t) {
+    for (int p = row_split_[t]; p < row_split_[t + 1]; ++p) {
+      if (first[p] < t) shared_first_place_[p] = partner_start_[p + 1];
+    }
+  }
+  for (int t = 0; t < threads_; ++t) {
+    for (int e = list_start_[row_split_[t]]; e < list_start_[row_split_[t + 1]]; ++e) {
+      const int j = partner_[e];
+      if (first[j] == t) continue;
+      shared_place_[e] = partner_order_[e];
+      shared_first_place_[j] = std::min(shared_first_place_[j], partner_order_[e]);
+    }
+  }
+  shared_start_.assign(threads_ + 1, 0);
+  shared_slots_.clear();
+  for (int t = 0; t < threads_; ++t) {
+    for (int p = row_split_[t]; p < row_split_[t + 1]; ++p) {
+      if (shared_first_place_[p] >= 0) shared_slots_.push_back(p);
+    }
+    shared_start_[t + 1] = static_cast<int>(shared_slots_.size());
+  }
 }
 
-// Particle p's sums are what the serial loop adds, in its order: from +0, the partner sides of
-// the entries naming p (all in rows before p's, in entry order), then p's own row sum, which
-// evaluate_rows left in the particle's arrays.
-void Dynamics::gather_forces(int begin, int end) {
-  const EntryBuffers& in = buffers_;
+// A shared particle's sums are what the serial loop adds, in its order: from +0, the partner
+// sides of the entries naming it (all in rows before its own, in entry order), then its own
+// row sum. Its first thread added the first of these directly; this adds the stored rest and
+// the row sum (then sets the row buffers back to -0.0 for the next evaluation).
+void Dynamics::add_shared_sides(int t) {
+  const SideArrays& in = buffers_.partner;
+  const SideArrays& rows = buffers_.rows;
   const bool frictional = coefficients_.frictional();
   const bool channels = book_dissipation;
-  for (int p = begin; p < end; ++p) {
-    const int first = partner_start_[p];
+  for (int k = shared_start_[t]; k < shared_start_[t + 1]; ++k) {
+    const int p = shared_slots_[k];
+    const int first = shared_first_place_[p];
     const int last = partner_start_[p + 1];
-    double sum_fx = 0.0, sum_fy = 0.0, sum_torque = 0.0;
-    for (int k = first; k < last; ++k) {
-      sum_fx -= in.fx[k];
-      sum_fy -= in.fy[k];
-      if (frictional) sum_torque += in.torque[k];
+    for (int q = first; q < last; ++q) {
+      fx[p] -= in.fx[q];
+      fy[p] -= in.fy[q];
+      if (frictional) torque[p] += in.torque[q];
     }
-    fx[p] = sum_fx + fx[p];
-    fy[p] = sum_fy + fy[p];
-    if (frictional) torque[p] = sum_torque + torque[p];
+    fx[p] += rows.fx[p];
+    fy[p] += rows.fy[p];
+    rows.fx[p] = rows.fy[p] = -0.0;
+    if (frictional) {
+      torque[p] += rows.torque[p];
+      rows.torque[p] = -0.0;
+    }
     if (!channels) continue;
-    double nx = 0.0, ny = 0.0, tx = 0.0, ty = 0.0, tw = 0.0;
-    for (int k = first; k < last; ++k) {
-      nx -= in.damp_nx[k];
-      ny -= in.damp_ny[k];
+    for (int q = first; q < last; ++q) {
+      normal_damping_x[p] -= in.damp_nx[q];
+      normal_damping_y[p] -= in.damp_ny[q];
       if (frictional) {
-        tx += in.damp_tx[k];
-        ty -= in.damp_ty[k];
-        tw -= in.damp_tw[k];
+        tangential_damping_x[p] += in.damp_tx[q];
+        tangential_damping_y[p] -= in.damp_ty[q];
+        tangential_damping_torque[p] -= in.damp_tw[q];
       }
     }
-    normal_damping_x[p] = nx + normal_damping_x[p];
-    normal_damping_y[p] = ny + normal_damping_y[p];
+    normal_damping_x[p] += rows.damp_nx[p];
+    normal_damping_y[p] += rows.damp_ny[p];
+    rows.damp_nx[p] = rows.damp_ny[p] = -0.0;
     if (frictional) {
-      tangential_damping_x[p] = tx + tangential_damping_x[p];
-      tangential_damping_y[p] = ty + tangential_damping_y[p];
-      tangential_damping_torque[p] = tw + tangential_damping_torque[p];
+      tangential_damping_x[p] += rows.damp_tx[p];
+      tangential_damping_y[p] += rows.damp_ty[p];
+      tangential_damping_torque[p] += rows.damp_tw[p];
+      rows.damp_tx[p] = rows.damp_ty[p] = rows.damp_tw[p] = -0.0;
     }
   }
 }
