@@ -239,8 +239,8 @@ GRANRHEO_AVX2_CLONES void kick_rotation(int n, double half, bool channels, KickA
 }
 
 // The threaded step's kicks of n particles: each particle's operands of the sums are stored
-// (m v^2 and the normal power; I w^2 and the tangential power), for the caller to add in
-// particle order.
+// (m v^2 and, with the channels, the normal power; I w^2 and the tangential power), for the
+// caller to add in particle order.
 GRANRHEO_AVX2_CLONES void kick_terms(int n, double half, bool channels, bool frictional,
                                      double gdot, double gddot, double box_length, KickArrays a,
                                      double* __restrict v2, double* __restrict normal_power,
@@ -248,13 +248,13 @@ GRANRHEO_AVX2_CLONES void kick_terms(int n, double half, bool channels, bool fri
   for (int i = 0; i < n; ++i) {
     double power = 0.0;
     v2[i] = kick_translation_of(i, half, channels, gdot, gddot, box_length, a, power);
-    normal_power[i] = power;
+    if (channels) normal_power[i] = power;
   }
   if (!frictional) return;
   for (int i = 0; i < n; ++i) {
     double power = 0.0;
     w2[i] = kick_rotation_of(i, half, channels, a, power);
-    tangential_power[i] = power;
+    if (channels) tangential_power[i] = power;
   }
 }
 
@@ -373,6 +373,31 @@ GRANRHEO_AVX2_CLONES void add_lanes(const double* __restrict values, int n, bool
   for (int lane = 0; lane < kLanes; ++lane) lanes[lane] = sums[lane];
 }
 
+GRANRHEO_AVX2_CLONES void add_lanes_pair(const double* __restrict values_a, bool subtract_a,
+                                         double* __restrict lanes_a,
+                                         const double* __restrict values_b, bool subtract_b,
+                                         double* __restrict lanes_b, int n) {
+  double a[kLanes] = {lanes_a[0], lanes_a[1], lanes_a[2], lanes_a[3]};
+  double b[kLanes] = {lanes_b[0], lanes_b[1], lanes_b[2], lanes_b[3]};
+  const double sign_a = subtract_a ? -1.0 : 1.0;
+  const double sign_b = subtract_b ? -1.0 : 1.0;
+  int i = 0;
+  for (; i + kLanes <= n; i += kLanes) {
+    for (int lane = 0; lane < kLanes; ++lane) {
+      a[lane] += sign_a * values_a[i + lane];
+      b[lane] += sign_b * values_b[i + lane];
+    }
+  }
+  for (int lane = 0; i < n; ++i, ++lane) {
+    a[lane] += sign_a * values_a[i];
+    b[lane] += sign_b * values_b[i];
+  }
+  for (int lane = 0; lane < kLanes; ++lane) {
+    lanes_a[lane] = a[lane];
+    lanes_b[lane] = b[lane];
+  }
+}
+
 namespace {
 
 // Particles [begin, end) of n split evenly into `parts`: part t's.
@@ -450,11 +475,21 @@ Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double g
                rotation_terms + begin, rotation_terms + n + begin);
   });
   KickSums sums;
-  sums.translational = lane_sum(translation_terms, n);
-  if (channels) sums.normal_power = lane_sum(translation_terms + n, n);
+  // The four lane sums two at a time (add_lanes_pair), each in particle order.
+  const auto pair = [n](const double* a, double& sum_a, const double* b, double& sum_b) {
+    double lanes_a[kLanes] = {}, lanes_b[kLanes] = {};
+    add_lanes_pair(a, false, lanes_a, b, false, lanes_b, n);
+    sum_a = lane_total(lanes_a);
+    sum_b = lane_total(lanes_b);
+  };
   if (frictional) {
-    sums.rotational = lane_sum(rotation_terms, n);
-    if (channels) sums.tangential_power = lane_sum(rotation_terms + n, n);
+    pair(translation_terms, sums.translational, rotation_terms, sums.rotational);
+    if (channels) {
+      pair(translation_terms + n, sums.normal_power, rotation_terms + n, sums.tangential_power);
+    }
+  } else {
+    sums.translational = lane_sum(translation_terms, n);
+    if (channels) sums.normal_power = lane_sum(translation_terms + n, n);
   }
   return sums;
 }

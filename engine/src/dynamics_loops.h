@@ -27,6 +27,10 @@ inline double lane_total(const double* partial) {
 // lanes[i % 4] += values[i] (or -=, with `subtract`) for i = 0 .. n-1 in order: a cloned loop's
 // four partial sums from its stored operands (the threaded step's reductions).
 void add_lanes(const double* values, int n, bool subtract, double* lanes);
+// The same for two arrays of n at once (each sum a chain of dependent adds, so two chains in
+// one loop take about the time of one).
+void add_lanes_pair(const double* values_a, bool subtract_a, double* lanes_a,
+                    const double* values_b, bool subtract_b, double* lanes_b, int n);
 
 // `value` wrapped into [0, length).
 inline double wrap(double value, double length) {

@@ -166,14 +166,17 @@ void Dynamics::reduce_entry_totals(bool diagnostics, ForceTotals& totals) const 
   EntryTotals lanes;
   const bool frictional = coefficients_.frictional();
   const bool channels = book_dissipation;
-  add_lanes(in.virial_xy, entries, false, lanes.virial_xy);
-  if (channels) {
-    add_lanes(in.normal_affine, entries, false, lanes.normal_affine);
+  // (Two chains of dependent adds at a time where there are two: add_lanes_pair.)
+  if (!channels) {
+    add_lanes(in.virial_xy, entries, false, lanes.virial_xy);
+  } else {
+    add_lanes_pair(in.virial_xy, false, lanes.virial_xy, in.normal_affine, false,
+                   lanes.normal_affine, entries);
     if (frictional) {
-      add_lanes(in.tangential_affine, entries, true, lanes.tangential_affine);
-      add_lanes(in.sliding_half_step_loss, entries, false, lanes.sliding_half_step_loss);
-      add_lanes(in.sliding_spring_change, entries, false, lanes.sliding_spring_change);
-      add_lanes(in.frozen_loss, entries, false, lanes.frozen_loss);
+      add_lanes_pair(in.sliding_half_step_loss, false, lanes.sliding_half_step_loss,
+                     in.tangential_affine, true, lanes.tangential_affine, entries);
+      add_lanes_pair(in.sliding_spring_change, false, lanes.sliding_spring_change, in.frozen_loss,
+                     false, lanes.frozen_loss, entries);
     }
   }
   lanes.into(totals);
