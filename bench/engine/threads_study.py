@@ -25,8 +25,8 @@ import subprocess
 import sys
 
 
-def rate(bench, n, threads, cache, cpu=None):
-    """Particle-steps per second of one bench_engine run (one cycle, no channels)."""
+def start_run(bench, n, threads, cache, cpu=None):
+    """Starts one bench_engine run (one cycle, no channels); read_rate() gives its rate."""
     command = [bench, "--sizes", str(n), "--channels", "off", "--threads", str(threads),
                "--repeats", "1", "--cache", cache]
     if cpu is not None:
@@ -59,14 +59,14 @@ def main():
     print(f"{'N':>7} {'round':>6} {'alone':>10} {'pair':>10} {'threads':>10} "
           f"{'threads/alone':>14} {'threads/pair':>13}")
     for n in sizes:
-        read_rate(rate(args.bench, n, 1, args.cache))  # prepares the packing if not cached
+        read_rate(start_run(args.bench, n, 1, args.cache))  # prepares the packing if not cached
         speedups, shares = [], []
         for k in range(1, args.rounds + 1):
-            alone = read_rate(rate(args.bench, n, 1, args.cache))
-            first = rate(args.bench, n, 1, args.cache, cpu=0)
-            second = rate(args.bench, n, 1, args.cache, cpu=1)
+            alone = read_rate(start_run(args.bench, n, 1, args.cache))
+            first = start_run(args.bench, n, 1, args.cache, cpu=0)
+            second = start_run(args.bench, n, 1, args.cache, cpu=1)
             pair = read_rate(first) + read_rate(second)
-            threaded = read_rate(rate(args.bench, n, args.threads, args.cache))
+            threaded = read_rate(start_run(args.bench, n, args.threads, args.cache))
             speedups.append(threaded / alone)
             shares.append(threaded / pair)
             print(f"{n:>7} {k:>6} {alone:>10.3e} {pair:>10.3e} {threaded:>10.3e} "

@@ -267,6 +267,8 @@ class Dynamics {
   void prepare_threaded_evaluation();
   // Adds into thread t's shared particles what the later threads stored (EntryBuffers).
   void add_shared_sides(int t);
+  template <bool kFrictional, bool kChannels>
+  void add_shared_sides_of(int t);
   void reduce_entry_totals(bool diagnostics, ForceTotals& totals) const;
   // The force evaluation on the current list (compute_forces less the rebuild test).
   void evaluate(double gamma, double gdot, double dt, bool diagnostics);

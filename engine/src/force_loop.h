@@ -5,6 +5,7 @@
 #pragma once
 
 #include <algorithm>
+#include <utility>
 
 #include "contact_law.h"
 #include "dynamics.h"
@@ -191,6 +192,26 @@ struct RowSums {
     }
   }
 
+  // The operands store() put at place q of `from`.
+  static Booking stored(const SideArrays& from, int q) {
+    Booking b{};
+    b.fx = from.fx[q];
+    b.fy = from.fy[q];
+    if constexpr (kChannels) {
+      b.normal_x = from.damp_nx[q];
+      b.normal_y = from.damp_ny[q];
+    }
+    if constexpr (kFrictional) {
+      b.torque_j = from.torque[q];
+      if constexpr (kChannels) {
+        b.f_ny = from.damp_tx[q];
+        b.f_nx = from.damp_ty[q];
+        b.arm_j_f = from.damp_tw[q];
+      }
+    }
+    return b;
+  }
+
   // The contact's forces on its partner j (entry e): added into j, or (threaded, j shared)
   // stored at e's place in partner order.
   static void add_partner(const Booking& b, int j, int e, const LoopArrays& a) {
@@ -298,6 +319,27 @@ struct RowSums {
       }
     }
     add_into(a.sums, i);
+  }
+
+  // The row sums that flush() left at slot i of `from` (a shared particle's row buffers),
+  // which are then set back to -0.0 (adding -0.0 leaves every sum unchanged).
+  static RowSums take(const SideArrays& from, int i) {
+    RowSums row;
+    row.fx = std::exchange(from.fx[i], -0.0);
+    row.fy = std::exchange(from.fy[i], -0.0);
+    if constexpr (kChannels) {
+      row.dnx = std::exchange(from.damp_nx[i], -0.0);
+      row.dny = std::exchange(from.damp_ny[i], -0.0);
+    }
+    if constexpr (kFrictional) {
+      row.torque = std::exchange(from.torque[i], -0.0);
+      if constexpr (kChannels) {
+        row.dtx = std::exchange(from.damp_tx[i], -0.0);
+        row.dty = std::exchange(from.damp_ty[i], -0.0);
+        row.dtw = std::exchange(from.damp_tw[i], -0.0);
+      }
+    }
+    return row;
   }
 
   void add_into(const SideArrays& to, int i) const {

@@ -114,47 +114,26 @@ void Dynamics::prepare_threaded_evaluation() {
 // A shared particle's sums are what the serial loop adds, in its order: from +0, the partner
 // sides of the entries naming it (all in rows before its own, in entry order), then its own
 // row sum. Its first thread added the first of these directly; this adds the stored rest and
-// the row sum (then sets the row buffers back to -0.0 for the next evaluation).
-void Dynamics::add_shared_sides(int t) {
-  const SideArrays& in = buffers_.partner;
-  const SideArrays& rows = buffers_.rows;
-  const bool frictional = coefficients_.frictional();
-  const bool channels = book_dissipation;
+// the row sum with the serial loop's own operations (RowSums::scatter, RowSums::add_into).
+template <bool kFrictional, bool kChannels>
+void Dynamics::add_shared_sides_of(int t) {
+  using Sums = RowSums<kFrictional, false, kChannels>;
+  const SideArrays to = loop_arrays().sums;
   for (int k = shared_start_[t]; k < shared_start_[t + 1]; ++k) {
     const int p = shared_slots_[k];
-    const int first = shared_first_place_[p];
-    const int last = partner_start_[p + 1];
-    for (int q = first; q < last; ++q) {
-      fx[p] -= in.fx[q];
-      fy[p] -= in.fy[q];
-      if (frictional) torque[p] += in.torque[q];
+    for (int q = shared_first_place_[p]; q < partner_start_[p + 1]; ++q) {
+      Sums::scatter(Sums::stored(buffers_.partner, q), to, p);
     }
-    fx[p] += rows.fx[p];
-    fy[p] += rows.fy[p];
-    rows.fx[p] = rows.fy[p] = -0.0;
-    if (frictional) {
-      torque[p] += rows.torque[p];
-      rows.torque[p] = -0.0;
-    }
-    if (!channels) continue;
-    for (int q = first; q < last; ++q) {
-      normal_damping_x[p] -= in.damp_nx[q];
-      normal_damping_y[p] -= in.damp_ny[q];
-      if (frictional) {
-        tangential_damping_x[p] += in.damp_tx[q];
-        tangential_damping_y[p] -= in.damp_ty[q];
-        tangential_damping_torque[p] -= in.damp_tw[q];
-      }
-    }
-    normal_damping_x[p] += rows.damp_nx[p];
-    normal_damping_y[p] += rows.damp_ny[p];
-    rows.damp_nx[p] = rows.damp_ny[p] = -0.0;
-    if (frictional) {
-      tangential_damping_x[p] += rows.damp_tx[p];
-      tangential_damping_y[p] += rows.damp_ty[p];
-      tangential_damping_torque[p] += rows.damp_tw[p];
-      rows.damp_tx[p] = rows.damp_ty[p] = rows.damp_tw[p] = -0.0;
-    }
+    Sums::take(buffers_.rows, p).add_into(to, p);
+  }
+}
+
+void Dynamics::add_shared_sides(int t) {
+  const bool frictional = coefficients_.frictional();
+  if (book_dissipation) {
+    frictional ? add_shared_sides_of<true, true>(t) : add_shared_sides_of<false, true>(t);
+  } else {
+    frictional ? add_shared_sides_of<true, false>(t) : add_shared_sides_of<false, false>(t);
   }
 }
 
