@@ -51,7 +51,7 @@ grpc::Status invalid(const std::vector<FieldError>& errors) {
 std::vector<FieldError> check_sweep_request(const google::protobuf::Message& request,
                                             const std::string& sweep_id) {
   std::vector<FieldError> errors;
-  find_unknown_fields(request, "", &errors);
+  contract::find_unknown_fields(request, "", "request", &errors);
   check_sweep_reference("sweep_id", sweep_id, &errors);
   return errors;
 }
@@ -98,7 +98,7 @@ grpc::Status SweepServiceImpl::ListSweeps(grpc::ServerContext* context,
                                           v1::ListSweepsResponse* response) {
   if (auto status = auth_.check(*context, Role::kClient); !status.ok()) return status;
   std::vector<FieldError> errors;
-  find_unknown_fields(*request, "", &errors);
+  contract::find_unknown_fields(*request, "", "request", &errors);
   if (!errors.empty()) return invalid(errors);
   return guarded("ListSweeps", [&] {
     for (v1::SweepStatus& sweep : queue_.list()) *response->add_sweeps() = std::move(sweep);
@@ -207,7 +207,7 @@ grpc::Status WorkerServiceImpl::Lease(grpc::ServerContext* context, const v1::Le
                                       v1::LeaseResponse* response) {
   if (auto status = auth_.check(*context, Role::kWorker); !status.ok()) return status;
   std::vector<FieldError> errors;
-  find_unknown_fields(*request, "", &errors);
+  contract::find_unknown_fields(*request, "", "request", &errors);
   check_id("worker_id", request->worker_id(), &errors);
   if (request->slots() < 0 || request->slots() > kMaxWorkerSlots) {
     errors.push_back({"slots", "must be in [0, " + std::to_string(kMaxWorkerSlots) +

@@ -2,7 +2,6 @@
 
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
-#include <google/protobuf/unknown_field_set.h>
 #include <openssl/evp.h>
 
 #include <algorithm>
@@ -21,11 +20,7 @@ namespace granrheo::server {
 
 namespace {
 
-std::string number(double value) {
-  char text[32];
-  std::snprintf(text, sizeof text, "%g", value);
-  return text;
-}
+std::string number(double value) { return contract::format_number(value); }
 
 std::string number(int64_t value) { return std::to_string(value); }
 
@@ -174,34 +169,9 @@ std::vector<ExpandedJob> expand_sweep(const v1::SweepSpec& spec) {
   return jobs;
 }
 
-void find_unknown_fields(const google::protobuf::Message& message, const std::string& prefix,
-                         std::vector<FieldError>* errors) {
-  const google::protobuf::Reflection* reflection = message.GetReflection();
-  const google::protobuf::UnknownFieldSet& unknown = reflection->GetUnknownFields(message);
-  for (int i = 0; i < unknown.field_count(); ++i) {
-    errors->push_back({prefix.empty() ? "request" : prefix,
-                       "unknown field number " + std::to_string(unknown.field(i).number()) +
-                           " (not in this server's granrheo.proto)"});
-  }
-  std::vector<const google::protobuf::FieldDescriptor*> fields;
-  reflection->ListFields(message, &fields);
-  for (const auto* field : fields) {
-    if (field->cpp_type() != google::protobuf::FieldDescriptor::CPPTYPE_MESSAGE) continue;
-    const std::string name = prefix.empty() ? field->name() : prefix + "." + field->name();
-    if (field->is_repeated()) {
-      for (int j = 0; j < reflection->FieldSize(message, field); ++j) {
-        find_unknown_fields(reflection->GetRepeatedMessage(message, field, j),
-                            name + "[" + std::to_string(j) + "]", errors);
-      }
-    } else {
-      find_unknown_fields(reflection->GetMessage(message, field), name, errors);
-    }
-  }
-}
-
 std::vector<FieldError> validate_submit(const v1::SubmitRequest& request) {
   std::vector<FieldError> errors;
-  find_unknown_fields(request, "", &errors);
+  contract::find_unknown_fields(request, "", "request", &errors);
   if (!request.has_spec()) {
     errors.push_back({"spec", "is required"});
     return errors;
@@ -303,7 +273,7 @@ void check_sweep_reference(const std::string& field, const std::string& referenc
 
 std::vector<FieldError> validate_report(const v1::JobReport& report) {
   std::vector<FieldError> errors;
-  find_unknown_fields(report, "report", &errors);
+  contract::find_unknown_fields(report, "report", "report", &errors);
   check_id("report.job_id", report.job_id(), &errors);
   check_id("report.lease_id", report.lease_id(), &errors);
   find_non_finite(report, "report", &errors);

@@ -29,11 +29,6 @@ using FieldError = contract::FieldError;
 // (a newer or foreign client's) are refused too, so nothing sent is silently ignored.
 std::vector<FieldError> validate_submit(const v1::SubmitRequest& request);
 
-// Problems of a message's unknown fields anywhere inside it, `prefix` naming the message
-// ("" for a top-level request, reported as "request").
-void find_unknown_fields(const google::protobuf::Message& message, const std::string& prefix,
-                         std::vector<FieldError>* errors);
-
 // A worker's report: ids present and bounded, a body set, every number finite (a diverged
 // job must report a JobFailure, never store NaN), no unknown fields.
 std::vector<FieldError> validate_report(const v1::JobReport& report);

@@ -1,5 +1,7 @@
 #include "granrheo/contract/job_params.h"
 
+#include <google/protobuf/unknown_field_set.h>
+
 #include <stdexcept>
 
 namespace granrheo::contract {
@@ -8,29 +10,33 @@ namespace {
 // x + 0.0 turns -0.0 into +0.0 and leaves every other value alone.
 double normal(double value) { return value + 0.0; }
 
-// Fields of `message` (and of the messages inside it) that this build's granrheo.proto does not
-// name, under `prefix`.
+}  // namespace
+
 void find_unknown_fields(const google::protobuf::Message& message, const std::string& prefix,
-                         std::vector<FieldError>* errors) {
+                         const std::string& top, std::vector<FieldError>* errors) {
   const google::protobuf::Reflection* reflection = message.GetReflection();
   const google::protobuf::UnknownFieldSet& unknown = reflection->GetUnknownFields(message);
   for (int i = 0; i < unknown.field_count(); ++i) {
-    errors->push_back({prefix.empty() ? "job" : prefix,
+    errors->push_back({prefix.empty() ? top : prefix,
                        "unknown field number " + std::to_string(unknown.field(i).number()) +
-                           " (not in this build's granrheo.proto: install the same granrheo "
-                           "build everywhere)"});
+                           " (not in this build's granrheo.proto: run the same granrheo build "
+                           "in the client, the server and the workers)"});
   }
   std::vector<const google::protobuf::FieldDescriptor*> fields;
   reflection->ListFields(message, &fields);
   for (const auto* field : fields) {
     if (field->cpp_type() != google::protobuf::FieldDescriptor::CPPTYPE_MESSAGE) continue;
-    if (field->is_repeated()) continue;  // Protocol and JobParams hold no repeated messages
-    find_unknown_fields(reflection->GetMessage(message, field),
-                        prefix.empty() ? field->name() : prefix + "." + field->name(), errors);
+    const std::string name = prefix.empty() ? field->name() : prefix + "." + field->name();
+    if (field->is_repeated()) {
+      for (int j = 0; j < reflection->FieldSize(message, field); ++j) {
+        find_unknown_fields(reflection->GetRepeatedMessage(message, field, j),
+                            name + "[" + std::to_string(j) + "]", top, errors);
+      }
+    } else {
+      find_unknown_fields(reflection->GetMessage(message, field), name, top, errors);
+    }
   }
 }
-
-}  // namespace
 
 v1::ContactLaw to_proto(ContactLaw law) {
   return law == ContactLaw::kLammps ? v1::CONTACT_LAW_LAMMPS : v1::CONTACT_LAW_PAPER;
@@ -212,7 +218,7 @@ Params to_params(const v1::JobParams& job) {
 
 std::vector<FieldError> validate_job(const v1::JobParams& job) {
   std::vector<FieldError> errors;
-  find_unknown_fields(job, "", &errors);
+  find_unknown_fields(job, "", "job", &errors);
   Params params;
   for (FieldError& error : apply_protocol(job.protocol(), &params)) {
     errors.push_back(std::move(error));

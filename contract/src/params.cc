@@ -11,13 +11,14 @@
 #include "granrheo/contract/limits.h"
 
 namespace granrheo::contract {
-namespace {
 
 std::string format_number(double value) {
   char buffer[32];
   std::snprintf(buffer, sizeof buffer, "%g", value);
   return buffer;
 }
+
+namespace {
 
 // Collects FieldErrors; each check states the interval it enforces, with '(' / '[' marking
 // open and closed ends, and refuses NaN and infinities.

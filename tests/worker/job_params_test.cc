@@ -3,6 +3,7 @@
 // (worker/job_report.h).
 #include "granrheo/contract/job_params.h"
 
+#include <google/protobuf/unknown_field_set.h>
 #include <gtest/gtest.h>
 
 #include <stdexcept>
@@ -128,6 +129,24 @@ TEST(JobParams, AnUnknownContactLawIsRefusedByName) {
   } catch (const std::invalid_argument& error) {
     EXPECT_NE(std::string(error.what()).find("contact_law"), std::string::npos) << error.what();
   }
+}
+
+// A worker refuses a job with fields its granrheo.proto does not name (a newer build's), named
+// where they sit, rather than running the job without them.
+TEST(JobParams, UnknownFieldsAreRefusedWhereTheySit) {
+  v1::JobParams job = contract::to_job_params(contract::Params());
+  EXPECT_TRUE(contract::validate_job(job).empty());
+  job.GetReflection()->MutableUnknownFields(&job)->AddVarint(90, 1);
+  job.mutable_protocol()
+      ->GetReflection()
+      ->MutableUnknownFields(job.mutable_protocol())
+      ->AddVarint(91, 2);
+  const std::vector<contract::FieldError> errors = contract::validate_job(job);
+  ASSERT_EQ(errors.size(), 2u);
+  EXPECT_EQ(errors[0].field, "job");
+  EXPECT_EQ(errors[0].message.rfind("unknown field number 90 ", 0), 0u) << errors[0].message;
+  EXPECT_EQ(errors[1].field, "protocol");
+  EXPECT_EQ(errors[1].message.rfind("unknown field number 91 ", 0), 0u) << errors[1].message;
 }
 
 TEST(JobParams, CycleRowCarriesEveryObservable) {

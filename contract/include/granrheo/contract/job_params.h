@@ -45,10 +45,17 @@ v1::JobParams to_job_params(const Params& params);
 // The Params of a job message. Throws std::invalid_argument with apply_protocol()'s errors.
 Params to_params(const v1::JobParams& job);
 
+// Every field of `message`, and of the messages inside it, that this build's granrheo.proto does
+// not name (a newer or foreign build's, which would otherwise be dropped unread), each named
+// under `prefix` ("spec.protocol", "spec.grid[2]"); one of `message` itself is named `top`
+// when `prefix` is empty ("request", "job").
+void find_unknown_fields(const google::protobuf::Message& message, const std::string& prefix,
+                         const std::string& top, std::vector<FieldError>* errors);
+
 // Every problem of a job message whose packing the engine prepares (every job of the service):
 // fields this build does not know (a newer client's or server's), enum values out of range,
 // then validate_prepared()'s verdict, each named as in Params ("gamma0",
-// "preparation.phi_step"; "unknown field 21" for an unknown one).
+// "preparation.phi_step"; "job" for an unknown field of the message itself).
 std::vector<FieldError> validate_job(const v1::JobParams& job);
 
 }  // namespace granrheo::contract

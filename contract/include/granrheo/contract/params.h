@@ -102,6 +102,9 @@ struct FieldError {
   std::string to_string() const { return field + ": " + message; }
 };
 
+// A number as every range message writes it (printf's %g: "1e-08", "0.5", "2").
+std::string format_number(double value);
+
 // Range-checks every field against limits.h. Empty when the parameters are acceptable for a
 // run on any packing that fits them.
 std::vector<FieldError> validate(const Params& params);
