@@ -224,6 +224,17 @@ void print_dry_run(const v1::SubmitRequest& request, OutputFormat format, double
                jobs.size(), total, total / rate / 3600.0, rate);
 }
 
+// The rate `--rate` defaults to: this build's on one quiet core at N = 1000-16000
+// (docs/speed.md, "Steps per second against N"), for the default form and for a sweep that books
+// the dissipation channels.
+constexpr double kDefaultFormRate = 4e7, kChannelsRate = 2.3e7;
+
+double default_rate(const v1::SubmitRequest& request) {
+  return contract::canonical_protocol(request.spec().protocol()).dissipation_channels()
+             ? kChannelsRate
+             : kDefaultFormRate;
+}
+
 // This build's shear rate on this machine, in particle-steps per second on one core: the
 // sweep's first job's protocol on a packing of at most kRateParticles disks, sheared for
 // kRateCycles cycles at omega = kRateOmega (a few seconds, preparation included). Printed on
@@ -261,7 +272,7 @@ void add_submit(CLI::App& app) {
   auto flags = std::make_shared<CommonFlags>();
   auto sweep = std::make_shared<SweepFlags>();
   auto dry_run = std::make_shared<bool>(false);
-  auto rate = std::make_shared<double>(2e7);
+  auto rate = std::make_shared<double>(0.0);  // 0: default_rate()
   CLI::App* command = app.add_subcommand(
       "submit", "submit a sweep over (omega x phi x) mu x gamma0 x samples; prints its id");
   sweep->add_to(command);
@@ -272,10 +283,9 @@ void add_submit(CLI::App& app) {
   command
       ->add_option("--rate", *rate,
                    "With --dry-run: particle-steps per second and core for the time estimate "
-                   "(the engine's rate on one core is 2.0-2.3e7 at N = 1000-16000, "
-                   "docs/speed.md)")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
+                   "(default: this build's on one quiet core at N = 1000-16000, docs/speed.md: "
+                   "4e7, or 2.3e7 with --dissipation-channels)")
+      ->check(CLI::PositiveNumber);
   auto measure = std::make_shared<bool>(false);
   command->add_flag("--measure-rate", *measure,
                     "With --dry-run: measure this build's rate on this machine first (the "
@@ -291,7 +301,10 @@ void add_submit(CLI::App& app) {
     if (*dry_run) {
       const std::vector<server::FieldError> errors = server::validate_submit(request);
       if (!errors.empty()) throw CommandError(kExitUsage, "submit: " + server::describe(errors));
-      print_dry_run(request, flags->format, *measure ? measure_rate(request) : *rate);
+      print_dry_run(request, flags->format,
+                    *measure      ? measure_rate(request)
+                    : *rate > 0.0 ? *rate
+                                  : default_rate(request));
       return;
     }
     ServiceConnection connection(flags->connection);

@@ -262,6 +262,19 @@ TEST(Cli, SubmitDryRunListsTheJobsAndTheirCostWithoutAServer) {
   }
   EXPECT_NE(dry.err.find("8 jobs"), std::string::npos) << dry.err;
   EXPECT_NE(dry.err.find("nothing submitted"), std::string::npos) << dry.err;
+  // The rate of the estimate: this build's for the sweep's form unless --rate names one.
+  EXPECT_NE(dry.err.find("core-hours at 4e+07 particle-steps"), std::string::npos) << dry.err;
+  const std::vector<std::string> small = {"submit", "--dry-run", "--mu", "0.1",      "--gamma0",
+                                          "1e-3",   "--N",       "64",   "--cycles", "2"};
+  std::vector<std::string> booked = small;
+  booked.push_back("--dissipation-channels");
+  const CommandResult channels = granrheo(booked);
+  EXPECT_NE(channels.err.find("core-hours at 2.3e+07 particle-steps"), std::string::npos)
+      << channels.err;
+  std::vector<std::string> given = booked;
+  given.insert(given.end(), {"--rate", "1.5e7"});
+  const CommandResult named = granrheo(given);
+  EXPECT_NE(named.err.find("core-hours at 1.5e+07 particle-steps"), std::string::npos) << named.err;
   // --measure-rate: this build's rate on this machine, measured first and used for the total.
   const CommandResult measured =
       granrheo({"submit", "--dry-run", "--measure-rate", "--mu", "0.1", "--gamma0", "1e-3", "--N",
