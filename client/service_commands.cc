@@ -283,8 +283,9 @@ void add_submit(CLI::App& app) {
   command
       ->add_option("--rate", *rate,
                    "With --dry-run: particle-steps per second and core for the time estimate "
-                   "(default: this build's on one quiet core at N = 1000-16000, docs/speed.md: "
-                   "4e7, or 2.3e7 with --dissipation-channels)")
+                   "(default: this build's on one quiet core at N = 1000-16000, docs/speed.md: " +
+                       contract::format_number(kDefaultFormRate) + ", or " +
+                       contract::format_number(kChannelsRate) + " with --dissipation-channels)")
       ->check(CLI::PositiveNumber);
   auto measure = std::make_shared<bool>(false);
   command->add_flag("--measure-rate", *measure,
