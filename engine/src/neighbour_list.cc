@@ -38,6 +38,17 @@ GRANRHEO_AVX2_CLONES double largest_displacement2_of(int n, double gamma,
   return std::max(std::max(largest[0], largest[1]), std::max(largest[2], largest[3]));
 }
 
+// The entry of the pair of slots a and b in a half list (`starts`, `partners`: the lower slot's
+// row names the higher), or -1 when the list does not hold the pair.
+int listed_entry(const std::vector<int>& starts, const std::vector<int>& partners, int a, int b) {
+  const int low = std::min(a, b);
+  const int high = std::max(a, b);
+  for (int e = starts[low]; e < starts[low + 1]; ++e) {
+    if (partners[e] == high) return e;
+  }
+  return -1;
+}
+
 }  // namespace
 
 double Dynamics::largest_displacement2(double gamma, int begin, int end) const {
@@ -172,16 +183,8 @@ void Dynamics::rebuild(double gamma) {
   if (carry) {
     for (int i = 0; i < n; ++i) {
       for (int e = list_start_[i]; e < list_start_[i + 1]; ++e) {
-        const int a = order_[i];
-        const int b = order_[partner_[e]];
-        const int low = std::min(a, b);
-        const int high = std::max(a, b);
-        for (int old = old_list_start_[low]; old < old_list_start_[low + 1]; ++old) {
-          if (old_partner_[old] == high) {
-            history_[e] = old_history_[old];
-            break;
-          }
-        }
+        const int old = listed_entry(old_list_start_, old_partner_, order_[i], order_[partner_[e]]);
+        if (old >= 0) history_[e] = old_history_[old];
       }
     }
   }
@@ -194,30 +197,16 @@ void Dynamics::rebuild(double gamma) {
 }
 
 double Dynamics::tangential_displacement(int id_a, int id_b) const {
-  const int a = slot(id_a);
-  const int b = slot(id_b);
-  const int i = std::min(a, b);
-  const int j = std::max(a, b);
   if (list_start_.empty()) return 0.0;
-  for (int e = list_start_[i]; e < list_start_[i + 1]; ++e) {
-    if (partner_[e] == j) return history_[e];
-  }
-  return 0.0;
+  const int e = listed_entry(list_start_, partner_, slot(id_a), slot(id_b));
+  return e >= 0 ? history_[e] : 0.0;
 }
 
 bool Dynamics::set_tangential_displacement(int id_a, int id_b, double value) {
-  const int a = slot(id_a);
-  const int b = slot(id_b);
-  const int i = std::min(a, b);
-  const int j = std::max(a, b);
   if (list_start_.empty()) return false;
-  for (int e = list_start_[i]; e < list_start_[i + 1]; ++e) {
-    if (partner_[e] == j) {
-      history_[e] = value;
-      return true;
-    }
-  }
-  return false;
+  const int e = listed_entry(list_start_, partner_, slot(id_a), slot(id_b));
+  if (e >= 0) history_[e] = value;
+  return e >= 0;
 }
 
 void Dynamics::set_owners() {
