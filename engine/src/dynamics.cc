@@ -415,24 +415,27 @@ double lane_sum(const double* values, int n) {
 
 }  // namespace
 
-// The threaded step: the serial step's loops, each split over the team. Drift, the rebuild
-// test and the zeroing of the force sums by even parts; the forces by the rows of row_split_
-// (evaluate_rows), then the shared particles' stored sides added (add_shared_sides) and every
-// particle kicked; the sums from the stored operands in the serial loops' order.
+// The threaded step: the serial step's loops, each split into parts that the team's threads
+// claim as they come free (ThreadTeam::run_parts). Drift, the rebuild test and the zeroing of
+// the force sums by even parts; the forces by the rows of row_split_ (evaluate_rows), then
+// each part's shared particles' stored sides added (add_shared_sides) and its particles
+// kicked; the sums from the stored operands in the serial loops' order.
 Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double gamma_end,
                                            double gdot_end, bool diagnostics, double gddot_end) {
   const int n = size();
-  const int parts = threads_;
+  const int parts = parts_count();
   const double half = 0.5 * dt;
   const bool frictional = coefficients_.frictional();
   const bool channels = book_dissipation;
   if (!team_.team) team_.team = std::make_shared<ThreadTeam>(threads_);
-  thread_largest_.assign(parts, 0.0);
+  ThreadTeam& team = *team_.team;
+  thread_largest_.assign(threads_, 0.0);
   size_sums();
-  team_.team->run([&](int t) {
-    const auto [begin, end] = even_part(n, parts, t);
-    thread_largest_[t] = drift_part(begin, end, dt, gamma_mid, gamma_end);
-    // (Zeroed here, not by each thread's rows: a thread may add into a later one's particles.)
+  team.run_parts(parts, [&](int part, int t) {
+    const auto [begin, end] = even_part(n, parts, part);
+    thread_largest_[t] =
+        std::max(thread_largest_[t], drift_part(begin, end, dt, gamma_mid, gamma_end));
+    // (Zeroed here, not by each part's rows: a part may add into a later one's particles.)
     clear_sums(begin, end);
   });
   double largest2 = 0.0;  // the serial test's maximum (a maximum in any order is the same)
@@ -440,25 +443,25 @@ Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double g
   if (force_rebuild_ || rebuild_due(gamma_end, largest2)) rebuild(gamma_end);
   prepare_threaded_evaluation();
 
-  thread_totals_.assign(parts, ForceTotals());
-  team_.team->run([&](int t) {
+  thread_totals_.assign(threads_, ForceTotals());
+  team.run_parts(parts, [&](int part, int t) {
     EntryTotals entry_totals;  // buffered: only the sliding count is added here
     ForceTotals& totals = thread_totals_[t];
     if (channels) {
-      evaluate_rows<true>(gamma_end, gdot_end, dt, diagnostics, row_split_[t], row_split_[t + 1],
-                          entry_totals, totals);
+      evaluate_rows<true>(gamma_end, gdot_end, dt, diagnostics, row_split_[part],
+                          row_split_[part + 1], entry_totals, totals);
     } else {
-      evaluate_rows<false>(gamma_end, gdot_end, dt, diagnostics, row_split_[t], row_split_[t + 1],
-                           entry_totals, totals);
+      evaluate_rows<false>(gamma_end, gdot_end, dt, diagnostics, row_split_[part],
+                           row_split_[part + 1], entry_totals, totals);
     }
     totals.sliding_contacts += entry_totals.sliding_contacts;
   });
   ForceTotals totals;
   reduce_entry_totals(diagnostics, totals);
-  for (const ForceTotals& part : thread_totals_) {
-    totals.contacts += part.contacts;
-    totals.sliding_contacts += part.sliding_contacts;
-    totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, part.max_overlap_ratio);
+  for (const ForceTotals& share : thread_totals_) {
+    totals.contacts += share.contacts;
+    totals.sliding_contacts += share.sliding_contacts;
+    totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, share.max_overlap_ratio);
   }
   totals.has_diagnostics = diagnostics;
   totals_ = totals;
@@ -466,10 +469,10 @@ Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double g
   kick_terms_.resize(4 * static_cast<size_t>(n));
   double* translation_terms = kick_terms_.data();  // m v^2 [0, n), normal power [n, 2n)
   double* rotation_terms = kick_terms_.data() + 2 * static_cast<size_t>(n);
-  team_.team->run([&](int t) {
-    const int begin = row_split_[t];
-    const int end = row_split_[t + 1];
-    add_shared_sides(t);
+  team.run_parts(parts, [&](int part, int) {
+    const int begin = row_split_[part];
+    const int end = row_split_[part + 1];
+    add_shared_sides(part);
     kick_terms(end - begin, half, channels, frictional, gdot_end, gddot_end, box_length_,
                kick_arrays(begin), translation_terms + begin, translation_terms + n + begin,
                rotation_terms + begin, rotation_terms + n + begin);
@@ -492,6 +495,11 @@ Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double g
     if (channels) sums.normal_power = lane_sum(translation_terms + n, n);
   }
   return sums;
+}
+
+int Dynamics::parts_count() const {
+  const int per_thread = size() / (std::max(part_particles, 1) * threads_);
+  return threads_ * std::clamp(per_thread, 1, kMaxPartsPerThread);
 }
 
 void Dynamics::set_threads(int threads) {

@@ -106,14 +106,15 @@ struct SideArrays {
   double* __restrict damp_tw;
 };
 
-// The threaded step's buffers (Dynamics::set_threads > 1). Rows on different threads may add
-// into the same particle only near the split of the rows (and across the periodic boundary):
-// such a shared particle is added into directly only by the first thread whose rows reach it
-// (its lowest), and the later threads store what they would add, to be added after the loop
-// in the serial loop's order (Dynamics::add_shared_sides). Every other particle is added into
-// directly, as in the serial loop.
+// The threaded step's buffers (Dynamics::set_threads > 1). Its force loop splits the rows into
+// parts that may run at the same time on different threads; two parts may add into the same
+// particle only near a split of the rows (and across the periodic boundary): such a shared
+// particle is added into directly only by the first part whose rows reach it (its lowest), and
+// the later parts store what they would add, to be added after the loop in the serial loop's
+// order (Dynamics::add_shared_sides). Every other particle is added into directly, as in the
+// serial loop.
 struct EntryBuffers {
-  // What a shared particle's entries from its later threads add to it (the operand of the
+  // What a shared particle's entries from its later parts add to it (the operand of the
   // serial scatter: fx[j] -= value, torque[j] += value, ...), at the entry's place in partner
   // order (Dynamics::partner_order_).
   SideArrays partner;
@@ -239,14 +240,20 @@ class Dynamics {
   bool book_dissipation = true;
 
   // Threads for step(): 1 (the default) runs the serial loops; K > 1 splits every loop of a
-  // step over K threads, the force loop by rows, with each particle's force and every total
-  // added in the serial loop's order (the totals' operands are stored per list entry, and so
-  // is what a thread adds to a particle an earlier thread adds into, EntryBuffers; both are
+  // step over K threads, the force loop by parts of the rows, with each particle's force and every
+  // total added in the serial loop's order (the totals' operands are stored per list entry, and so
+  // is what a part adds to a particle an earlier part adds into, EntryBuffers; both are
   // added after the loop), so that the results are bit-identical for every K
   // (tests/engine/threads_test.cc). The rebuild of the list stays serial. Not part of the
   // state. Throws std::invalid_argument unless 1 <= threads <= limits::kMaxThreads.
   void set_threads(int threads);
   int threads() const { return threads_; }
+  // The threaded step splits each loop into parts of at least this many particles, at most
+  // kMaxPartsPerThread a thread, which the threads claim as they come free: a thread that the
+  // host slows takes fewer (a part costs a little more work near its ends, so small systems
+  // keep one part a thread). Any split gives the same bits; tests set it small.
+  static constexpr int kMaxPartsPerThread = 4;
+  int part_particles = 2000;
 
  private:
   // What the closing kicks add up (step()).
@@ -264,8 +271,10 @@ class Dynamics {
   // Drift and spin half-kick of slots [begin, end), and their largest squared displacement
   // since the build (0 when a rebuild is forced anyway).
   double drift_part(int begin, int end, double dt, double gamma_mid, double gamma_end);
+  // How many parts the threaded step splits each of its loops into (ThreadTeam::run_parts).
+  int parts_count() const;
   void prepare_threaded_evaluation();
-  // Adds into thread t's shared particles what the later threads stored (EntryBuffers).
+  // Adds into part `part`'s shared particles what the later parts stored (EntryBuffers).
   void add_shared_sides(int t);
   template <bool kFrictional, bool kChannels>
   void add_shared_sides_of(int t);
@@ -363,18 +372,18 @@ class Dynamics {
   // partner_start_[p + 1]) in entry order (all of them in rows before p's); entry e's place is
   // partner_order_[e].
   std::vector<int> partner_start_, partner_order_;
-  std::vector<int> row_split_;   // thread t's rows: [row_split_[t], row_split_[t + 1])
+  std::vector<int> row_split_;   // part k's rows: [row_split_[k], row_split_[k + 1])
   int64_t prepared_build_ = -1;  // builds_ when the split and the buffers were last set
   // Shared particles (EntryBuffers): entry e's place in partner order if it stores what it
   // adds to its partner, else -1 (added directly); per slot, the first place that
-  // add_shared_sides adds (after those its first thread added directly) if the particle is
-  // shared, else -1; and thread t's shared particles, [shared_start_[t], shared_start_[t + 1])
+  // add_shared_sides adds (after those its first part added directly) if the particle is
+  // shared, else -1; and part k's shared particles, [shared_start_[k], shared_start_[k + 1])
   // of shared_slots_.
   std::vector<int> shared_place_, shared_first_place_, shared_start_, shared_slots_;
   std::vector<std::vector<double>> entry_storage_;
   EntryBuffers buffers_{};
   std::vector<double> kick_terms_;  // per particle: m v^2, normal power, I w^2, tangential power
-  std::vector<ForceTotals> thread_totals_;
+  std::vector<ForceTotals> thread_totals_;  // per thread, over the parts it ran
   std::vector<double> thread_largest_;
 };
 

@@ -131,7 +131,7 @@ struct EntryTotals {
 // the dashpot sums and the channels' totals are what the dissipation booking alone reads.
 // kBuffered (the threaded step): the totals' operands are stored per entry, and so are the
 // partner sides and row sums of the shared particles (EntryBuffers: a particle that an
-// earlier thread adds into), instead of added; Dynamics then adds them in this order.
+// earlier part adds into), instead of added; Dynamics then adds them in this order.
 template <bool kFrictional, bool kDiagnostics, bool kChannels, bool kBuffered = false>
 struct RowSums {
   double fx = 0.0, fy = 0.0, torque = 0.0;

@@ -54,7 +54,7 @@ struct VectorTotals {
 // sums into 16-byte loads of two 8-byte stores, a store-forwarding stall, in this loop's
 // first form.) Without kChannels only the forces, torques, histories and the virial are formed.
 // Entries [begin, end) (whole rows): the serial step passes the whole list; the threaded step
-// (kBuffered) one thread's rows, with the totals' operands and the shared particles' sides
+// (kBuffered) one part's rows, with the totals' operands and the shared particles' sides
 // stored (RowSums' kBuffered) rather than added. kDiagnostics (a diagnostics step): each
 // touching lane's pressure virial, spring energy, overlap ratio and sliding flag are formed
 // four at a time too and added into `totals` lane by lane in list order, as RowSums::add adds
@@ -266,7 +266,7 @@ __attribute__((target("avx2"), optimize("no-tree-slp-vectorize"))) void Dynamics
       _mm256_storeu_pd(a.history + e0 + 4, _mm256_load_pd(lane_history + 4));
     }
     // The lanes into the particles; kStored: some lane's partner is a shared particle that
-    // this thread stores for (threaded only; RowSums::add_partner), else every lane adds.
+    // this part stores for (threaded only; RowSums::add_partner), else every lane adds.
     auto book_lanes = [&]<bool kStored>() __attribute__((always_inline)) {
       for (int lane = 0; lane < 8; ++lane) {
         const int e = e0 + lane;

@@ -78,7 +78,7 @@ void Dynamics::evaluate_forces(double gamma, double gdot, double dt, bool diagno
   }
 }
 
-// One thread's share of the threaded step's evaluation: rows [row_begin, row_end), added into
+// One part of the threaded step's evaluation: rows [row_begin, row_end), added into
 // the particles (zeroed before, by step_threaded) except for what the entry buffers take
 // (EntryBuffers: the totals' operands and the shared particles' sides). The same
 // choice of loop as evaluate_forces(), so that every entry is evaluated by the law the serial

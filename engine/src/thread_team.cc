@@ -79,6 +79,16 @@ void ThreadTeam::run(const std::function<void(int thread)>& task) {
   }
 }
 
+void ThreadTeam::run_parts(int parts, const std::function<void(int part, int thread)>& task) {
+  next_part_.store(0, std::memory_order_relaxed);  // published by run()'s start
+  run([&](int thread) {
+    for (int part = next_part_.fetch_add(1, std::memory_order_relaxed); part < parts;
+         part = next_part_.fetch_add(1, std::memory_order_relaxed)) {
+      task(part, thread);
+    }
+  });
+}
+
 void ThreadTeam::helper(int index) {
   uint64_t seen = 0;
   for (;;) {

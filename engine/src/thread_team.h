@@ -1,6 +1,7 @@
 // A fixed team of threads for one job's step (Dynamics::set_threads): run(task) calls
 // task(0) on the calling thread and task(1) .. task(K-1) on K-1 helper threads, and returns
-// once every call has returned (a fork and a join). The helpers live as long as the team and
+// once every call has returned (a fork and a join); run_parts(parts, task) hands out parts to
+// whichever thread is free. The helpers live as long as the team and
 // wait between runs: spinning briefly, then yielding, then (after 2 ms) sleeping on a futex
 // (std::atomic::wait), so that an idle team gives its cores back (thread_team.cc).
 //
@@ -31,6 +32,12 @@ class ThreadTeam {
   // engine's tasks only compute).
   void run(const std::function<void(int thread)>& task);
 
+  // Runs task(part, thread) for part = 0 .. parts - 1, each part on whichever thread is free
+  // next (claimed in increasing order from a shared counter), and returns when all have
+  // returned: a thread the host slows takes fewer parts. `thread` is the index of the thread
+  // running it, for per-thread scratch. The same rules as run().
+  void run_parts(int parts, const std::function<void(int part, int thread)>& task);
+
  private:
   void helper(int index);
 
@@ -40,6 +47,7 @@ class ThreadTeam {
   std::atomic<uint64_t> generation_{0};  // one more per run; helpers start on a change
   std::atomic<int> pending_{0};          // helpers not yet done with this run
   std::atomic<bool> stopping_{false};
+  std::atomic<int> next_part_{0};  // run_parts: the next part to claim
 };
 
 }  // namespace granrheo::engine::detail

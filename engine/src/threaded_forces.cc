@@ -12,6 +12,7 @@ namespace granrheo::engine::detail {
 
 void Dynamics::prepare_threaded_evaluation() {
   const int n = size();
+  const int parts = parts_count();
   const int entries = static_cast<int>(partner_.size());
   size_sums();
   // The buffers, pointed at every step (a copy of the Dynamics has its own storage): the
@@ -43,7 +44,7 @@ void Dynamics::prepare_threaded_evaluation() {
   const bool derived = static_cast<int>(owner_.size()) == entries &&
                        static_cast<int>(partner_start_.size()) == n + 1;
   const bool same = derived && prepared_build_ == builds_ &&
-                    static_cast<int>(row_split_.size()) == threads_ + 1 &&
+                    static_cast<int>(row_split_.size()) == parts + 1 &&
                     entry_storage_.size() == kEntryCount + kSlotCount;
   entry_storage_.resize(kEntryCount + kSlotCount);
   for (size_t k = 0; k < kEntryCount + kSlotCount; ++k) {
@@ -61,39 +62,39 @@ void Dynamics::prepare_threaded_evaluation() {
   if (same) return;  // the same list as the last step's: the same split
   if (!derived) set_owners();
   prepared_build_ = builds_;
-  // Rows split so that each thread has about as many entries plus particles (the kicks).
-  row_split_.assign(threads_ + 1, n);
+  // Rows split so that each part has about as many entries plus particles (the kicks).
+  row_split_.assign(parts + 1, n);
   row_split_[0] = 0;
   const int64_t total = static_cast<int64_t>(entries) + n;
   int row = 0;
-  for (int t = 1; t < threads_; ++t) {
-    const int64_t target = total * t / threads_;
+  for (int t = 1; t < parts; ++t) {
+    const int64_t target = total * t / parts;
     while (row < n && static_cast<int64_t>(list_start_[row]) + row < target) ++row;
     row_split_[t] = row;
   }
-  // Each particle's first thread: the lowest whose rows add into it (its own row's thread,
+  // Each particle's first part: the lowest whose rows add into it (its own row's part,
   // or an earlier one with an entry naming it).
   std::vector<int>& first = scratch_int_;
   first.resize(n);
-  for (int t = 0; t < threads_; ++t) {
+  for (int t = 0; t < parts; ++t) {
     for (int p = row_split_[t]; p < row_split_[t + 1]; ++p) first[p] = t;
   }
-  for (int t = 0; t < threads_; ++t) {
+  for (int t = 0; t < parts; ++t) {
     for (int e = list_start_[row_split_[t]]; e < list_start_[row_split_[t + 1]]; ++e) {
       first[partner_[e]] = std::min(first[partner_[e]], t);
     }
   }
-  // The entries from a later thread than their partner's first store; a shared particle's
+  // The entries from a later part than their partner's first store; a shared particle's
   // places from its first stored one on are added by add_shared_sides (a particle's places
-  // are in entry order, so those of its first thread come first).
+  // are in entry order, so those of its first part come first).
   shared_place_.assign(entries, -1);
   shared_first_place_.assign(n, -1);
-  for (int t = 0; t < threads_; ++t) {
+  for (int t = 0; t < parts; ++t) {
     for (int p = row_split_[t]; p < row_split_[t + 1]; ++p) {
       if (first[p] < t) shared_first_place_[p] = partner_start_[p + 1];
     }
   }
-  for (int t = 0; t < threads_; ++t) {
+  for (int t = 0; t < parts; ++t) {
     for (int e = list_start_[row_split_[t]]; e < list_start_[row_split_[t + 1]]; ++e) {
       const int j = partner_[e];
       if (first[j] == t) continue;
@@ -101,9 +102,9 @@ void Dynamics::prepare_threaded_evaluation() {
       shared_first_place_[j] = std::min(shared_first_place_[j], partner_order_[e]);
     }
   }
-  shared_start_.assign(threads_ + 1, 0);
+  shared_start_.assign(parts + 1, 0);
   shared_slots_.clear();
-  for (int t = 0; t < threads_; ++t) {
+  for (int t = 0; t < parts; ++t) {
     for (int p = row_split_[t]; p < row_split_[t + 1]; ++p) {
       if (shared_first_place_[p] >= 0) shared_slots_.push_back(p);
     }
@@ -113,7 +114,7 @@ void Dynamics::prepare_threaded_evaluation() {
 
 // A shared particle's sums are what the serial loop adds, in its order: from +0, the partner
 // sides of the entries naming it (all in rows before its own, in entry order), then its own
-// row sum. Its first thread added the first of these directly; this adds the stored rest and
+// row sum. Its first part added the first of these directly; this adds the stored rest and
 // the row sum with the serial loop's own operations (RowSums::scatter, RowSums::add_into).
 template <bool kFrictional, bool kChannels>
 void Dynamics::add_shared_sides_of(int t) {

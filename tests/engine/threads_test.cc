@@ -41,7 +41,7 @@ void expect_same_totals(const ForceTotals& a, const ForceTotals& b) {
 // loop's order whatever the split. Both laws, mu = 0, 0.5 and 10, with and without the
 // channels, the scalar and the AVX2 loop (with coincident centres, which the AVX2 loop hands to
 // the scalar law), diagnostics steps, Newton's term, list rebuilds, and more threads than a
-// small system has rows with contacts.
+// small system has rows with contacts, one part a thread and several.
 TEST(Threads, StepsAreBitIdenticalForEveryThreadCount) {
   for (contract::ContactLaw law : {contract::ContactLaw::kPaper, contract::ContactLaw::kLammps}) {
     for (double mu : {0.0, 0.5, 10.0}) {
@@ -62,10 +62,15 @@ TEST(Threads, StepsAreBitIdenticalForEveryThreadCount) {
             serial.use_vector_kernel = vector_loop && vector_kernel_available();
             serial.book_dissipation = channels;
             const int64_t builds_before = serial.neighbour_builds();
+            // Each thread count with one part a thread (the default at this N) and with
+            // Dynamics::kMaxPartsPerThread parts, which the threads claim as they come free.
             std::vector<Dynamics> threaded;
             for (int threads : n > 100 ? std::vector<int>{2, 3} : std::vector<int>{8}) {
-              threaded.push_back(serial);
-              threaded.back().set_threads(threads);
+              for (int part_particles : {Dynamics().part_particles, 1}) {
+                threaded.push_back(serial);
+                threaded.back().set_threads(threads);
+                threaded.back().part_particles = part_particles;
+              }
             }
             const double dt = 0.02;
             for (int k = 1; k <= 200; ++k) {
@@ -77,7 +82,8 @@ TEST(Threads, StepsAreBitIdenticalForEveryThreadCount) {
               const bool diagnostics = k % 16 == 0;
               const ForceTotals a = serial.step(dt, gamma_mid, gamma_end, gdot, diagnostics, gddot);
               for (Dynamics& other : threaded) {
-                SCOPED_TRACE(testing::Message() << other.threads() << " threads, step " << k);
+                SCOPED_TRACE(testing::Message() << other.threads() << " threads, parts of "
+                                                << other.part_particles << ", step " << k);
                 const ForceTotals b =
                     other.step(dt, gamma_mid, gamma_end, gdot, diagnostics, gddot);
                 expect_same_totals(a, b);
@@ -96,7 +102,7 @@ TEST(Threads, StepsAreBitIdenticalForEveryThreadCount) {
 }
 
 // The serial step goes through its drift, rebuild test and kicks in chunks of 2048 particles;
-// the threaded step through each thread's part whole. A system of two chunks and a
+// the threaded step through each of its parts whole. A system of two chunks and a
 // remainder gives the same bits both ways (loop areas, diagnostics steps and rebuilds
 // included), so neither split shows in the result.
 TEST(Threads, SerialChunksAndThreadPartsGiveTheSameBits) {
