@@ -50,7 +50,8 @@ T wait_for_change(const std::atomic<T>& value, T old) {
 
 }  // namespace
 
-ThreadTeam::ThreadTeam(int threads) : size_(threads < 1 ? 1 : threads) {
+ThreadTeam::ThreadTeam(int threads)
+    : size_(threads < 1 ? 1 : threads), blocks_(new std::atomic<uint64_t>[size_]) {
   helpers_.reserve(size_ - 1);
   for (int index = 1; index < size_; ++index)
     helpers_.emplace_back([this, index] { helper(index); });
@@ -79,12 +80,40 @@ void ThreadTeam::run(const std::function<void(int thread)>& task) {
   }
 }
 
+namespace {
+
+uint64_t pack(uint32_t first, uint32_t end) { return static_cast<uint64_t>(first) << 32 | end; }
+
+// Claims the first (front) or the last part left in `block`; -1 when none is left.
+int claim(std::atomic<uint64_t>& block, bool front) {
+  uint64_t range = block.load(std::memory_order_relaxed);
+  for (;;) {
+    const uint32_t first = static_cast<uint32_t>(range >> 32);
+    const uint32_t end = static_cast<uint32_t>(range);
+    if (first >= end) return -1;
+    const uint64_t rest = front ? pack(first + 1, end) : pack(first, end - 1);
+    if (block.compare_exchange_weak(range, rest, std::memory_order_relaxed)) {
+      return static_cast<int>(front ? first : end - 1);
+    }
+  }
+}
+
+}  // namespace
+
 void ThreadTeam::run_parts(int parts, const std::function<void(int part, int thread)>& task) {
-  next_part_.store(0, std::memory_order_relaxed);  // published by run()'s start
+  for (int t = 0; t < size_; ++t) {  // published by run()'s start
+    const auto at = [&](int k) { return static_cast<uint32_t>(int64_t{parts} * k / size_); };
+    blocks_[t].store(pack(at(t), at(t + 1)), std::memory_order_relaxed);
+  }
   run([&](int thread) {
-    for (int part = next_part_.fetch_add(1, std::memory_order_relaxed); part < parts;
-         part = next_part_.fetch_add(1, std::memory_order_relaxed)) {
+    for (int part = claim(blocks_[thread], true); part >= 0; part = claim(blocks_[thread], true)) {
       task(part, thread);
+    }
+    for (int k = 1; k < size_; ++k) {
+      std::atomic<uint64_t>& other = blocks_[(thread + k) % size_];
+      for (int part = claim(other, false); part >= 0; part = claim(other, false)) {
+        task(part, thread);
+      }
     }
   });
 }

@@ -12,6 +12,7 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <thread>
 #include <vector>
 
@@ -32,10 +33,12 @@ class ThreadTeam {
   // engine's tasks only compute).
   void run(const std::function<void(int thread)>& task);
 
-  // Runs task(part, thread) for part = 0 .. parts - 1, each part on whichever thread is free
-  // next (claimed in increasing order from a shared counter), and returns when all have
-  // returned: a thread the host slows takes fewer parts. `thread` is the index of the thread
-  // running it, for per-thread scratch. The same rules as run().
+  // Runs task(part, thread) for part = 0 .. parts - 1 and returns when all have returned.
+  // Thread t owns the t-th of size() even blocks of the parts and runs them in order, so that
+  // a run after another finds its data in the same core's cache; a thread out of parts takes
+  // the last ones left in the next thread's block, then the next's, so that a thread the host
+  // slows runs fewer. `thread` is the index of the thread running a part, for per-thread
+  // scratch. The same rules as run().
   void run_parts(int parts, const std::function<void(int part, int thread)>& task);
 
  private:
@@ -47,7 +50,9 @@ class ThreadTeam {
   std::atomic<uint64_t> generation_{0};  // one more per run; helpers start on a change
   std::atomic<int> pending_{0};          // helpers not yet done with this run
   std::atomic<bool> stopping_{false};
-  std::atomic<int> next_part_{0};  // run_parts: the next part to claim
+  // run_parts: per thread, the parts of its block not yet claimed, as first << 32 | end
+  // (claimed from the front by the thread, from the back by the others).
+  std::unique_ptr<std::atomic<uint64_t>[]> blocks_;
 };
 
 }  // namespace granrheo::engine::detail

@@ -1,11 +1,11 @@
 # One test binary per *_test.cc file, so a new engine test is one new file.
 file(GLOB GRANRHEO_ENGINE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
-# threads_test runs the engine's threaded step: label `threads`, which the ThreadSanitizer
-# stage runs (scripts/test.sh).
+# threads_test and thread_team_test run the engine's threads: label `threads`, which the
+# ThreadSanitizer stage runs (scripts/test.sh).
 foreach(test_source ${GRANRHEO_ENGINE_TESTS})
   get_filename_component(test_name ${test_source} NAME_WE)
   set(test_labels "")
-  if(test_name STREQUAL "threads_test")
+  if(test_name STREQUAL "threads_test" OR test_name STREQUAL "thread_team_test")
     set(test_labels threads)
   endif()
   granrheo_add_test(engine_${test_name} SOURCES ${test_source} LIBS granrheo_engine
