@@ -249,9 +249,10 @@ class Dynamics {
   void set_threads(int threads);
   int threads() const { return threads_; }
   // The threaded step splits each loop into parts of at least this many particles, at most
-  // kMaxPartsPerThread a thread, which the threads claim as they come free: a thread that the
-  // host slows takes fewer (a part costs a little more work near its ends, so small systems
-  // keep one part a thread). Any split gives the same bits; tests set it small.
+  // kMaxPartsPerThread a thread (and at least one): each thread runs its own block of them,
+  // and the others take what is left of a block whose thread the host slows
+  // (ThreadTeam::run_parts). A part costs a little more work near its ends, so small systems
+  // keep one part a thread. Any split gives the same bits; tests set it small.
   static constexpr int kMaxPartsPerThread = 4;
   int part_particles = 2000;
 
@@ -275,9 +276,9 @@ class Dynamics {
   int parts_count() const;
   void prepare_threaded_evaluation();
   // Adds into part `part`'s shared particles what the later parts stored (EntryBuffers).
-  void add_shared_sides(int t);
+  void add_shared_sides(int part);
   template <bool kFrictional, bool kChannels>
-  void add_shared_sides_of(int t);
+  void add_shared_sides_of(int part);
   void reduce_entry_totals(bool diagnostics, ForceTotals& totals) const;
   // The force evaluation on the current list (compute_forces less the rebuild test).
   void evaluate(double gamma, double gdot, double dt, bool diagnostics);

@@ -117,10 +117,10 @@ void Dynamics::prepare_threaded_evaluation() {
 // row sum. Its first part added the first of these directly; this adds the stored rest and
 // the row sum with the serial loop's own operations (RowSums::scatter, RowSums::add_into).
 template <bool kFrictional, bool kChannels>
-void Dynamics::add_shared_sides_of(int t) {
+void Dynamics::add_shared_sides_of(int part) {
   using Sums = RowSums<kFrictional, false, kChannels>;
   const SideArrays to = loop_arrays().sums;
-  for (int k = shared_start_[t]; k < shared_start_[t + 1]; ++k) {
+  for (int k = shared_start_[part]; k < shared_start_[part + 1]; ++k) {
     const int p = shared_slots_[k];
     for (int q = shared_first_place_[p]; q < partner_start_[p + 1]; ++q) {
       Sums::scatter(Sums::stored(buffers_.partner, q), to, p);
@@ -129,12 +129,12 @@ void Dynamics::add_shared_sides_of(int t) {
   }
 }
 
-void Dynamics::add_shared_sides(int t) {
+void Dynamics::add_shared_sides(int part) {
   const bool frictional = coefficients_.frictional();
   if (book_dissipation) {
-    frictional ? add_shared_sides_of<true, true>(t) : add_shared_sides_of<false, true>(t);
+    frictional ? add_shared_sides_of<true, true>(part) : add_shared_sides_of<false, true>(part);
   } else {
-    frictional ? add_shared_sides_of<true, false>(t) : add_shared_sides_of<false, false>(t);
+    frictional ? add_shared_sides_of<true, false>(part) : add_shared_sides_of<false, false>(part);
   }
 }
 
