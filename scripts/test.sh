@@ -16,8 +16,9 @@
 #    program show under real traffic. In-process it runs the tests whose subject is threads:
 #    server_job_queue_test and server_group_commit_test (concurrent reports, the group commit),
 #    worker_loop_test (the lease loop against an in-process server), worker_packing_cache_test
-#    (slots sharing a packing), common_test (the stop-signal thread) and engine_threads_test
-#    (label threads: one job's step on several threads, Dynamics::set_threads).
+#    (slots sharing a packing), common_test (the stop-signal thread), engine_threads_test and
+#    engine_thread_team_test (label threads: one job's step on several threads,
+#    Dynamics::set_threads, and the team's hand-out of parts, ThreadTeam::run_parts).
 #    Not built, to keep the stage near 10 minutes cold on 2 cores: the other server, worker and
 #    common tests (single-threaded logic, or the gRPC services over loopback, which the e2e
 #    tests drive in the real server), service_grid_test (label cli: the CLI's grid parser, no
@@ -57,7 +58,8 @@ tsan_excluded_tests='^faults[.]netns$'
 tsan_targets=(granrheo granrheo-server granrheo-worker
               service_e2e_test cli_e2e_test hardening_e2e_test
               server_job_queue_test server_group_commit_test
-              worker_loop_test worker_packing_cache_test common_test engine_threads_test)
+              worker_loop_test worker_packing_cache_test common_test engine_threads_test
+              engine_thread_team_test)
 export CCACHE_BASEDIR=${CCACHE_BASEDIR:-${source_dir}}
 
 total_passed=0
