@@ -415,11 +415,12 @@ double lane_sum(const double* values, int n) {
 
 }  // namespace
 
-// The threaded step: the serial step's loops, each split into parts that the team's threads
-// claim as they come free (ThreadTeam::run_parts). Drift, the rebuild test and the zeroing of
-// the force sums by even parts; the forces by the rows of row_split_ (evaluate_rows), then
-// each part's shared particles' stored sides added (add_shared_sides) and its particles
-// kicked; the sums from the stored operands in the serial loops' order.
+// The threaded step: the serial step's loops, each split into parts, each thread running its
+// own block of them and then what is left of the others' (ThreadTeam::run_parts). Drift, the
+// rebuild test and the zeroing of the force sums by even parts; the forces by the rows of
+// row_split_ (evaluate_rows), then each part's shared particles' stored sides added
+// (add_shared_sides) and its particles kicked; the sums from the stored operands in the serial
+// loops' order.
 Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double gamma_end,
                                            double gdot_end, bool diagnostics, double gddot_end) {
   const int n = size();

@@ -1,8 +1,8 @@
 // A fixed team of threads for one job's step (Dynamics::set_threads): run(task) calls
 // task(0) on the calling thread and task(1) .. task(K-1) on K-1 helper threads, and returns
-// once every call has returned (a fork and a join); run_parts(parts, task) hands out parts to
-// whichever thread is free. The helpers live as long as the team and
-// wait between runs: spinning briefly, then yielding, then (after 2 ms) sleeping on a futex
+// once every call has returned (a fork and a join); run_parts(parts, task) does the same with
+// parts, each thread taking its own block first. The helpers live as long as the team and wait
+// between runs: spinning briefly, then yielding, then (after 2 ms) sleeping on a futex
 // (std::atomic::wait), so that an idle team gives its cores back (thread_team.cc).
 //
 // Which thread runs which index is fixed, and the tasks' results must not depend on the

@@ -67,21 +67,21 @@ void Dynamics::prepare_threaded_evaluation() {
   row_split_[0] = 0;
   const int64_t total = static_cast<int64_t>(entries) + n;
   int row = 0;
-  for (int t = 1; t < parts; ++t) {
-    const int64_t target = total * t / parts;
+  for (int k = 1; k < parts; ++k) {
+    const int64_t target = total * k / parts;
     while (row < n && static_cast<int64_t>(list_start_[row]) + row < target) ++row;
-    row_split_[t] = row;
+    row_split_[k] = row;
   }
   // Each particle's first part: the lowest whose rows add into it (its own row's part,
   // or an earlier one with an entry naming it).
   std::vector<int>& first = scratch_int_;
   first.resize(n);
-  for (int t = 0; t < parts; ++t) {
-    for (int p = row_split_[t]; p < row_split_[t + 1]; ++p) first[p] = t;
+  for (int k = 0; k < parts; ++k) {
+    for (int p = row_split_[k]; p < row_split_[k + 1]; ++p) first[p] = k;
   }
-  for (int t = 0; t < parts; ++t) {
-    for (int e = list_start_[row_split_[t]]; e < list_start_[row_split_[t + 1]]; ++e) {
-      first[partner_[e]] = std::min(first[partner_[e]], t);
+  for (int k = 0; k < parts; ++k) {
+    for (int e = list_start_[row_split_[k]]; e < list_start_[row_split_[k + 1]]; ++e) {
+      first[partner_[e]] = std::min(first[partner_[e]], k);
     }
   }
   // The entries from a later part than their partner's first store; a shared particle's
@@ -89,26 +89,26 @@ void Dynamics::prepare_threaded_evaluation() {
   // are in entry order, so those of its first part come first).
   shared_place_.assign(entries, -1);
   shared_first_place_.assign(n, -1);
-  for (int t = 0; t < parts; ++t) {
-    for (int p = row_split_[t]; p < row_split_[t + 1]; ++p) {
-      if (first[p] < t) shared_first_place_[p] = partner_start_[p + 1];
+  for (int k = 0; k < parts; ++k) {
+    for (int p = row_split_[k]; p < row_split_[k + 1]; ++p) {
+      if (first[p] < k) shared_first_place_[p] = partner_start_[p + 1];
     }
   }
-  for (int t = 0; t < parts; ++t) {
-    for (int e = list_start_[row_split_[t]]; e < list_start_[row_split_[t + 1]]; ++e) {
+  for (int k = 0; k < parts; ++k) {
+    for (int e = list_start_[row_split_[k]]; e < list_start_[row_split_[k + 1]]; ++e) {
       const int j = partner_[e];
-      if (first[j] == t) continue;
+      if (first[j] == k) continue;
       shared_place_[e] = partner_order_[e];
       shared_first_place_[j] = std::min(shared_first_place_[j], partner_order_[e]);
     }
   }
   shared_start_.assign(parts + 1, 0);
   shared_slots_.clear();
-  for (int t = 0; t < parts; ++t) {
-    for (int p = row_split_[t]; p < row_split_[t + 1]; ++p) {
+  for (int k = 0; k < parts; ++k) {
+    for (int p = row_split_[k]; p < row_split_[k + 1]; ++p) {
       if (shared_first_place_[p] >= 0) shared_slots_.push_back(p);
     }
-    shared_start_[t + 1] = static_cast<int>(shared_slots_.size());
+    shared_start_[k + 1] = static_cast<int>(shared_slots_.size());
   }
 }
 

@@ -47,8 +47,8 @@ Params to_params(const v1::JobParams& job);
 
 // Every field of `message`, and of the messages inside it, that this build's granrheo.proto does
 // not name (a newer or foreign build's, which would otherwise be dropped unread), each named
-// under `prefix` ("spec.protocol", "spec.grid[2]"); one of `message` itself is named `top`
-// when `prefix` is empty ("request", "job").
+// under `prefix` ("spec.protocol", "report.finished.trajectories[2]"); one of `message` itself is
+// named `top` when `prefix` is empty ("request", "job").
 void find_unknown_fields(const google::protobuf::Message& message, const std::string& prefix,
                          const std::string& top, std::vector<FieldError>* errors);
 
