@@ -360,42 +360,46 @@ Dynamics::KickSums Dynamics::step_serial(double dt, double gamma_mid, double gam
   return sums;
 }
 
-GRANRHEO_AVX2_CLONES void add_lanes(const double* __restrict values, int n, bool subtract,
-                                    double* __restrict lanes) {
-  double sums[kLanes] = {lanes[0], lanes[1], lanes[2], lanes[3]};
-  // (-x is exact, so "s -= x" is "s += -x"; `subtract` is the same for every i.)
-  const double sign = subtract ? -1.0 : 1.0;
+namespace {
+
+// lanes[k][i % 4] += sign_k values[k][i] for i = 0 .. n-1 in order, for K arrays at once (K
+// chains of dependent adds in one loop take about the time of one). -x is exact, so "s -= x"
+// is "s += -x".
+template <int K>
+[[gnu::always_inline]] inline void add_lanes_of(const double* const (&values)[K],
+                                                const bool (&subtract)[K],
+                                                double* const (&lanes)[K], int n) {
+  double sums[K][kLanes], sign[K];
+  for (int k = 0; k < K; ++k) {
+    sign[k] = subtract[k] ? -1.0 : 1.0;
+    for (int lane = 0; lane < kLanes; ++lane) sums[k][lane] = lanes[k][lane];
+  }
   int i = 0;
   for (; i + kLanes <= n; i += kLanes) {
-    for (int lane = 0; lane < kLanes; ++lane) sums[lane] += sign * values[i + lane];
+    for (int k = 0; k < K; ++k) {
+      for (int lane = 0; lane < kLanes; ++lane) sums[k][lane] += sign[k] * values[k][i + lane];
+    }
   }
-  for (int lane = 0; i < n; ++i, ++lane) sums[lane] += sign * values[i];
-  for (int lane = 0; lane < kLanes; ++lane) lanes[lane] = sums[lane];
+  for (int lane = 0; i < n; ++i, ++lane) {
+    for (int k = 0; k < K; ++k) sums[k][lane] += sign[k] * values[k][i];
+  }
+  for (int k = 0; k < K; ++k) {
+    for (int lane = 0; lane < kLanes; ++lane) lanes[k][lane] = sums[k][lane];
+  }
+}
+
+}  // namespace
+
+GRANRHEO_AVX2_CLONES void add_lanes(const double* __restrict values, int n, bool subtract,
+                                    double* __restrict lanes) {
+  add_lanes_of<1>({values}, {subtract}, {lanes}, n);
 }
 
 GRANRHEO_AVX2_CLONES void add_lanes_pair(const double* __restrict values_a, bool subtract_a,
                                          double* __restrict lanes_a,
                                          const double* __restrict values_b, bool subtract_b,
                                          double* __restrict lanes_b, int n) {
-  double a[kLanes] = {lanes_a[0], lanes_a[1], lanes_a[2], lanes_a[3]};
-  double b[kLanes] = {lanes_b[0], lanes_b[1], lanes_b[2], lanes_b[3]};
-  const double sign_a = subtract_a ? -1.0 : 1.0;
-  const double sign_b = subtract_b ? -1.0 : 1.0;
-  int i = 0;
-  for (; i + kLanes <= n; i += kLanes) {
-    for (int lane = 0; lane < kLanes; ++lane) {
-      a[lane] += sign_a * values_a[i + lane];
-      b[lane] += sign_b * values_b[i + lane];
-    }
-  }
-  for (int lane = 0; i < n; ++i, ++lane) {
-    a[lane] += sign_a * values_a[i];
-    b[lane] += sign_b * values_b[i];
-  }
-  for (int lane = 0; lane < kLanes; ++lane) {
-    lanes_a[lane] = a[lane];
-    lanes_b[lane] = b[lane];
-  }
+  add_lanes_of<2>({values_a, values_b}, {subtract_a, subtract_b}, {lanes_a, lanes_b}, n);
 }
 
 namespace {
