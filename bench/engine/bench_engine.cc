@@ -8,11 +8,13 @@
 //   bench_engine [--sizes 1000,4000,16000] [--omega 1e-2] [--repeats 5] [--cache DIR]
 //                [--channels off,on] [--threads 1]
 //
-// Every repeat runs each variant (with and without protocol.dissipation_channels, and each
-// thread count of --threads, Simulation::set_threads) once, rotating which goes first; the
-// `speed-up` column is the median over the repeats of a row's rate over the 1-thread row's
-// rate of the same form in the same repeat (a pair run back to back, so that a slow stretch
-// of a shared host slows both), with the smallest and largest of those ratios.
+// Every repeat runs each size in turn and, for each, each variant (with and without
+// protocol.dissipation_channels, and each thread count of --threads, Simulation::set_threads)
+// once, rotating which goes first. Ratios are taken within a repeat (runs close together in
+// time, so that a slow stretch of a shared host slows both) and their median over the repeats
+// is shown with the smallest and largest: `speed-up`, a row's rate over the 1-thread row's of
+// the same form and N; `cost/first N`, a row's ns per particle-step over the first size's of
+// the same variant (the figure that must stay flat as N grows).
 //
 // Preparing N = 16000 takes minutes; the cache makes later runs start at once. Run it pinned
 // to one core (`taskset -c 0 bench_engine`) on an otherwise idle machine.
@@ -144,69 +146,95 @@ double median(std::vector<double> values) {
   return n % 2 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
 }
 
+// The median of values[r] / reference[r] over the repeats, with the smallest and largest.
+std::string ratio_column(const std::vector<double>& values, const std::vector<double>& reference) {
+  std::vector<double> ratios;
+  for (size_t r = 0; r < values.size(); ++r) ratios.push_back(values[r] / reference[r]);
+  const auto [least, most] = std::minmax_element(ratios.begin(), ratios.end());
+  char text[48];
+  std::snprintf(text, sizeof text, "%.2f [%.2f, %.2f]", median(ratios), *least, *most);
+  return text;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   const Options options = parse(argc, argv);
   std::printf(
       "# bench_engine: phi 0.87, mu 1, gamma0 0.01, omega %g, dt 0.05, one cycle per "
-      "repeat, %d repeats of each variant rotating, median [min, max]; channels: "
+      "run, %d repeats of every size and variant in turn, median [min, max]; channels: "
       "protocol.dissipation_channels (off is the default); threads: Simulation::set_threads\n",
       options.omega, options.repeats);
-  std::printf("%8s %9s %8s %10s %12s %26s %14s %19s\n", "N", "channels", "threads", "steps",
-              "steps/s", "particle-steps/s", "ns/particle-step", "speed-up");
   struct Variant {
     bool channels;
     int threads;
-    std::vector<double> rates;
+    std::vector<double> rates;  // steps/s, one per repeat
+  };
+  struct Size {
+    int n;
+    contract::Params params;
+    engine::Packing packing;
+    std::vector<Variant> variants;
+    int64_t steps = 0;
   };
   try {
+    std::vector<Size> sizes;
     for (int n : options.sizes) {
-      contract::Params params = paper_system(n, options.omega);
-      const engine::Packing packing = cached_packing(params, options.cache);
-      std::vector<Variant> variants;
+      Size size{n, paper_system(n, options.omega), {}, {}};
+      size.packing = cached_packing(size.params, options.cache);
       for (bool channels : options.channels) {
-        for (int threads : options.threads) variants.push_back({channels, threads, {}});
+        for (int threads : options.threads) size.variants.push_back({channels, threads, {}});
       }
-      int64_t steps = 0;
-      const size_t count = variants.size();
-      for (int repeat = 0; repeat < options.repeats; ++repeat) {
+      sizes.push_back(std::move(size));
+    }
+    std::printf("%8s %9s %8s %10s %12s %26s %14s %19s %19s\n", "N", "channels", "threads", "steps",
+                "steps/s", "particle-steps/s", "ns/particle-step", "speed-up", "cost/first N");
+    for (int repeat = 0; repeat < options.repeats; ++repeat) {
+      for (Size& size : sizes) {
+        const size_t count = size.variants.size();
         for (size_t k = 0; k < count; ++k) {
-          Variant& variant = variants[(repeat + k) % count];  // rotate which goes first
-          params.dissipation_channels = variant.channels;
-          engine::Simulation simulation(params, packing);
+          Variant& variant = size.variants[(repeat + k) % count];  // rotate which goes first
+          size.params.dissipation_channels = variant.channels;
+          engine::Simulation simulation(size.params, size.packing);
           simulation.set_threads(variant.threads);
           const auto start = std::chrono::steady_clock::now();
           simulation.run();
           const double seconds =
               std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-          steps = simulation.result().steps;
-          variant.rates.push_back(steps / seconds);
+          size.steps = simulation.result().steps;
+          variant.rates.push_back(size.steps / seconds);
         }
       }
-      for (const Variant& variant : variants) {
+    }
+    // Per repeat: ns per particle-step of each row, for the cost column.
+    auto costs = [](const Size& size, const Variant& variant) {
+      std::vector<double> ns;
+      for (double rate : variant.rates) ns.push_back(1e9 / (rate * size.n));
+      return ns;
+    };
+    for (const Size& size : sizes) {
+      for (size_t v = 0; v < size.variants.size(); ++v) {
+        const Variant& variant = size.variants[v];
         const double rate = median(variant.rates);
         const auto [low, high] = std::minmax_element(variant.rates.begin(), variant.rates.end());
         char spread[64];
-        std::snprintf(spread, sizeof spread, "%.3e [%.2e, %.2e]", rate * n, *low * n, *high * n);
-        char speedup[32] = "-";
-        for (const Variant& one : variants) {
+        std::snprintf(spread, sizeof spread, "%.3e [%.2e, %.2e]", rate * size.n, *low * size.n,
+                      *high * size.n);
+        std::string speedup = "-";
+        for (const Variant& one : size.variants) {
           if (one.channels == variant.channels && one.threads == 1) {
-            std::vector<double> ratios;
-            for (size_t r = 0; r < variant.rates.size(); ++r) {
-              ratios.push_back(variant.rates[r] / one.rates[r]);
-            }
-            const auto [least, most] = std::minmax_element(ratios.begin(), ratios.end());
-            std::snprintf(speedup, sizeof speedup, "%.2f [%.2f, %.2f]", median(ratios), *least,
-                          *most);
+            speedup = ratio_column(variant.rates, one.rates);
           }
         }
-        std::printf("%8d %9s %8d %10lld %12.4g %26s %14.2f %19s\n", n,
-                    variant.channels ? "on" : "off", variant.threads, static_cast<long long>(steps),
-                    rate, spread, 1e9 / (rate * n), speedup);
+        const std::string cost =
+            ratio_column(costs(size, variant), costs(sizes[0], sizes[0].variants[v]));
+        std::printf("%8d %9s %8d %10lld %12.4g %26s %14.2f %19s %19s\n", size.n,
+                    variant.channels ? "on" : "off", variant.threads,
+                    static_cast<long long>(size.steps), rate, spread, 1e9 / (rate * size.n),
+                    speedup.c_str(), cost.c_str());
       }
-      std::fflush(stdout);
     }
+    std::fflush(stdout);
   } catch (const engine::EngineError& error) {
     std::fprintf(stderr, "bench_engine: %s: %s\n", engine::to_string(error.code()), error.what());
     return 1;
