@@ -406,8 +406,7 @@ namespace {
 
 // Particles [begin, end) of n split evenly into `parts`: part t's.
 std::pair<int, int> even_part(int n, int parts, int t) {
-  const auto at = [&](int k) { return static_cast<int>(static_cast<int64_t>(n) * k / parts); };
-  return {at(t), at(t + 1)};
+  return {even_boundary(n, parts, t), even_boundary(n, parts, t + 1)};
 }
 
 // The four-lane total of values[0 .. n) (lane i % 4, as the serial loops' sums).

@@ -102,8 +102,8 @@ int claim(std::atomic<uint64_t>& block, bool front) {
 
 void ThreadTeam::run_parts(int parts, const std::function<void(int part, int thread)>& task) {
   for (int t = 0; t < size_; ++t) {  // published by run()'s start
-    const auto at = [&](int k) { return static_cast<uint32_t>(int64_t{parts} * k / size_); };
-    blocks_[t].store(pack(at(t), at(t + 1)), std::memory_order_relaxed);
+    blocks_[t].store(pack(even_boundary(parts, size_, t), even_boundary(parts, size_, t + 1)),
+                     std::memory_order_relaxed);
   }
   run([&](int thread) {
     for (int part = claim(blocks_[thread], true); part >= 0; part = claim(blocks_[thread], true)) {

@@ -18,6 +18,12 @@
 
 namespace granrheo::engine::detail {
 
+// The k-th boundary of `count` items split into `parts` even blocks: block k is
+// [even_boundary(count, parts, k), even_boundary(count, parts, k + 1)).
+inline int even_boundary(int64_t count, int parts, int k) {
+  return static_cast<int>(count * k / parts);
+}
+
 class ThreadTeam {
  public:
   // REQUIRES: threads >= 1 (1 runs every task on the caller, with no helper thread).

@@ -14,11 +14,6 @@
 namespace granrheo::engine::detail {
 namespace {
 
-// The first part of thread t's block of `parts` among `threads` (the blocks are even).
-int block_start(int parts, int threads, int t) {
-  return static_cast<int>(int64_t{parts} * t / threads);
-}
-
 TEST(ThreadTeam, EveryPartRunsOnceAndEachThreadsOwnBlockFirstInOrder) {
   for (int threads : {1, 2, 3, 5}) {
     ThreadTeam team(threads);
@@ -35,8 +30,8 @@ TEST(ThreadTeam, EveryPartRunsOnceAndEachThreadsOwnBlockFirstInOrder) {
       for (int part = 0; part < parts; ++part) EXPECT_EQ(runs[part], 1) << "part " << part;
       for (int t = 0; t < threads; ++t) {
         // The parts of its own block that a thread ran come first and in increasing order.
-        const int first = block_start(parts, threads, t);
-        const int end = block_start(parts, threads, t + 1);
+        const int first = even_boundary(parts, threads, t);  // thread t's block
+        const int end = even_boundary(parts, threads, t + 1);
         int expected = first;
         for (size_t k = 0; k < order[t].size() && order[t][k] >= first && order[t][k] < end; ++k) {
           EXPECT_EQ(order[t][k], expected++) << "thread " << t;
