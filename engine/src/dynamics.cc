@@ -460,16 +460,6 @@ Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double g
     }
     totals.sliding_contacts += entry_totals.sliding_contacts;
   });
-  ForceTotals totals;
-  reduce_entry_totals(diagnostics, totals);
-  for (const ForceTotals& share : thread_totals_) {
-    totals.contacts += share.contacts;
-    totals.sliding_contacts += share.sliding_contacts;
-    totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, share.max_overlap_ratio);
-  }
-  totals.has_diagnostics = diagnostics;
-  totals_ = totals;
-
   kick_terms_.resize(4 * static_cast<size_t>(n));
   double* translation_terms = kick_terms_.data();  // m v^2 [0, n), normal power [n, 2n)
   double* rotation_terms = kick_terms_.data() + 2 * static_cast<size_t>(n);
@@ -482,22 +472,40 @@ Dynamics::KickSums Dynamics::step_threaded(double dt, double gamma_mid, double g
                rotation_terms + begin, rotation_terms + n + begin);
   });
   KickSums sums;
-  // The four lane sums two at a time (add_lanes_pair), each in particle order.
+  // The kicks' lane sums two at a time (add_lanes_pair), each in particle order.
   const auto pair = [n](const double* a, double& sum_a, const double* b, double& sum_b) {
     double lanes_a[kLanes] = {}, lanes_b[kLanes] = {};
     add_lanes_pair(a, false, lanes_a, b, false, lanes_b, n);
     sum_a = lane_total(lanes_a);
     sum_b = lane_total(lanes_b);
   };
-  if (frictional) {
-    pair(translation_terms, sums.translational, rotation_terms, sums.rotational);
-    if (channels) {
-      pair(translation_terms + n, sums.normal_power, rotation_terms + n, sums.tangential_power);
+  const auto kick_sums = [&] {
+    if (frictional) {
+      pair(translation_terms, sums.translational, rotation_terms, sums.rotational);
+      if (channels) {
+        pair(translation_terms + n, sums.normal_power, rotation_terms + n, sums.tangential_power);
+      }
+    } else {
+      sums.translational = lane_sum(translation_terms, n);
+      if (channels) sums.normal_power = lane_sum(translation_terms + n, n);
     }
-  } else {
-    sums.translational = lane_sum(translation_terms, n);
-    if (channels) sums.normal_power = lane_sum(translation_terms + n, n);
+  };
+  // The force totals from their stored operands and the kick sums: each a chain of dependent
+  // adds in the serial loops' order that no split can shorten, so the two run at once, on
+  // two threads.
+  ForceTotals totals;
+  const int second = team.size() > 1 ? 1 : 0;
+  team.run([&](int thread) {
+    if (thread == 0) reduce_entry_totals(diagnostics, totals);
+    if (thread == second) kick_sums();
+  });
+  for (const ForceTotals& share : thread_totals_) {
+    totals.contacts += share.contacts;
+    totals.sliding_contacts += share.sliding_contacts;
+    totals.max_overlap_ratio = std::max(totals.max_overlap_ratio, share.max_overlap_ratio);
   }
+  totals.has_diagnostics = diagnostics;
+  totals_ = totals;
   return sums;
 }
 
