@@ -352,6 +352,7 @@ class Dynamics {
   std::vector<int> old_list_start_, old_partner_;  // the list before a rebuild
   std::vector<double> old_history_;
   std::vector<double> scratch_double_;
+  std::vector<double> wrapped_s_, wrapped_y_;  // the positions wrapped into the box
   std::vector<int> scratch_int_;
   std::vector<std::pair<int, std::pair<int16_t, int16_t>>> candidates_;
 

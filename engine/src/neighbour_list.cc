@@ -123,14 +123,22 @@ void Dynamics::rebuild(double gamma) {
   }
   apply_permutation(order_);
 
-  // The list: for each i, partners j > i in the (deduplicated) 3 x 3 stencil of cells.
+  // The list: for each i, partners j > i in the (deduplicated) 3 x 3 stencil of cells. The
+  // slots are in cell order, so each cell's stencil is formed once, for all its particles,
+  // and a stencil cell's slots are scanned only from i + 1 on. The wrapped coordinates are
+  // formed once a particle.
+  wrapped_s_.resize(n);
+  wrapped_y_.resize(n);
+  for (int i = 0; i < n; ++i) {
+    wrapped_s_[i] = wrap(s[i], length);
+    wrapped_y_[i] = wrap(y[i], length);
+  }
   list_start_.assign(n + 1, 0);
   partner_.clear();
   image_s_.clear();
   image_y_.clear();
   int stencil[9];
-  for (int i = 0; i < n; ++i) {
-    const int cell = cell_of(s[i], y[i]);
+  for (int cell = 0; cell < cell_count; ++cell) {
     const int cs = cell % cells_s;
     const int cy = cell / cells_s;
     int stencil_size = 0;
@@ -143,38 +151,42 @@ void Dynamics::rebuild(double gamma) {
         }
       }
     }
-    candidates_.clear();
-    const double si = wrap(s[i], length);
-    const double yi = wrap(y[i], length);
-    for (int k = 0; k < stencil_size; ++k) {
-      for (int j = cell_start_[stencil[k]]; j < cell_start_[stencil[k] + 1]; ++j) {
-        if (j <= i) continue;
-        double dy = yi - wrap(y[j], length);
-        dy -= length * std::round(dy / length);
-        double ds = si - wrap(s[j], length);
-        ds -= length * std::round(ds / length);
-        const double dx = ds + gamma * dy;
-        const double reach = 0.5 * (diameter[i] + diameter[j]) + skin;
-        if (dx * dx + dy * dy >= reach * reach) continue;
-        const double image_s = std::round((s[i] - s[j] - ds) / length);
-        const double image_y = std::round((y[i] - y[j] - dy) / length);
-        if (!(std::fabs(image_s) <= kMaxImage && std::fabs(image_y) <= kMaxImage)) {
-          throw EngineError(ErrorCode::kDiverged,
-                            "particles " + std::to_string(id[i]) + " and " + std::to_string(id[j]) +
-                                " are more than " + std::to_string(kMaxImage) +
-                                " box lengths apart in unwrapped coordinates: the run diverged");
+    for (int i = cell_start_[cell]; i < cell_start_[cell + 1]; ++i) {
+      candidates_.clear();
+      const double si = wrapped_s_[i];
+      const double yi = wrapped_y_[i];
+      for (int k = 0; k < stencil_size; ++k) {
+        for (int j = std::max(cell_start_[stencil[k]], i + 1); j < cell_start_[stencil[k] + 1];
+             ++j) {
+          double dy = yi - wrapped_y_[j];
+          dy -= length * std::round(dy / length);
+          double ds = si - wrapped_s_[j];
+          ds -= length * std::round(ds / length);
+          const double dx = ds + gamma * dy;
+          const double reach = 0.5 * (diameter[i] + diameter[j]) + skin;
+          if (dx * dx + dy * dy >= reach * reach) continue;
+          const double image_s = std::round((s[i] - s[j] - ds) / length);
+          const double image_y = std::round((y[i] - y[j] - dy) / length);
+          if (!(std::fabs(image_s) <= kMaxImage && std::fabs(image_y) <= kMaxImage)) {
+            throw EngineError(ErrorCode::kDiverged,
+                              "particles " + std::to_string(id[i]) + " and " +
+                                  std::to_string(id[j]) + " are more than " +
+                                  std::to_string(kMaxImage) +
+                                  " box lengths apart in unwrapped coordinates: the run diverged");
+          }
+          candidates_.push_back(
+              {j, {static_cast<int16_t>(image_s), static_cast<int16_t>(image_y)}});
         }
-        candidates_.push_back({j, {static_cast<int16_t>(image_s), static_cast<int16_t>(image_y)}});
       }
+      std::sort(candidates_.begin(), candidates_.end(),
+                [](const auto& a, const auto& b) { return a.first < b.first; });
+      for (const auto& candidate : candidates_) {
+        partner_.push_back(candidate.first);
+        image_s_.push_back(candidate.second.first);
+        image_y_.push_back(candidate.second.second);
+      }
+      list_start_[i + 1] = static_cast<int>(partner_.size());
     }
-    std::sort(candidates_.begin(), candidates_.end(),
-              [](const auto& a, const auto& b) { return a.first < b.first; });
-    for (const auto& candidate : candidates_) {
-      partner_.push_back(candidate.first);
-      image_s_.push_back(candidate.second.first);
-      image_y_.push_back(candidate.second.second);
-    }
-    list_start_[i + 1] = static_cast<int>(partner_.size());
   }
 
   // Each new entry's u_t from the old list: slot k was slot order_[k], and the pair's old entry
