@@ -41,4 +41,16 @@ inline double wrap(double value, double length) {
   return wrapped;
 }
 
+// d - length * round(d / length) for a difference d of two coordinates wrapped into
+// [0, length), so |d| < length: the same bits by comparisons (|d / length| rounds to >= 0.5
+// exactly when |d| >= length / 2, and length * +-1 is exact; d - length * -0 is d + 0, which
+// makes a -0 +0), without the division and the call to round() of the general form (the
+// rebuild's innermost loop uses it).
+inline double nearest_image(double d, double length) {
+  const double half = 0.5 * length;
+  if (d >= half) return d - length;
+  if (d <= -half) return d + length;
+  return d + 0.0;
+}
+
 }  // namespace granrheo::engine::detail

@@ -158,10 +158,8 @@ void Dynamics::rebuild(double gamma) {
       for (int k = 0; k < stencil_size; ++k) {
         for (int j = std::max(cell_start_[stencil[k]], i + 1); j < cell_start_[stencil[k] + 1];
              ++j) {
-          double dy = yi - wrapped_y_[j];
-          dy -= length * std::round(dy / length);
-          double ds = si - wrapped_s_[j];
-          ds -= length * std::round(ds / length);
+          const double dy = nearest_image(yi - wrapped_y_[j], length);
+          const double ds = nearest_image(si - wrapped_s_[j], length);
           const double dx = ds + gamma * dy;
           const double reach = 0.5 * (diameter[i] + diameter[j]) + skin;
           if (dx * dx + dy * dy >= reach * reach) continue;

@@ -6,11 +6,14 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <numbers>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "engine/src/dynamics.h"
+#include "engine/src/dynamics_loops.h"
 #include "engine/src/preparation.h"
 #include "engine/src/random.h"
 #include "engine/src/reference_forces.h"
@@ -442,6 +445,45 @@ TEST(ImageShifts, FarImagesAreExactAndTooFarOnesFailByName) {
           << error.what();
     }
   }
+}
+
+// The rebuild finds a candidate pair's nearest image with nearest_image() (comparisons with
+// half the box) instead of d - length * round(d / length): the same bits for every difference
+// of two wrapped coordinates, checked at the edges (+-length / 2 and its neighbours, zero,
+// +-the largest difference) and at random, in boxes whose half is a power of two and in
+// others.
+TEST(ImageShifts, NearestImageIsTheRoundedFormBitForBit) {
+  auto rounded = [](double d, double length) { return d - length * std::round(d / length); };
+  auto same_bits = [](double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; };
+  std::mt19937_64 rng(7);
+  int checked = 0;
+  for (double length : {1.0, 2.0, 10.0, 31.7, 33.0, 61.234567, 122.5, 250.0, 1024.0, 3.3e3}) {
+    const double half = 0.5 * length;
+    std::vector<double> edges = {
+        0.0, -0.0, half, -half, std::nextafter(length, 0.0), -std::nextafter(length, 0.0)};
+    for (double at : {half, -half}) {
+      double below = at, above = at;
+      for (int k = 0; k < 8; ++k) {
+        below = std::nextafter(below, -length);
+        above = std::nextafter(above, length);
+        edges.push_back(below);
+        edges.push_back(above);
+      }
+    }
+    std::uniform_real_distribution<double> coordinate(0.0, length);
+    for (int k = 0; k < 20000; ++k) {
+      const double a = wrap(coordinate(rng), length);
+      const double b = wrap(coordinate(rng), length);
+      edges.push_back(a - b);
+    }
+    for (double d : edges) {
+      ASSERT_TRUE(same_bits(nearest_image(d, length), rounded(d, length)))
+          << "d " << d << " length " << length << ": " << nearest_image(d, length) << " against "
+          << rounded(d, length);
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 200000);
 }
 
 }  // namespace
