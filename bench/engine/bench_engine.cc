@@ -28,6 +28,7 @@
 #include <string>
 #include <vector>
 
+#include "comma_list.h"
 #include "granrheo/contract/limits.h"
 #include "granrheo/contract/params.h"
 #include "granrheo/engine/errors.h"
@@ -49,17 +50,6 @@ struct Options {
   std::vector<int> threads = {1};
 };
 
-std::vector<std::string> split(const std::string& value) {
-  std::vector<std::string> parts;
-  size_t start = 0;
-  while (start <= value.size()) {
-    const size_t comma = std::min(value.find(',', start), value.size());
-    parts.push_back(value.substr(start, comma - start));
-    start = comma + 1;
-  }
-  return parts;
-}
-
 [[noreturn]] void usage(const std::string& problem) {
   std::fprintf(stderr,
                "bench_engine: %s\nusage: bench_engine [--sizes 1000,4000,16000] [--omega 1e-2] "
@@ -77,10 +67,11 @@ Options parse(int argc, char** argv) {
     try {
       if (flag == "--sizes") {
         options.sizes.clear();
-        for (const std::string& part : split(value)) options.sizes.push_back(std::stoi(part));
+        for (const std::string& part : granrheo::bench::comma_list(value))
+          options.sizes.push_back(std::stoi(part));
       } else if (flag == "--threads") {
         options.threads.clear();
-        for (const std::string& part : split(value)) {
+        for (const std::string& part : granrheo::bench::comma_list(value)) {
           const int threads = std::stoi(part);
           const std::string problem = contract::limits::threads_problem(threads);
           if (!problem.empty()) usage("--threads " + problem);
@@ -88,7 +79,7 @@ Options parse(int argc, char** argv) {
         }
       } else if (flag == "--channels") {
         options.channels.clear();
-        for (const std::string& part : split(value)) {
+        for (const std::string& part : granrheo::bench::comma_list(value)) {
           if (part != "off" && part != "on") usage("--channels takes off and/or on, got " + part);
           options.channels.push_back(part == "on");
         }

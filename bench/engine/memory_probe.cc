@@ -24,6 +24,8 @@
 #include <string>
 #include <vector>
 
+#include "comma_list.h"
+
 namespace {
 
 constexpr size_t kLine = 64;
@@ -58,13 +60,10 @@ Options parse(int argc, char** argv) {
     try {
       if (flag == "--sizes-mb") {
         options.sizes_mb.clear();
-        size_t start = 0;
-        while (start <= value.size()) {
-          const size_t comma = std::min(value.find(',', start), value.size());
-          const double mb = std::stod(value.substr(start, comma - start));
+        for (const std::string& part : granrheo::bench::comma_list(value)) {
+          const double mb = std::stod(part);
           if (!(mb >= 0.01 && mb <= 4096)) usage("--sizes-mb: each size must be in [0.01, 4096]");
           options.sizes_mb.push_back(mb);
-          start = comma + 1;
         }
       } else if (flag == "--hops") {
         options.hops = std::stoll(value);
