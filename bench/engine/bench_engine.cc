@@ -28,7 +28,7 @@
 #include <string>
 #include <vector>
 
-#include "comma_list.h"
+#include "flags.h"
 #include "granrheo/contract/limits.h"
 #include "granrheo/contract/params.h"
 #include "granrheo/engine/errors.h"
@@ -50,36 +50,30 @@ struct Options {
   std::vector<int> threads = {1};
 };
 
+const granrheo::bench::Usage kUsage{
+    "bench_engine",
+    "[--sizes 1000,4000,16000] [--omega 1e-2] [--repeats 5] [--cache DIR] [--channels off,on] "
+    "[--threads 1]",
+    "  the engine's speed under oscillatory shear (phi 0.87, mu 1, gamma0 0.01, one cycle a\n"
+    "  run): steps/s, particle-steps/s and ns a particle-step, median [min, max] of the\n"
+    "  repeats, with each variant's speed-up over 1 thread and its cost over the first size's.\n"
+    "  --sizes     N of each packing, comma-separated\n"
+    "  --omega     the shear's angular frequency (a cycle is 2 pi / (omega dt) steps)\n"
+    "  --repeats   runs of every size and variant, in turn\n"
+    "  --cache     folder of prepared packings (LAMMPS data files), made if missing\n"
+    "  --channels  off and/or on: protocol.dissipation_channels\n"
+    "  --threads   thread counts of one job, comma-separated\n"
+    "  Pin it to one core (taskset -c 0) for one-thread figures.\n"};
+
 [[noreturn]] void usage(const std::string& problem) {
-  std::fprintf(stderr,
-               "bench_engine: %s\nusage: bench_engine [--sizes 1000,4000,16000] [--omega 1e-2] "
-               "[--repeats 5] [--cache DIR] [--channels off,on] [--threads 1]\n",
-               problem.c_str());
-  std::exit(2);
+  granrheo::bench::flag_error(kUsage, problem);
 }
 
 Options parse(int argc, char** argv) {
   Options options;
   for (int i = 1; i < argc; ++i) {
     const std::string flag = argv[i];
-    if (flag == "--help" || flag == "-h") {
-      std::printf(
-          "usage: bench_engine [--sizes 1000,4000,16000] [--omega 1e-2] [--repeats 5] [--cache "
-          "DIR]\n"
-          "                    [--channels off,on] [--threads 1]\n"
-          "  the engine's speed under oscillatory shear (phi 0.87, mu 1, gamma0 0.01, one cycle a\n"
-          "  run): steps/s, particle-steps/s and ns a particle-step, median [min, max] of the\n"
-          "  repeats, with each variant's speed-up over 1 thread and its cost over the first "
-          "size's.\n"
-          "  --sizes     N of each packing, comma-separated\n"
-          "  --omega     the shear's angular frequency (a cycle is 2 pi / (omega dt) steps)\n"
-          "  --repeats   runs of every size and variant, in turn\n"
-          "  --cache     folder of prepared packings (LAMMPS data files), made if missing\n"
-          "  --channels  off and/or on: protocol.dissipation_channels\n"
-          "  --threads   thread counts of one job, comma-separated\n"
-          "  Pin it to one core (taskset -c 0) for one-thread figures.\n");
-      std::exit(0);
-    }
+    if (flag == "--help" || flag == "-h") granrheo::bench::print_help(kUsage);
     if (i + 1 >= argc) usage(flag + " needs a value");
     const std::string value = argv[++i];
     try {

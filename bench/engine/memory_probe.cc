@@ -24,7 +24,7 @@
 #include <string>
 #include <vector>
 
-#include "comma_list.h"
+#include "flags.h"
 
 namespace {
 
@@ -36,25 +36,20 @@ struct Options {
   int64_t hops = 20000000;
 };
 
+const granrheo::bench::Usage kUsage{
+    "memory_probe", "[--sizes-mb 0.5,1,2,3,4,6,8,16,32,64] [--hops 20000000]",
+    "  random-line latency (4 KB and 2 MB pages) and sequential read bandwidth against\n"
+    "  the size of the data, one core; pin it with taskset.\n"};
+
 [[noreturn]] void usage(const std::string& problem) {
-  std::fprintf(stderr,
-               "memory_probe: %s\nusage: memory_probe [--sizes-mb 0.5,1,2,3,4,6,8,16,32,64] "
-               "[--hops 20000000]\n",
-               problem.c_str());
-  std::exit(2);
+  granrheo::bench::flag_error(kUsage, problem);
 }
 
 Options parse(int argc, char** argv) {
   Options options;
   for (int k = 1; k < argc; ++k) {
     const std::string flag = argv[k];
-    if (flag == "--help" || flag == "-h") {
-      std::printf(
-          "usage: memory_probe [--sizes-mb 0.5,1,2,3,4,6,8,16,32,64] [--hops 20000000]\n"
-          "  random-line latency (4 KB and 2 MB pages) and sequential read bandwidth against\n"
-          "  the size of the data, one core; pin it with taskset.\n");
-      std::exit(0);
-    }
+    if (flag == "--help" || flag == "-h") granrheo::bench::print_help(kUsage);
     if (k + 1 >= argc) usage(flag + " needs a value");
     const std::string value = argv[++k];
     try {
